@@ -1,0 +1,156 @@
+"""The tunnelbench command line.
+
+Every user error becomes one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from tunnelbench.bench.errors import UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UserError(f"{self.prog}: {message}")
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _print_table(metrics: dict[str, Any]) -> None:
+    from tabulate import tabulate
+
+    print(tabulate([(k, _fmt(v)) for k, v in metrics.items()], headers=["metric", "value"]))
+
+
+# ----- check ------------------------------------------------------------------
+def cmd_check(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.scenario import ScenarioError, load_scenario
+
+    status = 0
+    for name in args.files:
+        try:
+            sc = load_scenario(name)
+        except ScenarioError as exc:
+            for line in exc.problems:
+                print(line, file=sys.stderr)
+            status = 2
+        else:
+            print(f"{Path(name).name}: ok ({len(sc.queries)} queries)")
+    return status
+
+
+# ----- evaluate ---------------------------------------------------------------
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from tunnelbench.bench.pathio import read_path_csv
+    from tunnelbench.bench.scenario import load_scenario
+    from tunnelbench.geometry import evaluate_path, validate
+
+    sc = load_scenario(args.scenario)
+    path = read_path_csv(args.path)
+    query = sc.query(args.query) if args.query else None
+    metrics = evaluate_path(
+        sc.scene,
+        path,
+        sc.metrics,
+        start=query.start_pose if query else None,
+        goal=query.goal_pose if query else None,
+    )
+    reasons = validate(metrics, sc.scene, sc.metrics)
+    metrics["valid"] = not reasons
+    metrics["problems"] = "; ".join(reasons)
+    if args.per_pose:
+        import csv
+
+        risk = sc.scene.risk(path)
+        collides = sc.scene.collides(path)
+        clearance = sc.scene.clearance(path)
+        out = Path(args.per_pose)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with out.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["x", "y", "theta", "risk", "collides", "clearance_m"])
+            for p, r, c, d in zip(path, risk, collides, clearance, strict=True):
+                w.writerow([*(repr(float(v)) for v in p), repr(float(r)), bool(c), repr(float(d))])
+    if args.json:
+        print(
+            json.dumps(
+                {k: (v.item() if isinstance(v, np.generic) else v) for k, v in metrics.items()}
+            )
+        )
+    else:
+        _print_table(metrics)
+    return 0
+
+
+# ----- study ------------------------------------------------------------------
+def cmd_study_predictor(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.scenario import load_scenario
+    from tunnelbench.bench.study import predictor_study, write_predictor_study
+
+    sc = load_scenario(args.scenario)
+    if args.poses < 10:
+        raise UserError(f"--poses must be at least 10 (got {args.poses})")
+    result = predictor_study(sc, n_poses=args.poses, seed=args.seed)
+    out = Path(args.out) if args.out else Path("reports") / "predictor" / sc.name
+    md = write_predictor_study(result, out)
+    print(md.read_text())
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="tunnelbench", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    c = sub.add_parser("check", help="validate scenario files without running anything")
+    c.add_argument("files", nargs="+", metavar="FILE")
+    c.set_defaults(func=cmd_check)
+
+    e = sub.add_parser("evaluate", help="metrics and exact validation of a path CSV")
+    e.add_argument("scenario", metavar="SCENARIO")
+    e.add_argument("path", metavar="PATH.csv")
+    e.add_argument("--query", help="query whose start and goal the path should join")
+    e.add_argument("--json", action="store_true", help="print one JSON object")
+    e.add_argument("--per-pose", metavar="OUT.csv", help="write risk/collision/clearance per pose")
+    e.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("study", help="studies of the collision models")
+    ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)
+    sp = ss.add_parser("predictor", help="the predictor (risk > T) against exact collision")
+    sp.add_argument("scenario", metavar="SCENARIO")
+    sp.add_argument("--poses", type=int, default=20000, help="poses near walls and obstacles")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", metavar="DIR", help="default reports/predictor/<scenario>")
+    sp.set_defaults(func=cmd_study_predictor)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        for line in str(exc).splitlines() or ["error"]:
+            print(line, file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tunnelbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

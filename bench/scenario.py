@@ -1,0 +1,415 @@
+"""Scenario files: the TOML schema (pydantic v2), loading, and semantic checks.
+
+A scenario file describes one tunnel, one machine, its obstacles, the
+potential field, the metric settings and the queries to plan. Every reading
+of the paper that is ambiguous lives in the file, never in code; see
+docs/scenario-format.md for each key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import math
+import tomllib
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from tunnelbench.bench.errors import UserError, suggest
+from tunnelbench.geometry import (
+    PRESETS,
+    Circle,
+    FieldParams,
+    Footprint,
+    MetricSettings,
+    Scene,
+    Tunnel,
+)
+from tunnelbench.geometry.field import validate_field
+
+SCHEMA_VERSION = 1
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Fraction = Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, strict=True, frozen=True)
+
+
+class MetadataSpec(_Strict):
+    name: Annotated[str, Field(min_length=1)]
+    description: str = ""
+    source: str = ""
+
+
+class TunnelSpec(_Strict):
+    """Side walls at x = +-width/2 from y = 0 to y = length; poses lie in range."""
+
+    width: PositiveFloat
+    length: PositiveFloat
+    range: Annotated[list[float], Field(min_length=2, max_length=2)]
+
+    @model_validator(mode="after")
+    def _range_inside(self) -> TunnelSpec:
+        lo, hi = self.range
+        if not 0 <= lo < hi <= self.length:
+            raise ValueError(
+                f"range must satisfy 0 <= start < end <= length={self.length:g} (got [{lo}, {hi}])"
+            )
+        return self
+
+
+_ROBOT_KEYS = ("W_b", "L_c", "L_a", "L_b1", "L_b2", "W_bc", "theta_max_deg")
+
+
+class RobotSpec(_Strict):
+    """A preset of the paper (Table 2 or 5) or all seven dimensions."""
+
+    preset: Literal["roadheader-table2", "lab-robot-table5"] | None = None
+    W_b: PositiveFloat | None = None
+    L_c: NonNegFloat | None = None
+    L_a: PositiveFloat | None = None
+    L_b1: PositiveFloat | None = None
+    L_b2: PositiveFloat | None = None
+    W_bc: PositiveFloat | None = None
+    theta_max_deg: Annotated[float, Field(gt=0, lt=90)] | None = None
+
+    @model_validator(mode="after")
+    def _preset_or_explicit(self) -> RobotSpec:
+        given = [k for k in _ROBOT_KEYS if getattr(self, k) is not None]
+        if self.preset is not None and given:
+            raise ValueError(f"give either preset or the dimensions, not both (got {given})")
+        if self.preset is None:
+            missing = [k for k in _ROBOT_KEYS if getattr(self, k) is None]
+            if missing:
+                raise ValueError(f"needs a preset or all of {list(_ROBOT_KEYS)}; missing {missing}")
+        return self
+
+    def params(self) -> dict[str, float]:
+        if self.preset is not None:
+            return dict(PRESETS[self.preset])
+        return {k: float(getattr(self, k)) for k in _ROBOT_KEYS}
+
+
+class CircleSpec(_Strict):
+    kind: Literal["circle"]
+    name: str = ""
+    x: float
+    y: float
+    r: PositiveFloat
+
+
+# More shapes join this union with their own "kind" tag.
+ObstacleSpec = Annotated[CircleSpec, Field(discriminator="kind")]
+
+
+class FieldSpec(_Strict):
+    """Every parameter of the composite field and the predictor (Eqs. 3-9, 13)."""
+
+    eta_road1: PositiveFloat
+    eta_road2: PositiveFloat
+    psi: float
+    t: PositiveFloat
+    rate: PositiveFloat
+    left_piece: Literal["symmetric", "as-printed"]
+    beyond_wall: Literal["extend", "clamp"]
+    U_f: PositiveFloat
+    U_in: PositiveFloat
+    s: NonNegFloat
+    R_de: PositiveFloat
+    T: Fraction
+    P_T: NonNegFloat
+    predictor: Literal["exact", "paper"]
+    paper_spacing: PositiveFloat
+    paper_grid: NonNegFloat
+
+
+class MetricsSpec(_Strict):
+    step: PositiveFloat
+    validate_step: PositiveFloat
+    goal_tol: PositiveFloat
+    goal_heading_tol_deg: PositiveFloat = 1.0
+
+
+class PaperValues(_Strict):
+    time_s: NonNegFloat | None = None
+    length_m: NonNegFloat | None = None
+    max_turn_rad: NonNegFloat | None = None
+
+
+class PaperSpec(_Strict):
+    """The paper's reported figures for a query, for the paper-vs-ours tables."""
+
+    before: PaperValues | None = None
+    after: PaperValues | None = None
+    note: str = ""
+
+
+Pose = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class QuerySpec(_Strict):
+    name: Annotated[str, Field(min_length=1)]
+    start: Pose
+    goal: Pose
+    note: str = ""
+    paper: PaperSpec | None = None
+
+
+class ScenarioSpec(_Strict):
+    schema_version: Literal[1]
+    metadata: MetadataSpec
+    tunnel: TunnelSpec
+    robot: RobotSpec
+    obstacles: list[ObstacleSpec] = []
+    field: FieldSpec
+    metrics: MetricsSpec
+    queries: Annotated[list[QuerySpec], Field(min_length=1)]
+    planners: dict[str, dict[str, Any]] = {}
+
+    @model_validator(mode="after")
+    def _unique_query_names(self) -> ScenarioSpec:
+        names = [q.name for q in self.queries]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"query names must be unique (repeated: {dupes})")
+        return self
+
+
+@dataclass(frozen=True)
+class Query:
+    """One planning query; poses in radians: (x, y, theta)."""
+
+    name: str
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    paper: PaperSpec | None = None
+    note: str = ""
+
+    @property
+    def start_pose(self) -> np.ndarray:
+        return np.array(self.start)
+
+    @property
+    def goal_pose(self) -> np.ndarray:
+        return np.array(self.goal)
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    path: Path
+    spec: ScenarioSpec
+    scene: Scene
+    queries: tuple[Query, ...]
+    metrics: MetricSettings
+    sha256: str
+    planners: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.spec.metadata.name
+
+    def query(self, name: str) -> Query:
+        for q in self.queries:
+            if q.name == name:
+                return q
+        names = [q.name for q in self.queries]
+        raise UserError(f"{self.path.name}: no query {name!r}{suggest(name, names)}")
+
+
+class ScenarioError(UserError):
+    """A scenario file that cannot be used; one line per problem."""
+
+    def __init__(self, problems: list[str]) -> None:
+        super().__init__("\n".join(problems))
+        self.problems = problems
+
+
+# ----- error messages ---------------------------------------------------------
+def _loc(parts: Iterable[Any]) -> str:
+    out = ""
+    for p in parts:
+        if isinstance(p, int):
+            out += f"[{p}]"
+        elif p in ("function-after", "function-before") or str(p).startswith(("tagged-union",)):
+            continue
+        else:
+            out += ("." if out else "") + str(p)
+    return out
+
+
+def _got(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _message(err: dict[str, Any]) -> str:
+    kind, ctx, value = err["type"], err.get("ctx") or {}, err.get("input")
+    if kind == "missing":
+        return "missing"
+    if kind == "extra_forbidden":
+        return "unknown key"
+    if kind == "greater_than":
+        return f"must be > {_got(ctx['gt'])} (got {_got(value)})"
+    if kind == "greater_than_equal":
+        return f"must be >= {_got(ctx['ge'])} (got {_got(value)})"
+    if kind == "less_than":
+        return f"must be < {_got(ctx['lt'])} (got {_got(value)})"
+    if kind == "finite_number":
+        return f"must be a finite number (got {_got(value)})"
+    if kind in ("float_type", "int_type", "float_parsing"):
+        return f"must be a number (got {_got(value)})"
+    if kind == "string_type":
+        return f"must be a string (got {_got(value)})"
+    if kind == "literal_error":
+        return f"must be {ctx.get('expected')} (got {_got(value)})"
+    if kind in ("tuple_type", "list_type"):
+        return f"must be an array (got {_got(value)})"
+    if kind == "too_short" and isinstance(value, (list, tuple)):
+        return f"needs at least {ctx.get('min_length')} item(s) (got {len(value)})"
+    if kind == "too_long" and isinstance(value, (list, tuple)):
+        return f"needs at most {ctx.get('max_length')} item(s) (got {len(value)})"
+    if kind == "string_too_short":
+        return "must not be empty"
+    if kind == "value_error":
+        return str(ctx.get("error", err["msg"]))
+    if kind in ("model_type", "dict_type", "model_attributes_type"):
+        return f"must be a table (got {_got(value)})"
+    if kind == "union_tag_invalid":
+        return f"unknown kind {ctx.get('tag')!r}; expected {ctx.get('expected_tags')}"
+    if kind == "union_tag_not_found":
+        return f"needs a {ctx.get('discriminator')} key"
+    return f"{err['msg']} (got {_got(value)})"
+
+
+def _format_errors(label: str, exc: ValidationError) -> list[str]:
+    lines = []
+    for err in exc.errors(include_url=False):
+        loc = _loc(err["loc"])
+        msg = _message(err)
+        lines.append(f"{label}: {loc}: {msg}" if loc else f"{label}: {msg}")
+    return lines
+
+
+# ----- loading ----------------------------------------------------------------
+def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
+    label = path.name
+    if not path.exists():
+        raise ScenarioError([f"{path}: no such file"])
+    if path.is_dir():
+        raise ScenarioError([f"{path}: is a directory, not a scenario file"])
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError([f"{path}: cannot read ({exc.strerror})"]) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{label}: not UTF-8 text (byte {exc.start})"]) from None
+    try:
+        return tomllib.loads(text), raw
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError([f"{label}: TOML syntax error: {exc}"]) from None
+
+
+def build_scene(spec: ScenarioSpec) -> Scene:
+    fs = spec.field
+    fp = Footprint.from_params(spec.robot.params())
+    params = FieldParams(**fs.model_dump())
+    tunnel = Tunnel(spec.tunnel.width, spec.tunnel.length, tuple(spec.tunnel.range))
+    circles = tuple(Circle(o.name, o.x, o.y, o.r) for o in spec.obstacles)
+    return Scene(tunnel=tunnel, footprint=fp, field=params, obstacles=circles)
+
+
+def _pose_rad(p: Pose) -> tuple[float, float, float]:
+    return (float(p[0]), float(p[1]), math.radians(p[2]))
+
+
+def semantic_problems(label: str, spec: ScenarioSpec, scene: Scene) -> list[str]:
+    """Problems that need the geometry: dimensions, field, and every query pose."""
+    problems = [f"{label}: robot.{k}: {m}" for k, m in scene.footprint.validate()]
+    problems += [
+        f"{label}: field.{k}: {m}" for k, m in validate_field(scene.field, scene.tunnel.width)
+    ]
+    if problems:
+        return problems
+    limit = math.degrees(scene.footprint.theta_max)
+    half = scene.tunnel.width / 2
+    lo, hi = scene.tunnel.y_range
+    for i, q in enumerate(spec.queries):
+        for role in ("start", "goal"):
+            pose = getattr(q, role)
+            where = f"{label}: queries[{i}].{role} ({q.name})"
+            rad = np.array([_pose_rad(pose)])
+            clear = f"clearance {float(scene.clearance(rad)[0]):.4f} m"
+            if abs(pose[2]) > limit:
+                problems.append(
+                    f"{where}: heading {pose[2]:g} deg breaks the limit of +-{limit:g} deg ({clear})"
+                )
+            elif not (abs(pose[0]) < half and lo <= pose[1] <= hi):
+                problems.append(
+                    f"{where}: ({pose[0]:g}, {pose[1]:g}) lies outside the tunnel "
+                    f"(|x| < {half:g}, y in [{lo:g}, {hi:g}]; {clear})"
+                )
+            elif bool(scene.collides(rad)[0]):
+                problems.append(f"{where}: collides with the scene ({clear})")
+    return problems
+
+
+def _build(path: Path, data: dict[str, Any], raw: bytes) -> Scenario:
+    label = path.name
+    try:
+        spec = ScenarioSpec.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_errors(label, exc)) from None
+    scene = build_scene(spec)
+    problems = semantic_problems(label, spec, scene)
+    if problems:
+        raise ScenarioError(problems)
+    queries = tuple(
+        Query(q.name, _pose_rad(q.start), _pose_rad(q.goal), q.paper, q.note) for q in spec.queries
+    )
+    m = spec.metrics
+    settings = MetricSettings(m.step, m.validate_step, m.goal_tol, m.goal_heading_tol_deg)
+    return Scenario(
+        path=path,
+        spec=spec,
+        scene=scene,
+        queries=queries,
+        metrics=settings,
+        sha256=hashlib.sha256(raw).hexdigest(),
+        planners=dict(spec.planners),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and check a scenario file; raises ScenarioError naming file and key."""
+    path = Path(path)
+    data, raw = read_toml(path)
+    return _build(path, data, raw)
+
+
+def scenario_from_data(path: str | Path, data: dict[str, Any], raw: bytes = b"") -> Scenario:
+    """Build a scenario from an already parsed mapping (sweeps and tests).
+
+    path labels the errors; raw is the text whose sha256 the scenario carries.
+    """
+    return _build(Path(path), data, raw)
+
+
+def bundled_scenarios() -> list[Path]:
+    """The scenario files shipped with tunnelbench, sorted by name."""
+    # importlib.resources cannot list a namespace package behind an editable
+    # install's path hook on Python 3.11, so walk the real directories.
+    spec = importlib.util.find_spec("tunnelbench.scenarios")
+    dirs = [Path(p) for p in (spec.submodule_search_locations or []) if Path(p).is_dir()]
+    return sorted({f.resolve() for d in dirs for f in d.glob("*.toml")}, key=lambda f: f.name)

@@ -1,0 +1,120 @@
+"""Artificial potential fields of the tunnel and the obstacles (Eqs. 3, 4, 7).
+
+Each reading of the paper that is ambiguous is a named field of FieldParams,
+set from the scenario file; docs/paper-readings.md explains each one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+LeftPiece = Literal["symmetric", "as-printed"]
+BeyondWall = Literal["extend", "clamp"]
+PredictorMode = Literal["exact", "paper"]
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    """Parameters of the composite field and of the collision predictor.
+
+    eta_road1, eta_road2, psi: Eq. 3 coefficients. t: width of the high-risk
+    zone at each wall (m). rate: the exponent's rate (1/m), 2 in the paper.
+    left_piece: "symmetric" mirrors the right wall's piece, "as-printed" keeps
+    the paper's exp(rate (x - t)), which falls towards the wall.
+    beyond_wall: past a wall the field keeps rising ("extend") or holds the
+    symmetric wall value ("clamp"); either way it exceeds U_f there.
+    U_f: the outline's potential (Eq. 6). U_in, s, R_de: Eq. 4.
+    T: reject threshold on P_U; P_T: switch of the exp(P_U) heuristic (Eq. 13).
+    predictor: "exact" (true maximum over the outline) or "paper" (Alg. 1:
+    sampled outline, nearest grid node). paper_spacing: outline sample spacing;
+    paper_grid: grid spacing (0 reads the closed form at the sample itself).
+    """
+
+    eta_road1: float = 10.0
+    eta_road2: float = 20.0
+    psi: float = 1.0
+    t: float = 0.8
+    rate: float = 2.0
+    left_piece: LeftPiece = "symmetric"
+    beyond_wall: BeyondWall = "extend"
+    U_f: float = 55.0
+    U_in: float = 60.0
+    s: float = 2.0
+    R_de: float = 0.5
+    T: float = 0.9
+    P_T: float = 0.5
+    predictor: PredictorMode = "exact"
+    paper_spacing: float = 0.1
+    paper_grid: float = 0.1
+
+
+def tunnel_field(x: np.ndarray, width: float, p: FieldParams) -> np.ndarray:
+    """Eq. 3 at lateral positions x (tunnel frame, centre line at x = 0).
+
+    The middle piece uses psi1 = 1 / (W - 2t) and psi2 = 1 - t / (W - 2t),
+    which give the paper's 5/22 and 9/11 for W = 6 m and t = 0.8 m and make
+    the three pieces continuous for any width.
+    """
+    u = np.asarray(x, dtype=float) + width / 2  # distance from the left wall
+    w, t = width, p.t
+    psi1 = 1.0 / (w - 2 * t)
+    psi2 = 1.0 - t / (w - 2 * t)
+    middle = p.eta_road2 * (np.sin(math.pi * (psi1 * u + psi2)) + 1.0)
+    # Depth into the wall zone, measured from its inner edge; > t past a wall.
+    left_depth = t - u
+    right_depth = u - (w - t)
+    if p.beyond_wall == "clamp":
+        left_depth = np.minimum(left_depth, t)
+        right_depth = np.minimum(right_depth, t)
+    left = p.eta_road1 * (np.exp(p.rate * left_depth) + p.psi)
+    if p.left_piece == "as-printed":
+        # exp(rate (x - t)) as printed; only inside the tunnel, see beyond_wall.
+        left = np.where(u >= 0, p.eta_road1 * (np.exp(-p.rate * left_depth) + p.psi), left)
+    right = p.eta_road1 * (np.exp(p.rate * right_depth) + p.psi)
+    return np.where(u <= t, left, np.where(u >= w - t, right, middle))
+
+
+def tunnel_field_peaks(width: float, p: FieldParams) -> tuple[float, ...]:
+    """Lateral positions x of interior local maxima of the tunnel field.
+
+    Between these and the outline's vertices the field is monotone along any
+    straight edge, so the exact maximum over an edge is at a vertex or at one
+    of these crossings. The symmetric reading has none.
+    """
+    if p.left_piece == "as-printed":
+        return (p.t - width / 2,)
+    return ()
+
+
+def obstacle_field(r: np.ndarray, radius: np.ndarray, p: FieldParams) -> np.ndarray:
+    """Eq. 4: the field at distance r from a circle's centre, for radius R."""
+    r = np.asarray(r, dtype=float)
+    outside = r - radius
+    decay = p.U_in * np.exp(-p.s * (outside / p.R_de) ** 2)
+    return np.where(outside <= 0, p.U_in, np.where(outside <= p.R_de, decay, 0.0))
+
+
+def validate_field(p: FieldParams, width: float) -> list[tuple[str, str]]:
+    """Problems with the field parameters as (field, message) pairs."""
+    problems = []
+    for name in ("eta_road1", "eta_road2", "t", "rate", "U_f", "U_in", "R_de", "T"):
+        if getattr(p, name) <= 0:
+            problems.append((name, f"must be > 0 (got {getattr(p, name)})"))
+    if p.s < 0:
+        problems.append(("s", f"must be >= 0 (got {p.s})"))
+    if p.P_T < 0:
+        problems.append(("P_T", f"must be >= 0 (got {p.P_T})"))
+    if p.t > 0 and width > 0 and not 2 * p.t < width:
+        problems.append(("t", f"must be below half the tunnel width {width / 2:g} (got {p.t})"))
+    if p.U_in <= p.U_f:
+        problems.append(("U_in", f"must exceed U_f={p.U_f} so a point inside reads as a collision"))
+    if p.predictor == "paper":
+        if p.paper_spacing <= 0:
+            problems.append(("paper_spacing", f"must be > 0 (got {p.paper_spacing})"))
+        if p.paper_grid < 0:
+            problems.append(("paper_grid", f"must be >= 0 (got {p.paper_grid})"))
+    return problems
