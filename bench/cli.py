@@ -111,6 +111,78 @@ def cmd_study_predictor(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----- plan and list ----------------------------------------------------------
+def parse_set(items: Sequence[str]) -> dict[str, Any]:
+    """--set key=value pairs; values are read as TOML literals, else as strings."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UserError(f"--set: expected key=value (got {item!r})")
+        try:
+            out[key] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = text
+    return out
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.execute import planner_settings, run_once
+    from tunnelbench.bench.pathio import write_path_csv
+    from tunnelbench.bench.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    query = sc.query(args.query)
+    params, budget = planner_settings(sc, args.planner, parse_set(args.set))
+    if args.budget_s is not None:
+        if not args.budget_s > 0:
+            raise UserError(f"--budget-s must be > 0 (got {args.budget_s})")
+        budget = args.budget_s
+    rec = run_once(sc, query, args.planner, params, budget, args.seed)
+    if args.out and rec["path"] is not None:
+        write_path_csv(args.out, rec["path"])
+    flat = {
+        "scenario": sc.name,
+        "query": query.name,
+        "planner": args.planner,
+        "seed": args.seed,
+        "budget_s": budget,
+        "status": rec["status"],
+        "valid": rec["valid"],
+        "time_s": rec["time_s"],
+        "cpu_s": rec["cpu_s"],
+        **rec["metrics"],
+        **{k: v for k, v in rec["stats"].items() if k not in rec["metrics"]},
+        "message": rec["message"],
+    }
+    if args.json:
+        print(json.dumps(flat))
+    else:
+        _print_table(flat)
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.scenario import ScenarioError, bundled_scenarios, load_scenario
+    from tunnelbench.planners.base import available, planner_class
+
+    print("Planners:")
+    for name in available():
+        print(f"  {name:<22} {planner_class(name).summary()}")
+    print("Scenarios:")
+    for path in bundled_scenarios():
+        try:
+            sc = load_scenario(path)
+        except ScenarioError as exc:
+            print(f"  {path.name}: cannot load ({exc.problems[0]})")
+            continue
+        print(f"  {path.name:<28} {', '.join(q.name for q in sc.queries)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tunnelbench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -126,6 +198,20 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.add_argument("--per-pose", metavar="OUT.csv", help="write risk/collision/clearance per pose")
     e.set_defaults(func=cmd_evaluate)
+
+    pl = sub.add_parser("plan", help="plan one query with one planner")
+    pl.add_argument("scenario", metavar="SCENARIO")
+    pl.add_argument("--query", required=True)
+    pl.add_argument("--planner", required=True)
+    pl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pl.add_argument("--seed", type=int, default=0)
+    pl.add_argument("--budget-s", type=float, default=None, help="time budget (s)")
+    pl.add_argument("--out", metavar="PATH.csv", help="write the path as x,y,theta")
+    pl.add_argument("--json", action="store_true", help="print one JSON object")
+    pl.set_defaults(func=cmd_plan)
+
+    ls = sub.add_parser("list", help="registered planners and bundled scenarios")
+    ls.set_defaults(func=cmd_list)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)

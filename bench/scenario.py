@@ -353,7 +353,8 @@ def semantic_problems(label: str, spec: ScenarioSpec, scene: Scene) -> list[str]
             clear = f"clearance {float(scene.clearance(rad)[0]):.4f} m"
             if abs(pose[2]) > limit:
                 problems.append(
-                    f"{where}: heading {pose[2]:g} deg breaks the limit of +-{limit:g} deg ({clear})"
+                    f"{where}: heading {pose[2]:g} deg breaks the limit "
+                    f"of +-{limit:g} deg ({clear})"
                 )
             elif not (abs(pose[0]) < half and lo <= pose[1] <= hi):
                 problems.append(

@@ -1,0 +1,131 @@
+"""One run: build the problem, time plan(), validate the path exactly, measure it.
+
+Used by `tunnelbench plan`, the runner's workers and the pytest benchmarks,
+so that every number in the suite comes from the same code.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from tunnelbench.bench.errors import UserError
+from tunnelbench.bench.scenario import Query, Scenario
+from tunnelbench.geometry import evaluate_path, validate
+from tunnelbench.planners.base import (
+    Planner,
+    PlannerError,
+    PlanResult,
+    Problem,
+    Status,
+    planner_class,
+)
+
+BUDGET_KEY = "budget_s"
+
+
+def planner_settings(
+    scenario: Scenario, planner: str, overrides: Mapping[str, Any] | None = None
+) -> tuple[dict[str, Any], float]:
+    """Parameters and time budget of planner in scenario, with overrides on top.
+
+    The scenario's [planners.<name>] table holds hyperparameters and the
+    reserved key budget_s; otherwise the planner's default budget applies.
+    """
+    try:
+        cls = planner_class(planner)
+    except PlannerError as exc:
+        raise UserError(str(exc)) from None
+    table = {**scenario.planners.get(planner, {}), **(overrides or {})}
+    budget = table.pop(BUDGET_KEY, cls.default_budget_s)
+    if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not budget > 0:
+        raise UserError(f"{scenario.path.name}: planners.{planner}.budget_s: must be > 0")
+    return table, float(budget)
+
+
+def build_problem(scenario: Scenario, query: Query, budget_s: float, seed: int) -> Problem:
+    m = scenario.metrics
+    return Problem(
+        scene=scenario.scene,
+        start=query.start,
+        goal=query.goal,
+        theta_max=scenario.scene.footprint.theta_max,
+        time_budget_s=budget_s,
+        seed=int(seed),
+        goal_tol=m.goal_tol,
+        goal_heading_tol=float(np.radians(m.goal_heading_tol_deg)),
+        validate_step=m.validate_step,
+    )
+
+
+def make_planner(name: str, params: Mapping[str, Any]) -> Planner:
+    try:
+        return planner_class(name)(**params)
+    except PlannerError as exc:
+        raise UserError(str(exc)) from None
+
+
+def timed_plan(planner: Planner, problem: Problem) -> tuple[PlanResult, float, float]:
+    """plan() with its wall and CPU time, measured here and nowhere else."""
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    result = planner.plan(problem)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return result, wall, cpu
+
+
+def assess(
+    scenario: Scenario, query: Query, result: PlanResult
+) -> tuple[str, bool, dict[str, Any], str]:
+    """Final status, validity, metrics and problems of a planner's result.
+
+    A solved path goes through exact validation; one that collides, breaks
+    the heading limit or misses the start or goal becomes 'invalid'.
+    """
+    status = result.status.value if isinstance(result.status, Status) else str(result.status)
+    if status != Status.SOLVED.value or result.path is None:
+        return status, False, {}, result.message
+    path = np.asarray(result.path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != 3 or not len(path) or not np.isfinite(path).all():
+        return "invalid", False, {}, f"malformed path of shape {path.shape}"
+    metrics = evaluate_path(
+        scenario.scene, path, scenario.metrics, start=query.start_pose, goal=query.goal_pose
+    )
+    reasons = validate(metrics, scenario.scene, scenario.metrics)
+    if reasons:
+        return "invalid", False, metrics, "; ".join(reasons)
+    return status, True, metrics, result.message
+
+
+def run_once(
+    scenario: Scenario,
+    query: Query,
+    planner_name: str,
+    params: Mapping[str, Any],
+    budget_s: float,
+    seed: int,
+) -> dict[str, Any]:
+    """Plan one query and return a flat record: status, times, stats, metrics, path."""
+    planner = make_planner(planner_name, params)
+    problem = build_problem(scenario, query, budget_s, seed)
+    result, wall, cpu = timed_plan(planner, problem)
+    status, valid, metrics, message = assess(scenario, query, result)
+    path = None if result.path is None else np.asarray(result.path, dtype=float)
+    return {
+        "status": status,
+        "valid": valid,
+        "time_s": wall,
+        "cpu_s": cpu,
+        "message": message,
+        "stats": {k: _plain(v) for k, v in dict(result.stats).items()},
+        "metrics": {k: _plain(v) for k, v in metrics.items()},
+        "path": None if path is None else path.tolist(),
+    }
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

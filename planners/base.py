@@ -1,0 +1,299 @@
+"""The planner contract: Problem in, PlanResult out, and the registry.
+
+A planner holds only its hyperparameters (a frozen Params dataclass) and
+implements plan(problem) -> PlanResult. It does no per-problem work in its
+constructor and no timing beyond the stats it reports; the caller times it.
+Planners see the scene through its batched queries only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from tunnelbench.geometry import Scene, densify, wrap
+
+CollisionModel = Literal["predictor", "exact", "grid"]
+
+
+class Status(StrEnum):
+    SOLVED = "solved"
+    FAILED = "failed"
+    TIMEOUT = "timeout"
+    INVALID_QUERY = "invalid_query"
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """One planning problem. Poses are (x, y, theta) in metres and radians.
+
+    goal_tol and goal_heading_tol say how close the last pose must come to
+    the goal; validate_step is the most any outline point may move between
+    two poses that a planner checks along a motion.
+    """
+
+    scene: Scene
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    theta_max: float
+    time_budget_s: float
+    seed: int = 0
+    goal_tol: float = 0.01
+    goal_heading_tol: float = math.radians(1.0)
+    validate_step: float = 0.01
+
+    @property
+    def start_pose(self) -> np.ndarray:
+        return np.array(self.start, dtype=float)
+
+    @property
+    def goal_pose(self) -> np.ndarray:
+        return np.array(self.goal, dtype=float)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What a planner returns. stats holds at least expansions, collision_checks,
+    search_time_s and smoothing_time_s, plus anything planner-specific."""
+
+    status: Status
+    path: np.ndarray | None
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    message: str = ""
+
+
+class Deadline:
+    """The problem's time budget as seen from inside plan()."""
+
+    def __init__(self, seconds: float) -> None:
+        self._end = time.perf_counter() + seconds
+
+    def remaining(self) -> float:
+        return self._end - time.perf_counter()
+
+    def expired(self) -> bool:
+        return time.perf_counter() >= self._end
+
+
+class CollisionChecker:
+    """A batched blocked-or-free test over poses under one collision model.
+
+    predictor: risk > T (the paper's test); exact: python-fcl; grid: the
+    occupancy grid at grid_resolution (heading ignored). Counts the poses it
+    has checked.
+    """
+
+    def __init__(
+        self, scene: Scene, model: CollisionModel, grid_resolution: float | None = None
+    ) -> None:
+        self.scene = scene
+        self.model = model
+        self.checks = 0
+        if model == "predictor":
+            threshold = scene.field.T
+            self._blocked = lambda poses: scene.risk(poses) > threshold
+        elif model == "exact":
+            self._blocked = scene.collides
+        elif model == "grid":
+            res = grid_resolution or 0.05 * scene.footprint.W_b
+            grid = scene.occupancy(res)
+            self.grid = grid
+            self._blocked = grid.collides
+        else:
+            raise ValueError(f"unknown collision model {model!r}")
+
+    def blocked(self, poses: np.ndarray) -> np.ndarray:
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        self.checks += len(poses)
+        return self._blocked(poses)
+
+    def motion_free(self, path: np.ndarray, max_move: float) -> bool:
+        """Whether the motion along path (linear interpolation) stays free."""
+        dense = densify(path, self.scene.footprint.reach, max_move)
+        return not bool(self.blocked(dense).any())
+
+    def motions_free(self, starts: np.ndarray, ends: np.ndarray, max_move: float) -> np.ndarray:
+        """Free-or-not of many straight motions at once (one batched call)."""
+        starts = np.asarray(starts, dtype=float).reshape(-1, 3)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 3)
+        if not len(starts):
+            return np.zeros(0, dtype=bool)
+        reach = self.scene.footprint.reach
+        d = ends - starts
+        d[:, 2] = wrap(d[:, 2])
+        move = np.hypot(d[:, 0], d[:, 1]) + reach * np.abs(d[:, 2])
+        n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
+        owner = np.repeat(np.arange(len(n)), n + 1)
+        t = (np.arange(owner.size) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)) / np.repeat(
+            n, n + 1
+        )
+        poses = starts[owner] + t[:, None] * d[owner]
+        hit = self.blocked(poses)
+        return ~np.bincount(owner, weights=hit, minlength=len(n)).astype(bool)
+
+
+def start_goal_problems(problem: Problem, checker: CollisionChecker) -> str:
+    """Why the query is unusable under checker's model, or '' when it is fine."""
+    poses = np.array([problem.start, problem.goal])
+    bad = []
+    for name, pose in zip(("start", "goal"), poses, strict=True):
+        if abs(pose[2]) > problem.theta_max + 1e-9:
+            bad.append(f"{name} breaks the heading limit")
+    blocked = checker.blocked(poses)
+    bad += [
+        f"{n} is blocked ({checker.model})"
+        for n, b in zip(("start", "goal"), blocked, strict=False)
+        if b
+    ]
+    return "; ".join(bad)
+
+
+# ----- planners and their registry ------------------------------------------
+class Planner:
+    """Base of every planner: Params holds the hyperparameters and defaults.
+
+    Subclasses set Params (a frozen dataclass), deterministic (same problem,
+    same path, whatever the seed) and default_budget_s.
+    """
+
+    name: ClassVar[str] = ""
+    deterministic: ClassVar[bool] = True
+    default_budget_s: ClassVar[float] = 5.0
+
+    @dataclass(frozen=True)
+    class Params:
+        pass
+
+    def __init__(self, **params: Any) -> None:
+        self.params = make_params(self.Params, params, self.name)
+
+    def plan(self, problem: Problem) -> PlanResult:
+        raise NotImplementedError
+
+    @classmethod
+    def summary(cls) -> str:
+        doc = (cls.__doc__ or "").strip()
+        return doc.splitlines()[0] if doc else ""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.params})"
+
+
+class PlannerError(ValueError):
+    """An unknown planner, an unknown parameter or a bad value."""
+
+
+def suggest(name: str, choices: Iterable[str]) -> str:
+    """'; did you mean X?' for the closest choice, or the list of choices."""
+    choices = sorted(choices)
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.5)
+    if close:
+        return f"; did you mean {close[0]!r}?"
+    return f"; choose from {', '.join(choices)}" if choices else ""
+
+
+def make_params(cls: type, given: Mapping[str, Any], owner: str) -> Any:
+    """Build a Params dataclass from given values, rejecting unknown names."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in given:
+        if key not in fields:
+            raise PlannerError(f"{owner}: unknown parameter {key!r}{suggest(key, fields)}")
+    values = {}
+    for key, value in given.items():
+        default = fields[key].default
+        if isinstance(default, bool) and not isinstance(value, bool):
+            raise PlannerError(f"{owner}: {key} must be true or false (got {value!r})")
+        if isinstance(default, (int, float)) and not isinstance(default, bool):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise PlannerError(f"{owner}: {key} must be a number (got {value!r})")
+            if not math.isfinite(value):
+                raise PlannerError(f"{owner}: {key} must be finite (got {value!r})")
+            value = type(default)(value) if isinstance(default, float) else value
+        if isinstance(default, str) and not isinstance(value, str):
+            raise PlannerError(f"{owner}: {key} must be a string (got {value!r})")
+        values[key] = value
+    try:
+        params = cls(**values)
+    except (TypeError, ValueError) as exc:
+        raise PlannerError(f"{owner}: {exc}") from None
+    check = getattr(params, "check", None)
+    if check is not None:
+        problem = check()
+        if problem:
+            raise PlannerError(f"{owner}: {problem}")
+    return params
+
+
+_REGISTRY: dict[str, type[Planner]] = {}
+_ENTRY_POINTS: dict[str, Any] = {}
+_BUILTIN_MODULES = (
+    "tunnelbench.planners.pf_astar",
+    "tunnelbench.planners.grid_astar",
+    "tunnelbench.planners.hybrid_astar",
+    "tunnelbench.planners.ompl_planners",
+)
+ENTRY_POINT_GROUP = "tunnelbench.planners"
+_loaded = False
+
+
+def register(name: str) -> Callable[[type[Planner]], type[Planner]]:
+    """Class decorator: make a planner available under name."""
+
+    def deco(cls: type[Planner]) -> type[Planner]:
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            raise PlannerError(f"planner name {name!r} is already registered")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def _load() -> None:
+    global _loaded
+    if _loaded:
+        return
+    _loaded = True
+    import importlib
+    from importlib.metadata import entry_points
+
+    for mod in _BUILTIN_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:  # a real import error inside the module
+                raise
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _REGISTRY:
+            _ENTRY_POINTS[ep.name] = ep
+
+
+def available() -> list[str]:
+    """Names of every planner: built in, registered, or from entry points."""
+    _load()
+    return sorted({*_REGISTRY, *_ENTRY_POINTS})
+
+
+def planner_class(name: str) -> type[Planner]:
+    _load()
+    if name not in _REGISTRY and name in _ENTRY_POINTS:
+        cls = _ENTRY_POINTS.pop(name).load()
+        if not (isinstance(cls, type) and issubclass(cls, Planner)):
+            raise PlannerError(f"entry point {name!r} is not a tunnelbench Planner")
+        register(name)(cls)
+    if name not in _REGISTRY:
+        raise PlannerError(f"unknown planner {name!r}{suggest(name, available())}")
+    return _REGISTRY[name]
+
+
+def make(name: str, **params: Any) -> Planner:
+    """An instance of planner name with the given hyperparameters."""
+    return planner_class(name)(**params)
