@@ -18,7 +18,15 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from tunnelbench.bench.errors import UserError, suggest
 from tunnelbench.geometry import (
@@ -56,14 +64,16 @@ class TunnelSpec(_Strict):
     length: PositiveFloat
     range: Annotated[list[float], Field(min_length=2, max_length=2)]
 
-    @model_validator(mode="after")
-    def _range_inside(self) -> TunnelSpec:
-        lo, hi = self.range
-        if not 0 <= lo < hi <= self.length:
+    @field_validator("range")
+    @classmethod
+    def _range_inside(cls, value: list[float], info: ValidationInfo) -> list[float]:
+        lo, hi = value
+        length = info.data.get("length", math.inf)
+        if not 0 <= lo < hi <= length:
             raise ValueError(
-                f"range must satisfy 0 <= start < end <= length={self.length:g} (got [{lo}, {hi}])"
+                f"must satisfy 0 <= start < end <= length={length:g} (got [{lo:g}, {hi:g}])"
             )
-        return self
+        return value
 
 
 _ROBOT_KEYS = ("W_b", "L_c", "L_a", "L_b1", "L_b2", "W_bc", "theta_max_deg")

@@ -59,13 +59,22 @@ class ExactModel:
             fcl.CollisionObject(_prism(piece, _ROBOT_HALF_HEIGHT))
             for piece in footprint.convex_pieces
         ]
-        thickness = 2 * footprint.reach + width
-        walls = []
-        for side in (-1.0, 1.0):
-            centre = np.array([side * (width / 2 + thickness / 2), length / 2, 0.0])
-            box = fcl.Box(thickness, length, 2 * _ENV_HALF_HEIGHT)
-            walls.append(fcl.CollisionObject(box, fcl.Transform(centre)))
-        self._walls = walls
+        # The walls are boxes of a local length that follow the poses along y:
+        # FCL loses millimetres on a 3 km box near its corners, and a local box
+        # keeps the cost per pose independent of the tunnel's length. Every
+        # wall point within reach + width of a pose is inside the box.
+        self.length = length
+        near = footprint.reach + width
+        self._wall_step = near / 2
+        half = near + self._wall_step
+        if 2 * half >= length:
+            half = length / 2
+        self._wall_half = half
+        self._thickness = 2 * footprint.reach + width
+        box = fcl.Box(self._thickness, 2 * half, 2 * _ENV_HALF_HEIGHT)
+        self._walls = [fcl.CollisionObject(box) for _ in range(2)]
+        self._wall_centre = math.nan
+        self._move_walls(length / 2)
         order = np.argsort(circles[:, 1], kind="stable") if len(circles) else np.arange(0)
         self._circles = circles[order]
         self._circle_y = self._circles[:, 1].copy()
@@ -78,7 +87,19 @@ class ExactModel:
         ]
         self._max_r = float(self._circles[:, 2].max()) if len(self._circles) else 0.0
 
+    def _move_walls(self, y: float) -> None:
+        """Centre the wall boxes near y (snapped, and kept inside 0..length)."""
+        half = self._wall_half
+        centre = min(max(round(y / self._wall_step) * self._wall_step, half), self.length - half)
+        if centre == self._wall_centre:
+            return
+        self._wall_centre = centre
+        for side, wall in zip((-1.0, 1.0), self._walls, strict=True):
+            x = side * (self.width / 2 + self._thickness / 2)
+            wall.setTransform(fcl.Transform(np.array([x, centre, 0.0])))
+
     def _place(self, pose: np.ndarray) -> None:
+        self._move_walls(float(pose[1]))
         transform = fcl.Transform(
             _yaw_rotation(float(pose[2]) + math.pi / 2),
             np.array([float(pose[0]), float(pose[1]), 0.0]),

@@ -1,0 +1,65 @@
+"""Exact collision and clearance (python-fcl) against shapely as the oracle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers import oracle, random_poses
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+
+@pytest.mark.parametrize("which", ["roadheader", "lab"])
+def test_fcl_matches_shapely_on_random_poses(which, request):
+    scene = request.getfixturevalue(which).scene
+    poses = random_poses(scene, 1500, seed=3)
+    d_true, c_true = oracle(scene, poses)
+    d = scene.clearance(poses)
+    c = scene.collides(poses)
+    assert c_true.any() and (~c_true).any()  # both outcomes are exercised
+    assert (c == c_true).all()
+    free = ~c_true
+    assert np.abs(d[free] - d_true[free]).max() < 1e-4
+    assert (d[c_true] <= 1e-9).all()
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    u=st.floats(-1, 1),
+    v=st.floats(0, 1),
+    w=st.floats(-1, 1),
+)
+def test_fcl_matches_shapely_hypothesis(lab, u, v, w):
+    scene = lab.scene
+    y0, y1 = scene.tunnel.y_range
+    pose = np.array(
+        [[u * scene.tunnel.width / 2, y0 + v * (y1 - y0), w * scene.footprint.theta_max]]
+    )
+    d_true, c_true = oracle(scene, pose)
+    d, c = scene.clearance(pose)[0], scene.collides(pose)[0]
+    if c_true[0]:
+        assert d <= 1e-9
+        # FCL may call an exact touch (which hypothesis finds) free; nothing more.
+        assert c or d > -1e-9
+    else:
+        assert not c
+        assert d == pytest.approx(d_true[0], abs=1e-4)
+
+
+def test_penetration_depth_is_negative(roadheader):
+    scene = roadheader.scene
+    # Centre line: 1.25 m to each wall; pushed 1.35 m left the body is 0.1 m into it.
+    assert scene.clearance(np.array([0.0, 8.0, 0.0]))[0] == pytest.approx(1.25)
+    assert scene.clearance(np.array([-1.35, 8.0, 0.0]))[0] == pytest.approx(-0.1, abs=1e-6)
+    assert scene.collides(np.array([-1.35, 8.0, 0.0]))[0]
+
+
+def test_obstacle_penetration(lab):
+    scene = lab.scene
+    a = next(c for c in scene.obstacles if c.name == "A")
+    # Body's left edge (x - 0.1) overlapping A's rim by 1 cm at A's height.
+    pose = np.array([a.x + a.r + 0.1 - 0.01, a.y, 0.0])
+    assert scene.collides(pose)[0]
+    assert scene.clearance(pose)[0] == pytest.approx(-0.01, abs=1e-5)
