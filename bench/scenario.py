@@ -8,6 +8,7 @@ docs/scenario-format.md for each key.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import importlib.util
 import math
@@ -173,6 +174,28 @@ class QuerySpec(_Strict):
     paper: PaperSpec | None = None
 
 
+class RunSpec(_Strict):
+    """How `tunnelbench run` treats this scenario by default."""
+
+    repeats: Annotated[int, Field(ge=1)] | None = None
+    planners: list[str] | None = None
+
+
+class VariantSpec(_Strict):
+    """A planner under a label of its own with changed parameters (an ablation)."""
+
+    label: Annotated[str, Field(min_length=1)]
+    planner: Annotated[str, Field(min_length=1)]
+    params: dict[str, Any] = {}
+
+
+class SweepSpec(_Strict):
+    """One scenario variant per value of the key, a dotted path in this file."""
+
+    key: Annotated[str, Field(min_length=1)]
+    values: Annotated[list[float], Field(min_length=1)]
+
+
 class ScenarioSpec(_Strict):
     schema_version: Literal[1]
     metadata: MetadataSpec
@@ -183,6 +206,9 @@ class ScenarioSpec(_Strict):
     metrics: MetricsSpec
     queries: Annotated[list[QuerySpec], Field(min_length=1)]
     planners: dict[str, dict[str, Any]] = {}
+    run: RunSpec = RunSpec()
+    variants: list[VariantSpec] = []
+    sweep: SweepSpec | None = None
 
     @model_validator(mode="after")
     def _unique_query_names(self) -> ScenarioSpec:
@@ -190,6 +216,10 @@ class ScenarioSpec(_Strict):
         dupes = sorted({n for n in names if names.count(n) > 1})
         if dupes:
             raise ValueError(f"query names must be unique (repeated: {dupes})")
+        labels = [v.label for v in self.variants]
+        dupes = sorted({n for n in labels if labels.count(n) > 1})
+        if dupes:
+            raise ValueError(f"variant labels must be unique (repeated: {dupes})")
         return self
 
 
@@ -221,9 +251,19 @@ class Scenario:
     metrics: MetricSettings
     sha256: str
     planners: dict[str, dict[str, Any]] = field(default_factory=dict)
+    sweep: dict[str, float] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
+        """The scenario's name; a sweep variant adds its value: name[width=4.5]."""
+        base = self.spec.metadata.name
+        if not self.sweep:
+            return base
+        inner = ",".join(f"{k.rsplit('.', 1)[-1]}={v:g}" for k, v in self.sweep.items())
+        return f"{base}[{inner}]"
+
+    @property
+    def base_name(self) -> str:
         return self.spec.metadata.name
 
     def query(self, name: str) -> Query:
@@ -344,13 +384,19 @@ def _pose_rad(p: Pose) -> tuple[float, float, float]:
     return (float(p[0]), float(p[1]), math.radians(p[2]))
 
 
-def semantic_problems(label: str, spec: ScenarioSpec, scene: Scene) -> list[str]:
-    """Problems that need the geometry: dimensions, field, and every query pose."""
+def semantic_problems(
+    label: str, spec: ScenarioSpec, scene: Scene, check_queries: bool = True
+) -> list[str]:
+    """Problems that need the geometry: dimensions, field, and every query pose.
+
+    Sweep variants skip the query poses: a query that a narrow variant makes
+    infeasible is a result (planners report invalid_query), not a bad file.
+    """
     problems = [f"{label}: robot.{k}: {m}" for k, m in scene.footprint.validate()]
     problems += [
         f"{label}: field.{k}: {m}" for k, m in validate_field(scene.field, scene.tunnel.width)
     ]
-    if problems:
+    if problems or not check_queries:
         return problems
     limit = math.degrees(scene.footprint.theta_max)
     half = scene.tunnel.width / 2
@@ -376,14 +422,19 @@ def semantic_problems(label: str, spec: ScenarioSpec, scene: Scene) -> list[str]
     return problems
 
 
-def _build(path: Path, data: dict[str, Any], raw: bytes) -> Scenario:
+def _build(
+    path: Path,
+    data: dict[str, Any],
+    raw: bytes,
+    sweep: dict[str, float] | None = None,
+) -> Scenario:
     label = path.name
     try:
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(label, exc)) from None
     scene = build_scene(spec)
-    problems = semantic_problems(label, spec, scene)
+    problems = semantic_problems(label, spec, scene, check_queries=not sweep)
     if problems:
         raise ScenarioError(problems)
     queries = tuple(
@@ -399,6 +450,7 @@ def _build(path: Path, data: dict[str, Any], raw: bytes) -> Scenario:
         metrics=settings,
         sha256=hashlib.sha256(raw).hexdigest(),
         planners=dict(spec.planners),
+        sweep=dict(sweep or {}),
     )
 
 
@@ -407,6 +459,44 @@ def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
     data, raw = read_toml(path)
     return _build(path, data, raw)
+
+
+def _set_key(data: dict[str, Any], dotted: str, value: float) -> None:
+    node: Any = data
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        node = node.get(part) if isinstance(node, dict) else None
+        if not isinstance(node, dict):
+            raise KeyError(dotted)
+    if not isinstance(node, dict) or parts[-1] not in node:
+        raise KeyError(dotted)
+    node[parts[-1]] = value
+
+
+def load_scenario_variants(path: str | Path) -> list[Scenario]:
+    """The scenario itself, or one scenario per value of its [sweep].
+
+    The file as written must be valid (with its query poses); each variant
+    replaces the swept key and is checked again, without the query poses.
+    """
+    path = Path(path)
+    data, raw = read_toml(path)
+    base = _build(path, data, raw)
+    sweep = base.spec.sweep
+    if sweep is None:
+        return [base]
+    out = []
+    for value in sweep.values:
+        variant = copy.deepcopy(data)
+        variant.pop("sweep", None)
+        try:
+            _set_key(variant, sweep.key, value)
+        except KeyError:
+            raise ScenarioError(
+                [f"{path.name}: sweep.key: no key {sweep.key!r} in the file"]
+            ) from None
+        out.append(_build(path, variant, raw, sweep={sweep.key: value}))
+    return out
 
 
 def scenario_from_data(path: str | Path, data: dict[str, Any], raw: bytes = b"") -> Scenario:
