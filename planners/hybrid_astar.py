@@ -1,0 +1,651 @@
+"""hybrid-astar: Hybrid A* for heading-limited tracked machines.
+
+After Dolgov, Thrun, Montemerlo and Diebel, "Practical search techniques in
+path planning for autonomous driving" (2008), adapted to a machine whose
+heading must stay within +-theta_max everywhere.
+
+A* over (x, y, theta) cells whose nodes keep continuous poses. Nodes grow by
+forward and reverse arcs whose heading never leaves [-theta_max, theta_max];
+the heuristic is the larger of the obstacle-free Reeds-Shepp length (OMPL)
+and a grid lower bound on the holonomic distance around obstacles; a
+Reeds-Shepp "analytic shot" to the goal ends the search once it is free.
+Every successor of one expansion is checked in one batched call.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, cast
+
+import numpy as np
+
+from tunnelbench.geometry import Scene
+from tunnelbench.planners.base import (
+    CollisionChecker,
+    CollisionModel,
+    Deadline,
+    Planner,
+    PlanResult,
+    Problem,
+    Status,
+    register,
+    start_goal_problems,
+)
+
+_MODELS = ("predictor", "exact", "grid")
+
+
+# ----- motion primitives ------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class Primitives:
+    """The steering set: one row per primitive, all of arc length `length`.
+
+    direction is +1 (forward) or -1 (reverse); curvature is dtheta/ds of the
+    forward motion in 1/m (positive turns counter-clockwise). `samples` is the
+    number of poses each primitive yields after its start.
+    """
+
+    direction: np.ndarray
+    curvature: np.ndarray
+    length: float
+    samples: int
+
+    @classmethod
+    def build(cls, radius: float, levels: int, length: float, spacing: float) -> Primitives:
+        kappa = np.arange(-levels, levels + 1) / (levels * radius) if levels else np.zeros(1)
+        direction = np.repeat([1.0, -1.0], len(kappa))
+        return cls(direction, np.tile(kappa, 2), length, max(1, math.ceil(length / spacing)))
+
+    def expand(
+        self, pose: np.ndarray, theta_max: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Poses along every primitive from pose: (poses, arc_len, direction, curvature).
+
+        poses is (P, samples, 3), the start excluded. An arc that would carry
+        the heading past +-theta_max turns only up to the limit and goes
+        straight for the rest of its length (saturation), so every pose keeps
+        |theta| <= theta_max; a primitive that saturates at once would repeat
+        the straight one and is dropped. Consecutive poses are close enough
+        that linear interpolation between them is the arc up to its chord
+        error. arc_len is the turning part of each kept primitive, direction
+        and curvature its row of the steering set.
+        """
+        x0, y0, th0 = (float(v) for v in pose)
+        d, kappa = self.direction, self.curvature
+        rate = kappa * d  # dtheta per metre travelled along the primitive
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sat = np.where(rate != 0, (np.sign(rate) * theta_max - th0) / rate, np.inf)
+        sat = np.maximum(sat, 0.0)
+        keep = (rate == 0) | (sat > 1e-9 * self.length)
+        d, kappa, sat = d[keep], kappa[keep], sat[keep]
+        sig = np.linspace(0.0, self.length, self.samples + 1)[1:]
+        sig_arc = np.minimum(sig[None, :], sat[:, None])
+        sig_line = sig[None, :] - sig_arc
+        s_arc = d[:, None] * sig_arc  # signed arc length
+        dth = kappa[:, None] * s_arc
+        half = dth / 2
+        chord = s_arc * np.sinc(half / np.pi)  # chord of the arc, exact as kappa -> 0
+        mid = th0 + half
+        th1 = th0 + dth
+        out = np.empty((len(d), self.samples, 3))
+        out[..., 0] = x0 - chord * np.sin(mid) - d[:, None] * sig_line * np.sin(th1)
+        out[..., 1] = y0 + chord * np.cos(mid) + d[:, None] * sig_line * np.cos(th1)
+        out[..., 2] = np.clip(th1, -theta_max, theta_max)
+        arc_len = np.minimum(sat, self.length)
+        return out, arc_len, d, kappa
+
+
+# ----- the holonomic lower bound ---------------------------------------------
+def inradius(scene: Scene) -> float:
+    """Radius of the largest disc about the pose's origin inside the footprint.
+
+    Any pose whose origin lies within this distance of a wall or an obstacle
+    overlaps it, at every heading: the basis of the holonomic bound.
+    """
+    start, end = scene.footprint.edges
+    seg = end - start
+    t = np.clip(-(start * seg).sum(axis=1) / (seg * seg).sum(axis=1), 0.0, 1.0)
+    dist = np.hypot(*(start + t[:, None] * seg).T)
+    inside = _point_in_polygon(np.zeros(2), scene.footprint.key_points)
+    return float(dist.min()) if inside else 0.0
+
+
+def origin_overlaps(scene: Scene, x: float, y: float) -> str:
+    """What a pose with its origin at (x, y) overlaps at every heading, or ''.
+
+    The footprint holds the disc of radius inradius() about its origin, so an
+    origin that near a wall or an obstacle collides whatever the collision
+    model says (the predictor misses an obstacle the footprint swallows whole).
+    """
+    rho = inradius(scene)
+    if abs(x) > scene.tunnel.width / 2 - rho:
+        return "a wall"
+    for c in scene.obstacles:
+        if math.hypot(x - c.x, y - c.y) < c.r + rho:
+            return f"obstacle {c.name}"
+    return ""
+
+
+def _point_in_polygon(p: np.ndarray, poly: np.ndarray) -> bool:
+    a, b = poly, np.roll(poly, -1, axis=0)
+    crosses = (a[:, 1] > p[1]) != (b[:, 1] > p[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = a[:, 0] + (p[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return bool((crosses & (xs > p[0])).sum() % 2)
+
+
+@dataclass(frozen=True, eq=False)
+class HolonomicBound:
+    """Lower bound, in metres, on the length of any collision-free path to the goal.
+
+    Cells of size `cell` cover the tunnel's width and the planning rows. A
+    cell is blocked when its whole square lies within the footprint's
+    inradius of one wall or one obstacle: no free pose has its origin there.
+
+    Why it is admissible: follow a free path of the origin from its point p
+    in cell a until it first leaves the block of cells within `hop`
+    (Chebyshev) of a. It leaves through the outer side of a free ring cell b
+    at offset (di, dj), max(|di|, |dj|) = hop, after at least
+    cell * hypot(hop, max(min(|di|, |dj|) - 1, 0)) metres: the weight of
+    edge a -> b. Restart from there in b; the last piece reaches the goal
+    inside the block of its cell, at least the distance from that square
+    to the goal point. So every free path yields a chain of edges whose
+    weights sum to at most its length, and the shortest chain (computed
+    here) is a lower bound. It is exact on straight runs along the axes,
+    within hypot(hop, hop - 1) / (hop sqrt 2) on diagonals, it sees detours
+    around obstacles thicker than hop cells, and it is inf, a proof that no
+    free path exists, where no chain reaches the goal. Unlike the cell
+    counts of PythonRobotics' grid heuristic, it is in metres.
+    """
+
+    cell: float
+    x0: float
+    y0: float
+    dist: np.ndarray  # (nx, ny), inf where no chain reaches the goal
+
+    @classmethod
+    def build(
+        cls, scene: Scene, goal: np.ndarray, y_lo: float, y_hi: float, cell: float, hop: int
+    ) -> HolonomicBound:
+        half_w = scene.tunnel.width / 2
+        nx = max(1, math.ceil(2 * half_w / cell))
+        ny = math.floor((y_hi - y_lo) / cell) + 1
+        x0, y0 = -half_w, y_lo
+        xc = x0 + (np.arange(nx) + 0.5) * cell
+        yc = y0 + (np.arange(ny) + 0.5) * cell
+        cx, cy = np.meshgrid(xc, yc, indexing="ij")
+        h = cell / 2
+        rho = inradius(scene)
+        blocked = (cx + h < -half_w + rho) | (cx - h > half_w - rho)
+        for c in scene.obstacles:
+            far = np.hypot(np.abs(cx - c.x) + h, np.abs(cy - c.y) + h)
+            blocked |= far < c.r + rho
+        # The goal's neighbourhood: distance from each square to the goal point.
+        gx = min(max(int((goal[0] - x0) // cell), 0), nx - 1)
+        gy = min(max(int((goal[1] - y0) // cell), 0), ny - 1)
+        dist = np.full((nx, ny), np.inf)
+        i0, i1 = max(gx - hop, 0), min(gx + hop, nx - 1) + 1
+        j0, j1 = max(gy - hop, 0), min(gy + hop, ny - 1) + 1
+        ddx = np.maximum(np.abs(cx[i0:i1, j0:j1] - goal[0]) - h, 0.0)
+        ddy = np.maximum(np.abs(cy[i0:i1, j0:j1] - goal[1]) - h, 0.0)
+        dist[i0:i1, j0:j1] = np.hypot(ddx, ddy)
+        dist[blocked] = np.inf
+        # Ring edges only: the chain argument needs nothing else, and more
+        # edges could only lower (weaken) the bound.
+        ring = [
+            (di, dj)
+            for di in range(-hop, hop + 1)
+            for dj in range(-hop, hop + 1)
+            if max(abs(di), abs(dj)) == hop
+        ]
+        weights = [cell * math.hypot(hop, max(min(abs(a), abs(b)) - 1, 0)) for a, b in ring]
+        # Label-correcting sweeps until nothing changes: the shortest-chain
+        # values a Dijkstra would give, in vectorized form.
+        closed_to = np.where(blocked, np.inf, 0.0)  # blocked cells never take a value
+        while True:
+            before = dist.copy()
+            for (di, dj), w in zip(ring, weights, strict=True):
+                a0, a1 = max(0, -di), min(nx, nx - di)
+                b0, b1 = max(0, -dj), min(ny, ny - dj)
+                if a0 >= a1 or b0 >= b1:
+                    continue
+                target = dist[a0:a1, b0:b1]
+                source = dist[a0 + di : a1 + di, b0 + dj : b1 + dj]
+                np.minimum(target, source + (w + closed_to[a0:a1, b0:b1]), out=target)
+            if np.array_equal(before, dist):
+                break
+        return cls(cell, x0, y0, dist)
+
+    def __call__(self, x: float, y: float) -> float:
+        nx, ny = self.dist.shape
+        i = int((x - self.x0) // self.cell)
+        j = int((y - self.y0) // self.cell)
+        if not (0 <= i < nx and 0 <= j < ny):
+            return math.inf
+        return float(self.dist[i, j])
+
+
+# ----- Reeds-Shepp through OMPL ----------------------------------------------
+class ReedsShepp:
+    """OMPL's Reeds-Shepp space in our frame: distance and curve to one goal.
+
+    Our pose (x, y, theta) maps to OMPL's (X, Y, yaw) = (y, -x, theta), a
+    rotation that takes our forward vector (-sin theta, cos theta) to OMPL's
+    (cos yaw, sin yaw). Build it inside plan(): OMPL objects must not outlive
+    the call (nanobind reports leaked instances otherwise), and nothing here
+    touches OMPL's random generator.
+    """
+
+    def __init__(self, radius: float, goal: np.ndarray, extent: float) -> None:
+        from ompl import base as ob
+
+        self.radius = radius
+        self.space = ob.ReedsSheppStateSpace(radius)
+        bounds = ob.RealVectorBounds(2)
+        bounds.setLow(-extent)
+        bounds.setHigh(extent)
+        self.space.setBounds(bounds)
+        self._si = ob.SpaceInformation(self.space)
+        self._a = self._si.allocState()
+        self._out = self._si.allocState()
+        self._goal = self._si.allocState()
+        self._set(self._goal, goal)
+        self.goal = np.array(goal, dtype=float)
+
+    @staticmethod
+    def _set(state: Any, pose: np.ndarray) -> None:
+        state.setX(float(pose[1]))
+        state.setY(-float(pose[0]))
+        state.setYaw(float(pose[2]))
+
+    def distance(self, pose: np.ndarray) -> float:
+        """Length in metres of the shortest Reeds-Shepp path from pose to the goal."""
+        self._set(self._a, pose)
+        return float(self.space.distance(self._a, self._goal))
+
+    def curve(self, pose: np.ndarray, n: int) -> np.ndarray:
+        """n + 1 poses equally spaced in arc length from pose to the goal (exact ends)."""
+        self._set(self._a, pose)
+        out = np.empty((n + 1, 3))
+        o = self._out
+        for k in range(n + 1):
+            self.space.interpolate(self._a, self._goal, k / n, o)
+            out[k] = (-o.getY(), o.getX(), o.getYaw())
+        out[0] = pose
+        out[-1] = self.goal
+        out[:, 2] = np.unwrap(out[:, 2])
+        return out
+
+
+# ----- search bookkeeping -----------------------------------------------------
+@dataclass
+class _Node:
+    pose: np.ndarray
+    g: float
+    parent: int
+    direction: float  # +1 forward, -1 reverse, 0 for the start
+    samples: np.ndarray  # poses from the parent's pose (excluded) to this pose
+    rs: float = 0.0
+
+
+@dataclass
+class _Stats:
+    expansions: int = 0
+    nodes: int = 1
+    analytic_shots: int = 0
+    analytic_shots_checked: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def driving_directions(path: np.ndarray) -> np.ndarray:
+    """+1 (forward), -1 (reverse) or 0 (no move) for each step of a path."""
+    d = np.diff(path, axis=0)
+    mid = path[:-1, 2] + d[:, 2] / 2
+    along = -d[:, 0] * np.sin(mid) + d[:, 1] * np.cos(mid)
+    return np.where(np.abs(along) > 1e-12, np.sign(along), 0.0)
+
+
+def count_cusps(path: np.ndarray) -> int:
+    """Changes of driving direction (forward/reverse) along a path."""
+    sign = driving_directions(path)
+    sign = sign[sign != 0]
+    return int((sign[1:] != sign[:-1]).sum())
+
+
+@register("hybrid-astar")
+class HybridAStar(Planner):
+    """Hybrid A* (Dolgov 2008): heading-limited arcs, Reeds-Shepp heuristic and shots.
+
+    Search: A* over cells (x, y, heading bin, driving direction) that keep the
+    continuous pose of their best node. Each expansion applies 2 * (2 *
+    steer_levels + 1) arcs of length step (forward and reverse, curvatures
+    k / (steer_levels * R) for k = -steer_levels .. steer_levels) and checks
+    all of them in one batched call under the chosen collision model, each
+    as straight motions between poses path_spacing apart, densified to the
+    problem's validate_step. An arc that would break |theta| <= theta_max
+    turns to the limit and goes straight (the heading limit holds at every
+    pose of every primitive). Origins must stay in the tunnel's planning
+    range (widened to include start and goal).
+
+    Cost: length (times reverse_penalty when reversing) + steer_penalty x
+    length of arc x |curvature| R + switch_penalty_wb x W_b per change of
+    direction. Every motion has curvature <= 1 / R and costs at least the
+    length driven, so the heuristic max(Reeds-Shepp length at radius R
+    (OMPL), holonomic grid bound, both in metres) is admissible;
+    heuristic_weight > 1 inflates it (weighted A*: faster, bounded
+    suboptimality instead of admissibility).
+
+    Outcomes: invalid_query when start or goal is blocked under the model
+    or has its origin within the footprint's inradius of a wall or obstacle
+    (it collides at every heading, which the predictor can miss); failed at
+    once when the holonomic bound proves that no free corridor joins them,
+    or when the open list empties; timeout when the budget runs out. Stats
+    add nodes, analytic_shots (tried), analytic_shots_checked (past the
+    coarse screen), direction_switches (cusps of the returned path),
+    path_cost and holonomic_free_cells.
+
+    Analytic expansion: from every shot_every-th expanded node, and from
+    every node whose Reeds-Shepp distance is below shot_near_wb x W_b, the
+    shortest Reeds-Shepp curve to the goal is sampled, rejected if a pose
+    breaks the heading limit or leaves the range, screened on coarse samples
+    and then checked densely like a primitive; the first free shot ends the
+    search exactly at the goal. A node within goal_tol and goal_heading_tol
+    also ends it. Hybrid A* is resolution-complete only up to its cells and
+    not optimal (cells keep one pose; the first free shot wins).
+
+    Deterministic: no randomness, the seed is unused.
+
+    Parameters (lengths in units of the footprint width W_b, so the same
+    defaults fit the 3.5 m roadheader and the 0.2 m lab robot):
+        collision: "predictor" (default: the paper's risk > T, fast, and
+            its margin to contact made every bundled query's path exactly
+            valid), "exact" (python-fcl, about 20x slower per pose) or "grid"
+            (occupancy grid, heading ignored: approximate).
+        cell_size_wb: xy cell size (default 0.1: 35 cm / 2 cm), also the
+            holonomic grid's cell.
+        heading_bin_deg: heading bin width in degrees (default 2.5).
+        step_wb: arc length of a primitive (default 0.2: 70 cm / 4 cm).
+        turn_radius_wb: minimum turning radius R of primitives and of the
+            Reeds-Shepp curves (default 1.0: 3.5 m / 0.2 m).
+        steer_levels: curvature levels per side (default 2, i.e. curvatures
+            0, +-1/(2R), +-1/R).
+        reverse_penalty: factor on the length of reverse motion (default 1.5).
+        switch_penalty_wb: cost of one change of direction (default 1.0).
+        steer_penalty: extra cost per metre at full curvature (default 0.2).
+        shot_every: analytic shot every this many expansions (default 5).
+        shot_near_wb: shot at every expansion within this Reeds-Shepp
+            distance of the goal (default 3.0).
+        heuristic_weight: factor on the heuristic (default 1.0; 1.05 cuts
+            the lab queries' expansions about fivefold for paths <= 1 %
+            longer).
+        holonomic: use the holonomic bound in the heuristic (default true).
+        holonomic_hop: edge span in cells of the holonomic bound (default 6).
+        path_spacing_wb: spacing of the returned poses along an arc (default
+            0.01: a chord deviates from the arc by under 0.3 degrees of slip
+            at radius R = W_b).
+        grid_resolution_wb: cell of the "grid" model (default 0.05).
+    """
+
+    default_budget_s = 10.0
+
+    @dataclass(frozen=True)
+    class Params:
+        collision: str = "predictor"
+        cell_size_wb: float = 0.1
+        heading_bin_deg: float = 2.5
+        step_wb: float = 0.2
+        turn_radius_wb: float = 1.0
+        steer_levels: int = 2
+        reverse_penalty: float = 1.5
+        switch_penalty_wb: float = 1.0
+        steer_penalty: float = 0.2
+        shot_every: int = 5
+        shot_near_wb: float = 3.0
+        heuristic_weight: float = 1.0
+        holonomic: bool = True
+        holonomic_hop: int = 6
+        path_spacing_wb: float = 0.01
+        grid_resolution_wb: float = 0.05
+
+        def check(self) -> str:
+            if self.collision not in _MODELS:
+                return f"collision must be one of {', '.join(_MODELS)} (got {self.collision!r})"
+            positive = (
+                "cell_size_wb",
+                "heading_bin_deg",
+                "step_wb",
+                "turn_radius_wb",
+                "path_spacing_wb",
+                "grid_resolution_wb",
+            )
+            for name in positive:
+                if not getattr(self, name) > 0:
+                    return f"{name} must be > 0 (got {getattr(self, name)})"
+            if self.steer_levels < 0:
+                return f"steer_levels must be >= 0 (got {self.steer_levels})"
+            if self.reverse_penalty < 1:
+                return f"reverse_penalty must be >= 1 (got {self.reverse_penalty})"
+            for name in ("switch_penalty_wb", "steer_penalty", "shot_near_wb"):
+                if getattr(self, name) < 0:
+                    return f"{name} must be >= 0 (got {getattr(self, name)})"
+            if self.shot_every < 1:
+                return f"shot_every must be >= 1 (got {self.shot_every})"
+            if self.heuristic_weight < 1:
+                return f"heuristic_weight must be >= 1 (got {self.heuristic_weight})"
+            if self.holonomic_hop < 2:
+                return f"holonomic_hop must be >= 2 (got {self.holonomic_hop})"
+            if self.path_spacing_wb > self.step_wb:
+                return "path_spacing_wb must not exceed step_wb"
+            return ""
+
+    # ----- plan ---------------------------------------------------------------
+    def plan(self, problem: Problem) -> PlanResult:
+        t0 = time.perf_counter()
+        deadline = Deadline(problem.time_budget_s)
+        p = self.params
+        scene = problem.scene
+        wb = scene.footprint.W_b
+        model = cast(CollisionModel, p.collision)
+        checker = CollisionChecker(scene, model, p.grid_resolution_wb * wb)
+        st = _Stats()
+
+        def done(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
+            stats = {
+                "expansions": st.expansions,
+                "collision_checks": checker.checks,
+                "search_time_s": time.perf_counter() - t0,
+                "smoothing_time_s": 0.0,
+                "nodes": st.nodes,
+                "analytic_shots": st.analytic_shots,
+                "analytic_shots_checked": st.analytic_shots_checked,
+                "direction_switches": 0 if path is None else count_cusps(path),
+                **st.extra,
+            }
+            return PlanResult(status, path, stats, message)
+
+        problems = start_goal_problems(problem, checker)
+        if problems:
+            return done(Status.INVALID_QUERY, None, problems)
+
+        start, goal = problem.start_pose, problem.goal_pose
+        overlaps = [
+            f"{name} overlaps {what} at every heading"
+            for name, pose in (("start", start), ("goal", goal))
+            if (what := origin_overlaps(scene, pose[0], pose[1]))
+        ]
+        if overlaps:
+            return done(Status.INVALID_QUERY, None, "; ".join(overlaps))
+        theta_max = problem.theta_max
+        lo, hi = scene.tunnel.y_range
+        y_lo, y_hi = min(lo, start[1], goal[1]), max(hi, start[1], goal[1])
+        cell = p.cell_size_wb * wb
+        radius = p.turn_radius_wb * wb
+        spacing = p.path_spacing_wb * wb
+        step = p.step_wb * wb
+        bin_rad = math.radians(p.heading_bin_deg)
+        vstep = problem.validate_step
+
+        holo = None
+        if p.holonomic:
+            holo = HolonomicBound.build(scene, goal, y_lo, y_hi, cell, p.holonomic_hop)
+            st.extra["holonomic_free_cells"] = int(np.isfinite(holo.dist).sum())
+            if not math.isfinite(holo(*start[:2])):
+                return done(
+                    Status.FAILED,
+                    None,
+                    "no free corridor joins start and goal (the holonomic bound is infinite)",
+                )
+        extent = 2 * max(abs(y_lo), abs(y_hi), scene.tunnel.width) + 1.0
+        rs = ReedsShepp(radius, goal, extent)
+        prims = Primitives.build(radius, p.steer_levels, step, spacing)
+        half_w = scene.tunnel.width / 2
+
+        def heuristic(pose: np.ndarray) -> tuple[float, float]:
+            d_rs = rs.distance(pose)
+            h = d_rs if holo is None else max(d_rs, holo(pose[0], pose[1]))
+            return d_rs, h
+
+        def key(pose: np.ndarray, direction: float) -> tuple[int, int, int, int]:
+            return (
+                int((pose[0] + half_w) // cell),
+                int((pose[1] - y_lo) // cell),
+                round(pose[2] / bin_rad),
+                int(direction),
+            )
+
+        def at_goal(poses: np.ndarray) -> np.ndarray:
+            dxy = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
+            dth = np.abs((poses[:, 2] - goal[2] + math.pi) % (2 * math.pi) - math.pi)
+            return (dxy <= problem.goal_tol) & (dth <= problem.goal_heading_tol)
+
+        def path_to(index: int) -> np.ndarray:
+            chunks = []
+            while index > 0:
+                chunks.append(nodes[index].samples)
+                index = nodes[index].parent
+            chunks.append(start[None, :])
+            return np.concatenate(chunks[::-1])
+
+        def cost_of(poses: np.ndarray, direction: float) -> float:
+            """The cost of driving along poses after arriving in direction."""
+            d = np.diff(poses, axis=0)
+            length = np.hypot(d[:, 0], d[:, 1])
+            sign = driving_directions(poses)
+            moving = sign[sign != 0]
+            switches = int((moving[1:] != moving[:-1]).sum())
+            if direction and len(moving) and moving[0] != direction:
+                switches += 1
+            return float(
+                (length * np.where(sign < 0, p.reverse_penalty, 1.0)).sum()
+                + p.steer_penalty * radius * np.abs(d[:, 2]).sum()
+                + switch_cost * switches
+            )
+
+        def shot(node: _Node) -> np.ndarray | None:
+            """Poses of a free Reeds-Shepp curve from node to the goal, or None."""
+            st.analytic_shots += 1
+            if node.rs <= 1e-12:
+                return np.zeros((0, 3))
+            coarse = rs.curve(node.pose, max(2, math.ceil(node.rs / (step / 2))))
+            if not _within(coarse, theta_max, y_lo, y_hi):
+                return None
+            if checker.blocked(coarse[1:-1]).any():
+                return None
+            st.analytic_shots_checked += 1
+            dense = rs.curve(node.pose, max(1, math.ceil(node.rs / spacing)))
+            if not _within(dense, theta_max, y_lo, y_hi):
+                return None
+            if not checker.motions_free(dense[:-1], dense[1:], vstep).all():
+                return None
+            return dense[1:]
+
+        d_rs, h0 = heuristic(start)
+        nodes = [_Node(start, 0.0, -1, 0.0, np.zeros((0, 3)), d_rs)]
+        best_g = {key(start, 0.0): 0.0}
+        closed: set[tuple[int, int, int, int]] = set()
+        heap = [(p.heuristic_weight * h0, h0, 0, 0)]
+        seq = 1
+        switch_cost = p.switch_penalty_wb * wb
+        while heap:
+            if deadline.expired():
+                return done(
+                    Status.TIMEOUT, None, f"time budget spent after {st.expansions} expansions"
+                )
+            _, _, _, index = heapq.heappop(heap)
+            node = nodes[index]
+            k = key(node.pose, node.direction)
+            if k in closed or node.g > best_g.get(k, math.inf):
+                continue
+            closed.add(k)
+            if st.expansions % p.shot_every == 0 or node.rs <= p.shot_near_wb * wb:
+                tail = shot(node)
+                if tail is not None:
+                    path = np.concatenate([path_to(index), tail])
+                    ends = np.concatenate([node.pose[None, :], tail])
+                    st.extra["path_cost"] = node.g + cost_of(ends, node.direction)
+                    return done(Status.SOLVED, path, "analytic shot reached the goal")
+            st.expansions += 1
+
+            poses, arc_len, direction, kappa = prims.expand(node.pose, theta_max)
+            ok = (poses[..., 1] >= y_lo).all(axis=1) & (poses[..., 1] <= y_hi).all(axis=1)
+            starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
+            free = ok & _batch_free(checker, starts, vstep)
+            length = prims.length
+            for i in np.flatnonzero(free):
+                end = poses[i, -1]
+                d = float(direction[i])
+                g = node.g + length * (p.reverse_penalty if d < 0 else 1.0)
+                g += p.steer_penalty * arc_len[i] * abs(kappa[i]) * radius
+                if node.direction and node.direction != d:
+                    g += switch_cost
+                kk = key(end, d)
+                if kk in closed or g >= best_g.get(kk, math.inf):
+                    continue
+                d_rs, h = heuristic(end)
+                if not math.isfinite(h):
+                    continue
+                best_g[kk] = g
+                nodes.append(_Node(end.copy(), g, index, d, poses[i], d_rs))
+                st.nodes += 1
+                if at_goal(end[None, :])[0]:
+                    st.extra["path_cost"] = g
+                    return done(Status.SOLVED, path_to(len(nodes) - 1), "reached the goal region")
+                heapq.heappush(heap, (g + p.heuristic_weight * h, h, seq, len(nodes) - 1))
+                seq += 1
+        return done(Status.FAILED, None, f"open list empty after {st.expansions} expansions")
+
+
+def _within(poses: np.ndarray, theta_max: float, y_lo: float, y_hi: float) -> bool:
+    """Every pose keeps the heading limit and the planning range."""
+    return bool(
+        (np.abs(poses[:, 2]) <= theta_max + 1e-9).all()
+        and (poses[:, 1] >= y_lo).all()
+        and (poses[:, 1] <= y_hi).all()
+    )
+
+
+def _batch_free(checker: CollisionChecker, polylines: np.ndarray, max_move: float) -> np.ndarray:
+    """Free-or-not of P polylines (P, S + 1, 3), moving linearly between poses.
+
+    One batched blocked() call over all of them: each segment is cut so no
+    outline point moves more than max_move, as metrics.densify and
+    CollisionChecker.motions_free do, but shared segment ends are checked
+    once.
+    """
+    n_poly, n_pts = polylines.shape[:2]
+    if n_poly == 0:
+        return np.zeros(0, dtype=bool)
+    a = polylines[:, :-1].reshape(-1, 3)
+    d = (polylines[:, 1:] - polylines[:, :-1]).reshape(-1, 3)
+    reach = checker.scene.footprint.reach
+    move = np.hypot(d[:, 0], d[:, 1]) + reach * np.abs(d[:, 2])
+    n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
+    seg = np.repeat(np.arange(len(n)), n)
+    t = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    poses = np.concatenate([a[seg] + t[:, None] * d[seg], polylines[:, -1]])
+    owner = np.concatenate([seg // (n_pts - 1), np.arange(n_poly)])
+    hit = checker.blocked(poses)
+    return ~np.bincount(owner, weights=hit, minlength=n_poly).astype(bool)
