@@ -103,7 +103,7 @@ class CollisionChecker:
         elif model == "exact":
             self._blocked = scene.collides
         elif model == "grid":
-            res = grid_resolution or 0.05 * scene.footprint.W_b
+            res = grid_resolution if grid_resolution is not None else 0.05 * scene.footprint.W_b
             grid = scene.occupancy(res)
             self.grid = grid
             self._blocked = grid.collides
@@ -141,18 +141,26 @@ class CollisionChecker:
 
 
 def start_goal_problems(problem: Problem, checker: CollisionChecker) -> str:
-    """Why the query is unusable under checker's model, or '' when it is fine."""
+    """Why the query is unusable, or '' when it is fine.
+
+    The start and goal must keep the heading limit, be free under the
+    planner's model, and be free in truth: the predictor only reads the
+    outline, so it would pass a footprint that swallows a small obstacle.
+    """
     poses = np.array([problem.start, problem.goal])
-    bad = []
-    for name, pose in zip(("start", "goal"), poses, strict=True):
-        if abs(pose[2]) > problem.theta_max + 1e-9:
-            bad.append(f"{name} breaks the heading limit")
-    blocked = checker.blocked(poses)
-    bad += [
-        f"{n} is blocked ({checker.model})"
-        for n, b in zip(("start", "goal"), blocked, strict=False)
-        if b
+    names = ("start", "goal")
+    bad = [
+        f"{n} breaks the heading limit"
+        for n, pose in zip(names, poses, strict=True)
+        if abs(pose[2]) > problem.theta_max + 1e-9
     ]
+    blocked = checker.blocked(poses)
+    truth = blocked if checker.model == "exact" else problem.scene.collides(poses)
+    for n, b, t in zip(names, blocked, truth, strict=True):
+        if t:
+            bad.append(f"{n} collides")
+        elif b:
+            bad.append(f"{n} is blocked under the {checker.model} model")
     return "; ".join(bad)
 
 
