@@ -183,6 +183,68 @@ def cmd_list(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----- run --------------------------------------------------------------------
+def cmd_run(args: argparse.Namespace) -> int:
+    from tunnelbench.bench import runner
+
+    if args.replay is not None:
+        return _replay(args)
+    if args.index is not None:
+        raise UserError("--index goes with --replay DIR/runs.jsonl")
+    opts = runner.RunOptions(
+        scenarios=list(args.scenarios),
+        planners=args.planners,
+        repeats=args.repeats,
+        jobs=args.jobs,
+        seed=args.seed,
+        budget_s=args.budget_s,
+        out=Path(args.out),
+        resume=args.resume,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        plugins=list(args.plugin),
+        argv=list(sys.argv),
+    )
+    summary = runner.run(opts)
+    c = summary.counts
+    new = sum(c.values())
+    print(
+        f"{new} runs in {summary.wall_s:.1f} s (solved {c['solved']}, failed {c['failed']}, "
+        f"crashed {c['crashed']}); {summary.skipped} of {summary.matrix_size} were recorded "
+        "already"
+    )
+    print(f"records: {summary.out / 'runs.jsonl'}")
+    print(f"worker logs: {summary.out / runner.LOG_DIR}")
+    print(summary.report)
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from tunnelbench.bench import runner
+
+    if args.index is None:
+        raise UserError("--replay needs --index K (the K-th run record, from 0)")
+    runner.import_plugins(args.plugin)
+    record = runner.read_run_record(Path(args.replay), args.index)
+    result = runner.replay(record, plugins=args.plugin)
+    old, new = record.get("path"), result["path"]
+    if old is None or new is None:
+        same = old is None and new is None
+        diff = 0.0 if same else float("inf")
+    else:
+        a, b = np.asarray(old, dtype=float), np.asarray(new, dtype=float)
+        same = a.shape == b.shape and bool(np.array_equal(a, b))
+        diff = float(np.abs(a - b).max()) if a.shape == b.shape else float("inf")
+    key = ", ".join(str(record[k]) for k in ("scenario", "query", "variant", "repeat"))
+    print(f"replayed run {args.index} ({key}; seed {record['seed']})")
+    print(f"  recorded: {record['status']}, {_fmt(record.get('time_s'))} s")
+    print(f"  replayed: {result['status']}, {_fmt(result.get('time_s'))} s")
+    print(f"  same path: {'yes' if same else f'no (max difference {diff:.6g})'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tunnelbench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -212,6 +274,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     ls = sub.add_parser("list", help="registered planners and bundled scenarios")
     ls.set_defaults(func=cmd_list)
+
+    r = sub.add_parser("run", help="run the benchmark matrix and record every run")
+    r.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="default: all bundled")
+    r.add_argument("--planners", metavar="A,B,...", help="default: all registered")
+    r.add_argument("--repeats", type=int, help="default: the scenario's run.repeats, else 10")
+    r.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    r.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    r.add_argument("--budget-s", type=float, default=None, help="time budget of every run")
+    r.add_argument("--out", default="reports/latest", metavar="DIR")
+    r.add_argument("--resume", action="store_true", help="skip the runs DIR already holds")
+    r.add_argument("--executor", choices=["local", "dask"], default="local")
+    r.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
+    r.add_argument(
+        "--plugin", action="append", default=[], metavar="MODULE", help="module with planners"
+    )
+    r.add_argument("--replay", metavar="DIR/runs.jsonl", help="run one recorded run again")
+    r.add_argument("--index", type=int, help="with --replay: the run record number, from 0")
+    r.set_defaults(func=cmd_run)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)
