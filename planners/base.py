@@ -284,6 +284,16 @@ def _load() -> None:
             _ENTRY_POINTS[ep.name] = ep
 
 
+def refresh() -> None:
+    """Look for entry points again (after a distribution was installed at run time)."""
+    global _loaded
+    import importlib
+
+    importlib.invalidate_caches()
+    _loaded = False
+    _load()
+
+
 def available() -> list[str]:
     """Names of every planner: built in, registered, or from entry points."""
     _load()

@@ -1,0 +1,203 @@
+"""Conformance: the same property checks, run on every registered planner.
+
+Each check_* function states one property of the planner contract. They run on
+every planner that the registry knows, the third-party one that arrives only
+through the entry-point group included. A planner that cannot meet a check
+declares it in KNOWN_EXCEPTIONS with the reason; nothing is skipped silently.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import DEMO_PLANNER, SCENARIOS
+
+from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
+from tunnelbench.geometry import Circle
+from tunnelbench.planners.base import PlanResult, Status, available, planner_class
+
+PLANNERS = available()
+
+# (planner, check) -> why the planner cannot meet it.
+KNOWN_EXCEPTIONS = {
+    (DEMO_PLANNER, "lab"): "a straight line from S1 to G runs through obstacle B",
+}
+
+
+def test_registry_sees_builtin_and_entry_point_planners():
+    expected = {
+        "pf-astar",
+        "weighted-astar",
+        "grid-astar",
+        "hybrid-astar",
+        "ompl-rrtstar",
+        "ompl-rrtconnect",
+        "ompl-bitstar",
+        "ompl-prmstar",
+        "ompl-informedrrtstar",
+        "ompl-aorrtc",
+        DEMO_PLANNER,
+    }
+    assert expected <= set(PLANNERS)
+
+
+# ----- the checks ---------------------------------------------------------------
+def check_solves_and_validates(result: PlanResult, scenario, query) -> None:
+    """Solved; starts at the start, ends within tolerance of the goal, exactly valid."""
+    assert result.status == Status.SOLVED, result.message
+    path = np.asarray(result.path)
+    assert path.ndim == 2 and path.shape[1] == 3 and len(path) >= 2
+    tol = scenario.metrics.goal_tol
+    assert np.hypot(*(path[0, :2] - query.start_pose[:2])) <= tol
+    assert np.hypot(*(path[-1, :2] - query.goal_pose[:2])) <= tol
+    status, valid, metrics, message = assess(scenario, query, result)
+    assert valid and status == "solved", message
+    assert not metrics["collides"]
+
+
+def check_heading_limit(result: PlanResult, scenario) -> None:
+    theta_max = scenario.scene.footprint.theta_max
+    assert np.abs(np.asarray(result.path)[:, 2]).max() <= theta_max + 1e-9
+
+
+def check_reports_failure(result: PlanResult, allowed: set[Status]) -> None:
+    """An infeasible query gives one of the allowed statuses and no path."""
+    assert result.status in allowed, (result.status, result.message)
+    assert result.path is None
+
+
+def check_problem_not_mutated(problem, snapshot) -> None:
+    assert problem_snapshot(problem) == snapshot
+
+
+def check_budget_respected(wall: float, budget: float) -> None:
+    assert wall <= budget * 1.25 + 0.5, (wall, budget)
+
+
+def problem_snapshot(problem):
+    scene = problem.scene
+    return (
+        problem.start,
+        problem.goal,
+        problem.theta_max,
+        problem.time_budget_s,
+        problem.seed,
+        scene.tunnel,
+        scene.footprint,
+        scene.field,
+        scene.obstacles,
+    )
+
+
+def declared(planner: str, check: str) -> None:
+    reason = KNOWN_EXCEPTIONS.get((planner, check))
+    if reason:
+        pytest.xfail(f"known exception: {reason}")
+
+
+def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
+    params, default_budget = planner_settings(scenario, planner)
+    query = scenario.query(query_name)
+    problem = build_problem(scenario, query, budget or default_budget, seed)
+    if scene is not None:
+        problem = dataclasses.replace(problem, scene=scene)
+    snapshot = problem_snapshot(problem)
+    p = make_planner(planner, params)
+    t0 = time.perf_counter()
+    result = p.plan(problem)
+    wall = time.perf_counter() - t0
+    check_problem_not_mutated(problem, snapshot)
+    return result, wall, query, problem
+
+
+# ----- the suite ------------------------------------------------------------------
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("query", ["D1->O1", "O1->M"])
+def test_roadheader_queries(planner, query, roadheader):
+    declared(planner, "roadheader")
+    result, _, q, _ = plan(roadheader, query, planner)
+    check_solves_and_validates(result, roadheader, q)
+    check_heading_limit(result, roadheader)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_lab_query(planner, lab):
+    declared(planner, "lab")
+    result, _, q, _ = plan(lab, "S1->G", planner)
+    check_solves_and_validates(result, lab, q)
+    check_heading_limit(result, lab)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_tunnel_narrower_than_the_machine(planner, roadheader):
+    """A 3 m tunnel cannot hold the 3.5 m machine: no path, never a 'solved'."""
+    declared(planner, "narrow")
+    scene = roadheader.scene
+    narrow = dataclasses.replace(scene, tunnel=dataclasses.replace(scene.tunnel, width=3.0))
+    result, wall, _, problem = plan(roadheader, "M->O2", planner, budget=0.5, scene=narrow)
+    check_reports_failure(result, {Status.FAILED, Status.INVALID_QUERY})
+    check_budget_respected(wall, problem.time_budget_s)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_blocked_passage(planner, lab):
+    """A row of obstacles across the passage: start and goal free, no way through."""
+    declared(planner, "blocked")
+    scene = lab.scene
+    gate = tuple(Circle(f"g{i}", x, 1.25, 0.05) for i, x in enumerate(np.arange(-0.3, 0.31, 0.06)))
+    blocked = dataclasses.replace(scene, obstacles=scene.obstacles + gate)
+    result, wall, _, problem = plan(lab, "S1->G", planner, budget=1.0, scene=blocked)
+    check_reports_failure(result, {Status.FAILED, Status.TIMEOUT})
+    check_budget_respected(wall, problem.time_budget_s)
+
+
+@pytest.mark.parametrize("planner", [p for p in PLANNERS if planner_class(p).deterministic])
+def test_deterministic_planners_repeat_themselves(planner, roadheader):
+    declared(planner, "repeat")
+    a, *_ = plan(roadheader, "M->O2", planner, seed=1)
+    b, *_ = plan(roadheader, "M->O2", planner, seed=2)
+    assert a.status == b.status == Status.SOLVED
+    assert np.array_equal(a.path, b.path)
+
+
+def _plan_in_fresh_process(planner: str, seed: int, out) -> dict:
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tunnelbench.bench.cli",
+            "plan",
+            str(SCENARIOS / "paper-obstacle-free.toml"),
+            "--query",
+            "M->O2",
+            "--planner",
+            planner,
+            "--seed",
+            str(seed),
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert res.returncode == 0, res.stderr
+    assert "leaked" not in res.stderr
+    return json.loads(res.stdout)
+
+
+@pytest.mark.parametrize("planner", [p for p in PLANNERS if not planner_class(p).deterministic])
+def test_seeded_planners_repeat_in_fresh_processes(planner, tmp_path):
+    """OMPL's seed is per process: the same seed in two fresh processes, the same path."""
+    declared(planner, "seed")
+    a = _plan_in_fresh_process(planner, 7, tmp_path / "a.csv")
+    b = _plan_in_fresh_process(planner, 7, tmp_path / "b.csv")
+    assert a["status"] == b["status"] == "solved"
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()

@@ -1,0 +1,185 @@
+"""pf-astar (the paper's planner) and weighted-astar (its "before"), and the smoothing."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from tunnelbench.bench.execute import assess, build_problem, make_planner
+from tunnelbench.geometry.metrics import motion_heading
+from tunnelbench.planners.base import PlannerError, Status
+from tunnelbench.planners.smoothing import bezier, bezier_tangent, plan_corners, sample_corner
+
+FREE_QUERIES = ["D1->O1", "O1->M", "M->O2", "O2->M", "M->O1", "O1->D2"]
+
+
+def solve(scenario, query, planner, **params):
+    q = scenario.query(query)
+    problem = build_problem(scenario, q, 10.0, 0)
+    result = make_planner(planner, params).plan(problem)
+    _, valid, metrics, message = assess(scenario, q, result)
+    assert valid, message
+    return result, metrics
+
+
+@pytest.fixture(scope="module")
+def free_results(roadheader):
+    return {
+        (planner, q): solve(roadheader, q, planner)
+        for planner in ("pf-astar", "weighted-astar")
+        for q in FREE_QUERIES
+    }
+
+
+# ----- what the issue asks of the paper's planner on the bundled scenarios -------
+@pytest.mark.parametrize("query", FREE_QUERIES)
+def test_pf_astar_obstacle_free_segment(free_results, query):
+    _, m = free_results[("pf-astar", query)]
+    _, before = free_results[("weighted-astar", query)]
+    assert m["length_m"] <= 1.002 * m["straight_m"]
+    assert m["max_turn_rad"] <= 0.0632  # the paper's worst "after" figure
+    assert m["max_turn_rad"] < before["max_turn_rad"]
+
+
+@pytest.mark.parametrize("query", ["S1->G", "S2->G"])
+def test_pf_astar_obstacle_queries(lab, query):
+    _, m = solve(lab, query, "pf-astar")
+    assert m["length_m"] <= 1.01 * m["straight_m"]
+
+
+# ----- behaviour ----------------------------------------------------------------
+def test_reversing_segments_keep_facing_forward(free_results):
+    result, m = free_results[("pf-astar", "O1->M")]
+    path = result.path
+    d = np.diff(path[:, :2], axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
+    assert (d[moving, 1] < 0).all()  # y only decreases
+    # The axis points against the motion: facing +y while driving backwards.
+    forward = np.column_stack([-np.sin(path[:-1, 2]), np.cos(path[:-1, 2])])[moving]
+    assert ((forward * d[moving]).sum(axis=1) < 0).all()
+    assert m["cusps"] == 0
+
+
+def test_raw_lattice_path_turns_in_place(roadheader):
+    result, m = solve(roadheader, "M->O2", "pf-astar", smooth=False)
+    path = result.path
+    d = np.hypot(*np.diff(path[:, :2], axis=0).T)
+    dth = np.abs(np.diff(path[:, 2]))
+    # Every pose either moves (at a fixed heading) or turns in place.
+    assert ((d < 1e-12) | (dth < 1e-12)).all()
+    assert m["max_slip_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert result.stats["corners"] == 0
+
+
+def test_smoothing_lowers_the_turn_and_keeps_the_length(roadheader):
+    _, m_raw = solve(roadheader, "M->O2", "pf-astar", smooth=False)
+    smooth, m = solve(roadheader, "M->O2", "pf-astar")
+    assert smooth.stats["corners"] > 0
+    assert m["max_turn_rad"] < m_raw["max_turn_rad"]
+    assert m["length_m"] <= m_raw["length_m"] + 1e-9  # curves cut the corners
+
+
+def test_weighted_astar_is_an_ablation(roadheader):
+    result, _ = solve(roadheader, "D1->O1", "weighted-astar")
+    assert result.stats["corners"] == 0 and result.stats["smoothing_time_s"] == 0.0
+    with pytest.raises(PlannerError, match="unknown parameter 'smooth'"):
+        make_planner_raw("weighted-astar", smooth=True)
+
+
+def make_planner_raw(name, **params):
+    from tunnelbench.planners.base import make
+
+    return make(name, **params)
+
+
+def test_bad_parameters_are_rejected():
+    with pytest.raises(PlannerError, match="did you mean 'step_m'"):
+        make_planner_raw("pf-astar", stepm=1.0)
+    with pytest.raises(PlannerError, match="collision must be one of"):
+        make_planner_raw("pf-astar", collision="magic")
+    with pytest.raises(PlannerError, match="corner_reach"):
+        make_planner_raw("pf-astar", corner_reach=0.9)
+
+
+@pytest.mark.parametrize("collision", ["exact", "grid"])
+def test_other_collision_models(roadheader, collision):
+    result, m = solve(roadheader, "D1->O1", "pf-astar", collision=collision)
+    assert result.status == Status.SOLVED and not m["collides"]
+
+
+def test_timeout_is_reported(lab):
+    q = lab.query("S1->G")
+    problem = build_problem(lab, q, 1e-6, 0)
+    result = make_planner_raw("pf-astar").plan(problem)
+    assert result.status == Status.TIMEOUT and result.path is None
+
+
+# ----- Bezier smoothing (Sec. 3.4) ------------------------------------------------
+def test_bezier_end_points_and_tangents():
+    c = np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 2.0], [4.0, 0.0]])
+    assert bezier(c, np.array([0.0, 1.0])) == pytest.approx(c[[0, -1]])
+    t = bezier_tangent(c, np.array([0.0, 1.0]))
+    assert t[0] == pytest.approx(3 * (c[1] - c[0]))
+    assert t[1] == pytest.approx(3 * (c[3] - c[2]))
+    # Eq. 14 against de Casteljau at t = 0.3
+    pts = c.copy()
+    for _ in range(3):
+        pts = (1 - 0.3) * pts[:-1] + 0.3 * pts[1:]
+    assert bezier(c, np.array([0.3]))[0] == pytest.approx(pts[0])
+
+
+def polyline(offsets):
+    """Waypoints one unit apart in y with the given lateral positions."""
+    return np.column_stack([offsets, np.arange(len(offsets), dtype=float)])
+
+
+@pytest.mark.parametrize(
+    ("xs", "orders"),
+    [
+        ([0, 0, 0, 0.3, 0.6, 0.9], [3]),  # one isolated turning point (2)
+        ([0, 0, 0.2, 0.4, 0.6, 0.6, 0.6], [3, 3]),  # turning points 1 and 4: far apart
+        ([0, 0, 0.2, 0.2, 0.2, 0.2], [4]),  # turning points 1 and 2: adjacent
+        ([0, 0, 0.2, 0.4, 0.4, 0.4], [5]),  # turning points 1 and 3: one waypoint between
+        ([0, 0, 0, 0.2, 0.2, 0.2, 0.2, 0.0, 0.0, 0.0], [4, 4]),  # (2, 3) and (6, 7)
+    ],
+)
+def test_curve_order_follows_the_spacing_of_turning_points(xs, orders):
+    xy = polyline(xs)
+    corners = plan_corners(xy, 1e-6, 0.5)
+    assert [c.order for c in corners] == orders
+
+
+def test_cubic_stays_inside_its_corner_and_is_tangent():
+    xy = polyline([0.0, 0.0, 0.0, 0.3, 0.6, 0.9, 1.2])
+    corners = plan_corners(xy, 1e-6, 0.5)
+    for c in corners:
+        pts, tan = sample_corner(c, 0.01)
+        hull = shapely.MultiPoint(c.control).convex_hull.buffer(1e-9)
+        assert all(hull.contains(shapely.Point(p)) for p in pts)
+        # Tangent at the ends along the legs it joins.
+        leg_in = xy[c.first] - xy[c.first - 1]
+        leg_out = xy[c.last + 1] - xy[c.last]
+        assert math.isclose(motion_heading(tan[0]), motion_heading(leg_in), abs_tol=1e-9)
+        assert math.isclose(motion_heading(tan[-1]), motion_heading(leg_out), abs_tol=1e-9)
+
+
+def test_failed_curves_fall_back_to_raw_corners(roadheader):
+    """A curve the collision model rejects is replaced by the unsmoothed corner."""
+    from tunnelbench.planners.pf_astar import PFAStar
+
+    class RejectAll:
+        model = "predictor"
+        checks = 0
+
+        def motions_free(self, starts, stops, max_move):
+            return np.zeros(len(starts), dtype=bool)
+
+    planner = PFAStar()
+    q = roadheader.query("M->O2")
+    problem = build_problem(roadheader, q, 5.0, 0)
+    waypoints = polyline([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]) + np.array([0.0, 6.0])
+    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, 1.0)
+    assert kept == [] and fallbacks == len(plan_corners(waypoints, 1e-6, 0.5)) > 0
