@@ -65,6 +65,7 @@ LOG_DIR = "worker-logs"
 STARTUP_TIMEOUT_S = 180.0  # import, scenario loading and warm-up of one worker
 BACKSTOP_S = 10.0  # extra time the driver gives a worker that polices a forked run
 WARMUP_BUDGET_S = 1.0
+DASK_CONNECT_TIMEOUT_S = 20
 TASK_FIELDS = (
     "scenario",
     "scenario_file",
@@ -605,7 +606,7 @@ def run_dask(
         ) from None
     init = {"plugins": matrix.plugins, "scenarios": [], "warmup": matrix.warmup}
     try:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise UserError(f"--scheduler {scheduler}: cannot connect ({one_line(exc)})") from None
     try:
