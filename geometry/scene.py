@@ -156,22 +156,39 @@ class Scene:
         return u
 
     def _risk_paper(self, poses: np.ndarray) -> np.ndarray:
-        pts = body_to_world(poses, self._paper_samples)  # (N, M, 2)
         g = self.field.paper_grid
-        if g > 0:
+        half = self.tunnel.width / 2
+        origin = np.array([-half, 0.0])
+
+        def snap(pts: np.ndarray) -> np.ndarray:
             # Nearest node of a grid anchored at the left wall and y = 0; the
             # node's value is the closed form there, so no grid is stored.
-            origin = np.array([-self.tunnel.width / 2, 0.0])
-            pts = origin + np.floor((pts - origin) / g + 0.5) * g
-        u = tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+            return origin + np.floor((pts - origin) / g + 0.5) * g if g > 0 else pts
+
         c = self._circles
-        if len(c):
-            idx, mask = self._candidates(poses[:, 1])
+        idx, mask = self._candidates(poses[:, 1]) if len(c) else (None, None)
+        near = mask.any(axis=1) if mask is not None else np.zeros(len(poses), dtype=bool)
+        if tunnel_field_peaks(self.tunnel.width, self.field):
+            pts = snap(body_to_world(poses, self._paper_samples))  # (N, M, 2)
+            u = tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+        else:
+            # The samples include the key points and snapping is monotone in x,
+            # so the sample nearest to a wall is a snapped key point.
+            vx = body_to_world(poses, self.footprint.key_points)[..., 0]
+            lo = snap(np.column_stack([vx.min(axis=1), np.zeros(len(vx))]))[:, 0]
+            hi = snap(np.column_stack([vx.max(axis=1), np.zeros(len(vx))]))[:, 0]
+            gap = np.minimum(lo + half, half - hi)
+            u = tunnel_field(gap - half, self.tunnel.width, self.field)
+            pts = snap(body_to_world(poses[near], self._paper_samples)) if near.any() else None
+        if near.any():
+            rows = np.flatnonzero(near)
+            if pts.shape[0] != len(rows):
+                pts = pts[rows]
             for k in range(idx.shape[1]):  # candidate slots, a handful at most
-                ck = c[idx[:, k]]
-                r = np.hypot(pts[..., 0] - ck[:, None, 0], pts[..., 1] - ck[:, None, 1])
-                val = obstacle_field(r, ck[:, None, 2], self.field).max(axis=1)
-                u = np.maximum(u, np.where(mask[:, k], val, 0.0))
+                ck = c[idx[rows, k]]
+                d2 = (pts[..., 0] - ck[:, None, 0]) ** 2 + (pts[..., 1] - ck[:, None, 1]) ** 2
+                val = obstacle_field(np.sqrt(d2.min(axis=1)), ck[:, 2], self.field)
+                u[rows] = np.maximum(u[rows], np.where(mask[rows, k], val, 0.0))
         return u
 
     # ----- exact geometry -----------------------------------------------------

@@ -88,3 +88,20 @@ def test_as_printed_reading_misses_the_left_wall(roadheader):
     poses = random_poses(scene, 500, seed=2, spread=0.9)
     dense = with_field(printed, paper_grid=0.0, paper_spacing=1e-3).risk(poses, mode="paper")
     assert (printed.risk(poses) >= dense - 1e-12).all()
+
+
+@pytest.mark.parametrize("which", ["roadheader", "lab"])
+def test_paper_mode_is_algorithm_1(which, request):
+    """Against a literal Algorithm 1: sample the outline, snap every sample to
+    the nearest grid node, read the composite field there, take the maximum."""
+    scene = request.getfixturevalue(which).scene
+    f = scene.field
+    poses = random_poses(scene, 400, seed=13, spread=0.9)
+    samples = scene.footprint.sample_outline(f.paper_spacing)
+    s, c = np.sin(poses[:, 2])[:, None], np.cos(poses[:, 2])[:, None]
+    x = poses[:, :1] - s * samples[:, 0] - c * samples[:, 1]
+    y = poses[:, 1:2] + c * samples[:, 0] - s * samples[:, 1]
+    g, x0 = f.paper_grid, -scene.tunnel.width / 2
+    nodes = np.stack([x0 + np.floor((x - x0) / g + 0.5) * g, np.floor(y / g + 0.5) * g], axis=-1)
+    literal = scene.potential(nodes).max(axis=1) / f.U_f
+    assert scene.risk(poses, mode="paper") == pytest.approx(literal, abs=1e-12)
