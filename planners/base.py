@@ -115,6 +115,18 @@ class CollisionChecker:
         self.checks += len(poses)
         return self._blocked(poses)
 
+    def blocked_and_risk(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Blocked-or-free under the model and the predictor's P_U, for the same poses.
+
+        Under the predictor model both come from one risk() call.
+        """
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        self.checks += len(poses)
+        risk = self.scene.risk(poses)
+        if self.model == "predictor":
+            return risk > self.scene.field.T, risk
+        return self._blocked(poses), risk
+
     def motion_free(self, path: np.ndarray, max_move: float) -> bool:
         """Whether the motion along path (linear interpolation) stays free."""
         dense = densify(path, self.scene.footprint.reach, max_move)

@@ -154,29 +154,29 @@ class _LatticePlanner(Planner):
         headings = _heading(
             np.column_stack([shifts, np.full(len(offsets), direction * step)]), direction
         )
-        first_ok = np.abs(shifts) <= end_slope * step + 1e-12
-        # Poses of every child motion relative to the parent, per parent heading:
-        # turn in place onto the step's heading, then drive one step.
-        straight = _motion_poses(
-            np.zeros((len(offsets), 3)) + np.column_stack([0 * shifts, 0 * shifts, headings]),
-            np.column_stack([shifts, np.full(len(offsets), direction * step), headings]),
-            reach,
-            check,
-        )
-        tables: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        first_ok = (np.abs(shifts) <= end_slope * step + 1e-12).tolist()
+        m = len(offsets)
+        # Poses of every child motion relative to the parent, per entering step:
+        # turn in place onto the step's heading, then drive one step. The last
+        # pose of each child's block is its arrival at the child node.
+        turn_to = np.column_stack([0 * shifts, 0 * shifts, headings])
+        arrive = np.column_stack([shifts, np.full(m, direction * step), headings])
+        straight = _motion_poses(turn_to, arrive, reach, check)
+        enter_heading = {-1: sth, **{c: float(headings[c]) for c in range(m)}}
+        tables: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-        def table(theta_in: float) -> tuple[np.ndarray, np.ndarray]:
-            key = round(theta_in, 12)
-            if key not in tables:
-                here = np.zeros((len(offsets), 3))
-                here[:, 2] = theta_in
-                turn_to = np.column_stack([0 * shifts, 0 * shifts, headings])
+        def table(entered: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            if entered not in tables:
+                here = np.zeros((m, 3))
+                here[:, 2] = enter_heading[entered]
                 pivot = _motion_poses(here, turn_to, reach, check)
                 poses = np.vstack([pivot[0], straight[0]])
                 owner = np.concatenate([pivot[1], straight[1]])
                 order = np.argsort(owner, kind="stable")
-                tables[key] = (poses[order], np.searchsorted(owner[order], np.arange(len(offsets))))
-            return tables[key]
+                starts = np.searchsorted(owner[order], np.arange(m))
+                ends = np.append(starts[1:], len(order)) - 1
+                tables[entered] = (poses[order], starts, ends)
+            return tables[entered]
 
         def h(x: float, y: float) -> float:
             return math.hypot(gx - x, gy - y)
@@ -185,12 +185,15 @@ class _LatticePlanner(Planner):
             weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
             return g + weight * hh + s.k * abs(theta - gth)
 
+        offsets_l = offsets.tolist()
+        shifts_l = shifts.tolist()
+        headings_l = headings.tolist()
         # As in Algorithm 2 a state is a lattice node; with heading_states it is
         # also the step that entered it, which decides the turn out of it.
         GOAL = ("goal",)
         start = (0, 0, -1)
         g_cost: dict[Any, float] = {start: 0.0}
-        theta_of: dict[Any, float] = {start: sth}
+        entered_by: dict[Any, int] = {start: -1}
         parent: dict[Any, Any] = {start: None}
         closed: set[Any] = set()
         counter = 0
@@ -212,43 +215,43 @@ class _LatticePlanner(Planner):
             expansions += 1
             i, j, _ = node
             x, y = sx + i * lateral, sy + direction * j * step
-            th = theta_of[node]
+            entered = entered_by[node]
+            th = enter_heading[entered]
             g = g_cost[node]
-            children: list[tuple[Any, float, float, float]] = []  # key, x, y, theta
+            children: list[tuple[Any, float, float, float, int]] = []  # key, x, y, theta, c
+            risk_at: list[float] = []
             if j < rows and not (p.fit_rows and j == rows - 1):
-                poses, bounds = table(th)
-                hit = checker.blocked(poses + np.array([x, y, 0.0]))
-                blocked = np.logical_or.reduceat(hit, bounds)
-                cx = x + shifts
-                for c in range(len(offsets)):
-                    key = (i + int(offsets[c]), j + 1, c if p.heading_states else 0)
-                    if blocked[c] or abs(cx[c]) >= half or key in closed:
+                poses, starts, ends = table(entered)
+                blocked, risk = checker.blocked_and_risk(poses + np.array([x, y, 0.0]))
+                hit = np.logical_or.reduceat(blocked, starts).tolist()
+                arrival_risk = risk[ends].tolist()
+                cy = y + direction * step
+                for c in range(m):
+                    cx = x + shifts_l[c]
+                    key = (i + offsets_l[c], j + 1, c if p.heading_states else 0)
+                    if hit[c] or abs(cx) >= half or key in closed:
                         continue
                     if j == 0 and not first_ok[c]:
                         continue
-                    children.append((key, float(cx[c]), y + direction * step, float(headings[c])))
+                    children.append((key, cx, cy, headings_l[c], c))
+                    risk_at.append(arrival_risk[c])
             dy, dx = abs(gy - y), gx - x
             if dy <= connect + 1e-9 and dy > 1e-12 and abs(dx) <= end_slope * dy + 1e-12:
                 theta = float(_heading(np.array([dx, gy - y]), direction))
                 motion = np.array([[x, y, th], [x, y, theta], [gx, gy, theta], [gx, gy, gth]])
                 if checker.motion_free(motion, check):
-                    children.append((GOAL, gx, gy, theta))
-            if not children:
-                continue
-            if s.risk_heuristic:
-                risk = scene.risk(np.array([c[1:] for c in children]))
-            else:
-                risk = np.zeros(len(children))
-            for (key, cx_, cy_, theta), r in zip(children, risk, strict=True):
+                    children.append((GOAL, gx, gy, theta, -1))
+                    risk_at.append(0.0)  # h = 0 at the goal: the risk cannot matter
+            for (key, cx_, cy_, theta, c), r in zip(children, risk_at, strict=True):
                 new_g = g + math.hypot(cx_ - x, cy_ - y)
                 if new_g >= g_cost.get(key, math.inf) - 1e-12:
                     continue
                 g_cost[key] = new_g
-                theta_of[key] = theta
+                entered_by[key] = c
                 parent[key] = node
                 hh = 0.0 if key is GOAL else h(cx_, cy_)
                 counter += 1
-                heapq.heappush(open_heap, (evaluate(new_g, hh, theta, float(r)), hh, counter, key))
+                heapq.heappush(open_heap, (evaluate(new_g, hh, theta, r), hh, counter, key))
         return _Outcome(None, expansions, False)
 
     # ----- smoothing (Sec. 3.4) -------------------------------------------------
@@ -390,14 +393,20 @@ class PFAStar(_LatticePlanner):
     cubic, quartic or quintic Bezier curves; each curve is re-checked and
     falls back to the raw corner when it collides or breaks the limit.
 
-    Parameters (defaults): step_m (0: step_frac x W_b), step_frac (2/7: 1 m
-    for the 3.5 m roadheader), subdivisions (5), b (1.0), k (0.5),
-    collision ("predictor"; or "exact", "grid"), check_step_m (0: check_frac
-    x W_b; the most any outline point moves between checked poses),
-    check_frac (0.02), connect_steps (1.5: the final connection may span up
-    to this many steps), smooth (true), min_turn_rad (1e-6: smaller direction
-    changes are not corners), corner_reach (0.5: a curve may use this
-    fraction of each leg).
+    Parameters (defaults): step_m (0: step_frac x tunnel width), step_frac
+    (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m passage), subdivisions
+    (5), b (1.0), k (0.1), collision ("predictor"; or "exact", "grid"),
+    check_step_m (0: check_frac x W_b; the most any outline point moves
+    between two checked poses), check_frac (0.05: under the predictor's
+    margin at T = 0.9 in both bundled scenarios, so the motions between
+    checked poses are exactly free too), connect_steps (1.5: how far the
+    final connection may reach), end_units (1.0: the first and the final
+    step shift by at most this many lateral units, keeping the turns in
+    place at the start and goal gentle), fit_rows (true: shorten the step so
+    the goal lies on a row), heading_states (false: states are lattice nodes
+    as in Algorithm 2; true: also the entering step, a complete search),
+    smooth (true), min_turn_rad (1e-6: smaller direction changes are not
+    corners), corner_reach (0.5: a curve may use this fraction of each leg).
     """
 
     @dataclass(frozen=True)
@@ -406,7 +415,7 @@ class PFAStar(_LatticePlanner):
         step_frac: float = 1 / 6
         subdivisions: int = 5
         b: float = 1.0
-        k: float = 0.5
+        k: float = 0.1
         collision: str = "predictor"
         check_step_m: float = 0.0
         check_frac: float = 0.05
@@ -449,9 +458,11 @@ class WeightedAStar(_LatticePlanner):
     tunnel; the paper's "before" max turns of 0.15-0.18 rad are lattice
     corners, not 45 degree steps.
 
-    Parameters (defaults): step_m (0: step_frac x W_b), step_frac (2/7),
-    subdivisions (5), b (1.0), collision ("predictor"; or "exact", "grid"),
-    check_step_m (0: check_frac x W_b), check_frac (0.02), connect_steps (1.5).
+    Parameters (defaults): step_m (0: step_frac x tunnel width), step_frac
+    (1/6), subdivisions (5), b (1.0), collision ("predictor"; or "exact",
+    "grid"), check_step_m (0: check_frac x W_b), check_frac (0.05),
+    connect_steps (1.5), end_units (1.0), fit_rows (true), heading_states
+    (false): the same meaning as for pf-astar.
     """
 
     @dataclass(frozen=True)

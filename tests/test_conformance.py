@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import DEMO_PLANNER, SCENARIOS
+from helpers import DEMO_PLANNER, SCENARIOS
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
 from tunnelbench.geometry import Circle

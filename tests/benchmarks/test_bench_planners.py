@@ -1,0 +1,59 @@
+"""Every planner on every paper query, timed by pytest-benchmark (pedantic, fixed rounds).
+
+The path of the last round is validated exactly and its metrics go into
+extra_info, so `pytest --benchmark-compare` and the session report carry
+quality beside time. Seeded OMPL planners share this process's RNG stream
+(OMPL takes one seed per process), so their rounds are not replays;
+`tunnelbench run` gives each seeded run its own process.
+"""
+
+from __future__ import annotations
+
+import pytest
+from helpers import SCENARIOS
+
+from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
+from tunnelbench.bench.scenario import load_scenario
+from tunnelbench.planners.base import available, planner_class
+
+CASES = [
+    (scenario, q.name)
+    for scenario in ("paper-obstacle-free", "paper-obstacles")
+    for q in load_scenario(SCENARIOS / f"{scenario}.toml").queries
+]
+
+
+@pytest.fixture(scope="module")
+def scenarios():
+    return {
+        s: load_scenario(SCENARIOS / f"{s}.toml")
+        for s in ("paper-obstacle-free", "paper-obstacles")
+    }
+
+
+@pytest.mark.parametrize("planner", available())
+@pytest.mark.parametrize(("scenario", "query"), CASES)
+def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
+    sc = scenarios[scenario]
+    q = sc.query(query)
+    params, budget = planner_settings(sc, planner)
+    problem = build_problem(sc, q, budget, seed=0)
+    p = make_planner(planner, params)
+    rounds = 5 if planner_class(planner).deterministic else 3
+    result = benchmark.pedantic(p.plan, args=(problem,), rounds=rounds, iterations=1)
+    status, valid, metrics, _ = assess(sc, q, result)
+    info = {
+        "scenario": scenario,
+        "query": query,
+        "planner": planner,
+        "variant": planner,
+        "status": status,
+        "valid": valid,
+        "budget_s": budget,
+        **{k: v for k, v in metrics.items() if isinstance(v, (int, float, bool))},
+        **{k: v for k, v in result.stats.items() if k in ("expansions", "collision_checks")},
+    }
+    benchmark.extra_info.update(info)
+    stats = benchmark.stats.stats
+    bench_rows.append({**info, "time_s": stats.median, "time_min_s": stats.min, "rounds": rounds})
+    assert status in ("solved", "failed", "timeout", "invalid_query", "invalid")
