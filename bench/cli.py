@@ -245,6 +245,17 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----- report -----------------------------------------------------------------
+def cmd_report(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.report import render_report
+
+    files = [Path(f) for f in args.scenario]
+    written = render_report(Path(args.dir), files or None, predictor_poses=args.predictor_poses)
+    for path in written.values():
+        print(path)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tunnelbench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -292,6 +303,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--replay", metavar="DIR/runs.jsonl", help="run one recorded run again")
     r.add_argument("--index", type=int, help="with --replay: the run record number, from 0")
     r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("report", help="re-render DIR's tables, figures and logs from its runs")
+    rp.add_argument("dir", metavar="DIR", help="a directory holding runs.jsonl")
+    rp.add_argument(
+        "--scenario", action="append", default=[], metavar="FILE", help="where to look for files"
+    )
+    rp.add_argument("--predictor-poses", type=int, default=2000, help="0 skips the study")
+    rp.set_defaults(func=cmd_report)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)
