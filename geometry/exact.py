@@ -18,7 +18,7 @@ import math
 import fcl
 import numpy as np
 
-from tunnelbench.geometry.footprint import Footprint, as_poses
+from tunnelbench.geometry.footprint import Footprint, as_poses, body_to_world
 
 _ROBOT_HALF_HEIGHT = 0.5
 _ENV_HALF_HEIGHT = 1.0
@@ -59,6 +59,7 @@ class ExactModel:
             fcl.CollisionObject(_prism(piece, _ROBOT_HALF_HEIGHT))
             for piece in footprint.convex_pieces
         ]
+        self._piece_index = footprint.convex_piece_index
         # The walls are boxes of a local length that follow the poses along y:
         # FCL loses millimetres on a 3 km box near its corners, and a local box
         # keeps the cost per pose independent of the tunnel's length. Every
@@ -114,43 +115,96 @@ class ExactModel:
         hi = np.searchsorted(self._circle_y, poses[:, 1] + half, side="right")
         return lo, hi
 
+    def _bounds(self, poses: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """Broad phase: a lower bound on the distance of each piece to each candidate.
+
+        Returns bounds (N, pieces, 2 + K) for the left wall, the right wall and
+        K candidate circles (inf where a circle slot is unused), and the circle
+        indices (N, K). The bound is the gap between the piece's axis-aligned
+        box and the wall, or from the circle's rim to the box; FCL decides
+        every pair whose bound does not already settle it.
+        """
+        verts = body_to_world(poses, self.footprint.key_points)  # (N, 9, 2)
+        lo_xy = np.stack([verts[:, ix].min(axis=1) for ix in self._piece_index], axis=1)
+        hi_xy = np.stack([verts[:, ix].max(axis=1) for ix in self._piece_index], axis=1)
+        half = self.width / 2
+        left = np.maximum(lo_xy[..., 0] + half, 0.0)
+        right = np.maximum(half - hi_xy[..., 0], 0.0)
+        lo, hi = self._windows(poses, margin)
+        k = int((hi - lo).max(initial=0))
+        idx = lo[:, None] + np.arange(k)[None, :]
+        used = idx < hi[:, None]
+        idx = np.minimum(idx, max(len(self._circles) - 1, 0))
+        if k:
+            c = self._circles[idx]  # (N, K, 3)
+            gx = np.maximum(
+                np.maximum(
+                    lo_xy[:, :, None, 0] - c[:, None, :, 0], c[:, None, :, 0] - hi_xy[:, :, None, 0]
+                ),
+                0,
+            )
+            gy = np.maximum(
+                np.maximum(
+                    lo_xy[:, :, None, 1] - c[:, None, :, 1], c[:, None, :, 1] - hi_xy[:, :, None, 1]
+                ),
+                0,
+            )
+            rim = np.maximum(np.hypot(gx, gy) - c[:, None, :, 2], 0.0)
+            rim = np.where(used[:, None, :], rim, np.inf)
+        else:
+            rim = np.zeros((len(poses), len(self._pieces), 0))
+        return np.concatenate([left[..., None], right[..., None], rim], axis=2), idx
+
+    def _other(self, slot: int, idx_row: np.ndarray) -> fcl.CollisionObject:
+        return self._walls[slot] if slot < 2 else self._circle_objs[int(idx_row[slot - 2])]
+
     def collides(self, poses: np.ndarray) -> np.ndarray:
         """True where the footprint touches a wall or an obstacle, (N,)."""
         poses = as_poses(poses)
         out = np.zeros(len(poses), dtype=bool)
-        lo, hi = self._windows(poses, 0.0)
-        for i, pose in enumerate(poses):
-            self._place(pose)
-            others = self._walls + self._circle_objs[lo[i] : hi[i]]
-            out[i] = any(
-                fcl.collide(piece, other, fcl.CollisionRequest(), fcl.CollisionResult()) > 0
-                for piece in self._pieces
-                for other in others
-            )
+        bounds, idx = self._bounds(poses, 0.0)
+        touching = bounds <= 1e-9  # the pairs the broad phase cannot clear
+        for i in np.flatnonzero(touching.any(axis=(1, 2))):
+            self._place(poses[i])
+            for piece, slot in zip(*np.nonzero(touching[i]), strict=True):
+                other = self._other(slot, idx[i])
+                hit = fcl.collide(
+                    self._pieces[piece], other, fcl.CollisionRequest(), fcl.CollisionResult()
+                )
+                if hit > 0:
+                    out[i] = True
+                    break
         return out
 
     def clearance(self, poses: np.ndarray) -> np.ndarray:
         """Signed distance (m) from the footprint to the nearest wall or obstacle.
 
         Positive when free, <= 0 on contact, and minus the penetration depth
-        when FCL's signed distance reports one (convex pairs).
+        when FCL's signed distance reports one (convex pairs). Pairs are
+        measured nearest bound first; a pair whose bound exceeds the best
+        distance so far cannot be nearer and is not measured.
         """
         poses = as_poses(poses)
         out = np.empty(len(poses))
         # The nearest wall is at most W/2 from the origin, so an obstacle
         # farther than that from every footprint point cannot be nearer.
-        lo, hi = self._windows(poses, self.width / 2)
-        for i, pose in enumerate(poses):
-            self._place(pose)
-            others = self._walls + self._circle_objs[lo[i] : hi[i]]
-            out[i] = min(
-                fcl.distance(
-                    piece,
-                    other,
+        bounds, idx = self._bounds(poses, self.width / 2)
+        n_slots = bounds.shape[2]
+        flat = bounds.reshape(len(poses), -1)
+        order = np.argsort(flat, axis=1, kind="stable")
+        for i in range(len(poses)):
+            self._place(poses[i])
+            best = math.inf
+            for pair in order[i]:
+                if flat[i, pair] >= best:
+                    break
+                piece, slot = divmod(int(pair), n_slots)
+                d = fcl.distance(
+                    self._pieces[piece],
+                    self._other(slot, idx[i]),
                     fcl.DistanceRequest(enable_signed_distance=True),
                     fcl.DistanceResult(),
                 )
-                for piece in self._pieces
-                for other in others
-            )
+                best = min(best, d)
+            out[i] = best
         return out

@@ -108,6 +108,11 @@ class Footprint:
             ]
         )
 
+    @property
+    def convex_piece_index(self) -> tuple[list[int], list[int]]:
+        """Key-point indices of the two convex pieces (see convex_pieces)."""
+        return [0, 1, 2, 8], [3, 4, 5, 6, 7]
+
     @cached_property
     def convex_pieces(self) -> tuple[np.ndarray, np.ndarray]:
         """The T split into two convex polygons (counter-clockwise).
@@ -115,8 +120,8 @@ class Footprint:
         The body rectangle K1 K2 K3 K9, and the arm with its head K4 K5 K6 K7 K8
         (convex because the head's base is the arm's end).
         """
-        k = self.key_points
-        return k[[0, 1, 2, 8]], k[[3, 4, 5, 6, 7]]
+        body, arm = self.convex_piece_index
+        return self.key_points[body], self.key_points[arm]
 
     @cached_property
     def edges(self) -> tuple[np.ndarray, np.ndarray]:
