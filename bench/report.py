@@ -265,6 +265,8 @@ def _med_iqr(row: Mapping[str, Any], m: str) -> str:
     med = row[f"{m}_median"]
     if _missing(med):
         return "-"
+    if row[f"{m}_q25"] == row[f"{m}_q75"]:
+        return fmt(med, spec)  # one run, or identical runs
     return f"{fmt(med, spec)} [{fmt(row[f'{m}_q25'], spec)}, {fmt(row[f'{m}_q75'], spec)}]"
 
 
@@ -312,6 +314,7 @@ class ScenarioSource:
     scenario: Any = None  # tunnelbench.bench.scenario.Scenario (unswept)
     data: dict[str, Any] | None = None
     problem: str = ""
+    changed: list[str] = field(default_factory=list)  # recorded files edited since
     _scenes: dict[tuple, Any] = field(default_factory=dict)
 
     @property
@@ -321,16 +324,23 @@ class ScenarioSource:
         if len(self.recorded_sha256) > 1:
             return (
                 f"runs were recorded against {len(self.recorded_sha256)} versions of the file; "
-                "the current file is used"
-            )
-        if self.recorded_sha256 and self.current_sha256 != self.recorded_sha256[0]:
-            return (
-                f"CHANGED since the runs (recorded {self.recorded_sha256[0][:12]}, "
-                f"now {str(self.current_sha256)[:12]}): scenes and paper values come from "
-                "the current file"
+                f"{self.file} ({str(self.current_sha256)[:12]}) is used"
             )
         if not self.recorded_sha256:
             return "no sha256 recorded"
+        recorded = self.recorded_sha256[0][:12]
+        if self.current_sha256 != self.recorded_sha256[0]:
+            return (
+                f"CHANGED since the runs (recorded {recorded}, now "
+                f"{str(self.current_sha256)[:12]}): scenes and paper values come from the "
+                "current file"
+            )
+        if self.changed:
+            edited = ", ".join(dict.fromkeys(self.changed))
+            return (
+                f"CHANGED since the runs (recorded {recorded}): {edited} "
+                f"differs now; {self.file}, which has the recorded sha256, is used"
+            )
         return "matches the runs"
 
     def scene(self, sweep: Mapping[str, Any]) -> Any:
@@ -419,15 +429,20 @@ def find_scenarios(
                 cands.append(base / f)
         cands += header_files + extra + bundled
         matches, problems = [], []
+        recorded = {Path(f).resolve() for f in src.recorded_files}
         for c in dict.fromkeys(cands):
             if not c.is_file():
                 continue
             sc = load(c)
             if isinstance(sc, Exception):
                 problems.append(f"{c.name}: {str(sc).splitlines()[0] if str(sc) else sc}")
+                if c.resolve() in recorded:
+                    src.changed.append(f"{c} (no longer loads)")
                 continue
             if sc.base_name == src.name:
                 matches.append(sc)
+                if c.resolve() in recorded and sc.sha256 not in src.recorded_sha256:
+                    src.changed.append(str(c))
         if not matches:
             src.problem = "; ".join(problems) or "no file with this scenario name"
             continue
@@ -1055,10 +1070,14 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     """report.md and report.csv for the pytest-benchmark session, from run-shaped rows.
 
     rows look like run records (scenario, query, planner, variant, status,
-    valid, time_s, metrics or flat metric keys, ...). The session hook passes
-    reports/pytest-benchmark as out_dir. Paper values come from the bundled
-    scenario files of the same name.
+    valid, time_s, metrics nested or flat, ...); the session hook passes
+    reports/pytest-benchmark as out_dir. report.csv has the columns of
+    runs.csv (plus time_min_s and rounds when the rows carry them); report.md
+    has the same tables as report.md of a run directory. Paper values come
+    from the bundled scenario files of the same name.
     """
+    from tunnelbench.bench.records import git_info, machine_info
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = [dict(r) for r in rows]
@@ -1070,15 +1089,20 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     }
     frame = run_frame(runs, order)
     summary = summary_table(frame)
-    csv = write_csv(summary, out_dir / "report.csv")
+    extra = [c for c in ("time_min_s", "rounds") if c in frame.columns]
+    table = frame.loc[:, [*RUN_COLUMNS, *extra]]
+    csv = write_csv(table, out_dir / "report.csv")
+    header = {"machine": machine_info(), "git": git_info(), "time": _now()}
     md = [
         "# pytest-benchmark: tunnelbench planners",
         "",
-        f"{len(frame)} runs. Success rate = valid solved runs / runs; medians [q25, q75] "
-        "over valid runs.",
+        f"{len(frame)} benchmarks; time_s is pytest-benchmark's median over its rounds. "
+        "Success = valid solved / benchmarks (the path of the last round is validated).",
         "",
+        provenance_markdown([header]),
     ]
-    ratios_all: list[_Ratios] = []
+    all_ratios: list[_Ratios] = []
+    plain = False
     for name, sweep in _scenario_order(frame):
         sub = summary[summary["scenario"] == name]
         md += [f"## {name}", "", metrics_markdown(sub), ""]
@@ -1086,12 +1110,26 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
         if sweep or src is None or src.scenario is None:
             continue
         queries = list(src.scenario.queries)
-        rows_ = paper_rows(sub, name, queries)
-        if rows_:
-            md += [f"### {name}: paper vs ours", "", md_table(PAPER_HEADERS, rows_), ""]
+        paper = paper_rows(sub, name, queries)
+        if paper:
+            plain = True
             ratios = role_ratios(sub, name, queries)
-            ratios_all += ratios
+            all_ratios += ratios
+            md += [f"### {name}: paper vs ours", "", md_table(PAPER_HEADERS, paper), ""]
             md += [claims_markdown(ratios, name, _missing_roles(sub)), ""]
+    if plain:
+        md += [
+            "## The paper's claims over all scenarios",
+            "",
+            claims_markdown(all_ratios, "all scenarios", _missing_roles(summary)),
+            "",
+        ]
     report = out_dir / "report.md"
     report.write_text("\n".join(md), encoding="utf-8")
-    return {"report.md": report, "report.csv": csv}
+    return {"report.csv": csv, "report.md": report}
+
+
+def _now() -> str:
+    from tunnelbench.bench.records import now
+
+    return now()
