@@ -189,13 +189,15 @@ def path_figure(
     for c in scene.obstacles:
         ax.add_patch(Circle((c.y, c.x), c.r, facecolor="0.85", edgecolor="black", hatch="xx", lw=1))
         if c.name:
+            # On the wall side of the obstacle, away from the paths in the middle.
+            up = c.x >= 0
             ax.annotate(
                 c.name,
-                (c.y, c.x + c.r),
-                xytext=(0, 3),
+                (c.y, c.x + (c.r if up else -c.r)),
+                xytext=(0, 3 if up else -3),
                 textcoords="offset points",
                 ha="center",
-                va="bottom",
+                va="bottom" if up else "top",
                 fontsize=8,
             )
 
@@ -411,7 +413,9 @@ def sweep_figure(
     table = pd.DataFrame(rows).sort_values(["variant", "value"])
     fig = Figure(figsize=(13, 3.8), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, 3)
-    for i, (variant, g) in enumerate(table.groupby("variant", sort=True)):
+    order = sorted(table["variant"].unique(), key=lambda v: (v not in _FIXED, v))
+    for i, variant in enumerate(order):
+        g = table[table["variant"] == variant]
         c = colours.get(variant, "tab:gray")
         # Coinciding lines would hide each other: earlier variants draw wider.
         style = {"color": c, "lw": max(1.0, 4.2 - 0.55 * i), "ms": max(3.5, 10.0 - 1.1 * i)}

@@ -654,7 +654,8 @@ def predictor_section(out_dir: Path, sources: Mapping[str, ScenarioSource], n_po
         f"Computed at report time (DIR/predictor/ holds no study): {n_poses} poses per "
         f"scenario, seed {PREDICTOR_SEED}, so that `report` stays fast; "
         "`tunnelbench study predictor` runs the full study. The confusion counts are "
-        "reproducible; the throughput figures are timings of this machine now and vary.",
+        "reproducible; the throughput figures are timings of this machine now and vary. "
+        "Each scenario is studied as its file stands (swept values are not studied apart).",
         "",
     ]
     for name, src in sources.items():
@@ -926,34 +927,32 @@ def render_report(
             md += [f"![success and time against {key}](figures/{png.name})", ""]
             src = sources.get(base)
             links = []
-            for name in names:
-                scene = (
-                    src.scene(frame[frame["scenario"] == name]["sweep"].iloc[0]) if src else None
+            for name, qname in _sweep_picks(sub_runs, names):
+                here = sub_runs[sub_runs["scenario"] == name]
+                scene = src.scene(here["sweep"].iloc[0]) if src else None
+                q = next((q for q in _queries_of(src, frame, name) if q.name == qname), None)
+                if scene is None or q is None:
+                    continue
+                png = figures.path_figure(
+                    scene,
+                    q,
+                    here[here["query"] == qname],
+                    colours,
+                    fig_dir / f"paths_{_slug(name)}_{_slug(qname)}.png",
+                    f"{name}: {qname}",
                 )
-                queries = _queries_of(src, frame, name)
-                here = frame[frame["scenario"] == name]
-                for qname in here["query"].unique():
-                    q = next((q for q in queries if q.name == qname), None)
-                    if scene is None or q is None:
-                        continue
-                    png = figures.path_figure(
-                        scene,
-                        q,
-                        here[here["query"] == qname],
-                        colours,
-                        fig_dir / f"paths_{_slug(name)}_{_slug(qname)}.png",
-                        f"{name}: {qname}",
-                    )
-                    keep(png)
-                    links.append(f"[{name} {qname}](figures/{png.name})")
+                keep(png)
+                links.append(f"[{name} {qname}](figures/{png.name})")
             if links:
-                md += ["Path figures per value: " + ", ".join(links), ""]
+                md += [
+                    "Path figures at the smallest and largest value and wherever the set of "
+                    "variants with a valid run changes: " + ", ".join(links),
+                    "",
+                ]
     md += ["## Failed and invalid runs", "", _failure_markdown(frame)]
     md += ["## Predictor vs exact collision", ""]
     md += [
-        predictor_section(
-            out_dir, {n: sources[n] for n, _ in plain if n in sources}, predictor_poses
-        ),
+        predictor_section(out_dir, sources, predictor_poses),
         "",
     ]
 
@@ -1007,6 +1006,27 @@ def _missing_roles(summary: pd.DataFrame) -> str:
         elif not sel["valid_runs"].sum():
             parts.append(f"{variant} has no valid run ({int(sel['runs'].sum())} runs)")
     return "; ".join(parts)
+
+
+def _sweep_picks(frame: pd.DataFrame, names: Sequence[str]) -> list[tuple[str, str]]:
+    """(scenario, query) pairs of a sweep worth a path figure.
+
+    Per query: the first and last swept value (in sweep order) and every value
+    where the set of variants with a valid run differs from the previous
+    value's. This bounds the figures (and the time) of long sweeps.
+    """
+    picks = []
+    for qname in frame["query"].unique():
+        prev, chosen = None, []
+        here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
+        for k, name in enumerate(here):
+            runs = frame[(frame["scenario"] == name) & (frame["query"] == qname)]
+            ok = frozenset(_valid(runs)["variant"])
+            if k in (0, len(here) - 1) or ok != prev:
+                chosen.append(name)
+            prev = ok
+        picks += [(name, qname) for name in chosen]
+    return picks
 
 
 def _sweep_markdown(frame: pd.DataFrame) -> str:
