@@ -52,30 +52,35 @@ class FieldParams:
     paper_grid: float = 0.1
 
 
+def wall_field(d: np.ndarray, width: float, p: FieldParams) -> np.ndarray:
+    """Eq. 3 (symmetric reading) as a function of the distance d to the nearer wall.
+
+    d < 0 lies past the wall. The middle piece uses psi1 = 1 / (W - 2t) and
+    psi2 = 1 - t / (W - 2t), which give the paper's 5/22 and 9/11 for
+    W = 6 m and t = 0.8 m and make the pieces continuous for any width.
+    """
+    d = np.asarray(d, dtype=float)
+    t = p.t
+    psi1 = 1.0 / (width - 2 * t)
+    psi2 = 1.0 - t / (width - 2 * t)
+    depth = t - (np.maximum(d, 0.0) if p.beyond_wall == "clamp" else d)
+    near = p.eta_road1 * (np.exp(p.rate * np.minimum(depth, 700.0)) + p.psi)
+    middle = p.eta_road2 * (np.sin(math.pi * (psi1 * d + psi2)) + 1.0)
+    return np.where(d <= t, near, middle)
+
+
 def tunnel_field(x: np.ndarray, width: float, p: FieldParams) -> np.ndarray:
     """Eq. 3 at lateral positions x (tunnel frame, centre line at x = 0).
 
-    The middle piece uses psi1 = 1 / (W - 2t) and psi2 = 1 - t / (W - 2t),
-    which give the paper's 5/22 and 9/11 for W = 6 m and t = 0.8 m and make
-    the three pieces continuous for any width.
+    Symmetric about the centre line unless left_piece = "as-printed", which
+    keeps the paper's exp(rate (x - t)) between the left wall and x = t.
     """
     u = np.asarray(x, dtype=float) + width / 2  # distance from the left wall
-    w, t = width, p.t
-    psi1 = 1.0 / (w - 2 * t)
-    psi2 = 1.0 - t / (w - 2 * t)
-    middle = p.eta_road2 * (np.sin(math.pi * (psi1 * u + psi2)) + 1.0)
-    # Depth into the wall zone, measured from its inner edge; > t past a wall.
-    left_depth = t - u
-    right_depth = u - (w - t)
-    if p.beyond_wall == "clamp":
-        left_depth = np.minimum(left_depth, t)
-        right_depth = np.minimum(right_depth, t)
-    left = p.eta_road1 * (np.exp(p.rate * left_depth) + p.psi)
+    field = wall_field(np.minimum(u, width - u), width, p)
     if p.left_piece == "as-printed":
-        # exp(rate (x - t)) as printed; only inside the tunnel, see beyond_wall.
-        left = np.where(u >= 0, p.eta_road1 * (np.exp(-p.rate * left_depth) + p.psi), left)
-    right = p.eta_road1 * (np.exp(p.rate * right_depth) + p.psi)
-    return np.where(u <= t, left, np.where(u >= w - t, right, middle))
+        printed = p.eta_road1 * (np.exp(p.rate * (u - p.t)) + p.psi)
+        field = np.where((u >= 0) & (u <= p.t), printed, field)
+    return field
 
 
 def tunnel_field_peaks(width: float, p: FieldParams) -> tuple[float, ...]:

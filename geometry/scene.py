@@ -18,6 +18,7 @@ from tunnelbench.geometry.field import (
     obstacle_field,
     tunnel_field,
     tunnel_field_peaks,
+    wall_field,
 )
 from tunnelbench.geometry.footprint import Footprint, as_poses, body_to_world
 from tunnelbench.geometry.occupancy import OccupancyGrid
@@ -125,7 +126,7 @@ class Scene:
             # The field only grows towards a wall, so the vertex nearest to a
             # wall holds the maximum: one evaluation per pose.
             gap = np.minimum(vx.min(axis=1) + half, half - vx.max(axis=1))
-            u = tunnel_field(gap - half, self.tunnel.width, self.field)
+            u = wall_field(gap, self.tunnel.width, self.field)
         else:
             # Monotone along an edge between peaks: vertices and peak crossings.
             u = tunnel_field(vx, self.tunnel.width, self.field).max(axis=1)
@@ -178,7 +179,7 @@ class Scene:
             lo = snap(np.column_stack([vx.min(axis=1), np.zeros(len(vx))]))[:, 0]
             hi = snap(np.column_stack([vx.max(axis=1), np.zeros(len(vx))]))[:, 0]
             gap = np.minimum(lo + half, half - hi)
-            u = tunnel_field(gap - half, self.tunnel.width, self.field)
+            u = wall_field(gap, self.tunnel.width, self.field)
             pts = snap(body_to_world(poses[near], self._paper_samples)) if near.any() else None
         if near.any():
             rows = np.flatnonzero(near)

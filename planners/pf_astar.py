@@ -190,68 +190,87 @@ class _LatticePlanner(Planner):
         headings_l = headings.tolist()
         # As in Algorithm 2 a state is a lattice node; with heading_states it is
         # also the step that entered it, which decides the turn out of it.
+        # Motions are checked lazily: a child is queued once its arrival pose
+        # is free, and the whole motion into it is checked when it is popped.
         GOAL = ("goal",)
         start = (0, 0, -1)
-        g_cost: dict[Any, float] = {start: 0.0}
-        entered_by: dict[Any, int] = {start: -1}
-        parent: dict[Any, Any] = {start: None}
+
+        def into(via: tuple, c: int) -> np.ndarray:
+            """Poses of the motion from state via along step c: turn, then drive."""
+            poses, starts, ends = table(entered_by[via])
+            vx, vy = sx + via[0] * lateral, sy + direction * via[1] * step
+            return poses[starts[c] : ends[c] + 1] + np.array([vx, vy, 0.0])
+
+        def goal_free(via: tuple) -> bool:
+            vx, vy = sx + via[0] * lateral, sy + direction * via[1] * step
+            theta = float(_heading(np.array([gx - vx, gy - vy]), direction))
+            th_in = enter_heading[entered_by[via]]
+            motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, gth]])
+            return checker.motion_free(motion, check)
+
+        g_cost: dict[Any, float] = {}
+        entered_by: dict[Any, int] = {}
+        parent: dict[Any, Any] = {}
         closed: set[Any] = set()
         counter = 0
-        open_heap = [(evaluate(0.0, h(sx, sy), sth, 0.0), 0.0, counter, start)]
+        # heap entries: f, h, tie-break, state, parent state, entering step, g
+        open_heap = [(evaluate(0.0, h(sx, sy), sth, 0.0), 0.0, 0, start, None, -1, 0.0)]
         expansions = 0
         while open_heap:
             if deadline.expired():
                 return _Outcome(None, expansions, True)
-            _, _, _, node = heapq.heappop(open_heap)
+            _, _, _, node, via, c_in, g = heapq.heappop(open_heap)
             if node in closed:
                 continue
             if node == GOAL:
+                if not goal_free(via):
+                    continue
+                parent[node] = via
                 return _Outcome(
                     _trace(parent, node, sx, sy, lateral, step * direction, problem.goal),
                     expansions,
                     False,
                 )
-            closed.add(node)
-            expansions += 1
             i, j, _ = node
             x, y = sx + i * lateral, sy + direction * j * step
-            entered = entered_by[node]
-            th = enter_heading[entered]
-            g = g_cost[node]
-            children: list[tuple[Any, float, float, float, int]] = []  # key, x, y, theta, c
-            risk_at: list[float] = []
-            if j < rows and not (p.fit_rows and j == rows - 1):
-                poses, starts, ends = table(entered)
-                blocked, risk = checker.blocked_and_risk(poses + np.array([x, y, 0.0]))
-                hit = np.logical_or.reduceat(blocked, starts).tolist()
-                arrival_risk = risk[ends].tolist()
-                cy = y + direction * step
+            grows = j < rows and not (p.fit_rows and j == rows - 1)
+            cy = y + direction * step
+            # One predictor call: the motion into this node (checked only now,
+            # lazily) and the arrival poses of its children.
+            motion = into(via, c_in) if via is not None else np.zeros((0, 3))
+            arrive = (
+                np.column_stack([x + shifts, np.full(m, cy), headings])
+                if grows
+                else np.zeros((0, 3))
+            )
+            blocked, risk = checker.blocked_and_risk(np.vstack([motion, arrive]))
+            if blocked[: len(motion)].any():
+                continue
+            closed.add(node)
+            parent[node], entered_by[node], g_cost[node] = via, c_in, g
+            expansions += 1
+            if grows:
+                blocked_l = blocked[len(motion) :].tolist()
+                risk_l = risk[len(motion) :].tolist()
                 for c in range(m):
                     cx = x + shifts_l[c]
                     key = (i + offsets_l[c], j + 1, c if p.heading_states else 0)
-                    if hit[c] or abs(cx) >= half or key in closed:
+                    if blocked_l[c] or abs(cx) >= half or key in closed:
                         continue
                     if j == 0 and not first_ok[c]:
                         continue
-                    children.append((key, cx, cy, headings_l[c], c))
-                    risk_at.append(arrival_risk[c])
+                    new_g = g + math.hypot(shifts_l[c], step)
+                    hh = h(cx, cy)
+                    counter += 1
+                    f = evaluate(new_g, hh, headings_l[c], risk_l[c])
+                    heapq.heappush(open_heap, (f, hh, counter, key, node, c, new_g))
             dy, dx = abs(gy - y), gx - x
             if dy <= connect + 1e-9 and dy > 1e-12 and abs(dx) <= end_slope * dy + 1e-12:
                 theta = float(_heading(np.array([dx, gy - y]), direction))
-                motion = np.array([[x, y, th], [x, y, theta], [gx, gy, theta], [gx, gy, gth]])
-                if checker.motion_free(motion, check):
-                    children.append((GOAL, gx, gy, theta, -1))
-                    risk_at.append(0.0)  # h = 0 at the goal: the risk cannot matter
-            for (key, cx_, cy_, theta, c), r in zip(children, risk_at, strict=True):
-                new_g = g + math.hypot(cx_ - x, cy_ - y)
-                if new_g >= g_cost.get(key, math.inf) - 1e-12:
-                    continue
-                g_cost[key] = new_g
-                entered_by[key] = c
-                parent[key] = node
-                hh = 0.0 if key is GOAL else h(cx_, cy_)
+                new_g = g + math.hypot(dx, dy)
                 counter += 1
-                heapq.heappush(open_heap, (evaluate(new_g, hh, theta, r), hh, counter, key))
+                f = evaluate(new_g, 0.0, theta, 0.0)
+                heapq.heappush(open_heap, (f, 0.0, counter, GOAL, node, -1, new_g))
         return _Outcome(None, expansions, False)
 
     # ----- smoothing (Sec. 3.4) -------------------------------------------------
