@@ -9,6 +9,8 @@ from tunnelbench.geometry.footprint import PRESETS, Footprint, as_poses, body_to
 from tunnelbench.geometry.metrics import (
     MetricSettings,
     densify,
+    densify_polylines,
+    densify_segments,
     evaluate_path,
     path_length,
     validate,
@@ -29,6 +31,8 @@ __all__ = [
     "as_poses",
     "body_to_world",
     "densify",
+    "densify_polylines",
+    "densify_segments",
     "evaluate_path",
     "obstacle_field",
     "path_length",

@@ -138,27 +138,49 @@ def heading_metrics(path: np.ndarray) -> dict[str, float]:
     }
 
 
-def densify(path: np.ndarray, reach: float, max_move: float) -> np.ndarray:
-    """Interpolated poses such that no point of the outline moves more than max_move.
+def densify_segments(
+    starts: np.ndarray, deltas: np.ndarray, reach: float, max_move: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Poses along straight motions start -> start + delta, each end excluded.
 
     A point at distance r <= reach from the origin moves at most
-    |dp| + r |dtheta| between two poses, so each segment gets
-    ceil((|dp| + reach |dtheta|) / max_move) sub-steps.
+    |dp| + r |dtheta| along a motion, so each one gets
+    ceil((|dp| + reach |dtheta|) / max_move) sub-steps. Returns the poses and
+    the index of the motion each belongs to.
     """
+    starts = np.asarray(starts, dtype=float).reshape(-1, 3)
+    deltas = np.asarray(deltas, dtype=float).reshape(-1, 3).copy()
+    deltas[:, 2] = wrap(deltas[:, 2])
+    move = np.hypot(deltas[:, 0], deltas[:, 1]) + reach * np.abs(deltas[:, 2])
+    n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
+    owner = np.repeat(np.arange(len(n)), n)
+    t = (np.arange(owner.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
+    return starts[owner] + t[:, None] * deltas[owner], owner
+
+
+def densify(path: np.ndarray, reach: float, max_move: float) -> np.ndarray:
+    """Interpolated poses of a path such that no outline point moves more than max_move."""
     path = as_poses(path)
     if len(path) < 2:
         return path.copy()
-    dxy = np.diff(path[:, :2], axis=0)
-    dth = wrap(np.diff(path[:, 2]))
-    move = np.hypot(dxy[:, 0], dxy[:, 1]) + reach * np.abs(dth)
-    n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
-    seg = np.repeat(np.arange(len(n)), n)
-    t = (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    out = np.empty((len(seg) + 1, 3))
-    out[:-1, :2] = path[seg, :2] + t[:, None] * dxy[seg]
-    out[:-1, 2] = path[seg, 2] + t * dth[seg]
-    out[-1] = path[-1]
-    return out
+    poses, _ = densify_segments(path[:-1], np.diff(path, axis=0), reach, max_move)
+    return np.vstack([poses, path[-1:]])
+
+
+def densify_polylines(
+    polylines: np.ndarray, reach: float, max_move: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Densified poses of P polylines (P, S + 1, 3) and the polyline of each pose.
+
+    Shared segment ends are kept once; every polyline's last pose is included.
+    """
+    polylines = np.asarray(polylines, dtype=float)
+    n_poly, n_pts = polylines.shape[:2]
+    a = polylines[:, :-1].reshape(-1, 3)
+    d = (polylines[:, 1:] - polylines[:, :-1]).reshape(-1, 3)
+    poses, seg = densify_segments(a, d, reach, max_move)
+    owner = np.concatenate([seg // (n_pts - 1), np.arange(n_poly)])
+    return np.concatenate([poses, polylines[:, -1]]), owner
 
 
 def evaluate_path(

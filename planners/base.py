@@ -19,7 +19,7 @@ from typing import Any, ClassVar, Literal
 
 import numpy as np
 
-from tunnelbench.geometry import Scene, densify, wrap
+from tunnelbench.geometry import Scene, densify, densify_polylines
 
 CollisionModel = Literal["predictor", "exact", "grid"]
 
@@ -132,24 +132,20 @@ class CollisionChecker:
         dense = densify(path, self.scene.footprint.reach, max_move)
         return not bool(self.blocked(dense).any())
 
+    def polylines_free(self, polylines: np.ndarray, max_move: float) -> np.ndarray:
+        """Free-or-not of P polylines (P, S + 1, 3) in one batched call."""
+        polylines = np.asarray(polylines, dtype=float)
+        if not len(polylines):
+            return np.zeros(0, dtype=bool)
+        poses, owner = densify_polylines(polylines, self.scene.footprint.reach, max_move)
+        hit = self.blocked(poses)
+        return ~np.bincount(owner, weights=hit, minlength=len(polylines)).astype(bool)
+
     def motions_free(self, starts: np.ndarray, ends: np.ndarray, max_move: float) -> np.ndarray:
         """Free-or-not of many straight motions at once (one batched call)."""
         starts = np.asarray(starts, dtype=float).reshape(-1, 3)
         ends = np.asarray(ends, dtype=float).reshape(-1, 3)
-        if not len(starts):
-            return np.zeros(0, dtype=bool)
-        reach = self.scene.footprint.reach
-        d = ends - starts
-        d[:, 2] = wrap(d[:, 2])
-        move = np.hypot(d[:, 0], d[:, 1]) + reach * np.abs(d[:, 2])
-        n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
-        owner = np.repeat(np.arange(len(n)), n + 1)
-        t = (np.arange(owner.size) - np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)) / np.repeat(
-            n, n + 1
-        )
-        poses = starts[owner] + t[:, None] * d[owner]
-        hit = self.blocked(poses)
-        return ~np.bincount(owner, weights=hit, minlength=len(n)).astype(bool)
+        return self.polylines_free(np.stack([starts, ends], axis=1), max_move)
 
 
 def start_goal_problems(problem: Problem, checker: CollisionChecker) -> str:

@@ -592,7 +592,7 @@ class HybridAStar(Planner):
             poses, arc_len, direction, kappa = prims.expand(node.pose, theta_max)
             ok = (poses[..., 1] >= y_lo).all(axis=1) & (poses[..., 1] <= y_hi).all(axis=1)
             starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
-            free = ok & _batch_free(checker, starts, vstep)
+            free = ok & checker.polylines_free(starts, vstep)
             length = prims.length
             for i in np.flatnonzero(free):
                 end = poses[i, -1]
@@ -625,27 +625,3 @@ def _within(poses: np.ndarray, theta_max: float, y_lo: float, y_hi: float) -> bo
         and (poses[:, 1] >= y_lo).all()
         and (poses[:, 1] <= y_hi).all()
     )
-
-
-def _batch_free(checker: CollisionChecker, polylines: np.ndarray, max_move: float) -> np.ndarray:
-    """Free-or-not of P polylines (P, S + 1, 3), moving linearly between poses.
-
-    One batched blocked() call over all of them: each segment is cut so no
-    outline point moves more than max_move, as metrics.densify and
-    CollisionChecker.motions_free do, but shared segment ends are checked
-    once.
-    """
-    n_poly, n_pts = polylines.shape[:2]
-    if n_poly == 0:
-        return np.zeros(0, dtype=bool)
-    a = polylines[:, :-1].reshape(-1, 3)
-    d = (polylines[:, 1:] - polylines[:, :-1]).reshape(-1, 3)
-    reach = checker.scene.footprint.reach
-    move = np.hypot(d[:, 0], d[:, 1]) + reach * np.abs(d[:, 2])
-    n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
-    seg = np.repeat(np.arange(len(n)), n)
-    t = (np.arange(seg.size) - np.repeat(np.cumsum(n) - n, n)) / np.repeat(n, n)
-    poses = np.concatenate([a[seg] + t[:, None] * d[seg], polylines[:, -1]])
-    owner = np.concatenate([seg // (n_pts - 1), np.arange(n_poly)])
-    hit = checker.blocked(poses)
-    return ~np.bincount(owner, weights=hit, minlength=n_poly).astype(bool)

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from tunnelbench.geometry import wrap
+from tunnelbench.geometry import densify_polylines, wrap
 from tunnelbench.geometry.metrics import motion_heading
 from tunnelbench.planners.base import (
     CollisionChecker,
@@ -324,19 +324,10 @@ def _trace(
 def _motion_poses(
     starts: np.ndarray, ends: np.ndarray, reach: float, max_move: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Poses along straight motions (linear in x, y, theta) and the motion of each.
-
-    No point within reach of the origin moves more than max_move between two
-    consecutive poses; both ends are included.
-    """
-    d = ends - starts
-    d[:, 2] = wrap(d[:, 2])
-    move = np.hypot(d[:, 0], d[:, 1]) + reach * np.abs(d[:, 2])
-    n = np.maximum(1, np.ceil(move / max_move).astype(np.int64))
-    owner = np.repeat(np.arange(len(n)), n + 1)
-    first = np.repeat(np.cumsum(n + 1) - (n + 1), n + 1)
-    t = (np.arange(owner.size) - first) / np.repeat(n, n + 1)
-    return starts[owner] + t[:, None] * d[owner], owner
+    """Poses along straight motions, both ends included, and the motion of each."""
+    poses, owner = densify_polylines(np.stack([starts, ends], axis=1), reach, max_move)
+    order = np.argsort(owner, kind="stable")
+    return poses[order], owner[order]
 
 
 def _assemble(
@@ -379,22 +370,39 @@ def _assemble(
     return np.array(out)
 
 
-def _check_common(p: Any) -> str:
-    if p.collision not in _COLLISION_MODELS:
-        return f"collision must be one of {', '.join(_COLLISION_MODELS)} (got {p.collision!r})"
-    if p.subdivisions < 1:
-        return f"subdivisions must be >= 1 (got {p.subdivisions})"
-    if p.step_m < 0 or p.step_frac <= 0:
-        return "step_m must be >= 0 and step_frac > 0"
-    if p.check_step_m < 0 or p.check_frac <= 0:
-        return "check_step_m must be >= 0 and check_frac > 0"
-    if p.b <= 0:
-        return f"b must be > 0 (got {p.b})"
-    if p.connect_steps < 1:
-        return f"connect_steps must be >= 1 (got {p.connect_steps})"
-    if p.end_units <= 0:
-        return f"end_units must be > 0 (got {p.end_units})"
-    return ""
+@dataclass(frozen=True)
+class LatticeParams:
+    """Hyperparameters of the lattice search shared by pf-astar and weighted-astar."""
+
+    step_m: float = 0.0
+    step_frac: float = 1 / 6
+    subdivisions: int = 5
+    b: float = 1.0
+    collision: str = "predictor"
+    check_step_m: float = 0.0
+    check_frac: float = 0.05
+    connect_steps: float = 1.5
+    end_units: float = 1.0
+    fit_rows: bool = True
+    heading_states: bool = False
+
+    def check(self) -> str:
+        if self.collision not in _COLLISION_MODELS:
+            models = ", ".join(_COLLISION_MODELS)
+            return f"collision must be one of {models} (got {self.collision!r})"
+        if self.subdivisions < 1:
+            return f"subdivisions must be >= 1 (got {self.subdivisions})"
+        if self.step_m < 0 or self.step_frac <= 0:
+            return "step_m must be >= 0 and step_frac > 0"
+        if self.check_step_m < 0 or self.check_frac <= 0:
+            return "check_step_m must be >= 0 and check_frac > 0"
+        if self.b <= 0:
+            return f"b must be > 0 (got {self.b})"
+        if self.connect_steps < 1:
+            return f"connect_steps must be >= 1 (got {self.connect_steps})"
+        if self.end_units <= 0:
+            return f"end_units must be > 0 (got {self.end_units})"
+        return ""
 
 
 @register("pf-astar")
@@ -429,25 +437,14 @@ class PFAStar(_LatticePlanner):
     """
 
     @dataclass(frozen=True)
-    class Params:
-        step_m: float = 0.0
-        step_frac: float = 1 / 6
-        subdivisions: int = 5
-        b: float = 1.0
+    class Params(LatticeParams):
         k: float = 0.1
-        collision: str = "predictor"
-        check_step_m: float = 0.0
-        check_frac: float = 0.05
-        connect_steps: float = 1.5
-        end_units: float = 1.0
-        fit_rows: bool = True
-        heading_states: bool = False
         smooth: bool = True
         min_turn_rad: float = 1e-6
         corner_reach: float = 0.5
 
         def check(self) -> str:
-            bad = _check_common(self)
+            bad = super().check()
             if bad:
                 return bad
             if not 0 < self.corner_reach <= 0.5:
@@ -484,22 +481,7 @@ class WeightedAStar(_LatticePlanner):
     (false): the same meaning as for pf-astar.
     """
 
-    @dataclass(frozen=True)
-    class Params:
-        step_m: float = 0.0
-        step_frac: float = 1 / 6
-        subdivisions: int = 5
-        b: float = 1.0
-        collision: str = "predictor"
-        check_step_m: float = 0.0
-        check_frac: float = 0.05
-        connect_steps: float = 1.5
-        end_units: float = 1.0
-        fit_rows: bool = True
-        heading_states: bool = False
-
-        def check(self) -> str:
-            return _check_common(self)
+    Params = LatticeParams
 
     def _settings(self, problem: Problem) -> _Search:
         return _Search(b=self.params.b, k=0.0, risk_heuristic=False, P_T=math.inf)
