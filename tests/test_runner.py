@@ -355,3 +355,19 @@ def test_replay_gives_the_same_path(tmp_path, capsys):
     assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", str(index)]) == 0
     assert "same path: yes" in capsys.readouterr().out
     assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", "99"]) == 2
+
+
+def test_dask_executor_without_dask_is_one_line(tmp_path, monkeypatch, capsys):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "distributed" else real(name, *a),
+    )
+    argv = ["run", "--executor", "dask", "--scheduler", "tcp://127.0.0.1:8786"]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install" in err[0]
+    assert not (tmp_path / "out").exists()  # nothing written
