@@ -346,6 +346,7 @@ class Slot:
         self.conn: Connection | None = None
         self.task: Task | None = None
         self.deadline = float("inf")
+        self.submitted = 0.0
         self.started: float | None = None
         self.planning_pid: int | None = None
 
@@ -428,6 +429,7 @@ class Slot:
         self.conn.send(("run", task))
         self.task = task
         self.state = "busy"
+        self.submitted = time.monotonic()
         self.started = None
         self.planning_pid = None
         self.deadline = time.monotonic() + hard_deadline_s(task["budget_s"]) + BACKSTOP_S
@@ -471,7 +473,7 @@ class Slot:
                 f"worker {self.name} did not start within {STARTUP_TIMEOUT_S:g} s; "
                 f"see {self.log_path}"
             )
-        elapsed = time.monotonic() - (self.started or self.deadline)
+        elapsed = time.monotonic() - (self.started or self.submitted)
         self.kill()
         return self._finish(timeout_outcome(self.task["budget_s"], max(elapsed, 0.0)))
 
