@@ -10,7 +10,7 @@ quality beside time. Seeded OMPL planners share this process's RNG stream
 from __future__ import annotations
 
 import pytest
-from helpers import SCENARIOS
+from helpers import DEMO_PLANNER, SCENARIOS
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
 from tunnelbench.bench.scenario import load_scenario
@@ -31,7 +31,8 @@ def scenarios():
     }
 
 
-@pytest.mark.parametrize("planner", available())
+# The test suite's throwaway third-party planner is not part of the reference results.
+@pytest.mark.parametrize("planner", [p for p in available() if p != DEMO_PLANNER])
 @pytest.mark.parametrize(("scenario", "query"), CASES)
 def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     sc = scenarios[scenario]
