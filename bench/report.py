@@ -374,6 +374,19 @@ def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
     node[parts[-1]] = value
 
 
+def _tables(
+    runs: list[dict[str, Any]], sources: dict[str, Any]
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The run frame (queries in file order) and its summary."""
+    order = {
+        n: [q.name for q in s.scenario.queries]
+        for n, s in sources.items()
+        if s.scenario is not None
+    }
+    frame = run_frame(runs, order)
+    return frame, summary_table(frame)
+
+
 def find_scenarios(
     runs: Sequence[Mapping[str, Any]],
     headers: Sequence[Mapping[str, Any]],
@@ -795,13 +808,7 @@ def render_report(
     if not runs:
         raise UserError(f"{out_dir / RUNS_FILE}: no run records (nothing to report)")
     sources = find_scenarios(runs, headers, scenario_files, base=out_dir)
-    order = {
-        n: [q.name for q in s.scenario.queries]
-        for n, s in sources.items()
-        if s.scenario is not None
-    }
-    frame = run_frame(runs, order)
-    summary = summary_table(frame)
+    frame, summary = _tables(runs, sources)
     written: dict[str, Path] = {}
 
     def keep(path: Path) -> None:
@@ -1102,13 +1109,7 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = [dict(r) for r in rows]
     sources = find_scenarios(runs, [], None)
-    order = {
-        n: [q.name for q in s.scenario.queries]
-        for n, s in sources.items()
-        if s.scenario is not None
-    }
-    frame = run_frame(runs, order)
-    summary = summary_table(frame)
+    frame, summary = _tables(runs, sources)
     extra = [c for c in ("time_min_s", "rounds") if c in frame.columns]
     table = frame.loc[:, [*RUN_COLUMNS, *extra]]
     csv = write_csv(table, out_dir / "report.csv")
