@@ -534,17 +534,21 @@ def run_local(
     try:
         for slot in slots:
             slot.spawn()
+
+        def feed(slot: Slot) -> None:
+            if slot.state == "down" and pending:
+                slot.spawn()
+            if slot.state == "idle" and pending:
+                try:
+                    slot.submit(pending[0])
+                except OSError:  # died while idle: start another
+                    slot.kill()
+                    return
+                pending.popleft()
+
         while pending or any(s.task is not None for s in slots):
             for slot in slots:
-                if slot.state == "down" and pending:
-                    slot.spawn()
-                if slot.state == "idle" and pending:
-                    try:
-                        slot.submit(pending[0])
-                    except OSError:  # died while idle: start another
-                        slot.kill()
-                        continue
-                    pending.popleft()
+                feed(slot)
             live = [s for s in slots if s.state in ("starting", "busy")]
             if not live:
                 continue
@@ -553,6 +557,7 @@ def run_local(
                 slot = next(s for s in live if s.conn is conn)
                 done = slot.receive()
                 if done is not None:
+                    feed(slot)  # the next run starts before this one is recorded
                     on_result(*done)
             now = time.monotonic()
             for slot in live:
