@@ -5,10 +5,11 @@ Convex prisms, each side wall a Box and each circular obstacle a Cylinder.
 The robot's prisms are shorter than the walls and cylinders, so every
 distance that FCL reports is the planar one.
 
-python-fcl has no batched query, so the loop over poses calls FCL once per
-pose and candidate pair; the candidates are narrowed first (walls always, and
-only the obstacles whose y range can matter), which keeps the cost per pose
-independent of the tunnel's length.
+python-fcl has no batched query, so FCL is called per pose and candidate
+pair. A vectorized broad phase comes first: obstacles are windowed in y
+(which keeps the cost per pose independent of the tunnel's length) and each
+pair gets a lower bound on its distance from axis-aligned boxes; FCL only
+decides the pairs that the bound cannot settle.
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
+import shapely
 
 from tunnelbench.geometry import Scene
 from tunnelbench.planners.base import (
@@ -105,36 +106,9 @@ def inradius(scene: Scene) -> float:
     Any pose whose origin lies within this distance of a wall or an obstacle
     overlaps it, at every heading: the basis of the holonomic bound.
     """
-    start, end = scene.footprint.edges
-    seg = end - start
-    t = np.clip(-(start * seg).sum(axis=1) / (seg * seg).sum(axis=1), 0.0, 1.0)
-    dist = np.hypot(*(start + t[:, None] * seg).T)
-    inside = _point_in_polygon(np.zeros(2), scene.footprint.key_points)
-    return float(dist.min()) if inside else 0.0
-
-
-def origin_overlaps(scene: Scene, x: float, y: float) -> str:
-    """What a pose with its origin at (x, y) overlaps at every heading, or ''.
-
-    The footprint holds the disc of radius inradius() about its origin, so an
-    origin that near a wall or an obstacle collides whatever the collision
-    model says (the predictor misses an obstacle the footprint swallows whole).
-    """
-    rho = inradius(scene)
-    if abs(x) > scene.tunnel.width / 2 - rho:
-        return "a wall"
-    for c in scene.obstacles:
-        if math.hypot(x - c.x, y - c.y) < c.r + rho:
-            return f"obstacle {c.name}"
-    return ""
-
-
-def _point_in_polygon(p: np.ndarray, poly: np.ndarray) -> bool:
-    a, b = poly, np.roll(poly, -1, axis=0)
-    crosses = (a[:, 1] > p[1]) != (b[:, 1] > p[1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xs = a[:, 0] + (p[1] - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
-    return bool((crosses & (xs > p[0])).sum() % 2)
+    outline = shapely.Polygon(scene.footprint.key_points)
+    origin = shapely.Point(0.0, 0.0)
+    return float(outline.exterior.distance(origin)) if outline.contains(origin) else 0.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -338,9 +312,8 @@ class HybridAStar(Planner):
     heuristic_weight > 1 inflates it (weighted A*: faster, bounded
     suboptimality instead of admissibility).
 
-    Outcomes: invalid_query when start or goal is blocked under the model
-    or has its origin within the footprint's inradius of a wall or obstacle
-    (it collides at every heading, which the predictor can miss); failed at
+    Outcomes: invalid_query when start or goal collides or is blocked under
+    the model (start_goal_problems checks both exactly); failed at
     once when the holonomic bound proves that no free corridor joins them,
     or when the open list empties; timeout when the budget runs out. Stats
     add nodes, analytic_shots (tried), analytic_shots_checked (past the
@@ -471,13 +444,6 @@ class HybridAStar(Planner):
             return done(Status.INVALID_QUERY, None, problems)
 
         start, goal = problem.start_pose, problem.goal_pose
-        overlaps = [
-            f"{name} overlaps {what} at every heading"
-            for name, pose in (("start", start), ("goal", goal))
-            if (what := origin_overlaps(scene, pose[0], pose[1]))
-        ]
-        if overlaps:
-            return done(Status.INVALID_QUERY, None, "; ".join(overlaps))
         theta_max = problem.theta_max
         lo, hi = scene.tunnel.y_range
         y_lo, y_hi = min(lo, start[1], goal[1]), max(hi, start[1], goal[1])
