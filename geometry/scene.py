@@ -205,13 +205,6 @@ class Scene:
         """World K1..K9 of each pose, (N, 9, 2), for plotting."""
         return self.footprint.outline(poses)
 
-    def inside(self, poses: np.ndarray) -> np.ndarray:
-        """Whether each pose's origin lies within the walls and the planning range."""
-        poses = as_poses(poses)
-        lo, hi = self.tunnel.y_range
-        half = self.tunnel.width / 2
-        return (np.abs(poses[:, 0]) < half) & (poses[:, 1] >= lo) & (poses[:, 1] <= hi)
-
     def occupancy(self, resolution: float, heading: float = 0.0) -> OccupancyGrid:
         """Grid-occupancy model of the planning range at a fixed heading."""
         return OccupancyGrid.build(self, resolution, heading)
