@@ -57,21 +57,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     from tunnelbench.bench.pathio import read_path_csv
     from tunnelbench.bench.scenario import load_scenario
-    from tunnelbench.geometry import evaluate_path, validate
+    from tunnelbench.geometry import validate_path
 
     sc = load_scenario(args.scenario)
     path = read_path_csv(args.path)
     query = sc.query(args.query) if args.query else None
-    metrics = evaluate_path(
+    report = validate_path(
         sc.scene,
         path,
         sc.metrics,
         start=query.start_pose if query else None,
         goal=query.goal_pose if query else None,
     )
-    reasons = validate(metrics, sc.scene, sc.metrics)
-    metrics["valid"] = not reasons
-    metrics["problems"] = "; ".join(reasons)
+    verdicts = ("collision_free", "certified", "drivable", "goal_reached")
+    metrics = {"valid": report.valid, **{k: report.metrics[k] for k in verdicts}}
+    metrics["goal_reached"] = "n/a (no --query)" if query is None else report.goal_reached
+    metrics["problems"] = "; ".join(report.problems)
+    metrics |= {k: v for k, v in report.metrics.items() if k not in metrics}
     if args.per_pose:
         import csv
 
@@ -152,6 +154,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "budget_s": budget,
         "status": rec["status"],
         "valid": rec["valid"],
+        "motion_class": rec["motion_class"],
+        **{k: rec[k] for k in ("collides", "not_drivable", "goal_missed")},
         "time_s": rec["time_s"],
         "cpu_s": rec["cpu_s"],
         **rec["metrics"],

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.scenario import Query, Scenario
-from tunnelbench.geometry import evaluate_path, validate
+from tunnelbench.geometry import validate_path
 from tunnelbench.planners.base import (
     Planner,
     PlannerError,
@@ -76,27 +77,48 @@ def timed_plan(planner: Planner, problem: Problem) -> tuple[PlanResult, float, f
     return result, wall, cpu
 
 
-def assess(
-    scenario: Scenario, query: Query, result: PlanResult
-) -> tuple[str, bool, dict[str, Any], str]:
-    """Final status, validity, metrics and problems of a planner's result.
+@dataclass(frozen=True)
+class Assessment:
+    """The runner's verdict on a planner's result.
 
-    A solved path goes through exact validation; one that collides, breaks
-    the heading limit or misses the start or goal becomes 'invalid'.
+    status: solved only when the path is valid (collision-free over the
+    continuous motion, drivable under the motion model, at the goal);
+    a returned path that is not becomes invalid, with its problems as the
+    message. flags: collides, not_drivable, goal_missed (all false when no
+    path was returned).
     """
-    status = result.status.value if isinstance(result.status, Status) else str(result.status)
+
+    status: str
+    valid: bool
+    metrics: dict[str, Any]
+    message: str
+    flags: dict[str, bool]
+
+
+_NO_FLAGS = {"collides": False, "not_drivable": False, "goal_missed": False}
+
+
+def assess(scenario: Scenario, query: Query, result: PlanResult) -> Assessment:
+    """Final status, validity, metrics, message and flags of a planner's result."""
+    status = Status(result.status).value if result.status in Status else str(result.status)
     if status != Status.SOLVED.value or result.path is None:
-        return status, False, {}, result.message
+        return Assessment(status, False, {}, result.message, dict(_NO_FLAGS))
     path = np.asarray(result.path, dtype=float)
     if path.ndim != 2 or path.shape[1] != 3 or not len(path) or not np.isfinite(path).all():
-        return "invalid", False, {}, f"malformed path of shape {path.shape}"
-    metrics = evaluate_path(
+        return Assessment(
+            Status.INVALID.value,
+            False,
+            {},
+            f"malformed path of shape {path.shape}",
+            dict(_NO_FLAGS),
+        )
+    report = validate_path(
         scenario.scene, path, scenario.metrics, start=query.start_pose, goal=query.goal_pose
     )
-    reasons = validate(metrics, scenario.scene, scenario.metrics)
-    if reasons:
-        return "invalid", False, metrics, "; ".join(reasons)
-    return status, True, metrics, result.message
+    if not report.valid:
+        message = "; ".join(report.problems)
+        return Assessment(Status.INVALID.value, False, report.metrics, message, report.flags)
+    return Assessment(status, True, report.metrics, result.message, report.flags)
 
 
 def run_once(
@@ -111,16 +133,18 @@ def run_once(
     planner = make_planner(planner_name, params)
     problem = build_problem(scenario, query, budget_s, seed)
     result, wall, cpu = timed_plan(planner, problem)
-    status, valid, metrics, message = assess(scenario, query, result)
+    verdict = assess(scenario, query, result)
     path = None if result.path is None else np.asarray(result.path, dtype=float)
     return {
-        "status": status,
-        "valid": valid,
+        "status": verdict.status,
+        "valid": verdict.valid,
+        "motion_class": planner.motion_class(),
+        **verdict.flags,
         "time_s": wall,
         "cpu_s": cpu,
-        "message": message,
+        "message": verdict.message,
         "stats": {k: _plain(v) for k, v in dict(result.stats).items()},
-        "metrics": {k: _plain(v) for k, v in metrics.items()},
+        "metrics": {k: _plain(v) for k, v in verdict.metrics.items()},
         "path": None if path is None else path.tolist(),
     }
 

@@ -50,7 +50,11 @@ RUN_KEYS = (
     "repeat",
     "seed",
     "status",  # solved | failed | timeout | invalid_query | invalid | crashed
-    "valid",
+    "valid",  # collision-free (certified), drivable and at the goal
+    "motion_class",  # machine (drives like the motion model) | holonomic (a reference)
+    "collides",  # invalid: the certificate found contact (or could not prove freedom)
+    "not_drivable",  # invalid: the path breaks the motion model
+    "goal_missed",  # invalid: the path misses the start or the goal
     "time_s",
     "cpu_s",
     "message",

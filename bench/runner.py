@@ -57,6 +57,7 @@ from tunnelbench.bench.worker import (
     outcome,
     timeout_outcome,
 )
+from tunnelbench.planners.status import Status
 
 DEFAULT_REPEATS = 10
 DEFAULT_JOBS = 2
@@ -79,7 +80,20 @@ TASK_FIELDS = (
     "repeat",
     "seed",
 )
-OUTCOME_KEYS = ("status", "valid", "time_s", "cpu_s", "message", "stats", "metrics", "path")
+OUTCOME_KEYS = (
+    "status",
+    "valid",
+    "motion_class",
+    "collides",
+    "not_drivable",
+    "goal_missed",
+    "time_s",
+    "cpu_s",
+    "message",
+    "stats",
+    "metrics",
+    "path",
+)
 
 Task = dict[str, Any]
 Outcome = dict[str, Any]
@@ -445,7 +459,7 @@ class Slot:
                 raise WorkerStartError(
                     f"worker {self.name} failed to start ({message}); see {self.log_path}"
                 ) from None
-            return self._finish(outcome("crashed", message))
+            return self._finish(outcome(Status.CRASHED, message))
         kind, body = msg
         if kind == "ready":
             self.state = "idle"
@@ -625,7 +639,7 @@ def run_dask(
             try:
                 result, worker = future.result()
             except Exception as exc:  # a lost worker: a record, not the end
-                result, worker = outcome("crashed", f"dask: {one_line(exc)}"), "dask"
+                result, worker = outcome(Status.CRASHED, f"dask: {one_line(exc)}"), "dask"
             on_result(task, result, worker)
     finally:
         client.close()
@@ -800,9 +814,9 @@ def run(opts: RunOptions) -> RunSummary:
 
         def on_result(task: Task, result: Outcome, worker: str) -> None:
             writer.write(make_record(task, result, worker))
-            if result["status"] == "solved" and result.get("valid"):
+            if result["status"] == Status.SOLVED and result.get("valid"):
                 counts["solved"] += 1
-            elif result["status"] == "crashed":
+            elif result["status"] == Status.CRASHED:
                 counts["crashed"] += 1
             else:
                 counts["failed"] += 1
@@ -861,7 +875,7 @@ def replay(record: dict[str, Any], plugins: Sequence[str] = ()) -> Outcome:
             result, _ = slot.run_blocking(task)
         finally:
             slot.stop()
-    if result["status"] == "crashed" and "changed since" in (result.get("message") or ""):
+    if result["status"] == Status.CRASHED and "changed since" in (result.get("message") or ""):
         raise UserError(f"{record['scenario_file']}: {result['message']}")
     return result
 

@@ -36,10 +36,12 @@ from tunnelbench.geometry import (
     FieldParams,
     Footprint,
     MetricSettings,
+    MotionModel,
     Scene,
     Tunnel,
 )
 from tunnelbench.geometry.field import validate_field
+from tunnelbench.geometry.footprint import DIMENSIONS
 
 SCHEMA_VERSION = 1
 
@@ -77,11 +79,18 @@ class TunnelSpec(_Strict):
         return value
 
 
-_ROBOT_KEYS = ("W_b", "L_c", "L_a", "L_b1", "L_b2", "W_bc", "theta_max_deg")
+_MOTION_DEFAULTS: dict[str, Any] = {
+    "motion": "tracked",
+    "max_slip_deg": 2.0,
+    "pivot": True,
+    "reverse": True,
+}
 
 
 class RobotSpec(_Strict):
-    """A preset of the paper (Table 2 or 5) or all seven dimensions."""
+    """A preset of the paper (Table 2 or 5), any of whose keys may be overridden,
+    or all seven dimensions and min_turn_radius. The motion keys default to a
+    tracked machine that may pivot and reverse, with 2 degrees of slip."""
 
     preset: Literal["roadheader-table2", "lab-robot-table5"] | None = None
     W_b: PositiveFloat | None = None
@@ -91,22 +100,40 @@ class RobotSpec(_Strict):
     L_b2: PositiveFloat | None = None
     W_bc: PositiveFloat | None = None
     theta_max_deg: Annotated[float, Field(gt=0, lt=90)] | None = None
+    motion: Literal["tracked", "holonomic"] | None = None
+    max_slip_deg: Annotated[float, Field(ge=0, lt=90)] | None = None
+    pivot: bool | None = None
+    reverse: bool | None = None
+    min_turn_radius: PositiveFloat | None = None
 
     @model_validator(mode="after")
     def _preset_or_explicit(self) -> RobotSpec:
-        given = [k for k in _ROBOT_KEYS if getattr(self, k) is not None]
-        if self.preset is not None and given:
-            raise ValueError(f"give either preset or the dimensions, not both (got {given})")
         if self.preset is None:
-            missing = [k for k in _ROBOT_KEYS if getattr(self, k) is None]
+            needed = (*DIMENSIONS, "min_turn_radius")
+            missing = [k for k in needed if getattr(self, k) is None]
             if missing:
-                raise ValueError(f"needs a preset or all of {list(_ROBOT_KEYS)}; missing {missing}")
+                raise ValueError(f"needs a preset or all of {list(needed)}; missing {missing}")
         return self
 
-    def params(self) -> dict[str, float]:
-        if self.preset is not None:
-            return dict(PRESETS[self.preset])
-        return {k: float(getattr(self, k)) for k in _ROBOT_KEYS}
+    def params(self) -> dict[str, Any]:
+        """Every robot key: the preset's (or the motion defaults), then the keys given."""
+        base = dict(PRESETS[self.preset]) if self.preset is not None else dict(_MOTION_DEFAULTS)
+        given = {k: getattr(self, k) for k in (*DIMENSIONS, *_MOTION_KEYS)}
+        return base | {k: v for k, v in given.items() if v is not None}
+
+
+_MOTION_KEYS = ("motion", "max_slip_deg", "pivot", "reverse", "min_turn_radius")
+
+
+def motion_model(params: dict[str, Any]) -> MotionModel:
+    """The motion model of a robot table (RobotSpec.params())."""
+    return MotionModel(
+        kind=params["motion"],
+        max_slip_deg=float(params["max_slip_deg"]),
+        pivot=bool(params["pivot"]),
+        reverse=bool(params["reverse"]),
+        min_turn_radius=float(params["min_turn_radius"]),
+    )
 
 
 class CircleSpec(_Strict):
@@ -147,6 +174,7 @@ class MetricsSpec(_Strict):
     validate_step: PositiveFloat
     goal_tol: PositiveFloat
     goal_heading_tol_deg: PositiveFloat = 1.0
+    curvature_chord_m: NonNegFloat = 0.0
 
 
 class PaperValues(_Strict):
@@ -318,6 +346,8 @@ def _message(err: dict[str, Any]) -> str:
         return f"must be a finite number (got {_got(value)})"
     if kind in ("float_type", "int_type", "float_parsing"):
         return f"must be a number (got {_got(value)})"
+    if kind in ("bool_type", "bool_parsing"):
+        return f"must be true or false (got {_got(value)})"
     if kind == "string_type":
         return f"must be a string (got {_got(value)})"
     if kind == "literal_error":
@@ -373,11 +403,14 @@ def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
 
 def build_scene(spec: ScenarioSpec) -> Scene:
     fs = spec.field
-    fp = Footprint.from_params(spec.robot.params())
+    robot = spec.robot.params()
+    fp = Footprint.from_params(robot)
     params = FieldParams(**fs.model_dump())
     tunnel = Tunnel(spec.tunnel.width, spec.tunnel.length, tuple(spec.tunnel.range))
     circles = tuple(Circle(o.name, o.x, o.y, o.r) for o in spec.obstacles)
-    return Scene(tunnel=tunnel, footprint=fp, field=params, obstacles=circles)
+    return Scene(
+        tunnel=tunnel, footprint=fp, field=params, obstacles=circles, motion=motion_model(robot)
+    )
 
 
 def _pose_rad(p: Pose) -> tuple[float, float, float]:
@@ -393,6 +426,7 @@ def semantic_problems(
     infeasible is a result (planners report invalid_query), not a bad file.
     """
     problems = [f"{label}: robot.{k}: {m}" for k, m in scene.footprint.validate()]
+    problems += [f"{label}: robot.{k}: {m}" for k, m in scene.motion.problems()]
     problems += [
         f"{label}: field.{k}: {m}" for k, m in validate_field(scene.field, scene.tunnel.width)
     ]
@@ -441,7 +475,9 @@ def _build(
         Query(q.name, _pose_rad(q.start), _pose_rad(q.goal), q.paper, q.note) for q in spec.queries
     )
     m = spec.metrics
-    settings = MetricSettings(m.step, m.validate_step, m.goal_tol, m.goal_heading_tol_deg)
+    settings = MetricSettings(
+        m.step, m.validate_step, m.goal_tol, m.goal_heading_tol_deg, m.curvature_chord_m
+    )
     return Scenario(
         path=path,
         spec=spec,
@@ -497,14 +533,6 @@ def load_scenario_variants(path: str | Path) -> list[Scenario]:
             ) from None
         out.append(_build(path, variant, raw, sweep={sweep.key: value}))
     return out
-
-
-def scenario_from_data(path: str | Path, data: dict[str, Any], raw: bytes = b"") -> Scenario:
-    """Build a scenario from an already parsed mapping (sweeps and tests).
-
-    path labels the errors; raw is the text whose sha256 the scenario carries.
-    """
-    return _build(Path(path), data, raw)
 
 
 def bundled_scenarios() -> list[Path]:

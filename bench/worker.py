@@ -40,6 +40,8 @@ from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from typing import Any
 
+from tunnelbench.planners.status import Status
+
 BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 HARD_FACTOR = 2.0
 HARD_SLACK_S = 5.0
@@ -53,8 +55,12 @@ def hard_deadline_s(budget_s: float) -> float:
 def outcome(status: str, message: str, time_s: float | None = None) -> dict[str, Any]:
     """An outcome without a plan: a crash or a kill."""
     return {
-        "status": status,
+        "status": str(status),
         "valid": False,
+        "motion_class": None,
+        "collides": False,
+        "not_drivable": False,
+        "goal_missed": False,
         "time_s": time_s,
         "cpu_s": None,
         "message": message,
@@ -77,7 +83,7 @@ def death_message(wait_status: int) -> str:
 
 def timeout_outcome(budget_s: float, elapsed_s: float) -> dict[str, Any]:
     return outcome(
-        "timeout",
+        Status.TIMEOUT,
         f"killed at the hard deadline of {hard_deadline_s(budget_s):g} s "
         f"(2 x budget {budget_s:g} s + {HARD_SLACK_S:g} s)",
         time_s=elapsed_s,
@@ -130,7 +136,7 @@ def execute_here(scenarios: Scenarios, task: dict[str, Any]) -> dict[str, Any]:
         print(f"run {task.get('key')} raised:", file=sys.stderr)
         traceback.print_exc()
         sys.stderr.flush()
-        return outcome("crashed", one_line(exc))
+        return outcome(Status.CRASHED, one_line(exc))
 
 
 def execute_forked(
@@ -181,7 +187,7 @@ def execute_forked(
         reader.close()
     _, status = os.waitpid(pid, 0)
     if result is None:
-        return outcome("crashed", death_message(status), time_s=None)
+        return outcome(Status.CRASHED, death_message(status), time_s=None)
     return result
 
 

@@ -1,4 +1,5 @@
-"""Geometry of tunnelbench: frames, footprint, fields, predictor, exact collision, metrics.
+"""Geometry of tunnelbench: frames, footprint, fields, predictor, exact collision,
+the motion model, metrics and the path validator.
 
 Knows nothing about planners or the runner. Every query is batched over
 poses: an (N, 3) array in, an (N,) array out.
@@ -11,32 +12,45 @@ from tunnelbench.geometry.metrics import (
     densify,
     densify_polylines,
     densify_segments,
-    evaluate_path,
     path_length,
-    validate,
+)
+from tunnelbench.geometry.motion import (
+    MOTION_KINDS,
+    MotionModel,
+    count_cusps,
+    cusp_indices,
+    driving_directions,
+    motion_heading,
     wrap,
 )
 from tunnelbench.geometry.occupancy import OccupancyGrid
 from tunnelbench.geometry.scene import Circle, Scene, Tunnel
+from tunnelbench.geometry.validation import PathReport, validate_path
 
 __all__ = [
+    "MOTION_KINDS",
     "PRESETS",
     "Circle",
     "FieldParams",
     "Footprint",
     "MetricSettings",
+    "MotionModel",
     "OccupancyGrid",
+    "PathReport",
     "Scene",
     "Tunnel",
     "as_poses",
     "body_to_world",
+    "count_cusps",
+    "cusp_indices",
     "densify",
     "densify_polylines",
     "densify_segments",
-    "evaluate_path",
+    "driving_directions",
+    "motion_heading",
     "obstacle_field",
     "path_length",
     "tunnel_field",
-    "validate",
+    "validate_path",
     "wrap",
 ]

@@ -14,8 +14,14 @@ from functools import cached_property
 
 import numpy as np
 
-# Table 2 and Table 5 of the paper, in metres and degrees.
-PRESETS: dict[str, dict[str, float]] = {
+DIMENSIONS = ("W_b", "L_c", "L_a", "L_b1", "L_b2", "W_bc", "theta_max_deg")
+
+# The machines of the paper: Table 2 and Table 5 (metres and degrees), and
+# their motion model. Both are tracked and may pivot and reverse (the paper's
+# Fig. 8 nodes turn in place; O1 -> M drives backwards). The paper gives no
+# turning radius: min_turn_radius = W_b is our choice, used only by
+# curvature-bound planners (Reeds-Shepp, Hybrid A* arcs).
+PRESETS: dict[str, dict[str, float | str | bool]] = {
     "roadheader-table2": {
         "W_b": 3.5,
         "L_c": 0.8,
@@ -24,6 +30,11 @@ PRESETS: dict[str, dict[str, float]] = {
         "L_b2": 1.325,
         "W_bc": 1.0,
         "theta_max_deg": 20.0,
+        "motion": "tracked",
+        "max_slip_deg": 2.0,
+        "pivot": True,
+        "reverse": True,
+        "min_turn_radius": 3.5,
     },
     "lab-robot-table5": {
         "W_b": 0.2,
@@ -33,6 +44,11 @@ PRESETS: dict[str, dict[str, float]] = {
         "L_b2": 0.1325,
         "W_bc": 0.1,
         "theta_max_deg": 20.0,
+        "motion": "tracked",
+        "max_slip_deg": 2.0,
+        "pivot": True,
+        "reverse": True,
+        "min_turn_radius": 0.2,
     },
 }
 
@@ -85,7 +101,8 @@ class Footprint:
 
     @classmethod
     def from_params(cls, params: dict[str, float]) -> Footprint:
-        p = dict(params)
+        """The footprint of a robot table: the seven DIMENSIONS (other keys ignored)."""
+        p = {k: float(params[k]) for k in DIMENSIONS}
         theta_max = math.radians(p.pop("theta_max_deg"))
         return cls(theta_max=theta_max, **p)
 

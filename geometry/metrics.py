@@ -1,50 +1,64 @@
-"""Path metrics and exact path validation, defined once for the whole suite.
+"""Path metrics, defined once for the whole suite.
 
 A path is an (N, 3) array of poses; between two poses the machine moves by
-linear interpolation of x, y and theta. evaluate_path() gives every figure
-that the CLI, the runner and the reports use; validate() turns them into a
-verdict.
+linear interpolation of x, y and theta. The figures here describe a path's
+shape and how it is driven; geometry.validation turns them, with the exact
+collision certificate, into a verdict.
 """
 
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tunnelbench.geometry.footprint import as_poses
-
-if TYPE_CHECKING:
-    from tunnelbench.geometry.scene import Scene
+from tunnelbench.geometry.motion import (
+    cusp_indices,
+    motion_heading,
+    segments,
+    wrap,
+)
 
 _EPS = 1e-12
+
+__all__ = [
+    "MetricSettings",
+    "curvature_metrics",
+    "densify",
+    "densify_polylines",
+    "densify_segments",
+    "heading_metrics",
+    "menger_curvature",
+    "motion_heading",
+    "path_length",
+    "resample",
+    "turning_metrics",
+    "wrap",
+]
 
 
 @dataclass(frozen=True)
 class MetricSettings:
     """step: arc-length resampling step for the turn figures (m).
-    validate_step: the most any outline vertex may move between two checked
-    poses (m). goal_tol / goal_heading_tol_deg: how close the path's last pose
-    must come to the goal; the first pose must be as close to the start.
+    validate_step: the most any outline vertex may move between two poses
+    that a planner checks (m), and the accuracy of the reported minimum
+    clearance. goal_tol / goal_heading_tol_deg: how close the path's last
+    pose must come to the goal; the first pose must be as close to the
+    start. curvature_chord_m: the chord of the Menger curvature estimate;
+    0 means 5 x step.
     """
 
     step: float = 0.1
     validate_step: float = 0.01
     goal_tol: float = 0.01
     goal_heading_tol_deg: float = 1.0
+    curvature_chord_m: float = 0.0
 
-
-def wrap(angle: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
-
-
-def motion_heading(d: np.ndarray) -> np.ndarray:
-    """Heading theta (our convention, 0 = +y, CCW) of displacement vectors (..., 2)."""
-    return np.arctan2(-d[..., 0], d[..., 1])
+    @property
+    def chord(self) -> float:
+        return self.curvature_chord_m if self.curvature_chord_m > 0 else 5 * self.step
 
 
 def path_length(path: np.ndarray) -> float:
@@ -64,78 +78,155 @@ def _segment_headings(xy: np.ndarray) -> np.ndarray:
     return motion_heading(d[keep])
 
 
-def resample(xy: np.ndarray, step: float) -> np.ndarray:
-    """Points at arc length 0, step, 2 step, ... and the end of a polyline (M, 2)."""
+def _arc_length(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative arc length of a polyline and the mask of its non-degenerate points."""
     seg = np.hypot(*np.diff(xy, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(seg)])
-    if s[-1] <= _EPS:
-        return xy[:1]
-    targets = np.arange(0.0, s[-1], step)
-    if s[-1] - targets[-1] > _EPS * max(1.0, s[-1]):
-        targets = np.append(targets, s[-1])
     keep = np.concatenate([[True], seg > _EPS])  # np.interp needs increasing s
+    return s, keep
+
+
+def _at(xy: np.ndarray, s: np.ndarray, keep: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.column_stack(
         [np.interp(targets, s[keep], xy[keep, 0]), np.interp(targets, s[keep], xy[keep, 1])]
     )
 
 
-def turning_metrics(path: np.ndarray, step: float) -> dict[str, float]:
-    """Turn figures from the path resampled at arc-length step.
+def resample(xy: np.ndarray, step: float) -> np.ndarray:
+    """Points at arc length 0, step, 2 step, ... and the end of a polyline (M, 2)."""
+    s, keep = _arc_length(xy)
+    if s[-1] <= _EPS:
+        return xy[:1]
+    targets = np.arange(0.0, s[-1], step)
+    if s[-1] - targets[-1] > _EPS * max(1.0, s[-1]):
+        targets = np.append(targets, s[-1])
+    return _at(xy, s, keep, targets)
 
-    The path is split where the direction of motion reverses (a turn of more
-    than pi/2 between the given waypoints), each piece is resampled, and turns
-    of more than pi/2 count as cusps and stay out of the turn figures.
+
+def _pieces(path: np.ndarray, machine_length: float) -> list[np.ndarray]:
+    """The path's xy split at its cusps (changes of driving direction)."""
+    cuts = [0, *cusp_indices(path, machine_length).tolist(), len(path) - 1]
+    return [path[a : b + 1, :2] for a, b in itertools.pairwise(cuts) if b > a]
+
+
+def turning_metrics(path: np.ndarray, step: float, machine_length: float) -> dict[str, float]:
+    """The paper's turn figures, from the path resampled at arc-length step.
+
+    The path is split at its cusps and each piece is resampled; max_turn_rad
+    is the largest change of the direction of motion between consecutive
+    resampled segments (the paper's "max turn"). It sees only the xy track:
+    a turn in place leaves no trace in it. max_turn_raw_rad is the same over
+    the given waypoints.
     """
     path = as_poses(path)
-    xy = path[:, :2]
-    length = path_length(path)
-    d = np.diff(xy, axis=0)
-    moving = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) > _EPS)
-    raw = _turns(motion_heading(d[moving]))
-    raw_cusps = np.flatnonzero(raw > math.pi / 2)
-    # Waypoint index where each reversal happens: the start of the later segment.
-    cuts = [0, *(int(moving[i + 1]) for i in raw_cusps), len(xy) - 1]
-    turns: list[np.ndarray] = []
-    cusps = len(raw_cusps)
-    for a, b in itertools.pairwise(cuts):
-        piece = resample(xy[a : b + 1], step)
-        t = _turns(_segment_headings(piece))
-        cusps += int((t > math.pi / 2).sum())
-        turns.append(t[t <= math.pi / 2])
-    t = np.concatenate(turns) if turns else np.zeros(0)
-    raw_ok = raw[raw <= math.pi / 2]
+    turns, raw = [np.zeros(0)], [np.zeros(0)]
+    for piece in _pieces(path, machine_length):
+        turns.append(_turns(_segment_headings(resample(piece, step))))
+        raw.append(_turns(_segment_headings(piece)))
+    t, r = np.concatenate(turns), np.concatenate(raw)
     return {
         "max_turn_rad": float(t.max(initial=0.0)),
-        "max_turn_raw_rad": float(raw_ok.max(initial=0.0)),
-        "max_curvature_per_m": float(t.max(initial=0.0) / step),
-        "mean_curvature_per_m": float(t.sum() / length) if length > _EPS else 0.0,
-        "cusps": cusps,
+        "max_turn_raw_rad": float(r.max(initial=0.0)),
+        "cusps": len(cusp_indices(path, machine_length)),
     }
 
 
-def heading_metrics(path: np.ndarray) -> dict[str, float]:
-    """Heading limit, total rotation and sideways slip of a path.
+def menger_curvature(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Curvature of the circle through three points (..., 2): 4 area / product of sides."""
+    ab, bc, ca = b - a, c - b, a - c
+    cross = ab[..., 0] * (-ca[..., 1]) - ab[..., 1] * (-ca[..., 0])
+    sides = np.hypot(*np.moveaxis(ab, -1, 0)) * np.hypot(*np.moveaxis(bc, -1, 0))
+    sides = sides * np.hypot(*np.moveaxis(ca, -1, 0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = 2.0 * np.abs(cross) / sides
+    return np.where(sides > 0, k, 0.0)
 
-    Slip is the angle between a segment's direction of motion and the
-    machine's axis at either end of it, modulo 180 degrees: 0 is driving
-    straight forward or backward, 90 is sliding sideways.
+
+def curvature_metrics(
+    path: np.ndarray, step: float, chord: float, machine_length: float
+) -> dict[str, float]:
+    """Curvature of the xy track, by the Menger estimate over a fixed chord.
+
+    Between cusps, at every arc length s (step apart) with s - chord/2 and
+    s + chord/2 on the piece, the curvature of the circle through the track
+    points at s - chord/2, s and s + chord/2. Three points of a circle give
+    its curvature exactly, so on a smooth track the estimate converges to
+    the true curvature as the polyline is refined, and it does not depend on
+    step; a corner of angle a reads 2 sin(a / 2) / (chord / 2). Pieces
+    shorter than the chord give no estimate.
+    """
+    path = as_poses(path)
+    h = chord / 2
+    kappa = [np.zeros(0)]
+    for piece in _pieces(path, machine_length):
+        s, keep = _arc_length(piece)
+        if s[-1] < chord - _EPS:
+            continue
+        centre = np.arange(h, s[-1] - h + _EPS, step)
+        if not len(centre):
+            continue
+        k = menger_curvature(
+            _at(piece, s, keep, centre - h),
+            _at(piece, s, keep, centre),
+            _at(piece, s, keep, centre + h),
+        )
+        kappa.append(k)
+    k = np.concatenate(kappa)
+    return {
+        "max_curvature_per_m": float(k.max(initial=0.0)),
+        "mean_curvature_per_m": float(k.mean()) if len(k) else 0.0,
+    }
+
+
+def heading_metrics(path: np.ndarray, machine_length: float) -> dict[str, float]:
+    """How the machine's axis moves along a path: limits, rotation, slip and pivots.
+
+    Slip is the largest angle between a segment's direction of motion and the
+    machine's axis along it, modulo 180 degrees (0: along the axis, forwards
+    or backwards; 90: sideways). A pivot is a run of consecutive segments
+    that turn without translating; max_pivot_rad is the largest rotation of
+    one run. max_heading_change_rad is the largest heading change of one
+    moving segment or one pivot (a pivot split into several poses counts
+    whole). aol_rad_per_m is the total rotation over the length (Bench-MR's
+    angle over length).
     """
     path = as_poses(path)
     theta = path[:, 2]
-    d = np.diff(path[:, :2], axis=0)
-    moving = np.hypot(d[:, 0], d[:, 1]) > _EPS
-    slip = 0.0
-    if moving.any():
-        heading = motion_heading(d[moving])
-        ends = np.stack([theta[:-1][moving], theta[1:][moving]])
-        off = np.abs(wrap(heading[None, :] - ends))
-        off = np.minimum(off, math.pi - off)  # modulo 180 degrees
-        slip = float(np.degrees(off.max()))
-    return {
+    length = path_length(path)
+    rotation = float(np.abs(wrap(np.diff(theta))).sum())
+    out = {
         "max_heading_deg": float(np.degrees(np.abs(wrap(theta)).max())),
-        "rotation_rad": float(np.abs(wrap(np.diff(theta))).sum()),
-        "max_slip_deg": slip,
+        "rotation_rad": rotation,
+        "max_slip_deg": 0.0,
+        "pivots": 0,
+        "max_pivot_rad": 0.0,
+        "max_heading_change_rad": 0.0,
+        "aol_rad_per_m": rotation / length if length > _EPS else 0.0,
+        "reverse_m": 0.0,
     }
+    if len(path) < 2:
+        return out
+    seg = segments(path, machine_length)
+    runs = _runs(seg.pivot)
+    pivot_turns = [float(np.abs(seg.dtheta[a:b]).sum()) for a, b in runs]
+    moving_turns = np.abs(seg.dtheta[~seg.still])
+    out |= {
+        "max_slip_deg": float(seg.slip_deg.max(initial=0.0)),
+        "pivots": len(runs),
+        "max_pivot_rad": max(pivot_turns, default=0.0),
+        "max_heading_change_rad": max(
+            max(pivot_turns, default=0.0), float(moving_turns.max(initial=0.0))
+        ),
+        "reverse_m": float(seg.translation[seg.reverse].sum()),
+    }
+    return out
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) index ranges of the runs of True in a boolean array."""
+    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    edges = np.flatnonzero(np.diff(padded))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def densify_segments(
@@ -181,66 +272,3 @@ def densify_polylines(
     poses, seg = densify_segments(a, d, reach, max_move)
     owner = np.concatenate([seg // (n_pts - 1), np.arange(n_poly)])
     return np.concatenate([poses, polylines[:, -1]]), owner
-
-
-def evaluate_path(
-    scene: Scene,
-    path: np.ndarray,
-    settings: MetricSettings,
-    start: np.ndarray | None = None,
-    goal: np.ndarray | None = None,
-) -> dict[str, Any]:
-    """Every metric of a path, with exact checks on the densified motion.
-
-    The exact figures (collides, clearances) come from python-fcl on poses
-    densified to settings.validate_step; max_risk is the scene's predictor on
-    the same poses.
-    """
-    path = as_poses(path)
-    if len(path) == 0:
-        raise ValueError("a path needs at least one pose")
-    if not np.isfinite(path).all():
-        raise ValueError("a path must hold finite numbers only")
-    checked = densify(path, scene.footprint.reach, settings.validate_step)
-    clearance = scene.clearance(checked)
-    collides = scene.collides(checked)
-    out: dict[str, Any] = {
-        "n_poses": len(path),
-        "n_checked": len(checked),
-        "length_m": path_length(path),
-        "straight_m": float(np.hypot(*(path[-1, :2] - path[0, :2]))),
-    }
-    out |= turning_metrics(path, settings.step)
-    out |= heading_metrics(path)
-    out |= {
-        "collides": bool(collides.any()),
-        "min_clearance_m": float(clearance.min()),
-        "mean_clearance_m": float(clearance.mean()),
-        "max_risk": float(scene.risk(checked).max()),
-    }
-    if start is not None:
-        start = np.asarray(start, dtype=float)
-        out["straight_m"] = float(np.hypot(*(np.asarray(goal)[:2] - start[:2])))
-        out["start_error_m"] = float(np.hypot(*(path[0, :2] - start[:2])))
-    if goal is not None:
-        goal = np.asarray(goal, dtype=float)
-        out["goal_error_m"] = float(np.hypot(*(path[-1, :2] - goal[:2])))
-        out["goal_heading_error_deg"] = float(np.degrees(abs(wrap(path[-1, 2] - goal[2]))))
-    return out
-
-
-def validate(metrics: dict[str, Any], scene: Scene, settings: MetricSettings) -> list[str]:
-    """Reasons why a path is not a valid solution; empty when it is valid."""
-    reasons = []
-    if metrics["collides"]:
-        reasons.append(f"collides (min clearance {metrics['min_clearance_m']:.4f} m)")
-    limit = math.degrees(scene.footprint.theta_max)
-    if metrics["max_heading_deg"] > limit + 1e-6:
-        reasons.append(f"heading {metrics['max_heading_deg']:.3f} deg exceeds {limit:g}")
-    if metrics.get("start_error_m", 0.0) > settings.goal_tol:
-        reasons.append(f"starts {metrics['start_error_m']:.4f} m from the start")
-    if metrics.get("goal_error_m", 0.0) > settings.goal_tol:
-        reasons.append(f"ends {metrics['goal_error_m']:.4f} m from the goal")
-    if metrics.get("goal_heading_error_deg", 0.0) > settings.goal_heading_tol_deg:
-        reasons.append(f"ends {metrics['goal_heading_error_deg']:.3f} deg off the goal heading")
-    return reasons

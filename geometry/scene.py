@@ -21,6 +21,7 @@ from tunnelbench.geometry.field import (
     wall_field,
 )
 from tunnelbench.geometry.footprint import Footprint, as_poses, body_to_world
+from tunnelbench.geometry.motion import MotionModel
 from tunnelbench.geometry.occupancy import OccupancyGrid
 
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
@@ -53,6 +54,7 @@ class Scene:
     footprint: Footprint
     field: FieldParams
     obstacles: tuple[Circle, ...] = field(default_factory=tuple)
+    motion: MotionModel = field(default_factory=MotionModel)
 
     # ----- derived, built once -------------------------------------------------
     @cached_property

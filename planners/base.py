@@ -14,21 +14,22 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
 
-from tunnelbench.geometry import Scene, densify, densify_polylines
+from tunnelbench.geometry import MotionModel, Scene, densify, densify_polylines
+from tunnelbench.planners.status import Status
 
 CollisionModel = Literal["predictor", "exact", "grid"]
+COLLISION_MODELS: tuple[str, ...] = ("predictor", "exact", "grid")
 
 
-class Status(StrEnum):
-    SOLVED = "solved"
-    FAILED = "failed"
-    TIMEOUT = "timeout"
-    INVALID_QUERY = "invalid_query"
+def collision_model_problem(name: str, allowed: tuple[str, ...] = COLLISION_MODELS) -> str:
+    """'' when name is an allowed collision model, else the message for Params.check()."""
+    if name in allowed:
+        return ""
+    return f"collision must be one of {', '.join(allowed)} (got {name!r})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +50,11 @@ class Problem:
     goal_tol: float = 0.01
     goal_heading_tol: float = math.radians(1.0)
     validate_step: float = 0.01
+
+    @property
+    def motion(self) -> MotionModel:
+        """The machine's motion model (the scene's)."""
+        return self.scene.motion
 
     @property
     def start_pose(self) -> np.ndarray:
@@ -148,31 +154,62 @@ class CollisionChecker:
         return self.polylines_free(np.stack([starts, ends], axis=1), max_move)
 
 
-def start_goal_problems(problem: Problem, checker: CollisionChecker) -> str:
-    """Why the query is unusable, or '' when it is fine.
+class Refusal(NamedTuple):
+    """Why a planner does not plan a query: its status and message."""
 
-    The start and goal must keep the heading limit, be free under the
-    planner's model, and be free in truth: the predictor only reads the
-    outline, so it would pass a footprint that swallows a small obstacle.
+    status: Status
+    message: str
+
+
+def check_start_goal(problem: Problem, checker: CollisionChecker) -> Refusal | None:
+    """A Refusal when the query cannot be planned, None when it is fine.
+
+    invalid_query: the start or goal breaks the heading limit or collides in
+    truth (exact check). failed: it is free in truth but blocked under the
+    planner's own model (the predictor's safety margin, or the grid); that
+    is the planner's limitation, not the query's. The predictor only reads
+    the outline, so it would pass a footprint that swallows a small
+    obstacle: the exact check always runs.
     """
     poses = np.array([problem.start, problem.goal])
     names = ("start", "goal")
-    bad = [
+    invalid = [
         f"{n} breaks the heading limit"
         for n, pose in zip(names, poses, strict=True)
         if abs(pose[2]) > problem.theta_max + 1e-9
     ]
+    truth = problem.scene.collides(poses)
+    invalid += [f"{n} collides" for n, t in zip(names, truth, strict=True) if t]
+    if invalid:
+        return Refusal(Status.INVALID_QUERY, "; ".join(invalid))
+    if checker.model == "exact":
+        return None
     blocked = checker.blocked(poses)
-    truth = blocked if checker.model == "exact" else problem.scene.collides(poses)
-    for n, b, t in zip(names, blocked, truth, strict=True):
-        if t:
-            bad.append(f"{n} collides")
-        elif b:
-            bad.append(f"{n} is blocked under the {checker.model} model")
-    return "; ".join(bad)
+    if not blocked.any():
+        return None
+    if checker.model == "predictor":
+        risk = problem.scene.risk(poses)
+        t = problem.scene.field.T
+        why = [
+            f"{n} inside the planner's safety margin (risk {r:.2f} > T {t:g})"
+            for n, r, b in zip(names, risk, blocked, strict=True)
+            if b
+        ]
+    else:
+        why = [
+            f"{n} blocked under the {checker.model} model"
+            for n, b in zip(names, blocked, strict=True)
+            if b
+        ]
+    return Refusal(Status.FAILED, "; ".join(why))
 
 
 # ----- planners and their registry ------------------------------------------
+MACHINE = "machine"  # drives like the machine's motion model
+HOLONOMIC = "holonomic"  # a reference that ignores the motion model
+MOTION_CLASSES = (MACHINE, HOLONOMIC)
+
+
 class Planner:
     """Base of every planner: Params holds the hyperparameters and defaults.
 
@@ -193,6 +230,12 @@ class Planner:
 
     def plan(self, problem: Problem) -> PlanResult:
         raise NotImplementedError
+
+    def motion_class(self) -> str:
+        """MACHINE when the planner means to drive like the machine's motion model,
+        HOLONOMIC when it ignores it (a reference that may slide). Reports group
+        planners by it; validity is judged the same way for both."""
+        return MACHINE
 
     @classmethod
     def summary(cls) -> str:

@@ -18,14 +18,15 @@ import numpy as np
 
 from tunnelbench.geometry import OccupancyGrid, Scene, densify
 from tunnelbench.planners.base import (
+    HOLONOMIC,
     CollisionChecker,
     Deadline,
     Planner,
     PlanResult,
     Problem,
     Status,
+    check_start_goal,
     register,
-    start_goal_problems,
 )
 
 _SQRT2 = math.sqrt(2.0)
@@ -114,6 +115,10 @@ class GridAStar(Planner):
 
     default_budget_s = 10.0
 
+    def motion_class(self) -> str:
+        """A holonomic reference: the machine never turns, it slides."""
+        return HOLONOMIC
+
     @dataclass(frozen=True)
     class Params:
         resolution: float = 0.0
@@ -168,10 +173,10 @@ class GridAStar(Planner):
         grid = checker.grid
         nx, ny = grid.shape
         stats["grid_cells"] = nx * ny
-        problems = start_goal_problems(problem, checker)
-        if problems:
+        refused = check_start_goal(problem, checker)
+        if refused:
             stats["collision_checks"] = checker.checks
-            return done(Status.INVALID_QUERY, None, problems)
+            return done(refused.status, None, refused.message)
 
         blocked = configuration_space(grid)
         # One test of the footprint per cell for the map.
@@ -251,7 +256,7 @@ def _join_cell(
     """The nearest free cell whose centre joins pose by a segment free under the grid.
 
     The pose's own cell (the one grid.cell_of rounds it to, whose verdict
-    start_goal_problems used) comes first; then the free cells within two
+    check_start_goal used) comes first; then the free cells within two
     cells of it, nearest first, ties by index, so the choice is deterministic.
     The segment runs pose -> centre when leaving, centre -> pose otherwise.
     """

@@ -32,8 +32,8 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
+    check_start_goal,
     register,
-    start_goal_problems,
 )
 
 _MODELS = ("predictor", "exact", "grid")
@@ -313,7 +313,7 @@ class HybridAStar(Planner):
     suboptimality instead of admissibility).
 
     Outcomes: invalid_query when start or goal collides or is blocked under
-    the model (start_goal_problems checks both exactly); failed at
+    the model (check_start_goal checks both exactly); failed at
     once when the holonomic bound proves that no free corridor joins them,
     or when the open list empties; timeout when the budget runs out. Stats
     add nodes, analytic_shots (tried), analytic_shots_checked (past the
@@ -439,9 +439,9 @@ class HybridAStar(Planner):
             }
             return PlanResult(status, path, stats, message)
 
-        problems = start_goal_problems(problem, checker)
-        if problems:
-            return done(Status.INVALID_QUERY, None, problems)
+        refused = check_start_goal(problem, checker)
+        if refused:
+            return done(refused.status, None, refused.message)
 
         start, goal = problem.start_pose, problem.goal_pose
         theta_max = problem.theta_max

@@ -61,8 +61,8 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
+    check_start_goal,
     register,
-    start_goal_problems,
 )
 
 SPACES = ("bounded-se2", "reeds-shepp")
@@ -414,10 +414,12 @@ class OmplPlanner(Planner):
             text = "; ".join([m for m in (message, *notes) if m])
             return PlanResult(status, path, dict(stats), text)
 
-        bad = [start_goal_problems(problem, checker), _outside(problem)]
-        bad = [b for b in bad if b]
-        if bad:
-            return done(Status.INVALID_QUERY, None, "; ".join(bad))
+        refused = check_start_goal(problem, checker)
+        if refused:
+            return done(refused.status, None, refused.message)
+        outside = _outside(problem)
+        if outside:
+            return done(Status.INVALID_QUERY, None, outside)
         # Seeded here, after the cheap checks and before any OMPL planner exists.
         stats["seeded"], note = seed_process(problem.seed)
         if note:

@@ -32,8 +32,8 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
+    check_start_goal,
     register,
-    start_goal_problems,
 )
 from tunnelbench.planners.smoothing import Corner, plan_corners, sample_corner
 
@@ -100,10 +100,10 @@ class _LatticePlanner(Planner):
             "smoothing_fallbacks": 0,
             "corners": 0,
         }
-        bad = start_goal_problems(problem, checker)
-        if bad:
+        refused = check_start_goal(problem, checker)
+        if refused:
             stats["collision_checks"] = checker.checks
-            return PlanResult(Status.INVALID_QUERY, None, stats, bad)
+            return PlanResult(refused.status, None, stats, refused.message)
         outcome = self._search(problem, checker, deadline)
         stats["expansions"] = outcome.expansions
         stats["search_time_s"] = time.perf_counter() - t0

@@ -55,8 +55,29 @@ def test_negative_width_names_file_and_key(tmp_path, capsys):
         ),
         (
             'preset = "roadheader-table2"',
-            'preset = "roadheader-table2"\nW_b = 3.0',
-            "robot: give either",
+            'preset = "roadheader-table2"\nmotion = "flying"',
+            "robot.motion: must be 'tracked' or 'holonomic' (got 'flying')",
+        ),
+        (
+            'preset = "roadheader-table2"',
+            'preset = "roadheader-table2"\nmax_slip_deg = 95.0',
+            "robot.max_slip_deg: must be < 90 (got 95)",
+        ),
+        (
+            'preset = "roadheader-table2"',
+            'preset = "roadheader-table2"\npivot = "yes"',
+            "robot.pivot: must be true or false (got 'yes')",
+        ),
+        (
+            'preset = "roadheader-table2"',
+            'preset = "roadheader-table2"\nmin_turn_radius = 0.0',
+            "robot.min_turn_radius: must be > 0 (got 0)",
+        ),
+        (
+            'preset = "roadheader-table2"',
+            "W_b = 3.5\nL_c = 0.8\nL_a = 4.0\nL_b1 = 3.25\nL_b2 = 1.325\nW_bc = 1.0\n"
+            "theta_max_deg = 20.0",
+            "robot: needs a preset or all of",
         ),
         (
             "range = [2.0, 14.0]",
@@ -169,3 +190,23 @@ def test_usage_error_is_one_line(capsys):
     code = main(["check"])
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1
+
+
+def test_preset_keys_can_be_overridden(tmp_path):
+    from tunnelbench.bench.scenario import load_scenario
+
+    text = FREE.replace(
+        'preset = "roadheader-table2"',
+        'preset = "roadheader-table2"\nW_b = 3.0\nreverse = false\nmin_turn_radius = 6.0',
+        1,
+    )
+    sc = load_scenario(write(tmp_path, "s.toml", text))
+    assert sc.scene.footprint.W_b == 3.0 and sc.scene.footprint.L_a == 4.0
+    m = sc.scene.motion
+    assert (m.kind, m.reverse, m.pivot, m.min_turn_radius, m.max_slip_deg) == (
+        "tracked",
+        False,
+        True,
+        6.0,
+        2.0,
+    )

@@ -33,7 +33,8 @@ def test_json_metrics_of_a_straight_segment(tmp_path, capsys):
     assert m["length_m"] == pytest.approx(np.hypot(0.17, 6.2))
     assert m["straight_m"] == pytest.approx(6.2023, abs=1e-4)
     assert m["goal_error_m"] == pytest.approx(0.0, abs=1e-9)
-    assert m["collides"] is False and m["valid"] is True
+    assert m["collision_free"] is True and m["certified"] is True and m["valid"] is True
+    assert m["drivable"] is True and m["goal_reached"] is True
     # The axis stays at 0 while the motion runs at atan(0.17 / 6.2): that is slip.
     assert m["max_slip_deg"] == pytest.approx(np.degrees(np.arctan2(0.17, 6.2)))
     for key in (
@@ -71,7 +72,28 @@ def test_colliding_path_is_reported_invalid(tmp_path, capsys):
     write_path_csv(f, p)
     assert main(["evaluate", str(FREE), str(f), "--query", "D1->O1", "--json"]) == 0
     m = json.loads(capsys.readouterr().out)
-    assert m["collides"] is True and m["valid"] is False and "collides" in m["problems"]
+    assert m["collision_free"] is False and m["valid"] is False and "collides" in m["problems"]
+
+
+def test_a_sideways_slide_is_not_drivable_and_turn_drive_turn_is(tmp_path, capsys):
+    """The issue's example: 1 m sideways at y = 6 slides; a zig-zag across the same metre drives."""
+    side = tmp_path / "side.csv"
+    side.write_text("x,y,theta\n0,6,0\n1,6,0\n")
+    assert main(["evaluate", str(FREE), str(side), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["valid"] is False and m["drivable"] is False and m["collision_free"] is True
+    assert m["problems"].startswith("slip 90.0 deg > 2 at pose 0")
+    t = np.radians(8.0)
+    run = 0.5 / np.tan(t)
+    zig = np.array(
+        [[0, 6, 0], [0, 6, -t], [0.5, 6 + run, -t], [0.5, 6 + run, t], [1, 6, t], [1, 6, 0]]
+    )
+    f = tmp_path / "zig.csv"
+    write_path_csv(f, zig)
+    assert main(["evaluate", str(FREE), str(f), "--json"]) == 0
+    m = json.loads(capsys.readouterr().out)
+    assert m["valid"] is True and m["drivable"] is True and m["problems"] == ""
+    assert m["pivots"] == 3 and m["cusps"] == 1
 
 
 @pytest.mark.parametrize(

@@ -20,7 +20,7 @@ from helpers import DEMO_PLANNER, SCENARIOS
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
 from tunnelbench.geometry import Circle
-from tunnelbench.planners.base import PlanResult, Status, available, planner_class
+from tunnelbench.planners.base import MACHINE, PlanResult, Status, available, planner_class
 
 PLANNERS = available()
 
@@ -48,17 +48,22 @@ def test_registry_sees_builtin_and_entry_point_planners():
 
 
 # ----- the checks ---------------------------------------------------------------
-def check_solves_and_validates(result: PlanResult, scenario, query) -> None:
-    """Solved; starts at the start, ends within tolerance of the goal, exactly valid."""
+def check_solves_and_validates(result: PlanResult, scenario, query, motion_class: str) -> None:
+    """Solved; starts at the start, ends within tolerance of the goal, exactly valid.
+
+    A holonomic reference (motion class HOLONOMIC) must be certified
+    collision-free and at the goal; that it is not drivable is its finding.
+    """
     assert result.status == Status.SOLVED, result.message
     path = np.asarray(result.path)
     assert path.ndim == 2 and path.shape[1] == 3 and len(path) >= 2
     tol = scenario.metrics.goal_tol
     assert np.hypot(*(path[0, :2] - query.start_pose[:2])) <= tol
     assert np.hypot(*(path[-1, :2] - query.goal_pose[:2])) <= tol
-    status, valid, metrics, message = assess(scenario, query, result)
-    assert valid and status == "solved", message
-    assert not metrics["collides"]
+    verdict = assess(scenario, query, result)
+    assert verdict.metrics["collision_free"] and verdict.metrics["goal_reached"], verdict.message
+    if motion_class == MACHINE:
+        assert verdict.valid and verdict.status == Status.SOLVED, verdict.message
 
 
 def check_heading_limit(result: PlanResult, scenario) -> None:
@@ -113,7 +118,7 @@ def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
     result = p.plan(problem)
     wall = time.perf_counter() - t0
     check_problem_not_mutated(problem, snapshot)
-    return result, wall, query, problem
+    return result, wall, query, problem, p.motion_class()
 
 
 # ----- the suite ------------------------------------------------------------------
@@ -121,16 +126,16 @@ def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
 @pytest.mark.parametrize("query", ["D1->O1", "O1->M"])
 def test_roadheader_queries(planner, query, roadheader):
     declared(planner, "roadheader")
-    result, _, q, _ = plan(roadheader, query, planner)
-    check_solves_and_validates(result, roadheader, q)
+    result, _, q, _, motion = plan(roadheader, query, planner)
+    check_solves_and_validates(result, roadheader, q, motion)
     check_heading_limit(result, roadheader)
 
 
 @pytest.mark.parametrize("planner", PLANNERS)
 def test_lab_query(planner, lab):
     declared(planner, "lab")
-    result, _, q, _ = plan(lab, "S1->G", planner)
-    check_solves_and_validates(result, lab, q)
+    result, _, q, _, motion = plan(lab, "S1->G", planner)
+    check_solves_and_validates(result, lab, q, motion)
     check_heading_limit(result, lab)
 
 
@@ -140,7 +145,7 @@ def test_tunnel_narrower_than_the_machine(planner, roadheader):
     declared(planner, "narrow")
     scene = roadheader.scene
     narrow = dataclasses.replace(scene, tunnel=dataclasses.replace(scene.tunnel, width=3.0))
-    result, wall, _, problem = plan(roadheader, "M->O2", planner, budget=0.5, scene=narrow)
+    result, wall, _, problem, _ = plan(roadheader, "M->O2", planner, budget=0.5, scene=narrow)
     check_reports_failure(result, {Status.FAILED, Status.INVALID_QUERY})
     check_budget_respected(wall, problem.time_budget_s)
 
@@ -152,7 +157,7 @@ def test_blocked_passage(planner, lab):
     scene = lab.scene
     gate = tuple(Circle(f"g{i}", x, 1.25, 0.05) for i, x in enumerate(np.arange(-0.3, 0.31, 0.06)))
     blocked = dataclasses.replace(scene, obstacles=scene.obstacles + gate)
-    result, wall, _, problem = plan(lab, "S1->G", planner, budget=1.0, scene=blocked)
+    result, wall, _, problem, _ = plan(lab, "S1->G", planner, budget=1.0, scene=blocked)
     check_reports_failure(result, {Status.FAILED, Status.TIMEOUT})
     check_budget_respected(wall, problem.time_budget_s)
 

@@ -62,7 +62,7 @@ def test_dask_matches_local(tmp_path, cluster):
     path = one_query(tmp_path)
     common = dict(
         scenarios=[str(path)],
-        planners="grid-astar,hybrid-astar",
+        planners="weighted-astar,hybrid-astar",
         repeats=2,
         seed=5,
         progress=False,
@@ -108,7 +108,7 @@ def test_dask_scheduler_unreachable_is_a_user_error(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "DASK_CONNECT_TIMEOUT_S", 2)
     opts = runner.RunOptions(
         scenarios=[str(one_query(tmp_path))],
-        planners="grid-astar",
+        planners="weighted-astar",
         repeats=1,
         out=tmp_path / "out",
         executor="dask",

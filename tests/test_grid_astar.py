@@ -86,12 +86,17 @@ def _dijkstra(blocked: np.ndarray, start: tuple[int, int], goal: tuple[int, int]
         ("paper-obstacles", "S1->G"),
     ],
 )
-def test_bundled_query_passes_exact_validation(scenario: str, query: str) -> None:
+def test_bundled_query_is_collision_free_but_slides(scenario: str, query: str) -> None:
+    """The grid baseline's finding: a collision-free path that a tracked machine
+    cannot drive (it slides), so the runner records it as invalid, not_drivable."""
     sc = _scenario(scenario)
     rec = run_once(sc, sc.query(query), "grid-astar", {}, budget_s=10.0, seed=0)
-    assert rec["status"] == "solved", rec["message"]
-    assert rec["valid"]
+    assert rec["status"] == "invalid" and not rec["valid"]
+    assert rec["not_drivable"] and not rec["collides"] and not rec["goal_missed"]
+    assert rec["motion_class"] == "holonomic"
+    assert "slip" in rec["message"]
     m = rec["metrics"]
+    assert m["collision_free"] and m["certified"] and not m["drivable"]
     assert m["length_m"] >= m["straight_m"] - 1e-9
     # The machine slides: the goal lies sideways of the start, so some move is
     # diagonal or lateral at heading 0 (slip of at least 45 degrees).

@@ -228,7 +228,7 @@ def test_solves_a_lab_query_and_passes_exact_validation(lab):
     assert np.array_equal(path[0], q.start_pose)
     assert np.array_equal(path[-1], q.goal_pose)
     m = rec["metrics"]
-    assert not m["collides"] and m["min_clearance_m"] > 0
+    assert m["collision_free"] and m["min_clearance_m"] > 0
     assert m["max_heading_deg"] <= 20.0 + 1e-9
     for key in ("expansions", "collision_checks", "search_time_s", "smoothing_time_s"):
         assert key in rec["stats"]

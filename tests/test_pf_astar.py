@@ -20,9 +20,9 @@ def solve(scenario, query, planner, **params):
     q = scenario.query(query)
     problem = build_problem(scenario, q, 10.0, 0)
     result = make_planner(planner, params).plan(problem)
-    _, valid, metrics, message = assess(scenario, q, result)
-    assert valid, message
-    return result, metrics
+    verdict = assess(scenario, q, result)
+    assert verdict.valid, verdict.message
+    return result, verdict.metrics
 
 
 @pytest.fixture(scope="module")
@@ -107,7 +107,7 @@ def test_bad_parameters_are_rejected():
 @pytest.mark.parametrize("collision", ["exact", "grid"])
 def test_other_collision_models(roadheader, collision):
     result, m = solve(roadheader, "D1->O1", "pf-astar", collision=collision)
-    assert result.status == Status.SOLVED and not m["collides"]
+    assert result.status == Status.SOLVED and m["collision_free"]
 
 
 def test_timeout_is_reported(lab):

@@ -135,7 +135,7 @@ def test_matrix_default_planners_and_errors(tmp_path):
 def test_run_records_header_resume_and_refusal(tmp_path, capsys):
     path = one_query(tmp_path, "paper-obstacle-free.toml")
     out = tmp_path / "out"
-    opts = options([path], out, planners="grid-astar,hybrid-astar", repeats=2, seed=3)
+    opts = options([path], out, planners="weighted-astar,hybrid-astar", repeats=2, seed=3)
     summary = runner.run(opts)
     assert summary.matrix_size == 4 and summary.skipped == 0
     assert summary.counts == {"solved": 4, "failed": 0, "crashed": 0}
@@ -159,13 +159,15 @@ def test_run_records_header_resume_and_refusal(tmp_path, capsys):
     assert all(a == b for a, b in by_variant.values())
 
     # without --resume an existing runs.jsonl is refused: one line, exit 2
-    argv = ["run", str(path), "--planners", "grid-astar", "--repeats", "2", "--out", str(out)]
+    argv = ["run", str(path), "--planners", "weighted-astar", "--repeats", "2", "--out", str(out)]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--resume" in err[0]
 
     # --resume with one more repeat runs only the new ones
-    more = options([path], out, planners="grid-astar,hybrid-astar", repeats=3, seed=3, resume=True)
+    more = options(
+        [path], out, planners="weighted-astar,hybrid-astar", repeats=3, seed=3, resume=True
+    )
     summary = runner.run(more)
     assert summary.skipped == 4 and sum(summary.counts.values()) == 2
     keys = [records.run_key(r) for r in run_lines(out)]
@@ -173,7 +175,7 @@ def test_run_records_header_resume_and_refusal(tmp_path, capsys):
     assert len(records.read_runs(out)[0]) == 2  # a header per invocation
 
     # resuming with another master seed would mix seeds: refused
-    other = options([path], out, planners="grid-astar", repeats=3, seed=4, resume=True)
+    other = options([path], out, planners="weighted-astar", repeats=3, seed=4, resume=True)
     with pytest.raises(runner.UserError, match="differs in seed"):
         runner.run(other)
 
@@ -243,7 +245,7 @@ def test_crashes_and_hangs_become_records(tmp_path):
     path = one_query(tmp_path, "paper-obstacle-free.toml")
     out = tmp_path / "out"
     names = ["raise", "abort", "segv", "hang", "probe"]
-    planners = [f"test-{n}{s}" for n in names for s in ("", "-fresh")] + ["grid-astar"]
+    planners = [f"test-{n}{s}" for n in names for s in ("", "-fresh")] + ["weighted-astar"]
     cmd = [*TUNNELBENCH, "run", str(path), "--planners", ",".join(planners), "--repeats", "1"]
     cmd += ["--out", str(out), "--plugin", "tb_runner_test_planners"]
     t0 = time.monotonic()
@@ -271,7 +273,7 @@ def test_crashes_and_hangs_become_records(tmp_path):
     assert runs["test-probe-fresh"]["stats"]["pid"] == int(
         runs["test-probe-fresh"]["worker"].rsplit("pid", 1)[1]
     )
-    assert runs["grid-astar"]["status"] == "solved"  # the sweep went on to the end
+    assert runs["weighted-astar"]["status"] == "solved"  # the sweep went on to the end
     assert "solved=1" in proc.stderr and "crashed=6" in proc.stderr  # the progress bar
     assert wall < 60
     logs = sorted((out / runner.LOG_DIR).glob("*.log"))
@@ -290,7 +292,7 @@ def _alive(pid: int) -> bool:
 def test_kill_driver_then_resume_loses_and_duplicates_nothing(tmp_path):
     path = one_query(tmp_path, "paper-obstacle-free.toml")
     out = tmp_path / "out"
-    cmd = [*TUNNELBENCH, "run", str(path), "--planners", "grid-astar,hybrid-astar"]
+    cmd = [*TUNNELBENCH, "run", str(path), "--planners", "weighted-astar,hybrid-astar"]
     cmd += ["--repeats", "15", "--jobs", "2", "--out", str(out)]
     total = 30
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -317,7 +319,7 @@ def test_kill_driver_then_resume_loses_and_duplicates_nothing(tmp_path):
     keys = Counter(records.run_key(r) for r in run_lines(out))
     assert len(keys) == total  # nothing lost
     assert set(keys.values()) == {1}  # nothing duplicated
-    matrix = runner.build_matrix([path], ["grid-astar", "hybrid-astar"], repeats=15)
+    matrix = runner.build_matrix([path], ["weighted-astar", "hybrid-astar"], repeats=15)
     assert set(keys) == {runner.task_key(t) for t in matrix.tasks}
     assert all(r["status"] == "solved" for r in run_lines(out))
 
@@ -335,17 +337,17 @@ def test_replay_gives_the_same_path(tmp_path, capsys):
     path = one_query(tmp_path, "paper-obstacles.toml", RAW_RRTC)
     out = tmp_path / "out"
     # ompl-rrtconnect itself is selected so that its [[variants]] entry runs
-    opts = options([path], out, planners="grid-astar,ompl-rrtconnect", repeats=2)
+    opts = options([path], out, planners="weighted-astar,ompl-rrtconnect", repeats=2)
     runner.run(opts)
     runs = run_lines(out)
     raw = [r for r in runs if r["variant"] == "rrtconnect-raw"]
-    grid = [r for r in runs if r["variant"] == "grid-astar"]
-    assert len(raw) == 2 and len(grid) == 2
-    assert all(r["status"] == "solved" for r in raw + grid)
+    wa = [r for r in runs if r["variant"] == "weighted-astar"]
+    assert len(raw) == 2 and len(wa) == 2
+    assert all(r["status"] == "solved" for r in raw + wa)
     # every seeded run took its own seed, and different seeds gave different paths
     assert all(r["stats"]["seeded"] is True for r in runs if r["planner"] == "ompl-rrtconnect")
     assert raw[0]["seed"] != raw[1]["seed"] and raw[0]["path"] != raw[1]["path"]
-    for rec in [*raw, grid[0]]:
+    for rec in [*raw, wa[0]]:
         again = runner.replay(rec)
         assert again["status"] == rec["status"]
         assert again["path"] == rec["path"]  # exactly, float for float

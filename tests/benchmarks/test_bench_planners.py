@@ -14,7 +14,7 @@ from helpers import DEMO_PLANNER, SCENARIOS
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
 from tunnelbench.bench.scenario import load_scenario
-from tunnelbench.planners.base import available, planner_class
+from tunnelbench.planners.base import MACHINE, available, planner_class
 
 CASES = [
     (scenario, q.name)
@@ -42,7 +42,8 @@ def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     p = make_planner(planner, params)
     rounds = 5 if planner_class(planner).deterministic else 3
     result = benchmark.pedantic(p.plan, args=(problem,), rounds=rounds, iterations=1)
-    status, valid, metrics, _ = assess(sc, q, result)
+    verdict = assess(sc, q, result)
+    status, valid, metrics = verdict.status, verdict.valid, verdict.metrics
     info = {
         "scenario": scenario,
         "query": query,
@@ -57,4 +58,10 @@ def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     benchmark.extra_info.update(info)
     stats = benchmark.stats.stats
     bench_rows.append({**info, "time_s": stats.median, "time_min_s": stats.min, "rounds": rounds})
-    assert status in ("solved", "failed", "timeout", "invalid_query", "invalid")
+    # A planner that drives like the machine must solve every bundled paper query
+    # with a valid path; a holonomic reference must at least be collision-free
+    # and reach the goal (that it slides is its finding, not a failure).
+    if p.motion_class() == MACHINE:
+        assert status == "solved" and valid, verdict.message
+    else:
+        assert not verdict.flags["collides"] and not verdict.flags["goal_missed"], verdict.message

@@ -17,7 +17,7 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
-    start_goal_problems,
+    check_start_goal,
 )
 
 
@@ -35,11 +35,11 @@ class StraightLine(Planner):
 
     def plan(self, problem: Problem) -> PlanResult:
         checker = CollisionChecker(problem.scene, self.params.collision)
-        bad = start_goal_problems(problem, checker)
+        refused = check_start_goal(problem, checker)
         stats = {"expansions": 0, "search_time_s": 0.0, "smoothing_time_s": 0.0}
-        if bad:
+        if refused:
             stats["collision_checks"] = checker.checks
-            return PlanResult(Status.INVALID_QUERY, None, stats, bad)
+            return PlanResult(refused.status, None, stats, refused.message)
         s, g = problem.start_pose, problem.goal_pose
         d = g[:2] - s[:2]
         backwards = self.params.reverse and d[1] < 0
