@@ -202,6 +202,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         seed=args.seed,
         budget_s=args.budget_s,
+        memory_mb=args.memory_mb,
         out=Path(args.out),
         resume=args.resume,
         executor=args.executor,
@@ -297,6 +298,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     r.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     r.add_argument("--budget-s", type=float, default=None, help="time budget of every run")
+    r.add_argument(
+        "--memory-mb",
+        type=float,
+        default=4096.0,
+        help="address-space limit of each worker process in MB (default 4096; 0: none)",
+    )
     r.add_argument("--out", default="reports/latest", metavar="DIR")
     r.add_argument("--resume", action="store_true", help="skip the runs DIR already holds")
     r.add_argument("--executor", choices=["local", "dask"], default="local")

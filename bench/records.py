@@ -55,6 +55,7 @@ RUN_KEYS = (
     "collides",  # invalid: the certificate found contact (or could not prove freedom)
     "not_drivable",  # invalid: the path breaks the motion model
     "goal_missed",  # invalid: the path misses the start or the goal
+    "max_rss_mb",  # peak resident memory of the process that ran it (MB)
     "time_s",
     "cpu_s",
     "message",

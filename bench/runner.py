@@ -61,6 +61,7 @@ from tunnelbench.planners.status import Status
 
 DEFAULT_REPEATS = 10
 DEFAULT_JOBS = 2
+DEFAULT_MEMORY_MB = 4096.0  # address-space cap of each worker process (RLIMIT_AS)
 DEFAULT_OUT = Path("reports") / "latest"
 LOG_DIR = "worker-logs"
 STARTUP_TIMEOUT_S = 180.0  # import, scenario loading and warm-up of one worker
@@ -87,6 +88,7 @@ OUTCOME_KEYS = (
     "collides",
     "not_drivable",
     "goal_missed",
+    "max_rss_mb",
     "time_s",
     "cpu_s",
     "message",
@@ -135,6 +137,7 @@ class Matrix:
     sha256: dict[str, str]  # scenario file -> sha256
     warmup: Task | None
     plugins: list[str] = field(default_factory=list)
+    memory_mb: float = 0.0
 
 
 def scenario_files(names: Sequence[str]) -> list[Path]:
@@ -539,6 +542,7 @@ def run_local(
         "plugins": matrix.plugins,
         "scenarios": [str(p) for p in matrix.scenario_files],
         "warmup": matrix.warmup,
+        "memory_mb": matrix.memory_mb,
     }
     n = min(jobs, len(pending))
     slots = [
@@ -625,7 +629,12 @@ def run_dask(
         raise UserError(
             "--executor dask needs dask.distributed: pip install -e '.[dask]'"
         ) from None
-    init = {"plugins": matrix.plugins, "scenarios": [], "warmup": matrix.warmup}
+    init = {
+        "plugins": matrix.plugins,
+        "scenarios": [],
+        "warmup": matrix.warmup,
+        "memory_mb": matrix.memory_mb,
+    }
     try:
         client = Client(scheduler, timeout=f"{DASK_CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as exc:
@@ -654,6 +663,7 @@ class RunOptions:
     jobs: int = DEFAULT_JOBS
     seed: int = 0
     budget_s: float | None = None
+    memory_mb: float = DEFAULT_MEMORY_MB
     out: Path = DEFAULT_OUT
     resume: bool = False
     executor: str = "local"
@@ -683,6 +693,8 @@ def _check_options(opts: RunOptions) -> None:
         raise UserError(f"--seed must be >= 0 (got {opts.seed})")
     if opts.budget_s is not None and not opts.budget_s > 0:
         raise UserError(f"--budget-s must be > 0 (got {opts.budget_s})")
+    if opts.memory_mb < 0:
+        raise UserError(f"--memory-mb must be >= 0 (0: no limit; got {opts.memory_mb:g})")
     if opts.executor not in ("local", "dask"):
         raise UserError(f"--executor must be local or dask (got {opts.executor!r})")
     if opts.executor == "dask" and not opts.scheduler:
@@ -749,6 +761,7 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
             "repeats": opts.repeats,
             "jobs": opts.jobs,
             "budget_s": opts.budget_s,
+            "memory_limit_mb": opts.memory_mb,
             "resume": opts.resume,
             "executor": opts.executor,
             "scheduler": opts.scheduler,
@@ -786,6 +799,7 @@ def run(opts: RunOptions) -> RunSummary:
         budget_s=opts.budget_s,
         plugins=opts.plugins,
     )
+    matrix.memory_mb = float(opts.memory_mb)
     out = Path(opts.out)
     runs_file = out / records.RUNS_FILE
     if not opts.resume and runs_file.exists() and runs_file.stat().st_size > 0:

@@ -61,6 +61,7 @@ def outcome(status: str, message: str, time_s: float | None = None) -> dict[str,
         "collides": False,
         "not_drivable": False,
         "goal_missed": False,
+        "max_rss_mb": None,
         "time_s": time_s,
         "cpu_s": None,
         "message": message,
@@ -124,19 +125,65 @@ def import_plugins(names: list[str]) -> None:
         importlib.import_module(name)
 
 
+def reset_peak_memory() -> None:
+    """Start a new peak-RSS measurement for this process (Linux: clear_refs 5)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
+def peak_memory_mb() -> float | None:
+    """Peak resident memory of this process since the last reset, in MB (VmHWM)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def limit_memory(megabytes: float) -> None:
+    """Cap this process's address space (RLIMIT_AS); 0 leaves it unlimited.
+
+    A planner that needs more gets a MemoryError, recorded as a crash.
+    """
+    if megabytes <= 0:
+        return
+    import resource
+
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    soft = int(megabytes * 2**20)
+    if hard != resource.RLIM_INFINITY:
+        soft = min(soft, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
 def execute_here(scenarios: Scenarios, task: dict[str, Any]) -> dict[str, Any]:
-    """run_once in this process; an exception becomes a 'crashed' outcome."""
+    """run_once in this process; an exception becomes a 'crashed' outcome.
+
+    The outcome carries max_rss_mb: the process's peak resident memory over
+    the run (the scenarios and modules loaded before it are part of it).
+    """
     from tunnelbench.bench.execute import run_once
 
+    reset_peak_memory()
     try:
         sc = scenarios.get(task["scenario_file"], task["scenario"], task.get("scenario_sha256"))
         query = sc.query(task["query"])
-        return run_once(sc, query, task["planner"], task["params"], task["budget_s"], task["seed"])
+        result = run_once(
+            sc, query, task["planner"], task["params"], task["budget_s"], task["seed"]
+        )
     except Exception as exc:  # a planner's bug is a record, not the end of the sweep
         print(f"run {task.get('key')} raised:", file=sys.stderr)
         traceback.print_exc()
         sys.stderr.flush()
-        return outcome(Status.CRASHED, one_line(exc))
+        result = outcome(Status.CRASHED, one_line(exc))
+    result["max_rss_mb"] = peak_memory_mb()
+    return result
 
 
 def execute_forked(
@@ -209,6 +256,7 @@ def warm_up(scenarios: Scenarios, task: dict[str, Any] | None) -> None:
 
 
 def _init(scenarios: Scenarios, spec: dict[str, Any]) -> dict[str, Any]:
+    limit_memory(float(spec.get("memory_mb") or 0))
     import_plugins(list(spec.get("plugins", ())))
     for file in spec.get("scenarios", ()):
         scenarios.load(file)

@@ -8,6 +8,7 @@ test session's registry never sees them.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -183,6 +184,7 @@ def test_run_records_header_resume_and_refusal(tmp_path, capsys):
 # ----- crashes, aborts, segfaults, hangs; pinning and BLAS threads ----------------
 PLUGIN = '''
 import ctypes
+import json
 import os
 import time
 
@@ -216,6 +218,12 @@ class Hang(_Test):
             time.sleep(0.05)
 
 
+class Hog(_Test):
+    def plan(self, problem):
+        block = bytearray(600 * 2**20)  # 600 MB, above the test's --memory-mb 500
+        return PlanResult(Status.FAILED, None, {"held": len(block)}, "allocated")
+
+
 class Probe(_Test):
     def plan(self, problem):
         stats = {
@@ -227,7 +235,7 @@ class Probe(_Test):
         return PlanResult(Status.FAILED, None, stats, "probe")
 
 
-for cls in (Raise, Abort, Segv, Hang, Probe):
+for cls in (Raise, Abort, Segv, Hang, Hog, Probe):
     name = "test-" + cls.__name__.lower()
     register(name)(cls)
     fresh = type(cls.__name__ + "Fresh", (cls,), {"deterministic": False})
@@ -244,10 +252,10 @@ def _plugin_env(tmp_path: Path) -> dict[str, str]:
 def test_crashes_and_hangs_become_records(tmp_path):
     path = one_query(tmp_path, "paper-obstacle-free.toml")
     out = tmp_path / "out"
-    names = ["raise", "abort", "segv", "hang", "probe"]
+    names = ["raise", "abort", "segv", "hang", "hog", "probe"]
     planners = [f"test-{n}{s}" for n in names for s in ("", "-fresh")] + ["weighted-astar"]
     cmd = [*TUNNELBENCH, "run", str(path), "--planners", ",".join(planners), "--repeats", "1"]
-    cmd += ["--out", str(out), "--plugin", "tb_runner_test_planners"]
+    cmd += ["--out", str(out), "--plugin", "tb_runner_test_planners", "--memory-mb", "500"]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True, env=_plugin_env(tmp_path))
     wall = time.monotonic() - t0
@@ -265,8 +273,12 @@ def test_crashes_and_hangs_become_records(tmp_path):
         hang = runs[f"test-hang{s}"]
         assert hang["status"] == "timeout" and "hard deadline of 6 s" in hang["message"]
         assert 6.0 <= hang["time_s"] < 6.0 + runner.BACKSTOP_S + 1
+        # the memory limit holds: the 600 MB allocation fails and is a crash record
+        hog = runs[f"test-hog{s}"]
+        assert hog["status"] == "crashed" and hog["message"].startswith("MemoryError")
         probe = runs[f"test-probe{s}"]
         assert probe["status"] == "failed"
+        assert 10 < probe["max_rss_mb"] < 500  # the peak of the process that ran it
         assert len(probe["stats"]["cores"]) == 1  # pinned to one core
         assert probe["stats"]["blas"] == ["1", "1", "1"]
     # a seeded (fresh) run plans in its own process, a deterministic one in the worker
@@ -274,7 +286,9 @@ def test_crashes_and_hangs_become_records(tmp_path):
         runs["test-probe-fresh"]["worker"].rsplit("pid", 1)[1]
     )
     assert runs["weighted-astar"]["status"] == "solved"  # the sweep went on to the end
-    assert "solved=1" in proc.stderr and "crashed=6" in proc.stderr  # the progress bar
+    assert "solved=1" in proc.stderr and "crashed=8" in proc.stderr  # the progress bar
+    header = json.loads((out / "runs.jsonl").read_text().splitlines()[0])
+    assert header["options"]["memory_limit_mb"] == 500
     assert wall < 60
     logs = sorted((out / runner.LOG_DIR).glob("*.log"))
     assert logs and "RuntimeError: planner bug" in "".join(p.read_text() for p in logs)
