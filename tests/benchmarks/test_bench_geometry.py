@@ -7,6 +7,7 @@ skips them. The predictor must beat exact FCL by at least 10x per pose.
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -58,17 +59,43 @@ def test_geometry_fcl_clearance(benchmark, near_poses):
     assert np.isfinite(d).all()
 
 
-@pytest.mark.parametrize("length", [30.0, 3000.0])
-@pytest.mark.parametrize("query", ["risk", "collides"])
-def test_geometry_tunnel_length(benchmark, roadheader, length, query):
-    """Time per pose for a 30 m and a 3 km tunnel: compare the two rows."""
-    scene = dataclasses.replace(
-        roadheader.scene, tunnel=dataclasses.replace(roadheader.scene.tunnel, length=length)
+def _min_time(fn, rounds: int) -> float:
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+@pytest.mark.parametrize("query", ["risk", "collides", "clearance"])
+def test_geometry_tunnel_length(benchmark, roadheader, query):
+    """A 3 km tunnel costs no more per pose than a 30 m one, and answers the same.
+
+    pytest-benchmark times the 3 km tunnel; the 30 m tunnel is timed on the
+    same poses beside it (best of the same number of rounds), and the best
+    3 km round must stay within 1.5x of it.
+    """
+    base = roadheader.scene
+    short, long = (
+        dataclasses.replace(base, tunnel=dataclasses.replace(base.tunnel, length=length))
+        for length in (30.0, 3000.0)
     )
     rng = np.random.default_rng(1)
-    y0, y1 = scene.tunnel.y_range
+    y0, y1 = base.tunnel.y_range
+    n = 20_000 if query != "clearance" else 5_000
     poses = np.column_stack(
-        [rng.uniform(-1, 1, 20_000), rng.uniform(y0, y1, 20_000), rng.uniform(-0.3, 0.3, 20_000)]
+        [rng.uniform(-1, 1, n), rng.uniform(y0, y1, n), rng.uniform(-0.3, 0.3, n)]
     )
-    benchmark.extra_info.update({"tunnel_length_m": length, "model": query, "poses": len(poses)})
-    benchmark.pedantic(getattr(scene, query), args=(poses,), rounds=3, iterations=1)
+    getattr(short, query)(poses[:1])  # build the cached models outside the timing
+    getattr(long, query)(poses[:1])
+    rounds = 3
+    short_s = _min_time(lambda: getattr(short, query)(poses), rounds)
+    benchmark.extra_info.update({"model": query, "poses": n, "short_tunnel_s": short_s})
+    answer = benchmark.pedantic(getattr(long, query), args=(poses,), rounds=rounds, iterations=1)
+    expected = getattr(short, query)(poses)
+    if query == "collides":
+        assert np.array_equal(answer, expected)
+    else:
+        assert np.allclose(answer, expected, atol=1e-9)
+    assert benchmark.stats.stats.min <= 1.5 * short_s, (benchmark.stats.stats.min, short_s)
