@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
+
+from tunnelbench.planners.status import Status
 
 DPI = 110
 
@@ -65,7 +68,7 @@ def _hex(colour: Any) -> str:
 
 
 def _valid(frame: pd.DataFrame) -> pd.DataFrame:
-    return frame[frame["valid"] & (frame["status"] == "solved")]
+    return frame[frame["valid"] & (frame["status"] == Status.SOLVED)]
 
 
 def representative(runs: pd.DataFrame) -> tuple[pd.Series | None, str]:
@@ -86,7 +89,7 @@ def representative(runs: pd.DataFrame) -> tuple[pd.Series | None, str]:
 
 def _failure_text(runs: pd.DataFrame) -> str:
     counts = runs["status"].value_counts()
-    return ", ".join(f"{n} {s}" for s, n in counts.items() if s != "solved") or "no path"
+    return ", ".join(f"{n} {s}" for s, n in counts.items() if s != Status.SOLVED) or "no path"
 
 
 def _marks(path: np.ndarray, n: int) -> np.ndarray:
@@ -105,42 +108,45 @@ def _outline_yx(scene: Any, poses: np.ndarray) -> np.ndarray:
     return k[..., ::-1]
 
 
-def path_figure(
-    scene: Any,
-    query: Any,
-    runs: pd.DataFrame,
-    colours: Mapping[str, Any],
-    out: Path,
-    title: str,
-    n_outlines: int | None = None,
-) -> Path:
-    """Paths of one query, one representative run per variant, over U_complex.
+@dataclass(frozen=True)
+class _Drawn:
+    """One variant in a path figure: its runs, the run drawn and how it was chosen."""
 
-    n_outlines footprints are drawn along each path (default: 3 for up to three
-    variants, 2 for up to five, else 1, so that the picture stays legible).
-    """
-    width = scene.tunnel.width
-    half = width / 2
+    variant: str
+    row: pd.Series | None
+    how: str
+    path: np.ndarray | None
+    runs: pd.DataFrame
+
+
+def _choose(runs: pd.DataFrame) -> list[_Drawn]:
+    """The representative run of each variant, the paper's two methods first."""
     chosen = []
     for variant in sorted(runs["variant"].unique(), key=lambda v: (v not in _FIXED, v)):
         here = runs[runs["variant"] == variant]
         row, how = representative(here)
         path = None if row is None else np.asarray(row["path"], dtype=float)
-        chosen.append((variant, row, how, path, here))
-    if n_outlines is None:
-        drawn = sum(p is not None for _, _, _, p, _ in chosen)
-        n_outlines = 3 if drawn <= 3 else 2 if drawn <= 5 else 1
-    ends = np.array([query.start, query.goal], dtype=float)
+        chosen.append(_Drawn(variant, row, how, path, here))
+    return chosen
+
+
+def _window(scene: Any, ends: np.ndarray, chosen: Sequence[_Drawn]) -> tuple[float, ...]:
+    """(y0, y1, x0, x1): the plotted window, every footprint drawn inside it."""
+    width = scene.tunnel.width
     pts = [_outline_yx(scene, ends).reshape(-1, 2)]
-    for _, _, _, path, _ in chosen:
-        if path is not None and len(path):
-            pts.append(_outline_yx(scene, path[:: max(1, len(path) // 50)]).reshape(-1, 2))
+    for d in chosen:
+        if d.path is not None and len(d.path):
+            pts.append(_outline_yx(scene, d.path[:: max(1, len(d.path) // 50)]).reshape(-1, 2))
     pts = np.concatenate(pts)
     pad = 0.04 * max(width, float(np.ptp(pts[:, 0])))
     y0, y1 = float(pts[:, 0].min()) - pad, float(pts[:, 0].max()) + pad
     x_pad = 0.12 * width
-    x0, x1 = -half - x_pad, half + x_pad
+    return y0, y1, -width / 2 - x_pad, width / 2 + x_pad
 
+
+def _canvas(window: tuple[float, ...]) -> tuple[Figure, Any, Any, Any]:
+    """The figure and its three panels: the field, the lateral position, the heading."""
+    y0, y1, x0, x1 = window
     # The field panel's box is made a little taller than equal aspect needs,
     # so that the lateral limits grow (never shrink) to keep the aspect.
     long_in = 8.4
@@ -150,8 +156,13 @@ def path_figure(
     ax = fig.add_subplot(gs[0])
     ax_x = fig.add_subplot(gs[1], sharex=ax)
     ax_h = fig.add_subplot(gs[2], sharex=ax)
+    return fig, ax, ax_x, ax_h
 
-    # The composite field inside the walls (Eq. 7).
+
+def _draw_field(fig: Figure, ax: Any, scene: Any, y0: float, y1: float) -> None:
+    """The composite field inside the walls (Eq. 7) and the predictor's limit contour."""
+    width = scene.tunnel.width
+    half = width / 2
     ny = 160
     nlong = int(min(900, max(200, ny * (y1 - y0) / width)))
     ys = np.linspace(y0, y1, nlong)
@@ -182,6 +193,12 @@ def path_figure(
             linewidths=1.4,
             linestyles=[(0, (2, 1.5))],
         )
+
+
+def _draw_walls_and_obstacles(ax: Any, scene: Any) -> None:
+    """Hatched walls beyond x = +-W/2 and the named circular obstacles."""
+    width = scene.tunnel.width
+    half = width / 2
     for sign in (-1, 1):
         lo, hi = (-half - 3 * width, -half) if sign < 0 else (half, half + 3 * width)
         ax.axhspan(lo, hi, facecolor="0.55", edgecolor="0.35", hatch="///", lw=0)
@@ -201,6 +218,9 @@ def path_figure(
                 fontsize=8,
             )
 
+
+def _draw_ends(ax: Any, ax_x: Any, scene: Any, ends: np.ndarray) -> None:
+    """The start (solid) and goal (dashed) footprints and their markers."""
     start_k, goal_k = _outline_yx(scene, ends)
     ax.plot(start_k[:, 0], start_k[:, 1], color="black", lw=1.6, ls="-")
     ax.plot(goal_k[:, 0], goal_k[:, 1], color="black", lw=1.6, ls="--")
@@ -208,6 +228,9 @@ def path_figure(
         k.plot(*ends[0, [1, 0]], "o", color="black", ms=5, zorder=5)
         k.plot(*ends[1, [1, 0]], "s", color="black", ms=5, mfc="white", zorder=5)
 
+
+def _scene_handles(scene: Any) -> list[Any]:
+    """Legend entries of the scene: start, goal, predictor limit, wall, obstacle."""
     handles = [
         Line2D([], [], color="black", lw=1.6, marker="o", ms=5, label="start footprint"),
         Line2D(
@@ -233,37 +256,49 @@ def path_figure(
     ]
     if scene.obstacles:
         handles.append(Patch(facecolor="0.85", edgecolor="black", hatch="xx", label="obstacle"))
-    for i, (variant, row, how, path, here) in enumerate(chosen):
-        colour = colours.get(variant, "tab:gray")
+    return handles
+
+
+def _draw_variants(
+    axes: tuple[Any, Any, Any],
+    scene: Any,
+    chosen: Sequence[_Drawn],
+    colours: Mapping[str, Any],
+    n_outlines: int,
+) -> list[Any]:
+    """Each variant's path, footprints, lateral position and heading; its legend entry."""
+    ax, ax_x, ax_h = axes
+    handles = []
+    for i, d in enumerate(chosen):
+        colour = colours.get(d.variant, "tab:gray")
         # Identical paths would hide each other: earlier variants draw wider.
         lw = max(1.0, 4.2 - 0.55 * i)
-        if path is None:
-            handles.append(
-                Line2D(
-                    [],
-                    [],
-                    color=colour,
-                    lw=0,
-                    marker="x",
-                    label=f"{variant}: no path ({_failure_text(here)})",
-                )
-            )
+        if d.path is None:
+            label = f"{d.variant}: no path ({_failure_text(d.runs)})"
+            handles.append(Line2D([], [], color=colour, lw=0, marker="x", label=label))
             continue
-        ls = "-" if how != "invalid" else "--"
+        path = d.path
+        ls = "-" if d.how != "invalid" else "--"
         ax.plot(path[:, 1], path[:, 0], color=colour, lw=lw, ls=ls, zorder=4)
         for k in _outline_yx(scene, path[_marks(path, n_outlines)]):
             ax.plot(k[:, 0], k[:, 1], color=colour, lw=1.0, ls=ls, alpha=0.9, zorder=3)
         ax_x.plot(path[:, 1], path[:, 0], color=colour, lw=lw, ls=ls)
         ax_h.plot(path[:, 1], np.degrees(path[:, 2]), color=colour, lw=lw, ls=ls)
-        n_ok = len(_valid(here))
-        if how == "invalid":
-            note = f"INVALID path, repeat {int(row['repeat'])}; 0/{len(here)} valid"
+        n_ok = len(_valid(d.runs))
+        repeat = int(d.row["repeat"])
+        if d.how == "invalid":
+            note = f"INVALID path, repeat {repeat}; 0/{len(d.runs)} valid"
         else:
-            note = f"repeat {int(row['repeat'])}, {row['time_s']:.3g} s; {n_ok}/{len(here)} valid"
-        handles.append(Line2D([], [], color=colour, lw=lw, ls=ls, label=f"{variant} ({note})"))
+            note = f"repeat {repeat}, {d.row['time_s']:.3g} s; {n_ok}/{len(d.runs)} valid"
+        handles.append(Line2D([], [], color=colour, lw=lw, ls=ls, label=f"{d.variant} ({note})"))
+    return handles
 
-    # Equal aspect on a shared x axis: the lateral limits give way (datalim),
-    # centred on the window, so the three panels keep one width.
+
+def _style_field(ax: Any, window: tuple[float, ...], title: str, n_outlines: int) -> None:
+    """Equal aspect on a shared x axis, the field panel's labels and title."""
+    y0, y1, x0, x1 = window
+    # The lateral limits give way (datalim), centred on the window, so the
+    # three panels keep one width.
     ax.dataLim.set_points(np.array([[y0, x0], [y1, x1]]))
     ax.margins(0)
     ax.autoscale_view()
@@ -275,18 +310,27 @@ def path_figure(
         f"point{'s' if n_outlines != 1 else ''} along each path",
         fontsize=10,
     )
+
+
+def _style_lateral(ax_x: Any, scene: Any, ends: np.ndarray, chosen: Sequence[_Drawn]) -> None:
+    """The lateral panel: walls, and limits stretched to the paths' lateral spread."""
+    width = scene.tunnel.width
+    half = width / 2
     ax_x.set_ylabel("x lateral (m)")
     ax_x.axhline(half, color="black", lw=1)
     ax_x.axhline(-half, color="black", lw=1)
-    lat = [ends[:, 0]] + [p[:, 0] for _, _, _, p, _ in chosen if p is not None]
-    lat = np.concatenate(lat)
+    lat = np.concatenate([ends[:, 0]] + [d.path[:, 0] for d in chosen if d.path is not None])
     span = max(float(np.ptp(lat)), 0.02 * width)
     ax_x.set_ylim(float(lat.min()) - 0.25 * span, float(lat.max()) + 0.25 * span)
     ax_x.set_title("lateral position of the pose origin (stretched)", fontsize=9)
+
+
+def _style_heading(ax_h: Any, scene: Any, chosen: Sequence[_Drawn]) -> None:
+    """The heading panel: the limit theta_max, limits fitted to the headings drawn."""
     limit = math.degrees(scene.footprint.theta_max)
     ax_h.axhline(limit, color="0.4", lw=0.8, ls="--")
     ax_h.axhline(-limit, color="0.4", lw=0.8, ls="--")
-    heads = [np.degrees(p[:, 2]) for _, _, _, p, _ in chosen if p is not None]
+    heads = [np.degrees(d.path[:, 2]) for d in chosen if d.path is not None]
     hmax = max([1.0] + [float(np.abs(h).max()) for h in heads])
     ax_h.set_ylim(-1.15 * min(max(hmax, 1.0), limit), 1.15 * min(max(hmax, 1.0), limit))
     ax_h.set_ylabel("heading (deg)")
@@ -294,6 +338,37 @@ def path_figure(
     ax_h.set_title(
         f"heading; dashed: the limit ±{limit:g} deg (off the axis if not reached)", fontsize=9
     )
+
+
+def path_figure(
+    scene: Any,
+    query: Any,
+    runs: pd.DataFrame,
+    colours: Mapping[str, Any],
+    out: Path,
+    title: str,
+    n_outlines: int | None = None,
+) -> Path:
+    """Paths of one query, one representative run per variant, over U_complex.
+
+    n_outlines footprints are drawn along each path (default: 3 for up to three
+    variants, 2 for up to five, else 1, so that the picture stays legible).
+    """
+    chosen = _choose(runs)
+    if n_outlines is None:
+        drawn = sum(d.path is not None for d in chosen)
+        n_outlines = 3 if drawn <= 3 else 2 if drawn <= 5 else 1
+    ends = np.array([query.start, query.goal], dtype=float)
+    window = _window(scene, ends, chosen)
+    fig, ax, ax_x, ax_h = _canvas(window)
+    _draw_field(fig, ax, scene, window[0], window[1])
+    _draw_walls_and_obstacles(ax, scene)
+    _draw_ends(ax, ax_x, scene, ends)
+    handles = _scene_handles(scene)
+    handles += _draw_variants((ax, ax_x, ax_h), scene, chosen, colours, n_outlines)
+    _style_field(ax, window, title, n_outlines)
+    _style_lateral(ax_x, scene, ends, chosen)
+    _style_heading(ax_h, scene, chosen)
     for k in (ax_x, ax_h):
         k.grid(True, lw=0.4, alpha=0.5)
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
@@ -364,7 +439,7 @@ def box_figure(frame: pd.DataFrame, colours: Mapping[str, Any], out: Path, title
                 color=colours.get(v, "tab:gray"),
                 zorder=3,
             )
-            bad = here[~(here["valid"] & (here["status"] == "solved"))][col].dropna()
+            bad = here[~(here["valid"] & (here["status"] == Status.SOLVED))][col].dropna()
             if len(bad):
                 ax.scatter(
                     bad,

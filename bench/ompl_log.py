@@ -24,6 +24,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from tunnelbench.planners.status import Status
+
 # OMPL's PlannerStatus descriptions (codes 0-9), then the outcomes that OMPL has
 # no word for. Planner Arena shows the descriptions from the enums table.
 STATUS_ENUM = (
@@ -42,12 +44,12 @@ STATUS_ENUM = (
     "Failed",  # the planner gave up within its budget
 )
 STATUS_CODE = {
-    "solved": 6,
-    "timeout": 4,
-    "crashed": 7,
-    "invalid": 10,
-    "invalid_query": 11,
-    "failed": 12,
+    Status.SOLVED: 6,
+    Status.TIMEOUT: 4,
+    Status.CRASHED: 7,
+    Status.INVALID: 10,
+    Status.INVALID_QUERY: 11,
+    Status.FAILED: 12,
 }
 
 # (property as written in the log, its type, where the value comes from).
@@ -89,14 +91,9 @@ UNITS = (
 )
 
 
-def sql_column(prop: str) -> str:
-    """The runs-table column ompl_benchmark_statistics makes of a property name."""
-    return "_".join(prop.split())
-
-
 def _source(record: Mapping[str, Any], source: str) -> Any:
     if source == "_solved":
-        return record.get("status") == "solved" and bool(record.get("valid"))
+        return record.get("status") == Status.SOLVED and bool(record.get("valid"))
     if source == "_status":
         return STATUS_CODE.get(str(record.get("status")), 0)
     if "." in source:

@@ -1,0 +1,213 @@
+"""The paper's values beside ours, and the paper's claims checked from the data.
+
+The paper's two methods are played by two variants (ROLES). paper_rows() puts
+the paper's Table 3/6 values beside our medians; role_ratios() and
+claims_markdown() check whether the "after" method is shorter, smoother and
+faster than the "before" one, per query and over all queries.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from tunnelbench.bench.tables import SPEC, fmt, md_table, missing
+
+# The paper's two methods and the variants that play them here.
+ROLES = {"before": "weighted-astar", "after": "pf-astar"}
+BELOW_BOUND = "below straight-line bound"
+
+
+def _summary_row(summary: pd.DataFrame, scenario: str, query: str, variant: str) -> Any:
+    sel = summary[
+        (summary["scenario"] == scenario)
+        & (summary["query"] == query)
+        & (summary["variant"] == variant)
+    ]
+    return None if sel.empty else sel.iloc[0]
+
+
+def _ratio(ours: Any, paper: Any) -> float:
+    if missing(ours) or missing(paper) or not paper:
+        return math.nan
+    return float(ours) / float(paper)
+
+
+def straight_line(query: Any) -> float:
+    """Distance between the query's start and goal positions (m)."""
+    return float(math.hypot(query.goal[0] - query.start[0], query.goal[1] - query.start[1]))
+
+
+def paper_rows(summary: pd.DataFrame, scenario: str, queries: Sequence[Any]) -> list[list[str]]:
+    """One row per query x paper role: paper value, ours (median), ratio ours/paper."""
+    out = []
+    for q in queries:
+        if q.paper is None:
+            continue
+        straight = straight_line(q)
+        for role, variant in ROLES.items():
+            pv = getattr(q.paper, role)
+            if pv is None:
+                continue
+            r = _summary_row(summary, scenario, q.name, variant)
+            ours_label = variant if r is not None else f"{variant} (no runs)"
+            if r is not None:
+                ours_label += f" ({int(r['valid_runs'])}/{int(r['runs'])} valid)"
+            cells = [q.name, role, ours_label]
+            for m, paper_value in (
+                ("time_s", pv.time_s),
+                ("length_m", pv.length_m),
+                ("max_turn_rad", pv.max_turn_rad),
+            ):
+                ours = r[f"{m}_median"] if r is not None else math.nan
+                spec = SPEC[m][0]
+                cells += [
+                    fmt(paper_value, "g"),
+                    fmt(ours, spec),
+                    fmt(_ratio(ours, paper_value), ".3f"),
+                ]
+                if m == "length_m":
+                    cells.append(f"{straight:.4f}")
+            below = pv.length_m is not None and pv.length_m < straight - 1e-9
+            cells.append(BELOW_BOUND if below else "")
+            out.append(cells)
+    return out
+
+
+PAPER_HEADERS = (
+    "query",
+    "paper role",
+    "ours",
+    "paper time s",
+    "ours time s",
+    "time ours/paper",
+    "paper length m",
+    "ours length m",
+    "length ours/paper",
+    "straight line m",
+    "paper max turn rad",
+    "ours max turn rad",
+    "max turn ours/paper",
+    "check",
+)
+
+
+@dataclass(frozen=True)
+class RoleRatios:
+    query: str
+    ours: dict[str, float]
+    paper: dict[str, float]
+
+
+_CLAIMS = (
+    ("length_m", "shorter", "length"),
+    ("max_turn_rad", "smoother (smaller max turn)", "max turn"),
+    ("time_s", "faster", "planning time"),
+)
+
+
+def role_ratios(summary: pd.DataFrame, scenario: str, queries: Sequence[Any]) -> list[RoleRatios]:
+    """pf-astar / weighted-astar ratios of medians per query where both have valid runs."""
+    out = []
+    for q in queries:
+        after = _summary_row(summary, scenario, q.name, ROLES["after"])
+        before = _summary_row(summary, scenario, q.name, ROLES["before"])
+        if after is None or before is None or not after["valid_runs"] or not before["valid_runs"]:
+            continue
+        ours = {m: _ratio(after[f"{m}_median"], before[f"{m}_median"]) for m, _, _ in _CLAIMS}
+        paper = {}
+        for m, _, _ in _CLAIMS:
+            pa = getattr(q.paper.after, m, None) if q.paper and q.paper.after else None
+            pb = getattr(q.paper.before, m, None) if q.paper and q.paper.before else None
+            paper[m] = _ratio(pa, pb)
+        out.append(RoleRatios(q.name, ours, paper))
+    return out
+
+
+def _gmean(values: Sequence[float]) -> float:
+    vals = [v for v in values if not missing(v) and v > 0]
+    return float(np.exp(np.mean(np.log(vals)))) if vals else math.nan
+
+
+NEGLIGIBLE = 0.01  # a ratio of medians within 1% of 1 is called negligible
+
+
+def _magnitude(gm: float) -> str:
+    if missing(gm):
+        return "n/a"
+    if gm < 1:
+        return f"{(1 - gm) * 100:.3g}% lower"
+    if gm < 2:
+        return f"{(gm - 1) * 100:.3g}% higher"
+    return f"{gm:.3g} times as high"
+
+
+def claims_markdown(ratios: Sequence[RoleRatios], where: str, unchecked: str = "") -> str:
+    """Whether pf-astar is shorter, smoother and faster than weighted-astar, from the data.
+
+    Per claim: in how many queries the ratio of medians pf-astar/weighted-astar
+    is below 1, its geometric mean over the queries and range, and the
+    paper's own after/before ratio on the same queries.
+    """
+    a, b = ROLES["after"], ROLES["before"]
+    if not ratios:
+        reason = unchecked or f"no query has valid runs of both {a} and {b}"
+        return f"- {where}: cannot be checked: {reason}."
+    lines = []
+    for m, adjective, noun in _CLAIMS:
+        vals = [r.ours[m] for r in ratios if not missing(r.ours[m])]
+        if not vals:
+            lines.append(f"- {where}, {noun}: no comparable medians.")
+            continue
+        n, wins, gm = len(vals), sum(v < 1 for v in vals), _gmean(vals)
+        if wins == n:
+            verdict = f"yes: {a} is {adjective} than {b} in each of the {n} queries"
+        elif wins == 0:
+            verdict = f"no: {a} is not {adjective} than {b} in any of the {n} queries"
+        else:
+            verdict = f"only partly: {a} is {adjective} than {b} in {wins} of {n} queries"
+        if not missing(gm) and abs(1 - gm) < NEGLIGIBLE:
+            verdict += ", but the difference is negligible (under 1%)"
+        paper_gm = _gmean([r.paper[m] for r in ratios])
+        paper = (
+            f"; the paper's after/before ratio on the same queries: {fmt(paper_gm, '.3f')} "
+            f"({_magnitude(paper_gm)})"
+            if not missing(paper_gm)
+            else ""
+        )
+        lines.append(
+            f"- {where}, {noun}: {verdict}. Ratio of medians {a}/{b}: geometric mean "
+            f"{fmt(gm, '.4f')} ({_magnitude(gm)}), range {fmt(min(vals), '.4f')} to "
+            f"{fmt(max(vals), '.4f')}{paper}."
+        )
+    lines.append(f"  ({len(ratios)} queries with valid runs of both variants.)")
+    return "\n".join(lines)
+
+
+def ratio_table(ratios: Sequence[RoleRatios]) -> str:
+    headers = ["query"]
+    for _, _, noun in _CLAIMS:
+        headers += [f"{noun}: ours", f"{noun}: paper"]
+    rows = []
+    for r in ratios:
+        cells = [r.query]
+        for m, _, _ in _CLAIMS:
+            cells += [fmt(r.ours[m], ".4f"), fmt(r.paper[m], ".4f")]
+        rows.append(cells)
+    return md_table(headers, rows)
+
+
+def missing_roles(summary: pd.DataFrame) -> str:
+    parts = []
+    for variant in (ROLES["before"], ROLES["after"]):
+        sel = summary[summary["variant"] == variant]
+        if sel.empty:
+            parts.append(f"no runs of {variant} were recorded")
+        elif not sel["valid_runs"].sum():
+            parts.append(f"{variant} has no valid run ({int(sel['runs'].sum())} runs)")
+    return "; ".join(parts)

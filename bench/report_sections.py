@@ -1,0 +1,556 @@
+"""The sections of report.md, one function each, every one a function of the runs.
+
+Each section function returns its Markdown lines; a section that writes
+files (figures, OMPL logs) writes them through a ReportContext, which keeps
+the list of files written. render_report() in bench/report.py only puts the
+sections in order, so that a new section lands as one function and can be
+tested alone.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from tunnelbench.bench import ompl_log
+from tunnelbench.bench.records import RUNS_FILE
+from tunnelbench.bench.report_paper import (
+    BELOW_BOUND,
+    PAPER_HEADERS,
+    ROLES,
+    RoleRatios,
+    claims_markdown,
+    missing_roles,
+    paper_rows,
+    ratio_table,
+    role_ratios,
+)
+from tunnelbench.bench.report_sources import ScenarioSource
+from tunnelbench.bench.tables import (
+    base_name,
+    fmt,
+    md_table,
+    metrics_markdown,
+    missing,
+    num,
+    valid_runs,
+)
+from tunnelbench.planners.status import STATUSES, Status
+
+PREDICTOR_POSES = 2000
+PREDICTOR_SEED = 0
+_MAX_FAILURE_ROWS = 60
+
+
+@dataclass
+class ReportContext:
+    """What the sections of one report share: the data, the scene files, the outputs."""
+
+    out_dir: Path
+    headers: list[dict[str, Any]]
+    runs: list[dict[str, Any]]
+    frame: pd.DataFrame
+    summary: pd.DataFrame
+    sources: dict[str, ScenarioSource]
+    colours: dict[str, Any] = field(default_factory=dict)
+    written: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def fig_dir(self) -> Path:
+        return self.out_dir / "figures"
+
+    def keep(self, path: Path) -> Path:
+        """Note a file written, keyed by its path relative to out_dir."""
+        self.written[str(path.relative_to(self.out_dir))] = path
+        return path
+
+
+# ----- small helpers ------------------------------------------------------------
+def slug(text: str) -> str:
+    """A file-name-safe form of a scenario or query name ("->" becomes "-to-")."""
+    text = text.replace("->", "-to-")
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "x"
+
+
+def queries_of(src: ScenarioSource | None) -> list[Any]:
+    """The queries of a found scenario file, in file order ([] when not found)."""
+    if src is not None and src.scenario is not None:
+        return list(src.scenario.queries)
+    return []
+
+
+def scenario_order(frame: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
+    """(scenario, sweep) in the frame's order, each once."""
+    seen: dict[str, dict[str, Any]] = {}
+    for name, sweep in zip(frame["scenario"], frame["sweep"], strict=True):
+        seen.setdefault(name, sweep)
+    return list(seen.items())
+
+
+def clear(directory: Path, pattern: str) -> None:
+    """Remove outputs of an earlier render so that every file is a function of the runs."""
+    if directory.is_dir():
+        for p in directory.glob(pattern):
+            if p.is_file():
+                p.unlink()
+
+
+# ----- introduction, provenance, outcomes ------------------------------------------
+def intro_section(n_runs: int, n_headers: int) -> list[str]:
+    """The title and what the success rate and the medians mean."""
+    return [
+        "# tunnelbench report",
+        "",
+        f"Rendered from `{RUNS_FILE}` only ({n_runs} runs, {n_headers} header "
+        "record(s)); nothing was planned again. `tunnelbench report DIR` re-renders it.",
+        "Success rate = valid solved runs / all runs: failed, timeout, invalid_query, "
+        "invalid (path fails exact validation) and crashed runs count as failures. "
+        "Medians and quartiles [q25, q75] are over valid runs; '-' means no valid run.",
+        "",
+    ]
+
+
+_MACHINE_KEYS = (
+    "cpu",
+    "cores",
+    "platform",
+    "python",
+    "numpy",
+    "ompl",
+    "python-fcl",
+    "shapely",
+    "tunnelbench",
+)
+
+
+def provenance_markdown(headers: Sequence[Mapping[str, Any]]) -> str:
+    """Per invocation: command, commit, master seed, record format and machine."""
+    if not headers:
+        return "No header record in runs.jsonl: machine, versions, commit and seed are unknown.\n"
+    lines = []
+    for i, h in enumerate(headers, 1):
+        machine = h.get("machine") or h.get("machine_info") or {}
+        git = h.get("git") or h.get("git_info") or {}
+        commit = git.get("commit") or h.get("commit") or "unknown"
+        dirty = git.get("dirty")
+        lines.append(f"**Invocation {i}** ({h.get('time', 'time unknown')})")
+        lines.append("")
+        rows = [
+            ["command", " ".join(map(str, h.get("argv") or [])) or "-"],
+            ["commit", f"{commit}{' (dirty working tree)' if dirty else ''}"],
+            ["master seed", h.get("master_seed", "unknown")],
+            ["record format", h.get("format", "unknown")],
+        ]
+        rows += [[k, machine.get(k, "-")] for k in _MACHINE_KEYS if k in machine]
+        rows += [[k, v] for k, v in machine.items() if k not in _MACHINE_KEYS]
+        lines.append(md_table(["", ""], rows))
+        lines.append("")
+    return "\n".join(lines)
+
+
+def scenarios_markdown(sources: Mapping[str, ScenarioSource]) -> str:
+    """Per scenario: the recorded file and sha256, the current sha256, the check."""
+    rows = []
+    for name, src in sources.items():
+        rows.append(
+            [
+                name,
+                ", ".join(src.recorded_files) or "-",
+                ", ".join(src.recorded_sha256) or "-",
+                src.current_sha256 or "-",
+                src.status,
+            ]
+        )
+    return md_table(
+        ["scenario", "recorded file", "recorded sha256", "current sha256", "file check"], rows
+    )
+
+
+def provenance_section(
+    headers: Sequence[Mapping[str, Any]], sources: Mapping[str, ScenarioSource]
+) -> list[str]:
+    """## Provenance: the invocations, then the scenario files and their check."""
+    return [
+        "## Provenance",
+        "",
+        provenance_markdown(headers),
+        "### Scenario files",
+        "",
+        scenarios_markdown(sources),
+        "",
+    ]
+
+
+def outcomes_section(frame: pd.DataFrame) -> list[str]:
+    """## Outcomes: the number of runs of each status."""
+    rows = [[s, int((frame["status"] == s).sum())] for s in STATUSES]
+    rows.append(["other", int((~frame["status"].isin(STATUSES)).sum())])
+    return ["## Outcomes", "", md_table(["status", "runs"], rows), ""]
+
+
+# ----- one scenario -----------------------------------------------------------------
+def scenario_table_section(ctx: ReportContext, name: str) -> list[str]:
+    """The scenario's heading, its file check, its metrics table and its box figure."""
+    from tunnelbench.bench import figures
+
+    src = ctx.sources.get(name)
+    lines = [f"## Scenario {name}", ""]
+    if src is not None and src.file is not None:
+        lines += [f"File `{src.file.name}`: {src.status}.", ""]
+    elif src is not None:
+        lines += [f"Scenario file {src.status}: no scene figures or paper values.", ""]
+    lines += [metrics_markdown(ctx.summary[ctx.summary["scenario"] == name]), ""]
+    runs_here = ctx.frame[ctx.frame["scenario"] == name]
+    box = ctx.keep(
+        figures.box_figure(runs_here, ctx.colours, ctx.fig_dir / f"box_{slug(name)}.png", name)
+    )
+    lines += [f"![time and clearance per variant, {name}](figures/{box.name})", ""]
+    return lines
+
+
+def draw_paths(ctx: ReportContext, name: str, query: Any, sweep: Mapping[str, Any]) -> Path | None:
+    """The path figure of one scenario x query (None when the scene is unavailable)."""
+    from tunnelbench.bench import figures
+
+    src = ctx.sources.get(base_name(name, sweep))
+    scene = src.scene(sweep) if src is not None else None
+    if scene is None or query is None:
+        return None
+    here = ctx.frame[(ctx.frame["scenario"] == name) & (ctx.frame["query"] == query.name)]
+    png = figures.path_figure(
+        scene,
+        query,
+        here,
+        ctx.colours,
+        ctx.fig_dir / f"paths_{slug(name)}_{slug(query.name)}.png",
+        f"{name}: {query.name}",
+    )
+    return ctx.keep(png)
+
+
+def path_figures_section(ctx: ReportContext, name: str) -> list[str]:
+    """Per query of a scenario: its heading, its note and its path figure."""
+    src = ctx.sources.get(name)
+    queries = queries_of(src)
+    sub = ctx.summary[ctx.summary["scenario"] == name]
+    lines: list[str] = []
+    for qname in sub["query"].unique():
+        q = next((q for q in queries if q.name == qname), None)
+        lines += [f"### {name}: {qname}", ""]
+        if q is not None and q.note:
+            lines += [f"Query note: {q.note}", ""]
+        png = draw_paths(ctx, name, q, {})
+        if png is not None:
+            lines += [f"![paths of every variant, {name} {qname}](figures/{png.name})", ""]
+        else:
+            lines += ["(No path figure: the scenario file was not found.)", ""]
+    return lines
+
+
+def paper_section(summary: pd.DataFrame, name: str, queries: Sequence[Any]) -> list[str]:
+    """### paper vs ours: the paper's values beside our medians ([] without paper values)."""
+    rows = paper_rows(summary, name, queries)
+    if not rows:
+        return []
+    lines = [
+        f"### {name}: paper vs ours",
+        "",
+        f"Paper 'before' = our `{ROLES['before']}`, paper 'after' = our "
+        f"`{ROLES['after']}`. Ours = median over valid runs; ratio = ours / paper. "
+        f"'{BELOW_BOUND}': the paper's length is shorter than the straight line "
+        "from start to goal, which no path can be.",
+        "",
+        md_table(PAPER_HEADERS, rows),
+        "",
+    ]
+    notes = [f"- {q.name}: {q.paper.note}" for q in queries if q.paper and q.paper.note]
+    if notes:
+        lines += ["Notes in the scenario file:", "", *notes, ""]
+    return lines
+
+
+def claims_section(ratios: Sequence[RoleRatios], summary: pd.DataFrame, name: str) -> list[str]:
+    """### the paper's claims, checked: the per-query ratios and the verdicts."""
+    lines = [f"### {name}: the paper's claims, checked", ""]
+    if ratios:
+        lines += [
+            f"Ratios of medians `{ROLES['after']}` / `{ROLES['before']}` per query "
+            "(< 1: pf-astar lower), ours and the paper's:",
+            "",
+            ratio_table(ratios),
+            "",
+        ]
+    return [*lines, claims_markdown(ratios, name, missing_roles(summary)), ""]
+
+
+def scenario_section(ctx: ReportContext, name: str) -> tuple[list[str], list[RoleRatios]]:
+    """## Scenario: table, path figures, paper vs ours and claims; and its role ratios."""
+    sub = ctx.summary[ctx.summary["scenario"] == name]
+    queries = queries_of(ctx.sources.get(name))
+    lines = scenario_table_section(ctx, name) + path_figures_section(ctx, name)
+    paper = paper_section(sub, name, queries)
+    if not paper:
+        return lines, []
+    ratios = role_ratios(sub, name, queries)
+    return lines + paper + claims_section(ratios, sub, name), ratios
+
+
+def all_claims_section(ratios: Sequence[RoleRatios], summary: pd.DataFrame) -> list[str]:
+    """## The paper's claims over all scenarios."""
+    return [
+        "## The paper's claims over all scenarios",
+        "",
+        claims_markdown(ratios, "all scenarios", missing_roles(summary)),
+        "",
+    ]
+
+
+# ----- sweeps -------------------------------------------------------------------------
+def sweep_groups(frame: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
+    """(base scenario, swept keys) -> its swept scenario names, in frame order."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for name, sweep in scenario_order(frame):
+        if sweep:
+            groups.setdefault((base_name(name, sweep), ",".join(sweep)), []).append(name)
+    return groups
+
+
+def sweep_picks(frame: pd.DataFrame, names: Sequence[str]) -> list[tuple[str, str]]:
+    """(scenario, query) pairs of a sweep worth a path figure.
+
+    Per query: the first and last swept value (in sweep order) and every value
+    where the set of variants with a valid run differs from the previous
+    value's. This bounds the figures (and the time) of long sweeps.
+    """
+    picks = []
+    for qname in frame["query"].unique():
+        prev, chosen = None, []
+        here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
+        for k, name in enumerate(here):
+            runs = frame[(frame["scenario"] == name) & (frame["query"] == qname)]
+            ok = frozenset(valid_runs(runs)["variant"])
+            if k in (0, len(here) - 1) or ok != prev:
+                chosen.append(name)
+            prev = ok
+        picks += [(name, qname) for name in chosen]
+    return picks
+
+
+def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
+    return ", ".join(
+        f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}" for k, v in sweep.items()
+    )
+
+
+def sweep_markdown(frame: pd.DataFrame) -> str:
+    """Per swept value x variant, pooled over queries: success, median time, clearance."""
+    rows = []
+    for (_scen, variant), g in frame.groupby(["scenario", "variant"], sort=False):
+        ok = valid_runs(g)
+        failures = ", ".join(
+            f"{int((g['status'] == s).sum())} {s}"
+            for s in STATUSES
+            if s != Status.SOLVED and (g["status"] == s).any()
+        )
+        rows.append(
+            [
+                _sweep_value_text(g["sweep"].iloc[0]),
+                variant,
+                len(g),
+                f"{len(ok) / len(g):.0%} ({len(ok)}/{len(g)})",
+                failures or "-",
+                fmt(ok["time_s"].median() if len(ok) else math.nan, ".3g"),
+                fmt(ok["min_clearance_m"].median() if len(ok) else math.nan, ".4f"),
+            ]
+        )
+    headers = [
+        "value",
+        "variant",
+        "runs",
+        "success",
+        "failures",
+        "time s median",
+        "min clearance m median",
+    ]
+    return (
+        md_table(headers, rows)
+        + "\n\nPooled over the queries of each value; per query see summary.csv."
+    )
+
+
+def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str]) -> list[str]:
+    """### one sweep: its table, its sweep figure and links to chosen path figures."""
+    from tunnelbench.bench import figures
+
+    sub_runs = ctx.frame[ctx.frame["scenario"].isin(names)]
+    lines = [f"### {base}: sweep over {key}", "", sweep_markdown(sub_runs), ""]
+    png = ctx.keep(
+        figures.sweep_figure(
+            sub_runs, key, ctx.colours, ctx.fig_dir / f"sweep_{slug(base)}_{slug(key)}.png", base
+        )
+    )
+    lines += [f"![success and time against {key}](figures/{png.name})", ""]
+    queries = queries_of(ctx.sources.get(base))
+    links = []
+    for name, qname in sweep_picks(sub_runs, names):
+        sweep = sub_runs[sub_runs["scenario"] == name]["sweep"].iloc[0]
+        q = next((q for q in queries if q.name == qname), None)
+        png = draw_paths(ctx, name, q, sweep)
+        if png is not None:
+            links.append(f"[{name} {qname}](figures/{png.name})")
+    if links:
+        lines += [
+            "Path figures at the smallest and largest value and wherever the set of "
+            "variants with a valid run changes: " + ", ".join(links),
+            "",
+        ]
+    return lines
+
+
+def sweeps_section(ctx: ReportContext) -> list[str]:
+    """## Sweeps: one subsection per swept base scenario and key ([] without sweeps)."""
+    groups = sweep_groups(ctx.frame)
+    if not groups:
+        return []
+    lines = ["## Sweeps", ""]
+    for (base, key), names in groups.items():
+        lines += sweep_section(ctx, base, key, names)
+    return lines
+
+
+# ----- failures, the predictor study ---------------------------------------------------
+def failure_markdown(frame: pd.DataFrame) -> str:
+    """The runs that are not valid, with their status and message."""
+    bad = frame[~frame["valid"]]
+    if bad.empty:
+        return "Every run is valid.\n"
+    rows = []
+    for _, r in bad.head(_MAX_FAILURE_ROWS).iterrows():
+        msg = str(r["message"] or "")
+        rows.append(
+            [
+                r["scenario"],
+                r["query"],
+                r["variant"],
+                "-" if missing(r["repeat"]) else int(r["repeat"]),
+                r["status"],
+                msg if len(msg) <= 140 else msg[:137] + "...",
+            ]
+        )
+    text = md_table(["scenario", "query", "variant", "repeat", "status", "message"], rows)
+    if len(bad) > _MAX_FAILURE_ROWS:
+        text += f"\n\n... and {len(bad) - _MAX_FAILURE_ROWS} more (see runs.jsonl)."
+    return text + "\n"
+
+
+def failures_section(frame: pd.DataFrame) -> list[str]:
+    """## Failed and invalid runs."""
+    return ["## Failed and invalid runs", "", failure_markdown(frame)]
+
+
+def predictor_markdown(out_dir: Path, sources: Mapping[str, ScenarioSource], n_poses: int) -> str:
+    """The predictor-vs-exact table per scenario: the runner's, or computed now."""
+    written = (
+        sorted((out_dir / "predictor").glob("**/*.md")) if (out_dir / "predictor").is_dir() else []
+    )
+    if written:
+        parts = [
+            "Read from the predictor study the runner wrote "
+            f"({', '.join(str(p.relative_to(out_dir)) for p in written)}).",
+            "",
+        ]
+        parts += [p.read_text(encoding="utf-8").strip() + "\n" for p in written]
+        return "\n".join(parts)
+    if n_poses <= 0:
+        return "Not computed (predictor_poses=0)."
+    from tunnelbench.bench.study import predictor_markdown as study_markdown
+    from tunnelbench.bench.study import predictor_study
+
+    parts = [
+        f"Computed at report time (DIR/predictor/ holds no study): {n_poses} poses per "
+        f"scenario, seed {PREDICTOR_SEED}, so that `report` stays fast; "
+        "`tunnelbench study predictor` runs the full study. The confusion counts are "
+        "reproducible; the throughput figures are timings of this machine now and vary. "
+        "Each scenario is studied as its file stands (swept values are not studied apart).",
+        "",
+    ]
+    for name, src in sources.items():
+        if src.scenario is None:
+            parts.append(f"{name}: scenario file not found; no study.\n")
+            continue
+        study = predictor_study(src.scenario, n_poses=n_poses, seed=PREDICTOR_SEED)
+        parts.append(study_markdown(study).replace("### ", "#### ", 1))
+    return "\n".join(parts)
+
+
+def predictor_section(
+    out_dir: Path, sources: Mapping[str, ScenarioSource], n_poses: int
+) -> list[str]:
+    """## Predictor vs exact collision."""
+    text = predictor_markdown(out_dir, sources, n_poses)
+    return ["## Predictor vs exact collision", "", text, ""]
+
+
+# ----- OMPL logs, the list of figures ---------------------------------------------------
+def ompl_setup(scen: str, query: str, src: ScenarioSource | None, sweep: Mapping[str, Any]) -> str:
+    """The setup text of an OMPL log: scenario, sweep, file check, start and goal."""
+    lines = [f"tunnelbench scenario {scen}, query {query}"]
+    if sweep:
+        lines.append("sweep: " + ", ".join(f"{k} = {v}" for k, v in sweep.items()))
+    if src is not None:
+        lines.append(f"scenario file: {src.file or '-'} ({src.status})")
+        lines.append(f"recorded sha256: {', '.join(src.recorded_sha256) or '-'}")
+        if src.scenario is not None:
+            q = next((q for q in src.scenario.queries if q.name == query), None)
+            if q is not None:
+                lines.append(f"start (x, y, theta rad): {q.start}; goal: {q.goal}")
+    return "\n".join(lines)
+
+
+def write_ompl_logs(ctx: ReportContext) -> list[Path]:
+    """One OMPL benchmark log per scenario x query under DIR/ompl/."""
+    ompl_dir = ctx.out_dir / "ompl"
+    clear(ompl_dir, "*.log")
+    header = ctx.headers[-1] if ctx.headers else {}
+    logs = []
+    for (scen, query), g in ctx.frame.groupby(["scenario", "query"], sort=False):
+        recs = [r for r in ctx.runs if r.get("scenario") == scen and r.get("query") == query]
+        recs.sort(key=lambda r: (str(r.get("variant")), num(r.get("repeat"))))
+        sweep = g["sweep"].iloc[0]
+        src = ctx.sources.get(base_name(scen, sweep))
+        path = ompl_log.write_log(
+            ompl_dir / f"{slug(scen)}_{slug(query)}.log",
+            recs,
+            experiment=f"{scen}:{query}",
+            header=header,
+            setup=ompl_setup(scen, query, src, sweep),
+            variants=list(g["variant"].unique()),
+        )
+        logs.append(ctx.keep(path))
+    return logs
+
+
+def ompl_logs_section(ctx: ReportContext) -> list[str]:
+    """## OMPL benchmark logs: writes them and links each."""
+    logs = write_ompl_logs(ctx)
+    return [
+        "## OMPL benchmark logs",
+        "",
+        "One log per scenario x query in the format of ompl::tools::Benchmark. Load them "
+        "into a Planner Arena database with `ompl_benchmark_statistics -d bench.db ompl/*.log` "
+        "(the script ships with the ompl wheel). Units are listed in each log's setup text.",
+        "",
+        *[f"- [{p.name}](ompl/{p.name})" for p in logs],
+        "",
+    ]
+
+
+def figures_list_section(written: Mapping[str, Path]) -> list[str]:
+    """## Figures: a link to every figure written."""
+    return ["## Figures", "", *[f"- [{k}]({k})" for k in written if k.startswith("figures/")], ""]
