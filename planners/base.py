@@ -204,6 +204,26 @@ def check_start_goal(problem: Problem, checker: CollisionChecker) -> Refusal | N
     return Refusal(Status.FAILED, "; ".join(why))
 
 
+def reverse_refusal(problem: Problem) -> Refusal | None:
+    """failed when the goal lies behind the start and the motion model forbids reversing.
+
+    Within the heading limit (|theta| <= theta_max < 90 degrees) the machine's
+    axis always has a +y component, so driving forwards never loses y: a goal
+    more than goal_tol behind the start cannot be reached. A planner that
+    would otherwise drive backwards says so instead of searching in vain.
+    """
+    if problem.motion.reverse or problem.theta_max >= math.pi / 2:
+        return None
+    behind = problem.start[1] - problem.goal[1]
+    if behind <= problem.goal_tol:
+        return None
+    return Refusal(
+        Status.FAILED,
+        f"the goal lies {behind:.3g} m behind the start and the motion model forbids "
+        "reversing (driving forwards within the heading limit never loses y)",
+    )
+
+
 # ----- planners and their registry ------------------------------------------
 MACHINE = "machine"  # drives like the machine's motion model
 HOLONOMIC = "holonomic"  # a reference that ignores the motion model
@@ -291,15 +311,16 @@ def make_params(cls: type, given: Mapping[str, Any], owner: str) -> Any:
     return params
 
 
+# Every planner is reached by name. Built-in and third-party planners alike are
+# "module:Class" entry points in the group below (the built-in ones are declared
+# in tunnelbench's pyproject.toml), so naming them imports nothing: a module is
+# imported when its planner is first asked for. Planners registered in code
+# (@register in a module the caller imported, as the runner's --plugin does)
+# sit beside them.
+ENTRY_POINT_GROUP = "tunnelbench.planners"
+_DISTRIBUTION = "tunnelbench"
 _REGISTRY: dict[str, type[Planner]] = {}
 _ENTRY_POINTS: dict[str, Any] = {}
-_BUILTIN_MODULES = (
-    "tunnelbench.planners.pf_astar",
-    "tunnelbench.planners.grid_astar",
-    "tunnelbench.planners.hybrid_astar",
-    "tunnelbench.planners.ompl_planners",
-)
-ENTRY_POINT_GROUP = "tunnelbench.planners"
 _loaded = False
 
 
@@ -316,23 +337,36 @@ def register(name: str) -> Callable[[type[Planner]], type[Planner]]:
     return deco
 
 
+def _entry_point_owner(ep: Any) -> str:
+    dist = getattr(ep, "dist", None)
+    return dist.name if dist is not None else ""
+
+
 def _load() -> None:
+    """Read the entry points of the group (names and targets only; nothing is imported).
+
+    Where two distributions declare one name, tunnelbench's own entry wins,
+    so a plugin cannot replace a built-in planner by accident.
+    """
     global _loaded
     if _loaded:
         return
     _loaded = True
-    import importlib
     from importlib.metadata import entry_points
 
-    for mod in _BUILTIN_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:  # a real import error inside the module
-                raise
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
+    found = sorted(
+        entry_points(group=ENTRY_POINT_GROUP),
+        key=lambda ep: _entry_point_owner(ep) != _DISTRIBUTION,
+    )
+    if not any(_entry_point_owner(ep) == _DISTRIBUTION for ep in found):
+        _loaded = False
+        raise PlannerError(
+            f"tunnelbench's built-in planners are entry points of {ENTRY_POINT_GROUP!r}, "
+            "and the installed metadata has none: reinstall tunnelbench (pip install -e .)"
+        )
+    for ep in found:
         if ep.name not in _REGISTRY:
-            _ENTRY_POINTS[ep.name] = ep
+            _ENTRY_POINTS.setdefault(ep.name, ep)
 
 
 def refresh() -> None:
@@ -341,23 +375,30 @@ def refresh() -> None:
     import importlib
 
     importlib.invalidate_caches()
+    _ENTRY_POINTS.clear()
     _loaded = False
     _load()
 
 
 def available() -> list[str]:
-    """Names of every planner: built in, registered, or from entry points."""
+    """Names of every planner: built in, registered, or from entry points.
+
+    Imports no planner module: the names come from the entry points' metadata.
+    """
     _load()
     return sorted({*_REGISTRY, *_ENTRY_POINTS})
 
 
 def planner_class(name: str) -> type[Planner]:
+    """The class of planner name, importing its module on first use."""
     _load()
     if name not in _REGISTRY and name in _ENTRY_POINTS:
-        cls = _ENTRY_POINTS.pop(name).load()
+        ep = _ENTRY_POINTS[name]
+        cls = ep.load()
         if not (isinstance(cls, type) and issubclass(cls, Planner)):
-            raise PlannerError(f"entry point {name!r} is not a tunnelbench Planner")
+            raise PlannerError(f"entry point {name!r} ({ep.value}) is not a tunnelbench Planner")
         register(name)(cls)
+        del _ENTRY_POINTS[name]
     if name not in _REGISTRY:
         raise PlannerError(f"unknown planner {name!r}{suggest(name, available())}")
     return _REGISTRY[name]

@@ -26,6 +26,7 @@ from tunnelbench.planners.base import (
     Problem,
     Status,
     check_start_goal,
+    collision_model_problem,
     register,
 )
 
@@ -132,8 +133,9 @@ class GridAStar(Planner):
                 return f"resolution must be >= 0 (0 = auto), got {self.resolution}"
             if not self.resolution_frac > 0:
                 return f"resolution_frac must be > 0, got {self.resolution_frac}"
-            if self.collision != "grid":
-                return f"collision must be 'grid' (the grid planner), got {self.collision!r}"
+            bad = collision_model_problem(self.collision, allowed=("grid",))
+            if bad:
+                return bad
             if self.max_cells < 1:
                 return f"max_cells must be >= 1, got {self.max_cells}"
             return ""

@@ -5,11 +5,13 @@ path planning for autonomous driving" (2008), adapted to a machine whose
 heading must stay within +-theta_max everywhere.
 
 A* over (x, y, theta) cells whose nodes keep continuous poses. Nodes grow by
-forward and reverse arcs whose heading never leaves [-theta_max, theta_max];
-the heuristic is the larger of the obstacle-free Reeds-Shepp length (OMPL)
-and a grid lower bound on the holonomic distance around obstacles; a
-Reeds-Shepp "analytic shot" to the goal ends the search once it is free.
-Every successor of one expansion is checked in one batched call.
+forward and (where the motion model allows it) reverse arcs whose heading
+never leaves [-theta_max, theta_max]; the heuristic is the larger of the
+obstacle-free Reeds-Shepp length (OMPL; Dubins where reversing is not
+allowed) and a grid lower bound on the holonomic distance around obstacles;
+an "analytic shot" along that curve to the goal ends the search once it is
+free. The turning radius is the motion model's min_turn_radius. Every
+successor of one expansion is checked in one batched call.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import Any, cast
 import numpy as np
 import shapely
 
-from tunnelbench.geometry import Scene
+from tunnelbench.geometry import Scene, count_cusps, driving_directions, wrap
 from tunnelbench.planners.base import (
     CollisionChecker,
     CollisionModel,
@@ -33,10 +35,10 @@ from tunnelbench.planners.base import (
     Problem,
     Status,
     check_start_goal,
+    collision_model_problem,
     register,
+    reverse_refusal,
 )
-
-_MODELS = ("predictor", "exact", "grid")
 
 
 # ----- motion primitives ------------------------------------------------------
@@ -55,10 +57,16 @@ class Primitives:
     samples: int
 
     @classmethod
-    def build(cls, radius: float, levels: int, length: float, spacing: float) -> Primitives:
+    def build(
+        cls, radius: float, levels: int, length: float, spacing: float, reverse: bool = True
+    ) -> Primitives:
+        """Curvatures k / (levels radius), k = -levels .. levels, forward and, where
+        reverse is allowed, reverse."""
         kappa = np.arange(-levels, levels + 1) / (levels * radius) if levels else np.zeros(1)
-        direction = np.repeat([1.0, -1.0], len(kappa))
-        return cls(direction, np.tile(kappa, 2), length, max(1, math.ceil(length / spacing)))
+        ways = [1.0, -1.0] if reverse else [1.0]
+        direction = np.repeat(ways, len(kappa))
+        samples = max(1, math.ceil(length / spacing))
+        return cls(direction, np.tile(kappa, len(ways)), length, samples)
 
     def expand(
         self, pose: np.ndarray, theta_max: float
@@ -217,7 +225,7 @@ class ReedsShepp:
         from ompl import base as ob
 
         self.radius = radius
-        self.space = ob.ReedsSheppStateSpace(radius)
+        self.space = self._space(ob, radius)
         bounds = ob.RealVectorBounds(2)
         bounds.setLow(-extent)
         bounds.setHigh(extent)
@@ -228,6 +236,10 @@ class ReedsShepp:
         self._goal = self._si.allocState()
         self._set(self._goal, goal)
         self.goal = np.array(goal, dtype=float)
+
+    @staticmethod
+    def _space(ob: Any, radius: float) -> Any:
+        return ob.ReedsSheppStateSpace(radius)
 
     @staticmethod
     def _set(state: Any, pose: np.ndarray) -> None:
@@ -254,6 +266,21 @@ class ReedsShepp:
         return out
 
 
+class Dubins(ReedsShepp):
+    """The forward-only counterpart (OMPL's Dubins space), where reversing is not
+    allowed: distance is the length of the shortest forward curve from pose to
+    the goal (not symmetric), curve samples it."""
+
+    @staticmethod
+    def _space(ob: Any, radius: float) -> Any:
+        return ob.DubinsStateSpace(radius)
+
+
+def steering_curves(radius: float, goal: np.ndarray, extent: float, reverse: bool) -> ReedsShepp:
+    """Reeds-Shepp curves at radius, or Dubins curves where reverse is not allowed."""
+    return (ReedsShepp if reverse else Dubins)(radius, goal, extent)
+
+
 # ----- search bookkeeping -----------------------------------------------------
 @dataclass
 class _Node:
@@ -274,29 +301,17 @@ class _Stats:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def driving_directions(path: np.ndarray) -> np.ndarray:
-    """+1 (forward), -1 (reverse) or 0 (no move) for each step of a path."""
-    d = np.diff(path, axis=0)
-    mid = path[:-1, 2] + d[:, 2] / 2
-    along = -d[:, 0] * np.sin(mid) + d[:, 1] * np.cos(mid)
-    return np.where(np.abs(along) > 1e-12, np.sign(along), 0.0)
-
-
-def count_cusps(path: np.ndarray) -> int:
-    """Changes of driving direction (forward/reverse) along a path."""
-    sign = driving_directions(path)
-    sign = sign[sign != 0]
-    return int((sign[1:] != sign[:-1]).sum())
-
-
 @register("hybrid-astar")
 class HybridAStar(Planner):
     """Hybrid A* (Dolgov 2008): heading-limited arcs, Reeds-Shepp heuristic and shots.
 
     Search: A* over cells (x, y, heading bin, driving direction) that keep the
-    continuous pose of their best node. Each expansion applies 2 * (2 *
-    steer_levels + 1) arcs of length step (forward and reverse, curvatures
-    k / (steer_levels * R) for k = -steer_levels .. steer_levels) and checks
+    continuous pose of their best node. R is the scene's motion model
+    min_turn_radius (3.5 m for the roadheader, 0.2 m for the lab robot: W_b).
+    Each expansion applies 2 * (2 * steer_levels + 1) arcs of length step
+    (forward and reverse, curvatures k / (steer_levels * R) for k =
+    -steer_levels .. steer_levels; forward only where the motion model
+    forbids reversing) and checks
     all of them in one batched call under the chosen collision model, each
     as straight motions between poses path_spacing apart, densified to the
     problem's validate_step. An arc that would break |theta| <= theta_max
@@ -308,21 +323,25 @@ class HybridAStar(Planner):
     length of arc x |curvature| R + switch_penalty_wb x W_b per change of
     direction. Every motion has curvature <= 1 / R and costs at least the
     length driven, so the heuristic max(Reeds-Shepp length at radius R
-    (OMPL), holonomic grid bound, both in metres) is admissible;
+    (OMPL), holonomic grid bound, both in metres) is admissible; without
+    reversing every motion is forward, and the Dubins length at R replaces
+    the Reeds-Shepp one;
     heuristic_weight > 1 inflates it (weighted A*: faster, bounded
     suboptimality instead of admissibility).
 
-    Outcomes: invalid_query when start or goal collides or is blocked under
-    the model (check_start_goal checks both exactly); failed at
-    once when the holonomic bound proves that no free corridor joins them,
-    or when the open list empties; timeout when the budget runs out. Stats
+    Outcomes: invalid_query when start or goal breaks the heading limit or
+    collides (exact check); failed at once when either is blocked only under
+    the planner's model (the predictor's margin), when the goal lies behind
+    the start and the motion model forbids reversing, or when the holonomic
+    bound proves that no free corridor joins them; failed when the open list
+    empties; timeout when the budget runs out. Stats
     add nodes, analytic_shots (tried), analytic_shots_checked (past the
     coarse screen), direction_switches (cusps of the returned path),
     path_cost and holonomic_free_cells.
 
     Analytic expansion: from every shot_every-th expanded node, and from
-    every node whose Reeds-Shepp distance is below shot_near_wb x W_b, the
-    shortest Reeds-Shepp curve to the goal is sampled, rejected if a pose
+    every node whose Reeds-Shepp (or Dubins) distance is below shot_near_wb
+    x W_b, the shortest such curve to the goal is sampled, rejected if a pose
     breaks the heading limit or leaves the range, screened on coarse samples
     and then checked densely like a primitive; the first free shot ends the
     search exactly at the goal. A node within goal_tol and goal_heading_tol
@@ -341,8 +360,6 @@ class HybridAStar(Planner):
             holonomic grid's cell.
         heading_bin_deg: heading bin width in degrees (default 2.5).
         step_wb: arc length of a primitive (default 0.2: 70 cm / 4 cm).
-        turn_radius_wb: minimum turning radius R of primitives and of the
-            Reeds-Shepp curves (default 1.0: 3.5 m / 0.2 m).
         steer_levels: curvature levels per side (default 2, i.e. curvatures
             0, +-1/(2R), +-1/R).
         reverse_penalty: factor on the length of reverse motion (default 1.5).
@@ -358,7 +375,7 @@ class HybridAStar(Planner):
         holonomic_hop: edge span in cells of the holonomic bound (default 6).
         path_spacing_wb: spacing of the returned poses along an arc (default
             0.01: a chord deviates from the arc by under 0.3 degrees of slip
-            at radius R = W_b).
+            at radius R = W_b, the presets' min_turn_radius).
         grid_resolution_wb: cell of the "grid" model (default 0.05).
     """
 
@@ -370,7 +387,6 @@ class HybridAStar(Planner):
         cell_size_wb: float = 0.1
         heading_bin_deg: float = 2.5
         step_wb: float = 0.2
-        turn_radius_wb: float = 1.0
         steer_levels: int = 2
         reverse_penalty: float = 1.5
         switch_penalty_wb: float = 1.0
@@ -384,13 +400,13 @@ class HybridAStar(Planner):
         grid_resolution_wb: float = 0.05
 
         def check(self) -> str:
-            if self.collision not in _MODELS:
-                return f"collision must be one of {', '.join(_MODELS)} (got {self.collision!r})"
+            bad = collision_model_problem(self.collision)
+            if bad:
+                return bad
             positive = (
                 "cell_size_wb",
                 "heading_bin_deg",
                 "step_wb",
-                "turn_radius_wb",
                 "path_spacing_wb",
                 "grid_resolution_wb",
             )
@@ -426,36 +442,17 @@ class HybridAStar(Planner):
         st = _Stats()
 
         def done(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
-            stats = {
-                "expansions": st.expansions,
-                "collision_checks": checker.checks,
-                "search_time_s": time.perf_counter() - t0,
-                "smoothing_time_s": 0.0,
-                "nodes": st.nodes,
-                "analytic_shots": st.analytic_shots,
-                "analytic_shots_checked": st.analytic_shots_checked,
-                "direction_switches": 0 if path is None else count_cusps(path),
-                **st.extra,
-            }
-            return PlanResult(status, path, stats, message)
+            return _result(t0, checker, st, status, path, message, scene.footprint.length)
 
-        refused = check_start_goal(problem, checker)
+        refused = check_start_goal(problem, checker) or reverse_refusal(problem)
         if refused:
             return done(refused.status, None, refused.message)
-
         start, goal = problem.start_pose, problem.goal_pose
-        theta_max = problem.theta_max
         lo, hi = scene.tunnel.y_range
         y_lo, y_hi = min(lo, start[1], goal[1]), max(hi, start[1], goal[1])
-        cell = p.cell_size_wb * wb
-        radius = p.turn_radius_wb * wb
-        spacing = p.path_spacing_wb * wb
-        step = p.step_wb * wb
-        bin_rad = math.radians(p.heading_bin_deg)
-        vstep = problem.validate_step
-
         holo = None
         if p.holonomic:
+            cell = p.cell_size_wb * wb
             holo = HolonomicBound.build(scene, goal, y_lo, y_hi, cell, p.holonomic_hop)
             st.extra["holonomic_free_cells"] = int(np.isfinite(holo.dist).sum())
             if not math.isfinite(holo(*start[:2])):
@@ -464,124 +461,211 @@ class HybridAStar(Planner):
                     None,
                     "no free corridor joins start and goal (the holonomic bound is infinite)",
                 )
-        extent = 2 * max(abs(y_lo), abs(y_hi), scene.tunnel.width) + 1.0
-        rs = ReedsShepp(radius, goal, extent)
-        prims = Primitives.build(radius, p.steer_levels, step, spacing)
-        half_w = scene.tunnel.width / 2
+        search = _HybridSearch(p, problem, checker, st, holo, (y_lo, y_hi))
+        return done(*search.run(deadline))
 
-        def heuristic(pose: np.ndarray) -> tuple[float, float]:
-            d_rs = rs.distance(pose)
-            h = d_rs if holo is None else max(d_rs, holo(pose[0], pose[1]))
-            return d_rs, h
 
-        def key(pose: np.ndarray, direction: float) -> tuple[int, int, int, int]:
-            return (
-                int((pose[0] + half_w) // cell),
-                int((pose[1] - y_lo) // cell),
-                round(pose[2] / bin_rad),
-                int(direction),
-            )
+def _result(
+    t0: float,
+    checker: CollisionChecker,
+    st: _Stats,
+    status: Status,
+    path: np.ndarray | None,
+    message: str,
+    machine_length: float,
+) -> PlanResult:
+    stats = {
+        "expansions": st.expansions,
+        "collision_checks": checker.checks,
+        "search_time_s": time.perf_counter() - t0,
+        "smoothing_time_s": 0.0,
+        "nodes": st.nodes,
+        "analytic_shots": st.analytic_shots,
+        "analytic_shots_checked": st.analytic_shots_checked,
+        "direction_switches": 0 if path is None else count_cusps(path, machine_length),
+        **st.extra,
+    }
+    return PlanResult(status, path, stats, message)
 
-        def at_goal(poses: np.ndarray) -> np.ndarray:
-            dxy = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
-            dth = np.abs((poses[:, 2] - goal[2] + math.pi) % (2 * math.pi) - math.pi)
-            return (dxy <= problem.goal_tol) & (dth <= problem.goal_heading_tol)
 
-        def path_to(index: int) -> np.ndarray:
-            chunks = []
-            while index > 0:
-                chunks.append(nodes[index].samples)
-                index = nodes[index].parent
-            chunks.append(start[None, :])
-            return np.concatenate(chunks[::-1])
+_Outcome = tuple[Status, np.ndarray | None, str]
 
-        def cost_of(poses: np.ndarray, direction: float) -> float:
-            """The cost of driving along poses after arriving in direction."""
-            d = np.diff(poses, axis=0)
-            length = np.hypot(d[:, 0], d[:, 1])
-            sign = driving_directions(poses)
-            moving = sign[sign != 0]
-            switches = int((moving[1:] != moving[:-1]).sum())
-            if direction and len(moving) and moving[0] != direction:
-                switches += 1
-            return float(
-                (length * np.where(sign < 0, p.reverse_penalty, 1.0)).sum()
-                + p.steer_penalty * radius * np.abs(d[:, 2]).sum()
-                + switch_cost * switches
-            )
 
-        def shot(node: _Node) -> np.ndarray | None:
-            """Poses of a free Reeds-Shepp curve from node to the goal, or None."""
-            st.analytic_shots += 1
-            if node.rs <= 1e-12:
-                return np.zeros((0, 3))
-            coarse = rs.curve(node.pose, max(2, math.ceil(node.rs / (step / 2))))
-            if not _within(coarse, theta_max, y_lo, y_hi):
-                return None
-            if checker.blocked(coarse[1:-1]).any():
-                return None
-            st.analytic_shots_checked += 1
-            dense = rs.curve(node.pose, max(1, math.ceil(node.rs / spacing)))
-            if not _within(dense, theta_max, y_lo, y_hi):
-                return None
-            if not checker.motions_free(dense[:-1], dense[1:], vstep).all():
-                return None
-            return dense[1:]
+class _HybridSearch:
+    """One Hybrid A* search for one plan(): its nodes, open list and steering set.
 
-        d_rs, h0 = heuristic(start)
-        nodes = [_Node(start, 0.0, -1, 0.0, np.zeros((0, 3)), d_rs)]
-        best_g = {key(start, 0.0): 0.0}
-        closed: set[tuple[int, int, int, int]] = set()
-        heap = [(p.heuristic_weight * h0, h0, 0, 0)]
-        seq = 1
-        switch_cost = p.switch_penalty_wb * wb
-        while heap:
+    The motion model decides the steering: its min_turn_radius is R for the
+    primitives and for the Reeds-Shepp heuristic and shots alike; where it
+    forbids reversing there are no reverse primitives, and the heuristic and
+    the shots use forward-only Dubins curves at the same radius.
+    """
+
+    def __init__(
+        self,
+        params: HybridAStar.Params,
+        problem: Problem,
+        checker: CollisionChecker,
+        st: _Stats,
+        holo: HolonomicBound | None,
+        y_range: tuple[float, float],
+    ) -> None:
+        p = self.p = params
+        self.problem, self.checker, self.st, self.holo = problem, checker, st, holo
+        scene = problem.scene
+        motion = problem.motion
+        wb = scene.footprint.W_b
+        self.wb = wb
+        self.start, self.goal = problem.start_pose, problem.goal_pose
+        self.theta_max = problem.theta_max
+        self.y_lo, self.y_hi = y_range
+        self.cell = p.cell_size_wb * wb
+        self.radius = motion.min_turn_radius
+        self.spacing = p.path_spacing_wb * wb
+        self.step = p.step_wb * wb
+        self.bin_rad = math.radians(p.heading_bin_deg)
+        self.vstep = problem.validate_step
+        self.machine_length = scene.footprint.length
+        self.switch_cost = p.switch_penalty_wb * wb
+        self.half_w = scene.tunnel.width / 2
+        extent = 2 * max(abs(self.y_lo), abs(self.y_hi), scene.tunnel.width) + 1.0
+        self.rs = steering_curves(self.radius, self.goal, extent, motion.reverse)
+        self.prims = Primitives.build(
+            self.radius, p.steer_levels, self.step, self.spacing, reverse=motion.reverse
+        )
+        self.nodes: list[_Node] = []
+        self.best_g: dict[tuple[int, int, int, int], float] = {}
+        self.closed: set[tuple[int, int, int, int]] = set()
+        self.heap: list[tuple[float, float, int, int]] = []
+        self.seq = 1
+
+    # ----- cells, heuristic, goal ------------------------------------------------
+    def heuristic(self, pose: np.ndarray) -> tuple[float, float]:
+        """(steering-curve length, heuristic) from pose to the goal."""
+        d_rs = self.rs.distance(pose)
+        h = d_rs if self.holo is None else max(d_rs, self.holo(pose[0], pose[1]))
+        return d_rs, h
+
+    def key(self, pose: np.ndarray, direction: float) -> tuple[int, int, int, int]:
+        return (
+            int((pose[0] + self.half_w) // self.cell),
+            int((pose[1] - self.y_lo) // self.cell),
+            round(pose[2] / self.bin_rad),
+            int(direction),
+        )
+
+    def at_goal(self, poses: np.ndarray) -> np.ndarray:
+        """Which poses (N, 3) lie within goal_tol and goal_heading_tol of the goal."""
+        goal, problem = self.goal, self.problem
+        dxy = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
+        dth = np.abs(wrap(poses[:, 2] - goal[2]))
+        return (dxy <= problem.goal_tol) & (dth <= problem.goal_heading_tol)
+
+    def path_to(self, index: int) -> np.ndarray:
+        chunks = []
+        while index > 0:
+            chunks.append(self.nodes[index].samples)
+            index = self.nodes[index].parent
+        chunks.append(self.start[None, :])
+        return np.concatenate(chunks[::-1])
+
+    def cost_of(self, poses: np.ndarray, direction: float) -> float:
+        """The cost of driving along poses after arriving in direction."""
+        p = self.p
+        d = np.diff(poses, axis=0)
+        length = np.hypot(d[:, 0], d[:, 1])
+        sign = driving_directions(poses, self.machine_length)
+        moving = sign[sign != 0]
+        switches = count_cusps(poses, self.machine_length)
+        if direction and len(moving) and moving[0] != direction:
+            switches += 1
+        return float(
+            (length * np.where(sign < 0, p.reverse_penalty, 1.0)).sum()
+            + p.steer_penalty * self.radius * np.abs(d[:, 2]).sum()
+            + self.switch_cost * switches
+        )
+
+    def shot(self, node: _Node) -> np.ndarray | None:
+        """Poses of a free steering curve from node to the goal, or None."""
+        st, rs = self.st, self.rs
+        st.analytic_shots += 1
+        if node.rs <= 1e-12:
+            return np.zeros((0, 3))
+        coarse = rs.curve(node.pose, max(2, math.ceil(node.rs / (self.step / 2))))
+        if not _within(coarse, self.theta_max, self.y_lo, self.y_hi):
+            return None
+        if self.checker.blocked(coarse[1:-1]).any():
+            return None
+        st.analytic_shots_checked += 1
+        dense = rs.curve(node.pose, max(1, math.ceil(node.rs / self.spacing)))
+        if not _within(dense, self.theta_max, self.y_lo, self.y_hi):
+            return None
+        if not self.checker.motions_free(dense[:-1], dense[1:], self.vstep).all():
+            return None
+        return dense[1:]
+
+    # ----- the search --------------------------------------------------------------
+    def run(self, deadline: Deadline) -> _Outcome:
+        """(status, path, message) of the search from the start."""
+        p, st = self.p, self.st
+        d_rs, h0 = self.heuristic(self.start)
+        self.nodes = [_Node(self.start, 0.0, -1, 0.0, np.zeros((0, 3)), d_rs)]
+        self.best_g = {self.key(self.start, 0.0): 0.0}
+        self.heap = [(p.heuristic_weight * h0, h0, 0, 0)]
+        while self.heap:
             if deadline.expired():
-                return done(
-                    Status.TIMEOUT, None, f"time budget spent after {st.expansions} expansions"
-                )
-            _, _, _, index = heapq.heappop(heap)
-            node = nodes[index]
-            k = key(node.pose, node.direction)
-            if k in closed or node.g > best_g.get(k, math.inf):
+                return Status.TIMEOUT, None, f"time budget spent after {st.expansions} expansions"
+            _, _, _, index = heapq.heappop(self.heap)
+            node = self.nodes[index]
+            k = self.key(node.pose, node.direction)
+            if k in self.closed or node.g > self.best_g.get(k, math.inf):
                 continue
-            closed.add(k)
-            if st.expansions % p.shot_every == 0 or node.rs <= p.shot_near_wb * wb:
-                tail = shot(node)
+            self.closed.add(k)
+            if st.expansions % p.shot_every == 0 or node.rs <= p.shot_near_wb * self.wb:
+                tail = self.shot(node)
                 if tail is not None:
-                    path = np.concatenate([path_to(index), tail])
+                    path = np.concatenate([self.path_to(index), tail])
                     ends = np.concatenate([node.pose[None, :], tail])
-                    st.extra["path_cost"] = node.g + cost_of(ends, node.direction)
-                    return done(Status.SOLVED, path, "analytic shot reached the goal")
+                    st.extra["path_cost"] = node.g + self.cost_of(ends, node.direction)
+                    return Status.SOLVED, path, "analytic shot reached the goal"
             st.expansions += 1
+            reached = self.expand(index)
+            if reached is not None:
+                return Status.SOLVED, self.path_to(reached), "reached the goal region"
+        return Status.FAILED, None, f"open list empty after {st.expansions} expansions"
 
-            poses, arc_len, direction, kappa = prims.expand(node.pose, theta_max)
-            ok = (poses[..., 1] >= y_lo).all(axis=1) & (poses[..., 1] <= y_hi).all(axis=1)
-            starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
-            free = ok & checker.polylines_free(starts, vstep)
-            length = prims.length
-            for i in np.flatnonzero(free):
-                end = poses[i, -1]
-                d = float(direction[i])
-                g = node.g + length * (p.reverse_penalty if d < 0 else 1.0)
-                g += p.steer_penalty * arc_len[i] * abs(kappa[i]) * radius
-                if node.direction and node.direction != d:
-                    g += switch_cost
-                kk = key(end, d)
-                if kk in closed or g >= best_g.get(kk, math.inf):
-                    continue
-                d_rs, h = heuristic(end)
-                if not math.isfinite(h):
-                    continue
-                best_g[kk] = g
-                nodes.append(_Node(end.copy(), g, index, d, poses[i], d_rs))
-                st.nodes += 1
-                if at_goal(end[None, :])[0]:
-                    st.extra["path_cost"] = g
-                    return done(Status.SOLVED, path_to(len(nodes) - 1), "reached the goal region")
-                heapq.heappush(heap, (g + p.heuristic_weight * h, h, seq, len(nodes) - 1))
-                seq += 1
-        return done(Status.FAILED, None, f"open list empty after {st.expansions} expansions")
+    def expand(self, index: int) -> int | None:
+        """Queue the free successors of node index; the index of one in the goal
+        region ends the search."""
+        p, node = self.p, self.nodes[index]
+        poses, arc_len, direction, kappa = self.prims.expand(node.pose, self.theta_max)
+        ok = (poses[..., 1] >= self.y_lo).all(axis=1) & (poses[..., 1] <= self.y_hi).all(axis=1)
+        starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
+        free = ok & self.checker.polylines_free(starts, self.vstep)
+        length = self.prims.length
+        for i in np.flatnonzero(free):
+            end = poses[i, -1]
+            d = float(direction[i])
+            g = node.g + length * (p.reverse_penalty if d < 0 else 1.0)
+            g += p.steer_penalty * arc_len[i] * abs(kappa[i]) * self.radius
+            if node.direction and node.direction != d:
+                g += self.switch_cost
+            kk = self.key(end, d)
+            if kk in self.closed or g >= self.best_g.get(kk, math.inf):
+                continue
+            d_rs, h = self.heuristic(end)
+            if not math.isfinite(h):
+                continue
+            self.best_g[kk] = g
+            self.nodes.append(_Node(end.copy(), g, index, d, poses[i], d_rs))
+            self.st.nodes += 1
+            if self.at_goal(end[None, :])[0]:
+                self.st.extra["path_cost"] = g
+                return len(self.nodes) - 1
+            heapq.heappush(
+                self.heap, (g + p.heuristic_weight * h, h, self.seq, len(self.nodes) - 1)
+            )
+            self.seq += 1
+        return None
 
 
 def _within(poses: np.ndarray, theta_max: float, y_lo: float, y_hi: float) -> bool:

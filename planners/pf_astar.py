@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from tunnelbench.geometry import densify_polylines, wrap
-from tunnelbench.geometry.metrics import motion_heading
+from tunnelbench.geometry import densify_polylines, motion_heading, wrap
 from tunnelbench.planners.base import (
     CollisionChecker,
     Deadline,
@@ -33,16 +32,17 @@ from tunnelbench.planners.base import (
     Problem,
     Status,
     check_start_goal,
+    collision_model_problem,
     register,
+    reverse_refusal,
 )
 from tunnelbench.planners.smoothing import Corner, plan_corners, sample_corner
 
-_COLLISION_MODELS = ("predictor", "exact", "grid")
-
 
 @dataclass(frozen=True)
-class _Search:
-    """What one lattice search needs, fixed for one plan()."""
+class _Evaluation:
+    """How the search ranks its states (Eq. 11, or Eq. 13 with risk_heuristic), fixed
+    for one plan()."""
 
     b: float
     k: float
@@ -67,21 +67,11 @@ class _LatticePlanner(Planner):
 
     default_budget_s = 5.0
 
-    def _settings(self, problem: Problem) -> _Search:
+    def _settings(self, problem: Problem) -> _Evaluation:
         raise NotImplementedError
 
     def _smooth(self) -> bool:
         return False
-
-    # ----- lattice geometry ---------------------------------------------------
-    def _lattice(self, problem: Problem) -> tuple[float, float, int]:
-        """Step along the tunnel, lateral unit, and subdivisions per side."""
-        p = self.params
-        scene = problem.scene
-        step = p.step_m or p.step_frac * scene.tunnel.width
-        n = int(p.subdivisions)
-        lateral = step * math.tan(problem.theta_max) / n
-        return step, lateral, n
 
     def _check_step(self, problem: Problem) -> float:
         p = self.params
@@ -100,11 +90,14 @@ class _LatticePlanner(Planner):
             "smoothing_fallbacks": 0,
             "corners": 0,
         }
-        refused = check_start_goal(problem, checker)
+        refused = check_start_goal(problem, checker) or reverse_refusal(problem)
         if refused:
             stats["collision_checks"] = checker.checks
             return PlanResult(refused.status, None, stats, refused.message)
-        outcome = self._search(problem, checker, deadline)
+        search = _LatticeSearch(
+            self.params, self._settings(problem), problem, checker, self._check_step(problem)
+        )
+        outcome = search.run(deadline)
         stats["expansions"] = outcome.expansions
         stats["search_time_s"] = time.perf_counter() - t0
         if outcome.waypoints is None:
@@ -127,151 +120,6 @@ class _LatticePlanner(Planner):
         stats["waypoints"] = len(outcome.waypoints)
         stats["collision_checks"] = checker.checks
         return PlanResult(Status.SOLVED, path, stats)
-
-    # ----- the search (Algorithm 2) ---------------------------------------------
-    def _search(self, problem: Problem, checker: CollisionChecker, deadline: Deadline) -> _Outcome:
-        s = self._settings(problem)
-        p = self.params
-        step, lateral, n = self._lattice(problem)
-        check = self._check_step(problem)
-        scene = problem.scene
-        reach = scene.footprint.reach
-        sx, sy, sth = problem.start
-        gx, gy, gth = problem.goal
-        direction = 1.0 if gy >= sy else -1.0
-        span = abs(gy - sy)
-        if p.fit_rows:
-            # Shorten the step so that the goal lies on the last row.
-            rows = max(1, math.ceil(span / step - 1e-9))
-            step = span / rows
-            lateral = step * math.tan(problem.theta_max) / n
-        rows = math.floor(span / step + 1e-9)  # whole rows short of (or on) the goal
-        half = scene.tunnel.width / 2
-        connect = p.connect_steps * step
-        end_slope = min(math.tan(problem.theta_max), p.end_units * lateral / step)
-        offsets = np.arange(-n, n + 1)
-        shifts = offsets * lateral
-        headings = _heading(
-            np.column_stack([shifts, np.full(len(offsets), direction * step)]), direction
-        )
-        first_ok = (np.abs(shifts) <= end_slope * step + 1e-12).tolist()
-        m = len(offsets)
-        # Poses of every child motion relative to the parent, per entering step:
-        # turn in place onto the step's heading, then drive one step. The last
-        # pose of each child's block is its arrival at the child node.
-        turn_to = np.column_stack([0 * shifts, 0 * shifts, headings])
-        arrive = np.column_stack([shifts, np.full(m, direction * step), headings])
-        straight = _motion_poses(turn_to, arrive, reach, check)
-        enter_heading = {-1: sth, **{c: float(headings[c]) for c in range(m)}}
-        tables: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-        def table(entered: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            if entered not in tables:
-                here = np.zeros((m, 3))
-                here[:, 2] = enter_heading[entered]
-                pivot = _motion_poses(here, turn_to, reach, check)
-                poses = np.vstack([pivot[0], straight[0]])
-                owner = np.concatenate([pivot[1], straight[1]])
-                order = np.argsort(owner, kind="stable")
-                starts = np.searchsorted(owner[order], np.arange(m))
-                ends = np.append(starts[1:], len(order)) - 1
-                tables[entered] = (poses[order], starts, ends)
-            return tables[entered]
-
-        def h(x: float, y: float) -> float:
-            return math.hypot(gx - x, gy - y)
-
-        def evaluate(g: float, hh: float, theta: float, risk: float) -> float:
-            weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
-            return g + weight * hh + s.k * abs(theta - gth)
-
-        offsets_l = offsets.tolist()
-        shifts_l = shifts.tolist()
-        headings_l = headings.tolist()
-        # As in Algorithm 2 a state is a lattice node; with heading_states it is
-        # also the step that entered it, which decides the turn out of it.
-        # Motions are checked lazily: a child is queued once its arrival pose
-        # is free, and the whole motion into it is checked when it is popped.
-        GOAL = ("goal",)
-        start = (0, 0, -1)
-
-        def into(via: tuple, c: int) -> np.ndarray:
-            """Poses of the motion from state via along step c: turn, then drive."""
-            poses, starts, ends = table(entered_by[via])
-            vx, vy = sx + via[0] * lateral, sy + direction * via[1] * step
-            return poses[starts[c] : ends[c] + 1] + np.array([vx, vy, 0.0])
-
-        def goal_free(via: tuple) -> bool:
-            vx, vy = sx + via[0] * lateral, sy + direction * via[1] * step
-            theta = float(_heading(np.array([gx - vx, gy - vy]), direction))
-            th_in = enter_heading[entered_by[via]]
-            motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, gth]])
-            return checker.motion_free(motion, check)
-
-        g_cost: dict[Any, float] = {}
-        entered_by: dict[Any, int] = {}
-        parent: dict[Any, Any] = {}
-        closed: set[Any] = set()
-        counter = 0
-        # heap entries: f, h, tie-break, state, parent state, entering step, g
-        open_heap = [(evaluate(0.0, h(sx, sy), sth, 0.0), 0.0, 0, start, None, -1, 0.0)]
-        expansions = 0
-        while open_heap:
-            if deadline.expired():
-                return _Outcome(None, expansions, True)
-            _, _, _, node, via, c_in, g = heapq.heappop(open_heap)
-            if node in closed:
-                continue
-            if node == GOAL:
-                if not goal_free(via):
-                    continue
-                parent[node] = via
-                return _Outcome(
-                    _trace(parent, node, sx, sy, lateral, step * direction, problem.goal),
-                    expansions,
-                    False,
-                )
-            i, j, _ = node
-            x, y = sx + i * lateral, sy + direction * j * step
-            grows = j < rows and not (p.fit_rows and j == rows - 1)
-            cy = y + direction * step
-            # One predictor call: the motion into this node (checked only now,
-            # lazily) and the arrival poses of its children.
-            motion = into(via, c_in) if via is not None else np.zeros((0, 3))
-            arrive = (
-                np.column_stack([x + shifts, np.full(m, cy), headings])
-                if grows
-                else np.zeros((0, 3))
-            )
-            blocked, risk = checker.blocked_and_risk(np.vstack([motion, arrive]))
-            if blocked[: len(motion)].any():
-                continue
-            closed.add(node)
-            parent[node], entered_by[node], g_cost[node] = via, c_in, g
-            expansions += 1
-            if grows:
-                blocked_l = blocked[len(motion) :].tolist()
-                risk_l = risk[len(motion) :].tolist()
-                for c in range(m):
-                    cx = x + shifts_l[c]
-                    key = (i + offsets_l[c], j + 1, c if p.heading_states else 0)
-                    if blocked_l[c] or abs(cx) >= half or key in closed:
-                        continue
-                    if j == 0 and not first_ok[c]:
-                        continue
-                    new_g = g + math.hypot(shifts_l[c], step)
-                    hh = h(cx, cy)
-                    counter += 1
-                    f = evaluate(new_g, hh, headings_l[c], risk_l[c])
-                    heapq.heappush(open_heap, (f, hh, counter, key, node, c, new_g))
-            dy, dx = abs(gy - y), gx - x
-            if dy <= connect + 1e-9 and dy > 1e-12 and abs(dx) <= end_slope * dy + 1e-12:
-                theta = float(_heading(np.array([dx, gy - y]), direction))
-                new_g = g + math.hypot(dx, dy)
-                counter += 1
-                f = evaluate(new_g, 0.0, theta, 0.0)
-                heapq.heappush(open_heap, (f, 0.0, counter, GOAL, node, -1, new_g))
-        return _Outcome(None, expansions, False)
 
     # ----- smoothing (Sec. 3.4) -------------------------------------------------
     def _smooth_corners(
@@ -309,16 +157,204 @@ class _LatticePlanner(Planner):
         return kept, len(corners) - len(kept)
 
 
-def _trace(
-    parent: dict, node: Any, sx: float, sy: float, lateral: float, dy: float, goal: tuple
-) -> np.ndarray:
-    pts = []
-    while node is not None:
-        pts.append(
-            (goal[0], goal[1]) if node == ("goal",) else (sx + node[0] * lateral, sy + node[1] * dy)
+# ----- the search (Algorithm 2) -------------------------------------------------
+_GOAL = ("goal",)  # the state of the final connection to the goal
+_START = (0, 0, -1)
+
+
+class _LatticeSearch:
+    """One search of the heading-limited lattice (Algorithm 2) for one plan().
+
+    A state is a lattice node (i lateral units, j rows from the start); with
+    heading_states it also carries the step that entered it, which decides
+    the turn out of it. Every child motion turns in place onto its step's
+    heading and then drives one step. Motions are checked lazily: a child is
+    queued once its arrival pose is free, and the whole motion into it is
+    checked when it is popped, in the same predictor call as the arrival
+    poses of its own children.
+    """
+
+    def __init__(
+        self,
+        params: LatticeParams,
+        evaluation: _Evaluation,
+        problem: Problem,
+        checker: CollisionChecker,
+        check_step: float,
+    ) -> None:
+        self.p, self.s, self.checker = params, evaluation, checker
+        scene = problem.scene
+        self.check, self.reach = check_step, scene.footprint.reach
+        self.sx, self.sy, self.sth = problem.start
+        self.gx, self.gy, self.gth = problem.goal
+        self.goal = problem.goal
+        self.direction = 1.0 if self.gy >= self.sy else -1.0
+        # Step along the tunnel, lateral unit and subdivisions per side (Fig. 8).
+        step = params.step_m or params.step_frac * scene.tunnel.width
+        n = int(params.subdivisions)
+        lateral = step * math.tan(problem.theta_max) / n
+        span = abs(self.gy - self.sy)
+        if params.fit_rows:
+            # Shorten the step so that the goal lies on the last row.
+            rows = max(1, math.ceil(span / step - 1e-9))
+            step = span / rows
+            lateral = step * math.tan(problem.theta_max) / n
+        self.step, self.lateral = step, lateral
+        self.rows = math.floor(span / step + 1e-9)  # whole rows short of (or on) the goal
+        self.half = scene.tunnel.width / 2
+        self.connect = params.connect_steps * step
+        self.end_slope = min(math.tan(problem.theta_max), params.end_units * lateral / step)
+        offsets = np.arange(-n, n + 1)
+        self.shifts = offsets * lateral
+        self.headings = _heading(
+            np.column_stack([self.shifts, np.full(len(offsets), self.direction * step)]),
+            self.direction,
         )
-        node = parent[node]
-    return np.array(pts[::-1])
+        self.first_ok = (np.abs(self.shifts) <= self.end_slope * step + 1e-12).tolist()
+        self.m = len(offsets)
+        self.offsets_l = offsets.tolist()
+        self.shifts_l = self.shifts.tolist()
+        self.headings_l = self.headings.tolist()
+        # Poses of every child motion relative to the parent, per entering step:
+        # turn in place onto the step's heading, then drive one step. The last
+        # pose of each child's block is its arrival at the child node.
+        zero = 0 * self.shifts
+        self.turn_to = np.column_stack([zero, zero, self.headings])
+        arrive = np.column_stack(
+            [self.shifts, np.full(self.m, self.direction * step), self.headings]
+        )
+        self.straight = _motion_poses(self.turn_to, arrive, self.reach, self.check)
+        self.enter_heading = {-1: self.sth, **{c: float(self.headings[c]) for c in range(self.m)}}
+        self.tables: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.entered_by: dict[Any, int] = {}
+        self.parent: dict[Any, Any] = {}
+        self.closed: set[Any] = set()
+        self.heap: list[tuple] = []
+        self.counter = 0
+        self.expansions = 0
+
+    # ----- evaluation (Eqs. 11 and 13) ----------------------------------------
+    def h(self, x: float, y: float) -> float:
+        return math.hypot(self.gx - x, self.gy - y)
+
+    def evaluate(self, g: float, hh: float, theta: float, risk: float) -> float:
+        s = self.s
+        weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
+        return g + weight * hh + s.k * abs(theta - self.gth)
+
+    # ----- motions -------------------------------------------------------------
+    def node_xy(self, state: tuple) -> tuple[float, float]:
+        return self.sx + state[0] * self.lateral, self.sy + self.direction * state[1] * self.step
+
+    def table(self, entered: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Relative poses of the motions out of a node entered by step `entered`,
+        grouped by child step: (poses, first index, last index)."""
+        if entered not in self.tables:
+            m = self.m
+            here = np.zeros((m, 3))
+            here[:, 2] = self.enter_heading[entered]
+            pivot = _motion_poses(here, self.turn_to, self.reach, self.check)
+            poses = np.vstack([pivot[0], self.straight[0]])
+            owner = np.concatenate([pivot[1], self.straight[1]])
+            order = np.argsort(owner, kind="stable")
+            starts = np.searchsorted(owner[order], np.arange(m))
+            ends = np.append(starts[1:], len(order)) - 1
+            self.tables[entered] = (poses[order], starts, ends)
+        return self.tables[entered]
+
+    def into(self, via: tuple, c: int) -> np.ndarray:
+        """Poses of the motion from state via along step c: turn, then drive."""
+        poses, starts, ends = self.table(self.entered_by[via])
+        vx, vy = self.node_xy(via)
+        return poses[starts[c] : ends[c] + 1] + np.array([vx, vy, 0.0])
+
+    def goal_free(self, via: tuple) -> bool:
+        """Whether the final connection from state via to the goal is free."""
+        vx, vy = self.node_xy(via)
+        gx, gy = self.gx, self.gy
+        theta = float(_heading(np.array([gx - vx, gy - vy]), self.direction))
+        th_in = self.enter_heading[self.entered_by[via]]
+        motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, self.gth]])
+        return self.checker.motion_free(motion, self.check)
+
+    # ----- the search ------------------------------------------------------------
+    def run(self, deadline: Deadline) -> _Outcome:
+        # heap entries: f, h, tie-break, state, parent state, entering step, g
+        f0 = self.evaluate(0.0, self.h(self.sx, self.sy), self.sth, 0.0)
+        self.heap = [(f0, 0.0, 0, _START, None, -1, 0.0)]
+        while self.heap:
+            if deadline.expired():
+                return _Outcome(None, self.expansions, True)
+            _, _, _, node, via, c_in, g = heapq.heappop(self.heap)
+            if node in self.closed:
+                continue
+            if node == _GOAL:
+                if not self.goal_free(via):
+                    continue
+                self.parent[node] = via
+                return _Outcome(self.trace(node), self.expansions, False)
+            self.expand(node, via, c_in, g)
+        return _Outcome(None, self.expansions, False)
+
+    def expand(self, node: tuple, via: tuple | None, c_in: int, g: float) -> None:
+        """Close node if the motion into it is free, and queue its children."""
+        j = node[1]
+        x, y = self.node_xy(node)
+        grows = j < self.rows and not (self.p.fit_rows and j == self.rows - 1)
+        cy = y + self.direction * self.step
+        # One predictor call: the motion into this node (checked only now,
+        # lazily) and the arrival poses of its children.
+        motion = self.into(via, c_in) if via is not None else np.zeros((0, 3))
+        arrive = (
+            np.column_stack([x + self.shifts, np.full(self.m, cy), self.headings])
+            if grows
+            else np.zeros((0, 3))
+        )
+        blocked, risk = self.checker.blocked_and_risk(np.vstack([motion, arrive]))
+        if blocked[: len(motion)].any():
+            return
+        self.closed.add(node)
+        self.parent[node], self.entered_by[node] = via, c_in
+        self.expansions += 1
+        if grows:
+            k = len(motion)
+            self.push_children(node, x, cy, g, blocked[k:].tolist(), risk[k:].tolist())
+        self.push_goal(node, x, y, g)
+
+    def push_children(
+        self, node: tuple, x: float, cy: float, g: float, blocked: list, risk: list
+    ) -> None:
+        i, j, _ = node
+        for c in range(self.m):
+            cx = x + self.shifts_l[c]
+            key = (i + self.offsets_l[c], j + 1, c if self.p.heading_states else 0)
+            if blocked[c] or abs(cx) >= self.half or key in self.closed:
+                continue
+            if j == 0 and not self.first_ok[c]:
+                continue
+            new_g = g + math.hypot(self.shifts_l[c], self.step)
+            hh = self.h(cx, cy)
+            self.counter += 1
+            f = self.evaluate(new_g, hh, self.headings_l[c], risk[c])
+            heapq.heappush(self.heap, (f, hh, self.counter, key, node, c, new_g))
+
+    def push_goal(self, node: tuple, x: float, y: float, g: float) -> None:
+        """Queue the final connection from node when the goal is in its reach."""
+        dy, dx = abs(self.gy - y), self.gx - x
+        if dy <= self.connect + 1e-9 and dy > 1e-12 and abs(dx) <= self.end_slope * dy + 1e-12:
+            theta = float(_heading(np.array([dx, self.gy - y]), self.direction))
+            new_g = g + math.hypot(dx, dy)
+            self.counter += 1
+            f = self.evaluate(new_g, 0.0, theta, 0.0)
+            heapq.heappush(self.heap, (f, 0.0, self.counter, _GOAL, node, -1, new_g))
+
+    def trace(self, node: Any) -> np.ndarray:
+        """Waypoints (K, 2) from the start to node."""
+        pts = []
+        while node is not None:
+            pts.append((self.goal[0], self.goal[1]) if node == _GOAL else self.node_xy(node))
+            node = self.parent[node]
+        return np.array(pts[::-1])
 
 
 def _motion_poses(
@@ -387,9 +423,9 @@ class LatticeParams:
     heading_states: bool = False
 
     def check(self) -> str:
-        if self.collision not in _COLLISION_MODELS:
-            models = ", ".join(_COLLISION_MODELS)
-            return f"collision must be one of {models} (got {self.collision!r})"
+        bad = collision_model_problem(self.collision)
+        if bad:
+            return bad
         if self.subdivisions < 1:
             return f"subdivisions must be >= 1 (got {self.subdivisions})"
         if self.step_m < 0 or self.step_frac <= 0:
@@ -453,10 +489,10 @@ class PFAStar(_LatticePlanner):
                 return f"k must be >= 0 (got {self.k})"
             return ""
 
-    def _settings(self, problem: Problem) -> _Search:
+    def _settings(self, problem: Problem) -> _Evaluation:
         # P_T is a reading of the paper: it comes from the scenario's [field].
         p = self.params
-        return _Search(b=p.b, k=p.k, risk_heuristic=True, P_T=problem.scene.field.P_T)
+        return _Evaluation(b=p.b, k=p.k, risk_heuristic=True, P_T=problem.scene.field.P_T)
 
     def _smooth(self) -> bool:
         return self.params.smooth
@@ -483,5 +519,5 @@ class WeightedAStar(_LatticePlanner):
 
     Params = LatticeParams
 
-    def _settings(self, problem: Problem) -> _Search:
-        return _Search(b=self.params.b, k=0.0, risk_heuristic=False, P_T=math.inf)
+    def _settings(self, problem: Problem) -> _Evaluation:
+        return _Evaluation(b=self.params.b, k=0.0, risk_heuristic=False, P_T=math.inf)

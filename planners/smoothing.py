@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tunnelbench.geometry import wrap
+
 
 def bezier(control: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Points of the Bezier curve with control points (n + 1, 2) at parameters t (Eq. 14)."""
@@ -53,7 +55,7 @@ def turning_points(xy: np.ndarray, min_turn: float) -> np.ndarray:
     """Interior waypoint indices where the direction changes by more than min_turn."""
     d = np.diff(xy, axis=0)
     ang = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.abs((np.diff(ang) + math.pi) % (2 * math.pi) - math.pi)
+    turn = np.abs(wrap(np.diff(ang)))
     return np.flatnonzero(turn > min_turn) + 1
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tunnelbench.bench.execute import build_problem, run_once
-from tunnelbench.geometry import Circle, densify
+from tunnelbench.geometry import Circle, count_cusps, densify
 from tunnelbench.planners.base import (
     CollisionChecker,
     PlannerError,
@@ -24,7 +24,6 @@ from tunnelbench.planners.hybrid_astar import (
     HybridAStar,
     Primitives,
     ReedsShepp,
-    count_cusps,
     inradius,
 )
 
@@ -202,7 +201,7 @@ def test_heuristic_is_admissible_along_a_found_path(lab, lab_s2):
     wb = lab.scene.footprint.W_b
     lo, hi = lab.scene.tunnel.y_range
     rest = remaining_length(path)
-    rs = ReedsShepp(p.turn_radius_wb * wb, problem.goal_pose, extent=10.0)
+    rs = ReedsShepp(problem.motion.min_turn_radius, problem.goal_pose, extent=10.0)
     bound = HolonomicBound.build(
         lab.scene, problem.goal_pose, lo, hi, p.cell_size_wb * wb, p.holonomic_hop
     )
@@ -262,7 +261,8 @@ def test_reverses_on_o1_to_m(roadheader, params):
     along = (d[:, :2] * forward(path[:-1, 2] + d[:, 2] / 2)).sum(axis=1)
     assert (along <= 1e-12).all()  # never forward
     assert along.sum() < -0.99 * math.hypot(*(q.goal_pose - q.start_pose)[:2])
-    assert count_cusps(path) == 0
+    assert count_cusps(path, roadheader.scene.footprint.length) == 0
+    assert rec["stats"]["direction_switches"] == 0
     assert rec["metrics"]["max_heading_deg"] <= 20.0 + 1e-9
 
 
