@@ -26,6 +26,7 @@ import numpy as np
 import shapely
 
 from tunnelbench.geometry import Scene, count_cusps, driving_directions, wrap
+from tunnelbench.geometry.motion import motion_problems
 from tunnelbench.planners.base import (
     CollisionChecker,
     CollisionModel,
@@ -342,8 +343,10 @@ class HybridAStar(Planner):
     Analytic expansion: from every shot_every-th expanded node, and from
     every node whose Reeds-Shepp (or Dubins) distance is below shot_near_wb
     x W_b, the shortest such curve to the goal is sampled, rejected if a pose
-    breaks the heading limit or leaves the range, screened on coarse samples
-    and then checked densely like a primitive; the first free shot ends the
+    breaks the heading limit or leaves the range, screened on coarse samples,
+    checked densely like a primitive, and dropped if its samples break the
+    motion model (a cusp hidden between two samples turns faster than 1 / R,
+    which counts where pivots are not allowed); the first free shot ends the
     search exactly at the goal. A node within goal_tol and goal_heading_tol
     also ends it. Hybrid A* is resolution-complete only up to its cells and
     not optimal (cells keep one pose; the first free shot wins).
@@ -600,6 +603,11 @@ class _HybridSearch:
         if not _within(dense, self.theta_max, self.y_lo, self.y_hi):
             return None
         if not self.checker.motions_free(dense[:-1], dense[1:], self.vstep).all():
+            return None
+        # The samples are chords of the curve: a cusp between two of them
+        # hides a short reverse stretch, and its chord turns faster than 1 / R.
+        # Keep only shots that the motion model accepts as sampled.
+        if motion_problems(dense, self.problem.motion, self.theta_max, self.machine_length):
             return None
         return dense[1:]
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tunnelbench.bench.execute import build_problem, run_once
-from tunnelbench.geometry import Circle, count_cusps, densify
+from tunnelbench.geometry import Circle, count_cusps, densify, driving_directions, validate_path
 from tunnelbench.planners.base import (
     CollisionChecker,
     PlannerError,
@@ -20,6 +20,7 @@ from tunnelbench.planners.base import (
     planner_class,
 )
 from tunnelbench.planners.hybrid_astar import (
+    Dubins,
     HolonomicBound,
     HybridAStar,
     Primitives,
@@ -331,3 +332,75 @@ def test_deterministic_and_does_not_mutate_the_problem(lab, lab_s2):
     assert again.stats["expansions"] == first.stats["expansions"]
     assert (problem.start, problem.goal, problem.theta_max, problem.scene.obstacles) == before
     assert isinstance(problem, Problem)
+
+
+# ----- the motion model decides the steering ------------------------------------------
+def with_motion(scene, **changes):
+    return dataclasses.replace(scene, motion=dataclasses.replace(scene.motion, **changes))
+
+
+def test_turning_radius_is_the_motion_models(roadheader):
+    """With R = 3 W_b and no pivots the validator holds the path to curvature 1 / R:
+    a planner that kept steering at W_b would break it on M->O2."""
+    with pytest.raises(PlannerError, match="turn_radius_wb"):
+        make(NAME, turn_radius_wb=1.0)
+    radius = 3 * roadheader.scene.footprint.W_b
+    scene = with_motion(roadheader.scene, pivot=False, min_turn_radius=radius)
+    problem = build_problem(roadheader, roadheader.query("M->O2"), 10.0, seed=0)
+    problem = dataclasses.replace(problem, scene=scene)
+    result = make(NAME).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        scene, result.path, roadheader.metrics, problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+
+
+def test_primitives_and_curves_without_reversing():
+    prims = Primitives.build(0.2, levels=2, length=0.04, spacing=0.002, reverse=False)
+    assert (prims.direction == 1.0).all() and len(prims.direction) == 5
+    goal = np.array([0.0, 3.0, 0.0])
+    rs, dubins = ReedsShepp(1.0, goal, 50.0), Dubins(1.0, goal, 50.0)
+    rng = np.random.default_rng(5)
+    poses = np.column_stack(
+        [rng.uniform(-1, 1, 50), rng.uniform(0, 6, 50), rng.uniform(-0.35, 0.35, 50)]
+    )
+    # Forward-only curves are a subset: never shorter, and longer behind the goal.
+    d_rs = np.array([rs.distance(p) for p in poses])
+    d_dub = np.array([dubins.distance(p) for p in poses])
+    assert (d_dub >= d_rs - 1e-9).all()
+    assert (d_dub[poses[:, 1] > 3.5] > d_rs[poses[:, 1] > 3.5] + 1.0).all()
+    curve = dubins.curve(np.array([0.4, 0.5, 0.1]), 400)
+    assert (driving_directions(curve, 1.0) >= 0).all()
+
+
+def test_without_reversing_it_drives_forwards_only(roadheader, lab):
+    """A 0.6 m side step over 2 m needs a cusp at R = 3.5 m: with reversing the
+    planner takes one, without it it searches forwards only and fails."""
+    base = build_problem(roadheader, roadheader.query("M->O2"), 10.0, seed=0)
+    step = dataclasses.replace(base, start=(0.0, 6.0, 0.0), goal=(0.6, 8.0, 0.0))
+    length = roadheader.scene.footprint.length
+    with_reverse = make(NAME).plan(step)
+    assert with_reverse.status is Status.SOLVED
+    assert count_cusps(with_reverse.path, length) >= 1
+    forward_only = with_motion(roadheader.scene, reverse=False)
+    result = make(NAME).plan(dataclasses.replace(step, scene=forward_only))
+    assert result.status is Status.FAILED and result.path is None
+    assert "open list empty" in result.message
+    # A query it can drive forwards is still solved, and validated as drivable.
+    scene = with_motion(lab.scene, reverse=False)
+    problem = dataclasses.replace(build_problem(lab, lab.query("S2->G"), 10.0, 0), scene=scene)
+    result = make(NAME).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    assert (driving_directions(result.path, lab.scene.footprint.length) >= 0).all()
+    report = validate_path(scene, result.path, lab.metrics, problem.start_pose, problem.goal_pose)
+    assert report.valid, report.problems
+
+
+def test_goal_behind_without_reversing_fails_at_once(roadheader):
+    scene = with_motion(roadheader.scene, reverse=False)
+    problem = build_problem(roadheader, roadheader.query("O1->M"), 10.0, seed=0)
+    result = make(NAME).plan(dataclasses.replace(problem, scene=scene))
+    assert result.status is Status.FAILED and result.path is None
+    assert "forbids reversing" in result.message
+    assert result.stats["expansions"] == 0

@@ -183,3 +183,59 @@ def test_failed_curves_fall_back_to_raw_corners(roadheader):
     waypoints = polyline([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]) + np.array([0.0, 6.0])
     kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, 1.0)
     assert kept == [] and fallbacks == len(plan_corners(waypoints, 1e-6, 0.5)) > 0
+
+
+# ----- what the planner refuses, and how --------------------------------------------
+@pytest.fixture(scope="module")
+def narrowing():
+    """The narrowing study's variants by tunnel width."""
+    from helpers import SCENARIOS
+
+    from tunnelbench.bench.scenario import load_scenario_variants
+
+    variants = load_scenario_variants(SCENARIOS / "narrowing.toml")
+    return {sc.sweep["tunnel.width"]: sc for sc in variants}
+
+
+@pytest.mark.parametrize("planner", ["pf-astar", "weighted-astar"])
+def test_start_inside_the_margin_is_failed_not_invalid(narrowing, planner):
+    """At 4.1 m the start is free in truth but its risk exceeds T: the planner's own
+    limitation (failed), not a bad query (invalid_query, kept for exact rejections)."""
+    sc = narrowing[4.1]
+    q = sc.query("shift-0.5")
+    start = q.start_pose[None, :]
+    assert not sc.scene.collides(start).any()
+    risk = float(sc.scene.risk(start)[0])
+    T = sc.scene.field.T
+    assert risk > T
+    result = make_planner(planner, {}).plan(build_problem(sc, q, 5.0, 0))
+    assert result.status is Status.FAILED and result.path is None
+    assert f"start inside the planner's safety margin (risk {risk:.2f} > T {T:g})" in (
+        result.message
+    )
+    # Under the exact model the same query is searched (and found blocked later).
+    exact = make_planner(planner, {"collision": "exact"}).plan(build_problem(sc, q, 5.0, 0))
+    assert exact.status is Status.FAILED and exact.message == "no lattice path"
+    assert exact.stats["expansions"] > 0
+    # One step narrower the start touches the wall: that query is invalid.
+    narrower = narrowing[4.0]
+    assert narrower.scene.collides(start).all()
+    bad = make_planner(planner, {}).plan(build_problem(narrower, q, 5.0, 0))
+    assert bad.status is Status.INVALID_QUERY and "start collides" in bad.message
+
+
+@pytest.mark.parametrize("planner", ["pf-astar", "weighted-astar"])
+def test_goal_behind_without_reversing_fails_at_once(roadheader, planner):
+    import dataclasses
+
+    scene = dataclasses.replace(
+        roadheader.scene, motion=dataclasses.replace(roadheader.scene.motion, reverse=False)
+    )
+    problem = build_problem(roadheader, roadheader.query("O1->M"), 5.0, 0)
+    result = make_planner(planner, {}).plan(dataclasses.replace(problem, scene=scene))
+    assert result.status is Status.FAILED and result.path is None
+    assert "forbids reversing" in result.message and result.stats["expansions"] == 0
+    # A forward query is planned as before.
+    forward = build_problem(roadheader, roadheader.query("M->O2"), 5.0, 0)
+    result = make_planner(planner, {}).plan(dataclasses.replace(forward, scene=scene))
+    assert result.status is Status.SOLVED
