@@ -1,7 +1,8 @@
 """Reports: tables, the paper comparison, figures and OMPL logs, from runs.jsonl only.
 
 `tunnelbench report DIR` calls render_report(DIR): it reads DIR/runs.jsonl
-and writes runs.csv, summary.csv, report.md, figures/ and ompl/ into DIR.
+and writes runs.csv, summary.csv, failures.csv, report.md, figures/ and ompl/
+into DIR.
 Nothing is planned again. Scenario files are re-loaded (from the paths in the
 records, then the files given, then the bundled ones) only to draw the scene
 and to read the paper's values; a file whose sha256 differs from the recorded
@@ -11,10 +12,12 @@ Every statistic is computed here. Failures are counted, never dropped: the
 success rate is valid solved runs over all runs, and a variant without a
 valid run keeps its row with "-" for the medians.
 
-The parts live in flat modules: tables (runs.csv, summary.csv and their
-Markdown), report_sources (scenario files found again), report_paper (the
-paper comparison and its claims), report_sections (one function per section
-of report.md). This module puts the sections in order.
+The parts live in flat modules: tables (runs.csv, summary.csv, their
+Markdown, the grouping by motion class), report_sources (scenario files found
+again), report_paper (the paper comparison and its claims), report_failures
+(failures.csv, counts by reason, goals never reached), report_sweeps (sweep
+tables and thresholds), report_sections (one function per section of
+report.md). This module puts the sections in order.
 """
 
 from __future__ import annotations
@@ -27,41 +30,37 @@ import pandas as pd
 
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.records import RUNS_FILE, read_runs
-from tunnelbench.bench.report_paper import (
-    BELOW_BOUND,
-    PAPER_HEADERS,
-    ROLES,
-    RoleRatios,
-    claims_markdown,
-    missing_roles,
-    paper_rows,
-    role_ratios,
-)
+from tunnelbench.bench.report_failures import failures_table, reason_counts_markdown
+from tunnelbench.bench.report_paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
 from tunnelbench.bench.report_sections import (
     PREDICTOR_POSES,
     ReportContext,
     all_claims_section,
+    claims_section,
     clear,
     failures_section,
     figures_list_section,
+    goal_section,
+    goal_tolerances,
     intro_section,
     ompl_logs_section,
     outcomes_section,
+    paper_section,
     predictor_section,
     provenance_markdown,
     provenance_section,
-    scenario_order,
     scenario_section,
     sweeps_section,
 )
 from tunnelbench.bench.report_sources import ScenarioSource, find_scenarios
 from tunnelbench.bench.tables import (
     RUN_COLUMNS,
+    SUCCESS_NOTE,
     base_name,
-    md_table,
-    metrics_markdown,
+    grouped_metrics_markdown,
     run_frame,
     runs_table,
+    scenario_order,
     summary_table,
     write_csv,
 )
@@ -132,7 +131,7 @@ def render_report(
     if plain:
         md += all_claims_section(all_ratios, summary)
     md += sweeps_section(ctx)
-    md += failures_section(frame)
+    md += failures_section(ctx)
     md += predictor_section(out_dir, sources, predictor_poses)
     md += ompl_logs_section(ctx)
     md += figures_list_section(ctx.written)
@@ -151,8 +150,9 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     valid, time_s, metrics nested or flat, ...); the session hook passes
     reports/pytest-benchmark as out_dir. report.csv has the columns of
     runs.csv (plus time_min_s and rounds when the rows carry them); report.md
-    has the same tables as report.md of a run directory. Paper values come
-    from the bundled scenario files of the same name.
+    has the tables of report.md of a run directory, grouped by motion class
+    the same way. Paper values come from the bundled scenario files of the
+    same name.
     """
     from tunnelbench.bench.records import git_info, machine_info, now
 
@@ -162,14 +162,16 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     sources = find_scenarios(runs, [], None)
     frame, summary = tables(runs, sources)
     extra = [c for c in ("time_min_s", "rounds") if c in frame.columns]
-    table = frame.loc[:, [*RUN_COLUMNS, *extra]]
-    csv = write_csv(table, out_dir / "report.csv")
+    csv = write_csv(frame.loc[:, [*RUN_COLUMNS, *extra]], out_dir / "report.csv")
+    ctx = ReportContext(out_dir, [], runs, frame, summary, sources)
     header = {"machine": machine_info(), "git": git_info(), "time": now()}
     md = [
         "# pytest-benchmark: tunnelbench planners",
         "",
         f"{len(frame)} benchmarks; time_s is pytest-benchmark's median over its rounds. "
-        "Success = valid solved / benchmarks (the path of the last round is validated).",
+        "The path of the last round is validated.",
+        "",
+        SUCCESS_NOTE,
         "",
         provenance_markdown([header]),
     ]
@@ -177,20 +179,20 @@ def render_benchmark_report(rows: list[dict[str, Any]], out_dir: Path) -> dict[s
     plain = False
     for name, sweep in scenario_order(frame):
         sub = summary[summary["scenario"] == name]
-        md += [f"## {name}", "", metrics_markdown(sub), ""]
+        md += [f"## {name}", "", grouped_metrics_markdown(sub), ""]
+        md += goal_section(frame[frame["scenario"] == name], goal_tolerances(ctx))
         src = sources.get(base_name(name, sweep))
         if sweep or src is None or src.scenario is None:
             continue
-        queries = list(src.scenario.queries)
-        paper = paper_rows(sub, name, queries)
+        paper = paper_section(sub, name, list(src.scenario.queries))
         if paper:
             plain = True
-            ratios = role_ratios(sub, name, queries)
+            ratios = role_ratios(sub, name, list(src.scenario.queries))
             all_ratios += ratios
-            md += [f"### {name}: paper vs ours", "", md_table(PAPER_HEADERS, paper), ""]
-            md += [claims_markdown(ratios, name, missing_roles(sub)), ""]
+            md += paper + claims_section(ratios, sub, name)
     if plain:
         md += all_claims_section(all_ratios, summary)
+    md += ["## Benchmarks that are not valid", "", reason_counts_markdown(failures_table(frame))]
     report = out_dir / "report.md"
     report.write_text("\n".join(md), encoding="utf-8")
     return {"report.csv": csv, "report.md": report}

@@ -73,6 +73,8 @@ def paper_rows(summary: pd.DataFrame, scenario: str, queries: Sequence[Any]) -> 
                 ]
                 if m == "length_m":
                     cells.append(f"{straight:.4f}")
+            heading = r["max_heading_change_rad_median"] if r is not None else math.nan
+            cells.append(fmt(heading, SPEC["max_heading_change_rad"][0]))
             below = pv.length_m is not None and pv.length_m < straight - 1e-9
             cells.append(BELOW_BOUND if below else "")
             out.append(cells)
@@ -93,20 +95,37 @@ PAPER_HEADERS = (
     "paper max turn rad",
     "ours max turn rad",
     "max turn ours/paper",
+    "ours max heading change rad",
     "check",
+)
+
+PIVOT_NOTE = (
+    "max turn is the paper's figure: the largest change of the direction of motion "
+    "between consecutive segments of the track. It cannot see turns in place (pivots), "
+    "which change the heading without moving; max heading change is the largest heading "
+    "change between consecutive poses, pivots included. The paper gives no max heading "
+    "change."
 )
 
 
 @dataclass(frozen=True)
 class RoleRatios:
+    """Ratios of medians after/before of one query, ours and the paper's, per claim metric."""
+
     query: str
     ours: dict[str, float]
     paper: dict[str, float]
 
 
+# (metric, adjective, noun) of each claim; smoother is checked on both turn figures.
 _CLAIMS = (
     ("length_m", "shorter", "length"),
     ("max_turn_rad", "smoother (smaller max turn)", "max turn"),
+    (
+        "max_heading_change_rad",
+        "smoother by max heading change (pivots included)",
+        "max heading change",
+    ),
     ("time_s", "faster", "planning time"),
 )
 
@@ -178,7 +197,7 @@ def claims_markdown(ratios: Sequence[RoleRatios], where: str, unchecked: str = "
             f"; the paper's after/before ratio on the same queries: {fmt(paper_gm, '.3f')} "
             f"({_magnitude(paper_gm)})"
             if not missing(paper_gm)
-            else ""
+            else "; the paper gives no such figure for these queries"
         )
         lines.append(
             f"- {where}, {noun}: {verdict}. Ratio of medians {a}/{b}: geometric mean "
@@ -190,6 +209,7 @@ def claims_markdown(ratios: Sequence[RoleRatios], where: str, unchecked: str = "
 
 
 def ratio_table(ratios: Sequence[RoleRatios]) -> str:
+    """Per query, per claim metric: our ratio of medians and the paper's."""
     headers = ["query"]
     for _, _, noun in _CLAIMS:
         headers += [f"{noun}: ours", f"{noun}: paper"]
@@ -203,6 +223,7 @@ def ratio_table(ratios: Sequence[RoleRatios]) -> str:
 
 
 def missing_roles(summary: pd.DataFrame) -> str:
+    """Why the claims cannot be checked: a role with no runs or no valid run ("" if none)."""
     parts = []
     for variant in (ROLES["before"], ROLES["after"]):
         sel = summary[summary["variant"] == variant]

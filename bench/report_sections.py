@@ -9,7 +9,6 @@ tested alone.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,9 +19,15 @@ import pandas as pd
 
 from tunnelbench.bench import ompl_log
 from tunnelbench.bench.records import RUNS_FILE
+from tunnelbench.bench.report_failures import (
+    failures_table,
+    never_reached_lines,
+    reason_counts_markdown,
+)
 from tunnelbench.bench.report_paper import (
     BELOW_BOUND,
     PAPER_HEADERS,
+    PIVOT_NOTE,
     ROLES,
     RoleRatios,
     claims_markdown,
@@ -32,20 +37,25 @@ from tunnelbench.bench.report_paper import (
     role_ratios,
 )
 from tunnelbench.bench.report_sources import ScenarioSource
-from tunnelbench.bench.tables import (
-    base_name,
-    fmt,
-    md_table,
-    metrics_markdown,
-    missing,
-    num,
-    valid_runs,
+from tunnelbench.bench.report_sweeps import (
+    sweep_groups,
+    sweep_markdown,
+    sweep_picks,
+    thresholds_markdown,
 )
-from tunnelbench.planners.status import STATUSES, Status
+from tunnelbench.bench.tables import (
+    SUCCESS_NOTE,
+    base_name,
+    grouped_metrics_markdown,
+    md_table,
+    num,
+    scenario_order,
+    write_csv,
+)
+from tunnelbench.planners.status import STATUSES
 
 PREDICTOR_POSES = 2000
 PREDICTOR_SEED = 0
-_MAX_FAILURE_ROWS = 60
 
 
 @dataclass
@@ -85,14 +95,6 @@ def queries_of(src: ScenarioSource | None) -> list[Any]:
     return []
 
 
-def scenario_order(frame: pd.DataFrame) -> list[tuple[str, dict[str, Any]]]:
-    """(scenario, sweep) in the frame's order, each once."""
-    seen: dict[str, dict[str, Any]] = {}
-    for name, sweep in zip(frame["scenario"], frame["sweep"], strict=True):
-        seen.setdefault(name, sweep)
-    return list(seen.items())
-
-
 def clear(directory: Path, pattern: str) -> None:
     """Remove outputs of an earlier render so that every file is a function of the runs."""
     if directory.is_dir():
@@ -109,9 +111,15 @@ def intro_section(n_runs: int, n_headers: int) -> list[str]:
         "",
         f"Rendered from `{RUNS_FILE}` only ({n_runs} runs, {n_headers} header "
         "record(s)); nothing was planned again. `tunnelbench report DIR` re-renders it.",
-        "Success rate = valid solved runs / all runs: failed, timeout, invalid_query, "
-        "invalid (path fails exact validation) and crashed runs count as failures. "
-        "Medians and quartiles [q25, q75] are over valid runs; '-' means no valid run.",
+        "",
+        SUCCESS_NOTE,
+        "Failed, timeout, invalid_query, invalid (a path that fails validation) and "
+        "crashed runs all count against success. Medians and quartiles [q25, q75] are "
+        "over valid runs; '-' means no valid run.",
+        "",
+        "Every table lists the variants that drive like the machine's motion model first, "
+        "then the holonomic references, which ignore it (a variant's class is the "
+        "motion_class its runs record).",
         "",
     ]
 
@@ -205,13 +213,30 @@ def scenario_table_section(ctx: ReportContext, name: str) -> list[str]:
         lines += [f"File `{src.file.name}`: {src.status}.", ""]
     elif src is not None:
         lines += [f"Scenario file {src.status}: no scene figures or paper values.", ""]
-    lines += [metrics_markdown(ctx.summary[ctx.summary["scenario"] == name]), ""]
+    lines += [grouped_metrics_markdown(ctx.summary[ctx.summary["scenario"] == name]), ""]
     runs_here = ctx.frame[ctx.frame["scenario"] == name]
+    lines += goal_section(runs_here, goal_tolerances(ctx))
     box = ctx.keep(
         figures.box_figure(runs_here, ctx.colours, ctx.fig_dir / f"box_{slug(name)}.png", name)
     )
     lines += [f"![time and clearance per variant, {name}](figures/{box.name})", ""]
     return lines
+
+
+def goal_tolerances(ctx: ReportContext) -> dict[str, float | None]:
+    """scenario name -> its goal tolerance (a swept metrics.goal_tol counts), None if unknown."""
+    out: dict[str, float | None] = {}
+    for name, sweep in scenario_order(ctx.frame):
+        src = ctx.sources.get(base_name(name, sweep))
+        tol = None if src is None or src.scenario is None else src.scenario.metrics.goal_tol
+        out[name] = num(sweep["metrics.goal_tol"]) if "metrics.goal_tol" in sweep else tol
+    return out
+
+
+def goal_section(frame: pd.DataFrame, goal_tol: Mapping[str, float | None]) -> list[str]:
+    """The variants that never reach the goal within its tolerance ([] when none)."""
+    lines = never_reached_lines(frame, goal_tol)
+    return [*lines, ""] if lines else []
 
 
 def draw_paths(ctx: ReportContext, name: str, query: Any, sweep: Mapping[str, Any]) -> Path | None:
@@ -266,6 +291,8 @@ def paper_section(summary: pd.DataFrame, name: str, queries: Sequence[Any]) -> l
         f"'{BELOW_BOUND}': the paper's length is shorter than the straight line "
         "from start to goal, which no path can be.",
         "",
+        PIVOT_NOTE,
+        "",
         md_table(PAPER_HEADERS, rows),
         "",
     ]
@@ -281,7 +308,9 @@ def claims_section(ratios: Sequence[RoleRatios], summary: pd.DataFrame, name: st
     if ratios:
         lines += [
             f"Ratios of medians `{ROLES['after']}` / `{ROLES['before']}` per query "
-            "(< 1: pf-astar lower), ours and the paper's:",
+            "(< 1: pf-astar lower), ours and the paper's. Smoother is checked on max "
+            "turn, the paper's figure, and on max heading change, because max turn "
+            "cannot see turns in place (pivots).",
             "",
             ratio_table(ratios),
             "",
@@ -312,84 +341,19 @@ def all_claims_section(ratios: Sequence[RoleRatios], summary: pd.DataFrame) -> l
 
 
 # ----- sweeps -------------------------------------------------------------------------
-def sweep_groups(frame: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
-    """(base scenario, swept keys) -> its swept scenario names, in frame order."""
-    groups: dict[tuple[str, str], list[str]] = {}
-    for name, sweep in scenario_order(frame):
-        if sweep:
-            groups.setdefault((base_name(name, sweep), ",".join(sweep)), []).append(name)
-    return groups
-
-
-def sweep_picks(frame: pd.DataFrame, names: Sequence[str]) -> list[tuple[str, str]]:
-    """(scenario, query) pairs of a sweep worth a path figure.
-
-    Per query: the first and last swept value (in sweep order) and every value
-    where the set of variants with a valid run differs from the previous
-    value's. This bounds the figures (and the time) of long sweeps.
-    """
-    picks = []
-    for qname in frame["query"].unique():
-        prev, chosen = None, []
-        here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
-        for k, name in enumerate(here):
-            runs = frame[(frame["scenario"] == name) & (frame["query"] == qname)]
-            ok = frozenset(valid_runs(runs)["variant"])
-            if k in (0, len(here) - 1) or ok != prev:
-                chosen.append(name)
-            prev = ok
-        picks += [(name, qname) for name in chosen]
-    return picks
-
-
-def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
-    return ", ".join(
-        f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}" for k, v in sweep.items()
-    )
-
-
-def sweep_markdown(frame: pd.DataFrame) -> str:
-    """Per swept value x variant, pooled over queries: success, median time, clearance."""
-    rows = []
-    for (_scen, variant), g in frame.groupby(["scenario", "variant"], sort=False):
-        ok = valid_runs(g)
-        failures = ", ".join(
-            f"{int((g['status'] == s).sum())} {s}"
-            for s in STATUSES
-            if s != Status.SOLVED and (g["status"] == s).any()
-        )
-        rows.append(
-            [
-                _sweep_value_text(g["sweep"].iloc[0]),
-                variant,
-                len(g),
-                f"{len(ok) / len(g):.0%} ({len(ok)}/{len(g)})",
-                failures or "-",
-                fmt(ok["time_s"].median() if len(ok) else math.nan, ".3g"),
-                fmt(ok["min_clearance_m"].median() if len(ok) else math.nan, ".4f"),
-            ]
-        )
-    headers = [
-        "value",
-        "variant",
-        "runs",
-        "success",
-        "failures",
-        "time s median",
-        "min clearance m median",
-    ]
-    return (
-        md_table(headers, rows)
-        + "\n\nPooled over the queries of each value; per query see summary.csv."
-    )
-
-
 def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str]) -> list[str]:
     """### one sweep: its table, its sweep figure and links to chosen path figures."""
     from tunnelbench.bench import figures
 
     sub_runs = ctx.frame[ctx.frame["scenario"].isin(names)]
     lines = [f"### {base}: sweep over {key}", "", sweep_markdown(sub_runs), ""]
+    lines += [
+        "Where each variant stops finding a valid path, per query:",
+        "",
+        thresholds_markdown(sub_runs, key),
+        "",
+    ]
+    lines += goal_section(sub_runs, goal_tolerances(ctx))
     png = ctx.keep(
         figures.sweep_figure(
             sub_runs, key, ctx.colours, ctx.fig_dir / f"sweep_{slug(base)}_{slug(key)}.png", base
@@ -425,33 +389,20 @@ def sweeps_section(ctx: ReportContext) -> list[str]:
 
 
 # ----- failures, the predictor study ---------------------------------------------------
-def failure_markdown(frame: pd.DataFrame) -> str:
-    """The runs that are not valid, with their status and message."""
-    bad = frame[~frame["valid"]]
-    if bad.empty:
-        return "Every run is valid.\n"
-    rows = []
-    for _, r in bad.head(_MAX_FAILURE_ROWS).iterrows():
-        msg = str(r["message"] or "")
-        rows.append(
-            [
-                r["scenario"],
-                r["query"],
-                r["variant"],
-                "-" if missing(r["repeat"]) else int(r["repeat"]),
-                r["status"],
-                msg if len(msg) <= 140 else msg[:137] + "...",
-            ]
-        )
-    text = md_table(["scenario", "query", "variant", "repeat", "status", "message"], rows)
-    if len(bad) > _MAX_FAILURE_ROWS:
-        text += f"\n\n... and {len(bad) - _MAX_FAILURE_ROWS} more (see runs.jsonl)."
-    return text + "\n"
-
-
-def failures_section(frame: pd.DataFrame) -> list[str]:
-    """## Failed and invalid runs."""
-    return ["## Failed and invalid runs", "", failure_markdown(frame)]
+def failures_section(ctx: ReportContext) -> list[str]:
+    """## Failed and invalid runs: writes failures.csv, shows the counts by reason."""
+    table = failures_table(ctx.frame)
+    csv = ctx.keep(write_csv(table, ctx.out_dir / "failures.csv"))
+    lines = ["## Failed and invalid runs", ""]
+    if not table.empty:
+        lines += [
+            f"{len(table)} of {len(ctx.frame)} runs are not valid; [{csv.name}]({csv.name}) "
+            "lists every one (scenario, query, variant, repeat, seed, status, reason, flags, "
+            "message). Counts by reason: the status and, for an invalid path, the kind of "
+            "the validator's first problem (the flags name every problem kind).",
+            "",
+        ]
+    return [*lines, reason_counts_markdown(table), ""]
 
 
 def predictor_markdown(out_dir: Path, sources: Mapping[str, ScenarioSource], n_poses: int) -> str:

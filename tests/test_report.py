@@ -23,6 +23,7 @@ from tunnelbench.bench import load_runs, load_scenario
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.records import RecordWriter, git_info, machine_info
 from tunnelbench.bench.report import BELOW_BOUND, render_benchmark_report, render_report
+from tunnelbench.bench.report_paper import PAPER_HEADERS, PIVOT_NOTE
 
 FREE = SCENARIOS / "paper-obstacle-free.toml"
 QUERIES = ("D1->O1", "O1->M")
@@ -35,20 +36,35 @@ RUNS_CSV_COLUMNS = [
     "query",
     "planner",
     "variant",
+    "motion_class",
     "repeat",
     "seed",
     "status",
     "valid",
+    "collision_free",
+    "certified",
+    "drivable",
+    "goal_reached",
+    "collides",
+    "not_drivable",
+    "goal_missed",
     "time_s",
     "cpu_s",
+    "max_rss_mb",
     "length_m",
     "straight_m",
     "max_turn_rad",
     "max_turn_raw_rad",
+    "max_heading_change_rad",
+    "pivots",
+    "max_pivot_rad",
+    "aol_rad_per_m",
     "max_curvature_per_m",
     "mean_curvature_per_m",
     "rotation_rad",
     "cusps",
+    "reverse_m",
+    "certified_margin_m",
     "min_clearance_m",
     "mean_clearance_m",
     "max_heading_deg",
@@ -64,6 +80,9 @@ RUNS_CSV_COLUMNS = [
 LENGTH = {"pf-astar": 1.001, "weighted-astar": 1.004, "grid-astar": 1.05}
 TURN = {"pf-astar": 0.02, "weighted-astar": 0.10, "grid-astar": 0.78}
 TIME = {"pf-astar": 0.04, "weighted-astar": 0.01, "grid-astar": 0.03}
+# pf-astar's small max turn hides its pivots: by max heading change it is not smoother.
+HEADING = {"pf-astar": 0.08, "weighted-astar": 0.07, "grid-astar": 0.78}
+MOTION = {"pf-astar": "machine", "weighted-astar": "machine", "grid-astar": "holonomic"}
 
 
 def _path(start, goal, wiggle: float) -> list[list[float]]:
@@ -81,13 +100,23 @@ def _metrics(straight: float, variant: str, repeat: int) -> dict:
         "straight_m": straight,
         "max_turn_rad": TURN[variant] * (1 + 0.1 * repeat),
         "max_turn_raw_rad": TURN[variant] * 1.5,
+        "max_heading_change_rad": HEADING[variant],
+        "pivots": 2,
+        "max_pivot_rad": HEADING[variant],
+        "aol_rad_per_m": 0.1 / straight,
+        "reverse_m": 0.0,
         "max_curvature_per_m": 0.1,
         "mean_curvature_per_m": 0.01,
         "cusps": 0,
         "max_heading_deg": 3.0,
         "rotation_rad": 0.1,
         "max_slip_deg": 1.0 + repeat,
-        "collides": False,
+        "collision_free": True,
+        "certified": True,
+        "certified_margin_m": 0.3 + 0.01 * repeat,
+        "drivable": True,
+        "goal_reached": True,
+        "n_certified_samples": 60,
         "min_clearance_m": 0.4 + 0.01 * repeat,
         "mean_clearance_m": 0.6,
         "max_risk": 0.5,
@@ -114,7 +143,12 @@ def _run(sc, q, variant, repeat, status="solved", scenario=None, sweep=None) -> 
         "seed": 1000 + repeat,
         "status": status,
         "valid": status == "solved",
+        "motion_class": MOTION[variant],
+        "collides": False,
+        "not_drivable": False,
+        "goal_missed": False,
         "time_s": TIME[variant] * (1 + 0.1 * repeat),
+        "max_rss_mb": 120.0 + repeat,
         "cpu_s": TIME[variant],
         "message": "",
         "stats": {"expansions": 100 + repeat, "collision_checks": 5000 + repeat},
@@ -124,15 +158,16 @@ def _run(sc, q, variant, repeat, status="solved", scenario=None, sweep=None) -> 
         "finished": "2026-01-01T00:00:00+00:00",
     }
     if status == "crashed":
-        rec.update(time_s=None, cpu_s=None, stats={}, metrics={}, path=None)
+        rec.update(time_s=None, cpu_s=None, stats={}, metrics={}, path=None, motion_class=None)
         rec["message"] = "worker died with signal 9"
     elif status == "timeout":
         rec.update(time_s=10.0, metrics={}, path=None, message="budget of 10 s spent")
     elif status == "invalid_query":
         rec.update(time_s=0.001, metrics={}, path=None, stats={}, message="start is blocked")
     elif status == "invalid":
-        rec["metrics"] = {**rec["metrics"], "collides": True, "min_clearance_m": -0.02}
-        rec["message"] = "collides (min clearance -0.0200 m)"
+        rec["metrics"] = {**rec["metrics"], "collision_free": False, "min_clearance_m": -0.02}
+        rec["collides"] = True
+        rec["message"] = "collides between poses 3 and 4 (clearance -0.0200 m)"
     return rec
 
 
@@ -145,6 +180,7 @@ def _header(sc) -> dict:
         "machine": machine_info(),
         "git": git_info(),
         "master_seed": 7,
+        "options": {"memory_limit_mb": 4096},
         "scenarios": {sc.name: {"file": str(sc.path), "sha256": sc.sha256}},
     }
 
@@ -286,6 +322,14 @@ def test_paper_vs_ours_flags_exactly_the_three_table_3_rows(rendered):
     [d1_after] = [c for c in rows if c[:2] == ["D1->O1", "after"]]
     ours_time = TIME["pf-astar"] * 1.1  # repeats 0, 1, 2: median is repeat 1
     assert d1_after[2].startswith("pf-astar (3/3 valid)")
+    # max turn (the paper's figure) and max heading change side by side.
+    turn_col = PAPER_HEADERS.index("ours max turn rad")
+    heading_col = PAPER_HEADERS.index("ours max heading change rad")
+    assert heading_col == turn_col + 2  # after the ratio of max turn
+    assert float(d1_after[turn_col]) == pytest.approx(TURN["pf-astar"] * 1.1, abs=1e-4)
+    assert float(d1_after[heading_col]) == pytest.approx(HEADING["pf-astar"], abs=1e-4)
+    section = md.split("### paper-obstacle-free: paper vs ours", 1)[1].split("\n### ", 1)[0]
+    assert PIVOT_NOTE in section and "cannot see turns in place (pivots)" in PIVOT_NOTE
     assert float(d1_after[4]) == pytest.approx(ours_time, rel=1e-2)
     assert float(d1_after[5]) == pytest.approx(ours_time / 0.14178, rel=1e-2)
 
@@ -295,11 +339,18 @@ def test_claims_are_checked_from_the_data(rendered):
     md = (out / "report.md").read_text()
     section = md.split("## The paper's claims over all scenarios", 1)[1].split("\n## ", 1)[0]
     lines = [x for x in section.splitlines() if x.startswith("- ")]
-    length, turn, timing = lines
+    length, turn, heading, timing = lines
     assert "yes: pf-astar is shorter than weighted-astar in each of the 2 queries" in length
     assert "negligible" in length  # 1.001 / 1.004 is 0.3% shorter
     assert f"{LENGTH['pf-astar'] / LENGTH['weighted-astar']:.4f}" in length
     assert "yes: pf-astar is smoother" in turn
+    # The paper's max turn misses the pivots; max heading change sees them.
+    assert (
+        "no: pf-astar is not smoother by max heading change (pivots included) than "
+        "weighted-astar in any of the 2 queries" in heading
+    )
+    assert f"{HEADING['pf-astar'] / HEADING['weighted-astar']:.4f}" in heading
+    assert "the paper gives no such figure" in heading
     assert "no: pf-astar is not faster than weighted-astar in any of the 2 queries" in timing
     assert "times as high" in timing
 
@@ -396,8 +447,30 @@ def test_ompl_log_round_trips_through_ompl_benchmark_statistics(rendered, record
         assert (
             status == {"solved": 6, "timeout": 4, "invalid": 10, "invalid_query": 11}[rec["status"]]
         )
-    exp = con.execute("SELECT name, timelimit, seed, hostname FROM experiments").fetchall()
-    assert exp == [("paper-obstacle-free:O1->M", 10.0, "7", "testhost")]
+    got = con.execute(
+        "SELECT p.name, r.repeat_index, r.drivable, r.collision_free, r.certified, "
+        "r.goal_reached, r.collides, r.time_limit, r.memory, r.max_heading_change, r.pivots "
+        "FROM runs r JOIN plannerConfigs p ON p.id = r.plannerid"
+    ).fetchall()
+    by_key = {(name, rep): rest for name, rep, *rest in got}
+    for rec in mine:
+        drivable, free, certified, reached, collides, limit, memory, heading, pivots = by_key[
+            (rec["variant"], rec["repeat"])
+        ]
+        m = rec["metrics"]
+        for got_value, key in ((drivable, "drivable"), (free, "collision_free")):
+            assert got_value == (int(m[key]) if m else None)
+        assert certified == (int(m["certified"]) if m else None)
+        assert reached == (int(m["goal_reached"]) if m else None)
+        assert collides == int(rec["collides"])
+        assert limit == rec["budget_s"]
+        assert memory == (pytest.approx(rec["max_rss_mb"]) if rec["max_rss_mb"] else None)
+        assert heading == (pytest.approx(m["max_heading_change_rad"]) if m else None)
+        assert pivots == (m["pivots"] if m else None)
+    exp = con.execute(
+        "SELECT name, timelimit, memorylimit, seed, hostname FROM experiments"
+    ).fetchall()
+    assert exp == [("paper-obstacle-free:O1->M", 10.0, 4096.0, "7", "testhost")]
     enum = dict(con.execute("SELECT value, description FROM enums WHERE name = 'status'"))
     assert enum[6] == "Exact solution" and enum[10] == "Invalid path"
     # Planner Arena's views need time and solved.
@@ -453,15 +526,48 @@ def test_benchmark_report_reuses_the_tables(tmp_path, records):
     rows = []
     for rec in records:
         if rec["type"] == "run" and rec["repeat"] == 0 and not rec["sweep"]:
-            flat = {k: rec[k] for k in ("scenario", "query", "planner", "variant", "status")}
+            keys = ("scenario", "query", "planner", "variant", "status", "motion_class")
+            flat = {k: rec[k] for k in keys}
             flat.update(valid=rec["valid"], time_s=rec["time_s"], rounds=5, **rec["metrics"])
-            rows.append(flat)
+            rows.append(flat)  # the verdicts, but not the flags
     out = render_benchmark_report(rows, tmp_path / "pytest-benchmark")
     table = _csv(out["report.csv"])
     assert len(table) == len(rows)
     assert list(table[0])[: len(RUNS_CSV_COLUMNS)] == RUNS_CSV_COLUMNS
     assert list(table[0])[-1] == "rounds"
+    [invalid] = [r for r in table if r["status"] == "invalid"]
+    assert (invalid["collision_free"], invalid["collides"], invalid["not_drivable"]) == (
+        "False",
+        "True",
+        "False",
+    )
     md = out["report.md"].read_text()
+    section = md.split("## paper-obstacle-free", 1)[1].split("\n### ", 1)[0]
+    machine, holonomic = (
+        section.index("**Drives like the machine**"),
+        section.index("**Holonomic reference**"),
+    )
+    assert machine < section.index("| D1->O1 | pf-astar |") < holonomic
+    assert holonomic < section.index("| D1->O1 | grid-astar |")
+    assert "collision-free only" in section
     flagged = {(c[0], c[1]) for c in _paper_rows(md, "paper-obstacle-free") if c[-1] == BELOW_BOUND}
     assert flagged == {("O1->M", "before"), ("O1->M", "after"), ("O2->M", "after")}
     assert "pf-astar is smoother" in md
+
+
+def test_failures_csv_lists_every_run_that_is_not_valid(rendered, records):
+    out, written = rendered
+    assert written["failures.csv"] == out / "failures.csv"
+    rows = _csv(out / "failures.csv")
+    runs = [r for r in records if r["type"] == "run"]
+    bad = [r for r in runs if not (r["valid"] and r["status"] == "solved")]
+    key = ("scenario", "query", "variant", "repeat")
+    assert sorted(tuple(str(r[k]) for k in key) for r in rows) == sorted(
+        tuple(str(r[k]) for k in key) for r in bad
+    )
+    invalid = next(r for r in rows if r["status"] == "invalid")
+    assert (invalid["reason"], invalid["flags"]) == ("invalid: collides", "collides")
+    md = (out / "report.md").read_text()
+    section = md.split("## Failed and invalid runs", 1)[1].split("\n## ", 1)[0]
+    assert f"{len(bad)} of {len(runs)} runs are not valid" in section
+    assert "| crashed: worker died with signal 9 | 1 | grid-astar 1 |" in section

@@ -1,0 +1,196 @@
+"""Sweeps: the per-value table, the thresholds of each variant, the figures worth drawing.
+
+A sweep runs one scenario at several values of a key (say tunnel.width). The
+tables pool the queries of each value; sweep_thresholds() gives, per query and
+variant, the smallest swept value at which the variant still has a valid run
+and the largest at which it has none.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import pandas as pd
+
+from tunnelbench.bench.tables import (
+    base_name,
+    fmt,
+    grouped,
+    md_table,
+    motion_classes,
+    num,
+    scenario_order,
+    share,
+    valid_runs,
+)
+from tunnelbench.planners.status import STATUSES, Status
+
+
+def sweep_groups(frame: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
+    """(base scenario, swept keys) -> its swept scenario names, in frame order."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for name, sweep in scenario_order(frame):
+        if sweep:
+            groups.setdefault((base_name(name, sweep), ",".join(sweep)), []).append(name)
+    return groups
+
+
+def sweep_picks(frame: pd.DataFrame, names: Sequence[str]) -> list[tuple[str, str]]:
+    """(scenario, query) pairs of a sweep worth a path figure.
+
+    Per query: the first and last swept value (in sweep order) and every value
+    where the set of variants with a valid run differs from the previous
+    value's. This bounds the figures (and the time) of long sweeps.
+    """
+    picks = []
+    for qname in frame["query"].unique():
+        prev, chosen = None, []
+        here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
+        for k, name in enumerate(here):
+            runs = frame[(frame["scenario"] == name) & (frame["query"] == qname)]
+            ok = frozenset(valid_runs(runs)["variant"])
+            if k in (0, len(here) - 1) or ok != prev:
+                chosen.append(name)
+            prev = ok
+        picks += [(name, qname) for name in chosen]
+    return picks
+
+
+def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
+    return ", ".join(
+        f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}" for k, v in sweep.items()
+    )
+
+
+def sweep_markdown(frame: pd.DataFrame) -> str:
+    """Per swept value x variant, pooled over queries: success, median time, clearance.
+
+    One table per motion class, drives-like-the-machine first.
+    """
+    rows = []
+    classes = motion_classes(frame)
+    for (_scen, variant), g in frame.groupby(["scenario", "variant"], sort=False):
+        ok = valid_runs(g)
+        failures = ", ".join(
+            f"{int((g['status'] == s).sum())} {s}"
+            for s in STATUSES
+            if s != Status.SOLVED and (g["status"] == s).any()
+        )
+        rows.append(
+            {
+                "motion_class": classes.get(variant, ""),
+                "cells": [
+                    _sweep_value_text(g["sweep"].iloc[0]),
+                    variant,
+                    len(g),
+                    share(len(ok), len(g)),
+                    failures or "-",
+                    fmt(ok["time_s"].median() if len(ok) else math.nan, ".3g"),
+                    fmt(ok["min_clearance_m"].median() if len(ok) else math.nan, ".4f"),
+                ],
+            }
+        )
+    headers = [
+        "value",
+        "variant",
+        "runs",
+        "success",
+        "failures",
+        "time s median",
+        "min clearance m median",
+    ]
+    table = pd.DataFrame(rows, columns=["motion_class", "cells"])
+    text = grouped(table, lambda sub: md_table(headers, sub["cells"]))
+    return text + "\n\nPooled over the queries of each value; per query see summary.csv."
+
+
+def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
+    return ", ".join(
+        f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}" for k, v in sweep.items()
+    )
+
+
+THRESHOLD_COLUMNS = (
+    "query",
+    "variant",
+    "motion_class",
+    "values",
+    "smallest_valid",
+    "largest_without_valid",
+    "monotone",
+)
+
+
+def sweep_thresholds(frame: pd.DataFrame, key: str) -> pd.DataFrame:
+    """Per query x variant of a one-key sweep: where valid runs start and stop.
+
+    smallest_valid: the smallest swept value with at least one valid run;
+    largest_without_valid: the largest value with none (NaN when there is
+    no such value). monotone is False when a variant has no valid run at some
+    value above one where it has: the sweep does not order it. Values that
+    are not numbers are left out.
+    """
+    classes = motion_classes(frame)
+    rows = []
+    for (query, variant), g in frame.groupby(["query", "variant"], sort=False):
+        ok_at: dict[float, bool] = {}
+        for _scen, runs in g.groupby("scenario", sort=False):
+            value = num(runs["sweep"].iloc[0].get(key))
+            if not math.isnan(value):
+                ok_at[value] = ok_at.get(value, False) or not valid_runs(runs).empty
+        if not ok_at:
+            continue
+        good = [v for v, ok in ok_at.items() if ok]
+        bad = [v for v, ok in ok_at.items() if not ok]
+        smallest = min(good) if good else math.nan
+        largest = max(bad) if bad else math.nan
+        rows.append(
+            {
+                "query": query,
+                "variant": variant,
+                "motion_class": classes.get(variant, ""),
+                "values": len(ok_at),
+                "smallest_valid": smallest,
+                "largest_without_valid": largest,
+                "monotone": not (good and bad and largest > smallest),
+            }
+        )
+    return pd.DataFrame(rows, columns=THRESHOLD_COLUMNS)
+
+
+def thresholds_markdown(frame: pd.DataFrame, key: str) -> str:
+    """The thresholds table of one sweep, one table per motion class."""
+    if "," in key:
+        return f"(No thresholds: the sweep varies several keys together, {key}.)"
+    table = sweep_thresholds(frame, key)
+    if table.empty:
+        return f"(No thresholds: the values of {key} are not numbers.)"
+
+    def render(rows: pd.DataFrame) -> str:
+        cells = []
+        for _, r in rows.iterrows():
+            note = "" if r["monotone"] else "not monotone: no valid run at a larger value"
+            cells.append(
+                [
+                    r["query"],
+                    r["variant"],
+                    fmt(r["smallest_valid"], "g"),
+                    fmt(r["largest_without_valid"], "g"),
+                    note,
+                ]
+            )
+        headers = [
+            "query",
+            "variant",
+            f"smallest {key} with a valid run",
+            f"largest {key} without one",
+            "note",
+        ]
+        return md_table(headers, cells)
+
+    return grouped(table, render) + (
+        "\n\n'-': the variant has a valid run at no swept value (first column) or at "
+        "every one (second column)."
+    )
