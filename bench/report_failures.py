@@ -17,6 +17,7 @@ import pandas as pd
 
 from tunnelbench.bench.tables import (
     FLAG_COLUMNS,
+    FLAG_TEXT,
     class_rank,
     fmt,
     grouped,
@@ -118,12 +119,20 @@ def failures_table(frame: pd.DataFrame) -> pd.DataFrame:
                 "repeat": r["repeat"],
                 "seed": r["seed"],
                 "status": r["status"],
-                "reason": failure_reason(r["status"], r["message"]),
+                "reason": _reason(r, flags),
                 "flags": flags,
                 "message": "" if missing(r["message"]) else str(r["message"]),
             }
         )
     return pd.DataFrame(rows, columns=FAILURE_COLUMNS)
+
+
+def _reason(row: pd.Series, flags: str) -> str:
+    """failure_reason, or for an invalid run without a message its first flag."""
+    reason = failure_reason(row["status"], row["message"])
+    if reason == Status.INVALID and flags:
+        return f"{reason}: {FLAG_TEXT[flags.split('+')[0]]}"
+    return reason
 
 
 def _status_rank(reason: str) -> int:

@@ -16,6 +16,7 @@ import pandas as pd
 
 from tunnelbench.bench.tables import (
     base_name,
+    collision_free_only,
     fmt,
     grouped,
     md_table,
@@ -65,7 +66,8 @@ def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
 
 
 def sweep_markdown(frame: pd.DataFrame) -> str:
-    """Per swept value x variant, pooled over queries: success, median time, clearance.
+    """Per swept value x variant, pooled over queries: success, collision-free only,
+    failures, median time and clearance over valid runs.
 
     One table per motion class, drives-like-the-machine first.
     """
@@ -86,6 +88,7 @@ def sweep_markdown(frame: pd.DataFrame) -> str:
                     variant,
                     len(g),
                     share(len(ok), len(g)),
+                    share(int(collision_free_only(g).sum()), len(g)),
                     failures or "-",
                     fmt(ok["time_s"].median() if len(ok) else math.nan, ".3g"),
                     fmt(ok["min_clearance_m"].median() if len(ok) else math.nan, ".4f"),
@@ -97,6 +100,7 @@ def sweep_markdown(frame: pd.DataFrame) -> str:
         "variant",
         "runs",
         "success",
+        "collision-free only",
         "failures",
         "time s median",
         "min clearance m median",
@@ -120,6 +124,7 @@ THRESHOLD_COLUMNS = (
     "smallest_valid",
     "largest_without_valid",
     "monotone",
+    "smallest_collision_free",
 )
 
 
@@ -129,17 +134,22 @@ def sweep_thresholds(frame: pd.DataFrame, key: str) -> pd.DataFrame:
     smallest_valid: the smallest swept value with at least one valid run;
     largest_without_valid: the largest value with none (NaN when there is
     no such value). monotone is False when a variant has no valid run at some
-    value above one where it has: the sweep does not order it. Values that
-    are not numbers are left out.
+    value above one where it has: the sweep does not order it.
+    smallest_collision_free: the smallest value with a collision-free-only
+    run (certified free and at the goal, drivable or not), the figure a
+    holonomic reference reaches. Values that are not numbers are left out.
     """
     classes = motion_classes(frame)
     rows = []
     for (query, variant), g in frame.groupby(["query", "variant"], sort=False):
         ok_at: dict[float, bool] = {}
+        free_at: set[float] = set()
         for _scen, runs in g.groupby("scenario", sort=False):
             value = num(runs["sweep"].iloc[0].get(key))
             if not math.isnan(value):
                 ok_at[value] = ok_at.get(value, False) or not valid_runs(runs).empty
+                if collision_free_only(runs).any():
+                    free_at.add(value)
         if not ok_at:
             continue
         good = [v for v, ok in ok_at.items() if ok]
@@ -155,6 +165,7 @@ def sweep_thresholds(frame: pd.DataFrame, key: str) -> pd.DataFrame:
                 "smallest_valid": smallest,
                 "largest_without_valid": largest,
                 "monotone": not (good and bad and largest > smallest),
+                "smallest_collision_free": min(free_at) if free_at else math.nan,
             }
         )
     return pd.DataFrame(rows, columns=THRESHOLD_COLUMNS)
@@ -178,6 +189,7 @@ def thresholds_markdown(frame: pd.DataFrame, key: str) -> str:
                     r["variant"],
                     fmt(r["smallest_valid"], "g"),
                     fmt(r["largest_without_valid"], "g"),
+                    fmt(r["smallest_collision_free"], "g"),
                     note,
                 ]
             )
@@ -186,11 +198,13 @@ def thresholds_markdown(frame: pd.DataFrame, key: str) -> str:
             "variant",
             f"smallest {key} with a valid run",
             f"largest {key} without one",
+            f"smallest {key} collision-free only",
             "note",
         ]
         return md_table(headers, cells)
 
     return grouped(table, render) + (
         "\n\n'-': the variant has a valid run at no swept value (first column) or at "
-        "every one (second column)."
+        "every one (second column). collision-free only: a path certified free and at the "
+        "goal, drivable or not (what a planner that ignores the motion model reaches)."
     )

@@ -318,10 +318,12 @@ def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
     success_rate = valid solved runs / runs; crashed, timeout, invalid and
     every other outcome count as failures. collision_free_rate ("collision-
     free only") = runs whose path is certified collision-free and at the goal,
-    drivable or not, / runs. n_collides, n_not_drivable and n_goal_missed
-    count the flags of invalid runs. Medians and quartiles (q25, q75) are
-    taken over the valid runs and are empty when there is none;
-    path_goal_error_m_median is over every run with a path.
+    drivable or not, / runs. n_collision_free, n_certified, n_drivable and
+    n_goal_reached count the runs with each verdict; n_collides,
+    n_not_drivable and n_goal_missed count the flags of invalid runs.
+    Medians and quartiles (q25, q75) are taken over the valid runs and are
+    empty when there is none; path_goal_error_m_median is over every run
+    with a path.
     """
     rows = []
     classes = motion_classes(frame)
@@ -348,8 +350,8 @@ def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
         for status in STATUSES:
             row[f"n_{status}"] = int((g["status"] == status).sum())
         row["n_other"] = int((~g["status"].isin(STATUSES)).sum())
-        for flag in FLAG_COLUMNS:
-            row[f"n_{flag}"] = int(g[flag].fillna(False).sum())
+        for col in VERDICT_COLUMNS + FLAG_COLUMNS:
+            row[f"n_{col}"] = int(g[col].fillna(False).sum())
         for m in SUMMARY_METRICS:
             vals = ok[m].dropna().astype(float)
             has = len(vals) > 0
@@ -378,7 +380,7 @@ SUMMARY_COLUMNS = (
     "path_runs",
     *(f"n_{s}" for s in STATUSES),
     "n_other",
-    *(f"n_{f}" for f in FLAG_COLUMNS),
+    *(f"n_{c}" for c in VERDICT_COLUMNS + FLAG_COLUMNS),
     *(f"{m}_{q}" for m in SUMMARY_METRICS for q in ("median", "q25", "q75")),
     "path_goal_error_m_median",
 )

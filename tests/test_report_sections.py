@@ -171,6 +171,8 @@ def test_collision_free_only_counts_certified_free_paths_at_the_goal_drivable_or
     assert row["success_rate"] == pytest.approx(1 / 6)
     assert row["collision_free_rate"] == pytest.approx(3 / 6)
     assert (row["n_collides"], row["n_not_drivable"], row["n_goal_missed"]) == (1, 2, 1)
+    assert (row["n_collision_free"], row["n_drivable"], row["n_goal_reached"]) == (4, 3, 4)
+    assert row["n_certified"] == 5
     assert row["path_runs"] == 5
     md = grouped_metrics_markdown(summary_table(frame_of(records)))
     line = next(x for x in md.splitlines() if x.startswith("| q | grid |"))
@@ -193,6 +195,9 @@ def test_flags_are_derived_from_verdicts_when_rows_carry_only_verdicts():
         False,
     ]
     assert table.loc[0, "collision_free"] is np.False_ or table.loc[0, "collision_free"] is False
+    # Without a message, the reason of an invalid run is its first flag.
+    [reason] = failures_table(frame_of(rows))["reason"]
+    assert reason == "invalid: collides"
 
 
 # ----- failures ---------------------------------------------------------------------
@@ -333,18 +338,24 @@ def test_a_variant_that_never_reaches_the_goal_gets_a_line_with_its_median_error
 WIDTHS = (4.0, 4.4, 4.6, 5.0, 5.5, 6.0)
 
 
-def _sweep_records(valid_at: dict[str, set[float]]) -> list[dict]:
+def _sweep_records(valid_at: dict[str, set[float]], slides_at=frozenset()) -> list[dict]:
+    """Valid runs where valid_at says (query q1 only), else failed; slides_at: invalid
+    runs with a collision-free path that is not drivable."""
     records = []
     for variant, good in valid_at.items():
         for w in WIDTHS:
             for query in ("q1", "q2"):
                 ok = w in good and query == "q1"  # q2 never succeeds
                 status = Status.SOLVED if ok else Status.FAILED
+                metrics = None
+                if not ok and w in slides_at and query == "q1":
+                    status, metrics = Status.INVALID, _metrics(drivable=False)
                 records.append(
                     run(
                         variant,
                         0,
                         status,
+                        metrics=metrics,
                         scenario=f"n[width={w:g}]",
                         sweep={"tunnel.width": w},
                         query=query,
@@ -360,7 +371,8 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
         "never": set(),
         "patchy": {4.4, 6.0},  # fails at 5.0 and 5.5 between two successes
     }
-    table = sweep_thresholds(frame_of(_sweep_records(valid_at)), "tunnel.width")
+    frame = frame_of(_sweep_records(valid_at, slides_at={4.0, 4.4}))
+    table = sweep_thresholds(frame, "tunnel.width")
     got = {
         (r["query"], r["variant"]): (r["smallest_valid"], r["largest_without_valid"], r["monotone"])
         for _, r in table.iterrows()
@@ -373,9 +385,13 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
     assert got[("q1", "patchy")] == (4.4, 5.5, False)
     assert all(math.isnan(v[0]) for k, v in got.items() if k[0] == "q2")
     assert set(table["values"]) == {len(WIDTHS)}
-    md = thresholds_markdown(frame_of(_sweep_records(valid_at)), "tunnel.width")
-    assert "| q1 | narrowing | 5 | 4.6 |  |" in md
-    assert "| q1 | patchy | 4.4 | 5.5 | not monotone" in md
+    free = {(r["query"], r["variant"]): r["smallest_collision_free"] for _, r in table.iterrows()}
+    # Sliding paths at 4.0 and 4.4 are collision-free only: below the valid threshold.
+    assert free[("q1", "narrowing")] == 4.0 and free[("q1", "never")] == 4.0
+    assert math.isnan(free[("q2", "narrowing")])
+    md = thresholds_markdown(frame, "tunnel.width")
+    assert "| q1 | narrowing | 5 | 4.6 | 4 |  |" in md
+    assert "| q1 | patchy | 4.4 | 5.5 | 4 | not monotone" in md
     assert "smallest tunnel.width with a valid run" in md
 
 
