@@ -3,7 +3,8 @@
 Every run that is not valid gets one reason: its status and, for an invalid
 path, the kind of the validator's first problem ("invalid: slip"), for a
 planner's failure the first clause of its message without the figures in
-parentheses ("failed: start inside the planner's safety margin"). A timeout
+parentheses and with numbers as N ("failed: start inside the planner's
+safety margin", "failed: open list empty after N expansions"). A timeout
 is "timeout". failures.csv lists every such run; report.md shows the counts.
 """
 
@@ -74,6 +75,8 @@ def _clause(message: str) -> str:
     lines = str(message).strip().splitlines()
     first = lines[0].split("; ", 1)[0] if lines else ""
     first = re.sub(r"\s*\([^)]*\)", "", first)
+    # Counts and sizes vary from run to run; a signal or an exit status does not.
+    first = re.sub(r"(?<!signal )(?<!status )(?<![\w.])-?\d+(?:\.\d+)?(?:e-?\d+)?\b", "N", first)
     first = " ".join(first.split()).rstrip(" .;:,")
     error = re.match(r"(\w+(?:Error|Exception|Interrupt))\b", first)
     if error:  # an exception's own text varies from run to run

@@ -110,12 +110,6 @@ def sweep_markdown(frame: pd.DataFrame) -> str:
     return text + "\n\nPooled over the queries of each value; per query see summary.csv."
 
 
-def _sweep_value_text(sweep: Mapping[str, Any]) -> str:
-    return ", ".join(
-        f"{k} = {v:g}" if isinstance(v, (int, float)) else f"{k} = {v}" for k, v in sweep.items()
-    )
-
-
 THRESHOLD_COLUMNS = (
     "query",
     "variant",

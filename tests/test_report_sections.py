@@ -234,6 +234,13 @@ def test_failure_reason_is_the_status_and_the_kind_of_the_first_problem():
         "crashed: worker died with signal 9"
     )
     assert failure_reason(Status.FAILED, None) == "failed"
+    # Counts vary from run to run: one reason for all of them.
+    assert failure_reason(Status.FAILED, "open list empty after 33 expansions") == (
+        "failed: open list empty after N expansions"
+    )
+    assert failure_reason(Status.CRASHED, "worker exited with status 3") == (
+        "crashed: worker exited with status 3"
+    )
 
 
 def test_failures_csv_holds_every_failure_and_report_counts_them_by_reason(tmp_path):
