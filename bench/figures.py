@@ -26,6 +26,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
+from tunnelbench.bench.tables import class_rank
+from tunnelbench.planners.base import HOLONOMIC
 from tunnelbench.planners.status import Status
 
 DPI = 110
@@ -385,80 +387,41 @@ def _plain_log_labels(axis: Any) -> None:
     axis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
 
 
-def _labels(frame: pd.DataFrame, variants: Sequence[str]) -> list[str]:
+def _labels(frame: pd.DataFrame, variants: Sequence[str], classes: Mapping[str, str]) -> list[str]:
     out = []
     for v in variants:
         here = frame[frame["variant"] == v]
-        out.append(f"{v}\n{len(_valid(here))}/{len(here)} valid")
+        tag = "" if classes.get(v) != HOLONOMIC else " (holonomic ref.)"
+        out.append(f"{v}{tag}\n{len(_valid(here))}/{len(here)} valid")
     return out
 
 
-def box_figure(frame: pd.DataFrame, colours: Mapping[str, Any], out: Path, title: str) -> Path:
+def box_figure(
+    frame: pd.DataFrame,
+    colours: Mapping[str, Any],
+    out: Path,
+    title: str,
+    classes: Mapping[str, str] | None = None,
+) -> Path:
     """Time (log) and min clearance per variant over all queries of a scenario.
 
     Boxes are over valid runs; every valid run is a dot, a run that is not
     valid but has the value (timeouts, invalid paths) is a red cross.
+    classes (variant -> motion class) orders the variants as the tables do:
+    those that drive like the machine first, then the holonomic references.
     """
-    variants = sorted(frame["variant"].unique())
+    classes = classes or {}
+    variants = sorted(frame["variant"].unique(), key=lambda v: (class_rank(classes.get(v, "")), v))
     fig = Figure(figsize=(12, 1.2 + 0.62 * len(variants)), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
     rng = np.random.default_rng(0)
-    ok_all = _valid(frame)
     for ax, col, label in (
         (axes[0], "time_s", "planning time (s, log scale)"),
         (axes[1], "min_clearance_m", "minimum clearance (m)"),
     ):
-        data, pos = [], []
-        for i, v in enumerate(variants):
-            vals = ok_all[ok_all["variant"] == v][col].dropna().to_numpy(float)
-            if len(vals):
-                data.append(vals)
-                pos.append(i)
-        if data:
-            bp = ax.boxplot(
-                data,
-                positions=pos,
-                orientation="horizontal",
-                widths=0.55,
-                showfliers=False,
-                patch_artist=True,
-            )
-            for patch, i in zip(bp["boxes"], pos, strict=True):
-                patch.set_facecolor(colours.get(variants[i], "tab:gray"))
-                patch.set_alpha(0.35)
-            for med in bp["medians"]:
-                med.set_color("black")
-        bad_label = True
-        for i, v in enumerate(variants):
-            here = frame[frame["variant"] == v]
-            ok = _valid(here)[col].dropna().to_numpy(float)
-            ax.scatter(
-                ok,
-                i + rng.uniform(-0.18, 0.18, len(ok)),
-                s=12,
-                color=colours.get(v, "tab:gray"),
-                zorder=3,
-            )
-            bad = here[~(here["valid"] & (here["status"] == Status.SOLVED))][col].dropna()
-            if len(bad):
-                ax.scatter(
-                    bad,
-                    i + rng.uniform(-0.18, 0.18, len(bad)),
-                    marker="x",
-                    s=28,
-                    color="red",
-                    zorder=4,
-                    label="not valid" if bad_label else None,
-                )
-                bad_label = False
-        if col == "time_s" and (frame[col].dropna() > 0).any():
-            ax.set_xscale("log")
-            _plain_log_labels(ax.xaxis)
+        _box_panel(ax, frame, variants, colours, col, rng)
         ax.set_xlabel(label)
-        ax.grid(True, axis="x", lw=0.4, alpha=0.6)
-        if not bad_label:
-            ax.legend(loc="best", fontsize=8)
-    axes[0].set_yticks(range(len(variants)), _labels(frame, variants), fontsize=8)
+    axes[0].set_yticks(range(len(variants)), _labels(frame, variants, classes), fontsize=8)
     axes[0].set_ylim(len(variants) - 0.5, -0.5)
     fig.suptitle(
         f"{title}: all queries pooled; boxes over valid runs, dots = valid runs", fontsize=10
@@ -466,6 +429,62 @@ def box_figure(frame: pd.DataFrame, colours: Mapping[str, Any], out: Path, title
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     return out
+
+
+def _box_panel(
+    ax: Any,
+    frame: pd.DataFrame,
+    variants: Sequence[str],
+    colours: Mapping[str, Any],
+    col: str,
+    rng: np.random.Generator,
+) -> None:
+    """One panel of box_figure: boxes and dots of the valid runs, crosses for the rest."""
+    ok_all = _valid(frame)
+    data, pos = [], []
+    for i, v in enumerate(variants):
+        vals = ok_all[ok_all["variant"] == v][col].dropna().to_numpy(float)
+        if len(vals):
+            data.append(vals)
+            pos.append(i)
+    if data:
+        bp = ax.boxplot(
+            data,
+            positions=pos,
+            orientation="horizontal",
+            widths=0.55,
+            showfliers=False,
+            patch_artist=True,
+        )
+        for patch, i in zip(bp["boxes"], pos, strict=True):
+            patch.set_facecolor(colours.get(variants[i], "tab:gray"))
+            patch.set_alpha(0.35)
+        for med in bp["medians"]:
+            med.set_color("black")
+    bad_label = True
+    for i, v in enumerate(variants):
+        here = frame[frame["variant"] == v]
+        ok = _valid(here)[col].dropna().to_numpy(float)
+        jitter = i + rng.uniform(-0.18, 0.18, len(ok))
+        ax.scatter(ok, jitter, s=12, color=colours.get(v, "tab:gray"), zorder=3)
+        bad = here[~(here["valid"] & (here["status"] == Status.SOLVED))][col].dropna()
+        if len(bad):
+            ax.scatter(
+                bad,
+                i + rng.uniform(-0.18, 0.18, len(bad)),
+                marker="x",
+                s=28,
+                color="red",
+                zorder=4,
+                label="not valid" if bad_label else None,
+            )
+            bad_label = False
+    if col == "time_s" and (frame[col].dropna() > 0).any():
+        ax.set_xscale("log")
+        _plain_log_labels(ax.xaxis)
+    ax.grid(True, axis="x", lw=0.4, alpha=0.6)
+    if not bad_label:
+        ax.legend(loc="best", fontsize=8)
 
 
 def sweep_figure(

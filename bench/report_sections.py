@@ -48,6 +48,7 @@ from tunnelbench.bench.tables import (
     base_name,
     grouped_metrics_markdown,
     md_table,
+    motion_classes,
     num,
     scenario_order,
     write_csv,
@@ -217,7 +218,13 @@ def scenario_table_section(ctx: ReportContext, name: str) -> list[str]:
     runs_here = ctx.frame[ctx.frame["scenario"] == name]
     lines += goal_section(runs_here, goal_tolerances(ctx))
     box = ctx.keep(
-        figures.box_figure(runs_here, ctx.colours, ctx.fig_dir / f"box_{slug(name)}.png", name)
+        figures.box_figure(
+            runs_here,
+            ctx.colours,
+            ctx.fig_dir / f"box_{slug(name)}.png",
+            name,
+            motion_classes(ctx.frame),
+        )
     )
     lines += [f"![time and clearance per variant, {name}](figures/{box.name})", ""]
     return lines
