@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -24,7 +25,13 @@ from tunnelbench.bench.report_failures import (
     never_reached_lines,
     reason_counts,
 )
-from tunnelbench.bench.report_sections import ReportContext, failures_section
+from tunnelbench.bench.report_sections import (
+    ReportContext,
+    failures_section,
+    goal_section,
+    goal_tolerances,
+)
+from tunnelbench.bench.report_sources import find_scenarios
 from tunnelbench.bench.report_sweeps import sweep_markdown, sweep_thresholds, thresholds_markdown
 from tunnelbench.bench.tables import (
     CLASS_LABELS,
@@ -405,3 +412,26 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
 def test_a_sweep_over_several_keys_has_no_thresholds():
     records = [run("p", 0, scenario="n[a=1,b=2]", sweep={"a": 1, "b": 2})]
     assert "several keys" in thresholds_markdown(frame_of(records), "a,b")
+
+
+def test_goal_tolerance_comes_from_the_scenario_file_as_it_is():
+    sc = load_scenario(FREE)
+    records = [
+        run(
+            "kpiece",
+            i,
+            Status.INVALID,
+            metrics=_metrics(reached=False, goal_error=0.2 + 0.1 * i),
+            scenario=sc.name,
+            scenario_file=str(sc.path),
+            scenario_sha256=sc.sha256,
+        )
+        for i in range(3)
+    ]
+    frame = frame_of(records)
+    sources = find_scenarios(records, [])
+    ctx = ReportContext(Path("."), [], records, frame, summary_table(frame), sources)
+    assert goal_tolerances(ctx) == {sc.name: sc.metrics.goal_tol}
+    [line, blank] = goal_section(frame, goal_tolerances(ctx))
+    assert f"goal_tol = {sc.metrics.goal_tol:g} m" in line and blank == ""
+    assert "median goal error 0.3 m" in line
