@@ -24,21 +24,29 @@ from tunnelbench.geometry.motion import (
     wrap,
 )
 from tunnelbench.geometry.occupancy import OccupancyGrid
-from tunnelbench.geometry.scene import Circle, Scene, Tunnel
+from tunnelbench.geometry.scene import Drift, DriftNetwork, Outline, Scene, Tunnel
+from tunnelbench.geometry.shapes import Box, Circle, PolygonObstacle
+from tunnelbench.geometry.tunnel import TunnelMap
 from tunnelbench.geometry.validation import PathReport, validate_path
 
 __all__ = [
     "MOTION_KINDS",
     "PRESETS",
+    "Box",
     "Circle",
+    "Drift",
+    "DriftNetwork",
     "FieldParams",
     "Footprint",
     "MetricSettings",
     "MotionModel",
     "OccupancyGrid",
+    "Outline",
     "PathReport",
+    "PolygonObstacle",
     "Scene",
     "Tunnel",
+    "TunnelMap",
     "as_poses",
     "body_to_world",
     "count_cusps",

@@ -52,14 +52,22 @@ class FieldParams:
     paper_grid: float = 0.1
 
 
-def wall_field(d: np.ndarray, width: float, p: FieldParams) -> np.ndarray:
+def wall_field(
+    d: np.ndarray, width: float | np.ndarray, p: FieldParams, far: str = "periodic"
+) -> np.ndarray:
     """Eq. 3 (symmetric reading) as a function of the distance d to the nearer wall.
 
     d < 0 lies past the wall. The middle piece uses psi1 = 1 / (W - 2t) and
     psi2 = 1 - t / (W - 2t), which give the paper's 5/22 and 9/11 for
     W = 6 m and t = 0.8 m and make the pieces continuous for any width.
+    width may be an array (the local width of each point). Beyond d = W / 2
+    (only a junction or a chamber is that wide) far = "centre" holds the
+    centre-line's value 0; "periodic" leaves the sine as printed.
     """
     d = np.asarray(d, dtype=float)
+    width = np.asarray(width, dtype=float)
+    if far == "centre":
+        d = np.minimum(d, width / 2)
     t = p.t
     psi1 = 1.0 / (width - 2 * t)
     psi2 = 1.0 - t / (width - 2 * t)
@@ -101,6 +109,17 @@ def obstacle_field(r: np.ndarray, radius: np.ndarray, p: FieldParams) -> np.ndar
     outside = r - radius
     decay = p.U_in * np.exp(-p.s * (outside / p.R_de) ** 2)
     return np.where(outside <= 0, p.U_in, np.where(outside <= p.R_de, decay, 0.0))
+
+
+def obstacle_gap_field(gap: np.ndarray, p: FieldParams) -> np.ndarray:
+    """Eq. 4 as a function of the distance past an obstacle's rim (<= 0: inside).
+
+    For a circle of radius R, gap = r - R; for a box or polygon, the distance
+    to it. U_in inside, a Gaussian decay out to R_de past the rim, 0 beyond.
+    """
+    gap = np.asarray(gap, dtype=float)
+    decay = p.U_in * np.exp(-p.s * (gap / p.R_de) ** 2)
+    return np.where(gap <= 0, p.U_in, np.where(gap <= p.R_de, decay, 0.0))
 
 
 def validate_field(p: FieldParams, width: float) -> list[tuple[str, str]]:

@@ -160,22 +160,29 @@ def _more(count: int) -> str:
 
 
 def motion_problems(
-    path: np.ndarray, model: MotionModel, theta_max: float, machine_length: float
+    path: np.ndarray,
+    model: MotionModel,
+    heading_offset: np.ndarray,
+    theta_max: float,
+    machine_length: float,
 ) -> list[str]:
     """Why the machine cannot drive the path under the model; empty when it can.
 
-    Each violation is named once, at the first segment (index of its first
-    pose) where it occurs: slip, a pivot or reversing where not allowed,
-    the heading limit, and the curvature bound where pivots are not allowed.
+    heading_offset: each pose's heading off its local drift axis (the
+    scene's heading_offset; the limit is theta_max). Each violation is named
+    once, at the first segment (index of its first pose) where it occurs:
+    the heading limit, slip, a pivot or reversing where not allowed, and the
+    curvature bound where pivots are not allowed.
     """
     path = as_poses(path)
     out = []
-    over = np.abs(path[:, 2]) > theta_max + _HEADING_EPS
+    offset = np.asarray(heading_offset, dtype=float)
+    over = offset > theta_max + _HEADING_EPS
     if over.any():
         i, n = _first(over)
         out.append(
-            f"heading {math.degrees(abs(path[i, 2])):.2f} deg > {math.degrees(theta_max):g} "
-            f"at pose {i}{_more(n)}"
+            f"heading {math.degrees(offset[i]):.2f} deg off the drift axis > "
+            f"{math.degrees(theta_max):g} at pose {i}{_more(n)}"
         )
     if model.kind == "holonomic" or len(path) < 2:
         return out

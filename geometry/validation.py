@@ -102,7 +102,9 @@ def validate_path(
             problems.append(
                 f"not certified free {where} (clearance down to {cert.contact_clearance_m:.2e} m)"
             )
-    motion = motion_problems(path, scene.motion, fp.theta_max, fp.length)
+    motion = motion_problems(
+        path, scene.motion, scene.heading_offset(path), fp.theta_max, fp.length
+    )
     problems += motion
     goal_reached, goal_metrics, goal_problems = _endpoints(path, settings, start, goal)
     problems += goal_problems

@@ -607,7 +607,10 @@ class _HybridSearch:
         # The samples are chords of the curve: a cusp between two of them
         # hides a short reverse stretch, and its chord turns faster than 1 / R.
         # Keep only shots that the motion model accepts as sampled.
-        if motion_problems(dense, self.problem.motion, self.theta_max, self.machine_length):
+        offset = self.problem.scene.heading_offset(dense)
+        if motion_problems(
+            dense, self.problem.motion, offset, self.theta_max, self.machine_length
+        ):
             return None
         return dense[1:]
 

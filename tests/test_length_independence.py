@@ -28,9 +28,11 @@ def peak_bytes(fn):
 @pytest.mark.parametrize("which", ["roadheader", "lab"])
 def test_same_answers_and_memory_for_3km(which, request):
     base = request.getfixturevalue(which).scene
-    # The shortest tunnel whose walls cover every footprint in the range (20.05 m
-    # for the roadheader): beyond the walls' ends the answers would differ.
-    enough = base.tunnel.y_range[1] + base.footprint.reach
+    # A short tunnel whose walls cover every footprint in the range, and whose
+    # rock reaches past them as deep as a footprint can (a vertex in the rock
+    # near the walls' end would otherwise be nearer to the open end than to the
+    # wall, and its penetration depth would differ).
+    enough = base.tunnel.y_range[1] + 2 * base.footprint.reach
     short = dataclasses.replace(base, tunnel=dataclasses.replace(base.tunnel, length=enough))
     long = dataclasses.replace(base, tunnel=dataclasses.replace(base.tunnel, length=3000.0))
     poses = random_poses(base, 2000, seed=4)

@@ -162,7 +162,10 @@ def test_the_heading_limit_holds_for_every_model(roadheader):
     for kind in ("tracked", "holonomic"):
         report = validate_path(with_motion(roadheader.scene, kind=kind), path, SETTINGS)
         assert not report.drivable
-        assert any(p.startswith("heading 28.65 deg > 20 at pose 1") for p in report.problems)
+        assert any(
+            p.startswith("heading 28.65 deg off the drift axis > 20 at pose 1")
+            for p in report.problems
+        )
 
 
 def test_motion_model_values_are_checked():

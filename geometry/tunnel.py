@@ -1,0 +1,382 @@
+"""The tunnel as a plane region: where the machine may be, its walls, and its axes.
+
+A tunnel is one of:
+
+- the straight corridor of schema version 1: side walls at x = +-width/2
+  from y = 0 to y = length, the ends open (`TunnelMap.corridor`);
+- a network of drifts, each the region within width/2 of its centre-line
+  (corners filleted with arcs of bend_radius), with flat ends; the tunnel is
+  their union (`TunnelMap.from_drifts`);
+- an outline from a mine plan, a polygon with holes for pillars, with its
+  drift axes given or computed from its medial axis (`TunnelMap.from_outline`).
+
+Every query is local: the walls are short segments in a shapely STRtree and
+the axes too, so a query's cost depends on what lies near the poses, not on
+the size of the network.
+
+The heading limit is relative to the local drift axis: the direction of the
+nearest axis segment, either way along it (one way only for a version-1
+corridor, whose axis points along +y). Inside a junction, the area where two
+drift bands overlap grown by junction_margin, the limit is lifted so that
+the machine can turn from one drift into another.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import shapely
+
+from tunnelbench.geometry.motion import motion_heading, wrap
+
+# Walls are cut into segments of at most this length (m): python-fcl loses
+# precision on very long boxes, and short segments keep every query local.
+MAX_WALL_SEGMENT = 25.0
+# A version-1 corridor's open ends: the free space goes on this far (m) past
+# each end and beside it, so that nothing near the tunnel sees the edge.
+CORRIDOR_MARGIN = 100.0
+# Round joins of drift buffers: segments per quarter circle.
+_QUAD_SEGS = 16
+# Mitred slab corners stay within this many slab thicknesses of the wall corner.
+MITRE_LIMIT = 10.0
+
+
+@dataclass(frozen=True)
+class Axis:
+    """A drift's centre-line (after filleting) and width; two_way: the heading
+    limit holds about the axis either way along it."""
+
+    name: str
+    points: np.ndarray
+    width: float
+    two_way: bool = True
+
+    @property
+    def line(self) -> shapely.LineString:
+        return shapely.LineString(self.points)
+
+    @property
+    def length(self) -> float:
+        return float(self.line.length)
+
+
+@dataclass(frozen=True, eq=False)
+class TunnelMap:
+    """The free region of a tunnel (obstacles aside), its walls and its axes.
+
+    region: shapely (Multi)Polygon of the free space; walls: (K, 4) segments
+    [x0, y0, x1, y1] of its boundary, none longer than MAX_WALL_SEGMENT;
+    axes: the drift axes; junctions: where the heading limit is lifted.
+    kind: "corridor", "drifts" or "outline".
+    """
+
+    kind: str
+    region: shapely.Geometry
+    walls: np.ndarray
+    axes: tuple[Axis, ...]
+    junctions: shapely.Geometry
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    # ----- construction -------------------------------------------------------
+    @classmethod
+    def corridor(cls, width: float, length: float) -> TunnelMap:
+        """Version 1: walls at x = +-width/2 for 0 <= y <= length, open ends."""
+        m = CORRIDOR_MARGIN
+        h = width / 2
+        outer = shapely.box(-h - m, -m, h + m, length + m)
+        rock = shapely.union(shapely.box(-h - m, 0, -h, length), shapely.box(h, 0, h + m, length))
+        region = outer.difference(rock)
+        axis = Axis("tunnel", np.array([[0.0, -m], [0.0, length + m]]), width, two_way=False)
+        return cls.build("corridor", region, (axis,), shapely.Polygon())
+
+    @classmethod
+    def from_drifts(
+        cls, drifts: list[tuple[str, np.ndarray, float]], junction_margin: float = 0.0
+    ) -> TunnelMap:
+        """The union of drifts (name, filleted centre-line (M, 2), width)."""
+        axes = tuple(Axis(name, np.asarray(pts, dtype=float), float(w)) for name, pts, w in drifts)
+        bands = [drift_polygon(a.points, a.width) for a in axes]
+        region = shapely.union_all(bands)
+        return cls.build("drifts", region, axes, _junctions(bands, region, junction_margin))
+
+    @classmethod
+    def from_outline(
+        cls,
+        region: shapely.Geometry,
+        axes: list[tuple[str, np.ndarray]] | None,
+        junction_margin: float = 0.0,
+    ) -> TunnelMap:
+        """An outline polygon; axes given as (name, centre-line), else its medial axis.
+
+        Each axis's width is twice the median distance from its points to the
+        outline's boundary.
+        """
+        region = shapely.make_valid(region)
+        lines = [np.asarray(p, dtype=float) for _, p in axes] if axes else medial_axis(region)
+        names = [n for n, _ in axes] if axes else [f"axis-{i}" for i in range(len(lines))]
+        boundary = region.boundary
+        out = []
+        for name, pts in zip(names, lines, strict=True):
+            probe = shapely.points(
+                shapely.get_coordinates(shapely.segmentize(shapely.LineString(pts), 1.0))
+            )
+            width = 2 * float(np.median(shapely.distance(probe, boundary)))
+            out.append(Axis(name, pts, width))
+        bands = [region.intersection(drift_polygon(a.points, a.width)) for a in out]
+        return cls.build("outline", region, tuple(out), _junctions(bands, region, junction_margin))
+
+    @classmethod
+    def build(
+        cls,
+        kind: str,
+        region: shapely.Geometry,
+        axes: tuple[Axis, ...],
+        junctions: shapely.Geometry,
+    ) -> TunnelMap:
+        walls = _wall_segments(region, MAX_WALL_SEGMENT)
+        shapely.prepare(region)
+        shapely.prepare(junctions)
+        return cls(kind, region, walls, axes, junctions)
+
+    # ----- indexes -------------------------------------------------------------
+    @cached_property
+    def wall_tree(self) -> shapely.STRtree:
+        return shapely.STRtree(shapely.linestrings(self.walls.reshape(-1, 2, 2)))
+
+    @cached_property
+    def _axis_segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every axis segment: (K, 4) coordinates, heading, width, two_way."""
+        segs, heading, width, two_way = [], [], [], []
+        for a in self.axes:
+            p = a.points
+            d = np.diff(p, axis=0)
+            keep = np.hypot(d[:, 0], d[:, 1]) > 0
+            segs.append(np.column_stack([p[:-1], p[1:]])[keep])
+            heading.append(motion_heading(d[keep]))
+            width.append(np.full(int(keep.sum()), a.width))
+            two_way.append(np.full(int(keep.sum()), a.two_way))
+        return (
+            np.concatenate(segs),
+            np.concatenate(heading),
+            np.concatenate(width),
+            np.concatenate(two_way),
+        )
+
+    @cached_property
+    def axis_tree(self) -> shapely.STRtree:
+        return shapely.STRtree(shapely.linestrings(self._axis_segments[0].reshape(-1, 2, 2)))
+
+    # ----- queries ---------------------------------------------------------------
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """The region's bounding box (for a corridor: the walls' extent)."""
+        if self.kind == "corridor":
+            return (-self.width / 2, 0.0, self.width / 2, self.length)
+        x0, y0, x1, y1 = self.region.bounds
+        return (float(x0), float(y0), float(x1), float(y1))
+
+    @property
+    def width(self) -> float:
+        """The narrowest drift's width."""
+        return min(a.width for a in self.axes)
+
+    @property
+    def max_width(self) -> float:
+        return max(a.width for a in self.axes)
+
+    @property
+    def length(self) -> float:
+        """Total length of the axes (for a corridor: the walls' length)."""
+        if self.kind == "corridor":
+            return self.axes[0].length - 2 * CORRIDOR_MARGIN
+        return sum(a.length for a in self.axes)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        """True where points (N, 2) lie in the free region (boundary excluded)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        return shapely.contains_xy(self.region, xy[:, 0], xy[:, 1])
+
+    def walls_in(self, bounds: tuple[float, float, float, float]) -> np.ndarray:
+        """Indices of the wall segments whose boxes meet bounds (xmin, ymin, xmax, ymax)."""
+        return self.wall_tree.query(shapely.box(*bounds))
+
+    def nearest_axis(self, xy: np.ndarray) -> np.ndarray:
+        """Index of the nearest axis segment of each point (N, 2)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        pts = shapely.points(xy)
+        idx = self.axis_tree.query_nearest(pts, all_matches=False)
+        out = np.empty(len(xy), dtype=np.int64)
+        out[idx[0]] = idx[1]
+        return out
+
+    def axis_at(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Heading (rad), width and two_way of the axis nearest to each point."""
+        k = self.nearest_axis(xy)
+        _, heading, width, two_way = self._axis_segments
+        return heading[k], width[k], two_way[k]
+
+    def in_junction(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if self.junctions.is_empty:
+            return np.zeros(len(xy), dtype=bool)
+        return shapely.intersects_xy(self.junctions, xy[:, 0], xy[:, 1])
+
+    def heading_offset(self, poses: np.ndarray) -> np.ndarray:
+        """How far each pose's heading is from its local axis (rad), 0 in a junction."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        heading, _, two_way = self.axis_at(poses[:, :2])
+        off = np.abs(wrap(poses[:, 2] - heading))
+        back = np.abs(wrap(poses[:, 2] - heading - math.pi))
+        off = np.where(two_way, np.minimum(off, back), off)
+        return np.where(self.in_junction(poses[:, :2]), 0.0, off)
+
+
+# ----- geometry helpers ------------------------------------------------------------
+def drift_polygon(centreline: np.ndarray, width: float) -> shapely.Polygon:
+    """The region within width/2 of a centre-line, with flat ends."""
+    return shapely.LineString(centreline).buffer(
+        width / 2, cap_style="flat", join_style="round", quad_segs=_QUAD_SEGS
+    )
+
+
+def _junctions(bands: list, region: shapely.Geometry, margin: float) -> shapely.Geometry:
+    """Where two drift bands overlap, grown by margin and kept inside the region."""
+    parts = []
+    tree = shapely.STRtree(bands)
+    for i, j in zip(*tree.query(bands, predicate="intersects"), strict=True):
+        if i < j:
+            overlap = shapely.intersection(bands[i], bands[j])
+            if overlap.area > 0:
+                parts.append(overlap)
+    if not parts:
+        return shapely.Polygon()
+    zone = shapely.union_all(parts)
+    if margin > 0:
+        zone = zone.buffer(margin)
+    return zone.intersection(region)
+
+
+def _oriented_rings(region: shapely.Geometry, max_len: float) -> list[np.ndarray]:
+    """The region's boundary rings (M + 1, 2), closed, the region on their left,
+    segmentized so no segment exceeds max_len."""
+    rings = []
+    for poly in shapely.get_parts(region):
+        if not isinstance(poly, shapely.Polygon) or poly.is_empty:
+            continue
+        poly = shapely.geometry.polygon.orient(poly, sign=1.0)  # exterior CCW, holes CW
+        for ring in (poly.exterior, *poly.interiors):
+            pts = np.asarray(shapely.segmentize(ring, max_len).coords)
+            keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 0])
+            rings.append(pts[keep])
+    return rings
+
+
+def _wall_segments(region: shapely.Geometry, max_len: float) -> np.ndarray:
+    """The region's boundary as segments (K, 4), the region on their left."""
+    out = [np.column_stack([r[:-1], r[1:]]) for r in _oriented_rings(region, max_len)]
+    return np.concatenate(out) if out else np.zeros((0, 4))
+
+
+def wall_slabs(region: shapely.Geometry, thickness: float, max_len: float) -> list[np.ndarray]:
+    """One convex quadrilateral (4, 2) of rock behind each wall segment.
+
+    Its inner edge is the segment; its outer corners lie on the bisectors of
+    the rock's corners, `thickness` from both adjacent walls (mitred, at most
+    MITRE_LIMIT x thickness from the corner), so neighbouring slabs meet
+    without a gap and never reach into the free region.
+    """
+    slabs = []
+    for ring in _oriented_rings(region, max_len):
+        p = ring[:-1]
+        d = np.roll(p, -1, axis=0) - p
+        d /= np.hypot(d[:, 0], d[:, 1])[:, None]
+        rock = np.column_stack([d[:, 1], -d[:, 0]])  # right of the ring: the rock side
+        before = np.roll(rock, 1, axis=0)  # the segment ending at each vertex
+        s = before + rock
+        denom = 1.0 + np.einsum("ij,ij->i", before, rock)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            offset = thickness * s / denom[:, None]
+        length = np.hypot(offset[:, 0], offset[:, 1])
+        limit = MITRE_LIMIT * thickness
+        too_far = ~np.isfinite(length) | (length > limit)
+        if too_far.any():
+            unit = s / np.maximum(np.hypot(s[:, 0], s[:, 1]), 1e-300)[:, None]
+            unit[np.hypot(s[:, 0], s[:, 1]) < 1e-12] = rock[np.hypot(s[:, 0], s[:, 1]) < 1e-12]
+            offset[too_far] = limit * unit[too_far]
+        outer = p + offset
+        nxt = np.roll(np.arange(len(p)), -1)
+        for i in range(len(p)):
+            j = nxt[i]
+            slabs.append(np.array([p[i], outer[i], outer[j], p[j]]))
+    return slabs
+
+
+def fillet(points: np.ndarray, radius: float, tolerance: float) -> np.ndarray:
+    """A polyline with every corner rounded by an arc of radius (chord error <= tolerance).
+
+    Raises ValueError naming the corner when an arc does not fit: its tangent
+    length R tan(turn / 2) must not exceed half of either adjacent segment.
+    """
+    p = np.asarray(points, dtype=float)
+    if radius <= 0 or len(p) < 3:
+        return p
+    step = 2 * math.acos(max(-1.0, 1 - tolerance / radius)) if tolerance < radius else math.pi / 8
+    out = [p[0]]
+    for i in range(1, len(p) - 1):
+        a, b, c = p[i - 1], p[i], p[i + 1]
+        u, v = b - a, c - b
+        lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
+        u, v = u / lu, v / lv
+        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+        if abs(turn) < 1e-12:
+            out.append(b)
+            continue
+        tangent = radius * math.tan(abs(turn) / 2)
+        if tangent > lu / 2 + 1e-9 or tangent > lv / 2 + 1e-9:
+            raise ValueError(
+                f"bend_radius {radius:g} does not fit the corner at point {i} "
+                f"(needs {tangent:.3g} m of each adjacent segment, has "
+                f"{min(lu, lv) / 2:.3g})"
+            )
+        start = b - u * tangent
+        normal = np.array([-u[1], u[0]]) * math.copysign(1.0, turn)
+        centre = start + normal * radius
+        n = max(2, math.ceil(abs(turn) / step) + 1)
+        a0 = math.atan2(*(start - centre)[::-1])
+        angles = a0 + np.linspace(0.0, turn, n)
+        out.extend(centre + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
+    out.append(p[-1])
+    arr = np.array(out)
+    keep = np.concatenate([[True], np.hypot(*np.diff(arr, axis=0).T) > 1e-12])
+    return arr[keep]
+
+
+def medial_axis(region: shapely.Geometry, spacing: float | None = None) -> list[np.ndarray]:
+    """Centre-lines of a tunnel outline from its medial axis (shapely's Voronoi edges).
+
+    The boundary is sampled every `spacing` metres (default: a quarter of the
+    narrowest passage, estimated from the area over the half perimeter), the
+    Voronoi edges that lie inside the region and away from the boundary are
+    merged into lines, and spurs shorter than the local width are dropped.
+    """
+    width = 2 * region.area / region.boundary.length
+    spacing = spacing or width / 8
+    pts = shapely.get_coordinates(shapely.segmentize(region.boundary, spacing))
+    edges = shapely.voronoi_polygons(shapely.multipoints(pts), only_edges=True)
+    lines = [g for g in shapely.get_parts(edges) if region.contains(g)]
+    keep = [g for g in lines if region.boundary.distance(g) > width / 8]
+    merged = shapely.line_merge(shapely.union_all(keep))
+    parts = list(shapely.get_parts(merged))
+    # Drop spurs: a line with a free end, shorter than the passage width.
+    ends = shapely.get_coordinates(shapely.boundary(shapely.multilinestrings(parts)))
+    out = []
+    for g in parts:
+        a, b = np.asarray(g.coords)[[0, -1]]
+        shared = [int((np.hypot(*(ends - e).T) < 1e-9).sum()) > 1 for e in (a, b)]
+        if g.length < width and not all(shared) and len(parts) > 1:
+            continue
+        out.append(np.asarray(shapely.simplify(g, spacing / 4).coords))
+    return out
