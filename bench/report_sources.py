@@ -66,27 +66,18 @@ class ScenarioSource:
             return self.scenario.scene
         key = tuple(sorted(sweep.items()))
         if key not in self._scenes:
-            from tunnelbench.bench.scenario import ScenarioSpec, build_scene
+            from tunnelbench.bench.scenario import ScenarioSpec, build_scene, set_key
 
             data = copy.deepcopy(self.data)
             try:
                 for dotted, value in sweep.items():
-                    _set_dotted(data, dotted, value)
+                    set_key(data, dotted, value)
                 data.pop("sweep", None)
-                self._scenes[key] = build_scene(ScenarioSpec.model_validate(data))
+                spec = ScenarioSpec.model_validate(data)
+                self._scenes[key] = build_scene(spec, self.scenario.path.parent)
             except Exception:  # a swept key the current file no longer has
                 self._scenes[key] = None
         return self._scenes[key]
-
-
-def _set_dotted(data: dict[str, Any], dotted: str, value: Any) -> None:
-    node = data
-    parts = dotted.split(".")
-    for part in parts[:-1]:
-        node = node[part]
-    if parts[-1] not in node:
-        raise KeyError(dotted)
-    node[parts[-1]] = value
 
 
 def find_scenarios(

@@ -24,26 +24,33 @@ from pydantic import (
     ConfigDict,
     Field,
     ValidationError,
-    ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from tunnelbench.bench.errors import UserError, suggest
+from tunnelbench.bench.outline import OutlineError, read_outline
 from tunnelbench.geometry import (
     PRESETS,
+    Box,
     Circle,
+    Drift,
+    DriftNetwork,
     FieldParams,
     Footprint,
     MetricSettings,
     MotionModel,
+    Outline,
+    PolygonObstacle,
     Scene,
     Tunnel,
 )
 from tunnelbench.geometry.field import validate_field
 from tunnelbench.geometry.footprint import DIMENSIONS
+from tunnelbench.geometry.scene import TunnelSpec as TunnelSpec_
+from tunnelbench.geometry.shapes import Obstacle, polygon_problems
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # version 1 files (straight corridors, circles) still load
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
@@ -60,23 +67,93 @@ class MetadataSpec(_Strict):
     source: str = ""
 
 
-class TunnelSpec(_Strict):
-    """Side walls at x = +-width/2 from y = 0 to y = length; poses lie in range."""
+Point = Annotated[list[float], Field(min_length=2, max_length=2)]
 
+
+class DriftSpec(_Strict):
+    """A drift: the region within width/2 of its centre-line, with flat ends."""
+
+    name: Annotated[str, Field(min_length=1)]
+    centreline: Annotated[list[Point], Field(min_length=2)]
     width: PositiveFloat
-    length: PositiveFloat
-    range: Annotated[list[float], Field(min_length=2, max_length=2)]
+    bend_radius: NonNegFloat = 0.0
 
-    @field_validator("range")
-    @classmethod
-    def _range_inside(cls, value: list[float], info: ValidationInfo) -> list[float]:
-        lo, hi = value
-        length = info.data.get("length", math.inf)
-        if not 0 <= lo < hi <= length:
+    @model_validator(mode="after")
+    def _radius_fits_the_width(self) -> DriftSpec:
+        if self.bend_radius and not self.bend_radius > self.width / 2:
             raise ValueError(
-                f"must satisfy 0 <= start < end <= length={length:g} (got [{lo:g}, {hi:g}])"
+                f"bend_radius must exceed half the width {self.width / 2:g} "
+                f"(got {self.bend_radius:g}): the inner wall would fold"
             )
-        return value
+        return self
+
+
+class AxisSpec(_Strict):
+    """A drift axis given beside an outline file."""
+
+    name: Annotated[str, Field(min_length=1)]
+    centreline: Annotated[list[Point], Field(min_length=2)]
+
+
+class ChamferSpec(_Strict):
+    """A cut across the rock corner nearest to `corner`: a triangle with legs of
+    `legs` metres along the two walls that meet there (0: no cut)."""
+
+    corner: Point
+    legs: NonNegFloat
+
+
+class TunnelSpec(_Strict):
+    """One of: a straight corridor (width, length, range: schema 1 and 2), a
+    network of drifts, or an outline file with optional axes (schema 2)."""
+
+    width: PositiveFloat | None = None
+    length: PositiveFloat | None = None
+    range: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
+    drifts: Annotated[list[DriftSpec], Field(min_length=1)] | None = None
+    outline: Annotated[str, Field(min_length=1)] | None = None
+    axes: list[AxisSpec] = []
+    chamfers: list[ChamferSpec] = []
+    junction_margin: NonNegFloat = 0.0
+    arc_tolerance: PositiveFloat = 0.01
+
+    @property
+    def form(self) -> str:
+        if self.drifts is not None:
+            return "drifts"
+        if self.outline is not None:
+            return "outline"
+        return "corridor"
+
+    @model_validator(mode="after")
+    def _one_form(self) -> TunnelSpec:
+        corridor = [k for k in ("width", "length", "range") if getattr(self, k) is not None]
+        forms = [n for n, given in (("drifts", self.drifts), ("outline", self.outline)) if given]
+        if corridor and forms:
+            raise ValueError(f"give a corridor ({', '.join(corridor)}) or {forms[0]}, not both")
+        if len(forms) > 1:
+            raise ValueError("give drifts or an outline, not both")
+        if not forms:
+            missing = [k for k in ("width", "length", "range") if getattr(self, k) is None]
+            if missing:
+                raise ValueError(
+                    f"needs width, length and range, or drifts, or outline; missing {missing}"
+                )
+            lo, hi = self.range
+            if not 0 <= lo < hi <= self.length:
+                raise ValueError(
+                    f"range: must satisfy 0 <= start < end <= length={self.length:g} "
+                    f"(got [{lo:g}, {hi:g}])"
+                )
+        if self.axes and self.outline is None:
+            raise ValueError("axes go with an outline file")
+        if self.chamfers and self.form == "corridor":
+            raise ValueError("chamfers need drifts or an outline")
+        names = [d.name for d in self.drifts or []] + [a.name for a in self.axes]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise ValueError(f"drift and axis names must be unique (repeated: {dupes})")
+        return self
 
 
 _MOTION_DEFAULTS: dict[str, Any] = {
@@ -144,8 +221,36 @@ class CircleSpec(_Strict):
     r: PositiveFloat
 
 
-# More shapes join this union with their own "kind" tag.
-ObstacleSpec = Annotated[CircleSpec, Field(discriminator="kind")]
+class BoxSpec(_Strict):
+    """Parked equipment, a conveyor tail: centre (x, y), `length` along its
+    axis, `width` across, the axis at angle_deg counter-clockwise from +y."""
+
+    kind: Literal["box"]
+    name: str = ""
+    x: float
+    y: float
+    length: PositiveFloat
+    width: PositiveFloat
+    angle_deg: float = 0.0
+
+
+class PolygonSpec(_Strict):
+    """A rock pile, a broken support: a simple polygon's vertices."""
+
+    kind: Literal["polygon"]
+    name: str = ""
+    points: Annotated[list[Point], Field(min_length=3)]
+
+    @field_validator("points")
+    @classmethod
+    def _simple(cls, value: list[list[float]]) -> list[list[float]]:
+        problem = polygon_problems(value)
+        if problem:
+            raise ValueError(problem)
+        return value
+
+
+ObstacleSpec = Annotated[CircleSpec | BoxSpec | PolygonSpec, Field(discriminator="kind")]
 
 
 class FieldSpec(_Strict):
@@ -225,7 +330,7 @@ class SweepSpec(_Strict):
 
 
 class ScenarioSpec(_Strict):
-    schema_version: Literal[1]
+    schema_version: Literal[1, 2]
     metadata: MetadataSpec
     tunnel: TunnelSpec
     robot: RobotSpec
@@ -237,6 +342,16 @@ class ScenarioSpec(_Strict):
     run: RunSpec = RunSpec()
     variants: list[VariantSpec] = []
     sweep: SweepSpec | None = None
+
+    @model_validator(mode="after")
+    def _version_features(self) -> ScenarioSpec:
+        if self.schema_version == 1:
+            if self.tunnel.form != "corridor":
+                raise ValueError(f"tunnel: {self.tunnel.form} need schema_version = 2")
+            kinds = sorted({o.kind for o in self.obstacles} - {"circle"})
+            if kinds:
+                raise ValueError(f"obstacles of kind {kinds} need schema_version = 2")
+        return self
 
     @model_validator(mode="after")
     def _unique_query_names(self) -> ScenarioSpec:
@@ -401,16 +516,51 @@ def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
         raise ScenarioError([f"{label}: TOML syntax error: {exc}"]) from None
 
 
-def build_scene(spec: ScenarioSpec) -> Scene:
-    fs = spec.field
+def build_tunnel(spec: TunnelSpec, base: Path | None) -> TunnelSpec_:
+    """The scene's tunnel spec; outline files are read relative to base."""
+    chamfers = tuple((tuple(c.corner), float(c.legs)) for c in spec.chamfers)
+    if spec.form == "corridor":
+        return Tunnel(spec.width, spec.length, tuple(spec.range))
+    if spec.form == "drifts":
+        drifts = tuple(
+            Drift(d.name, tuple(map(tuple, d.centreline)), d.width, d.bend_radius)
+            for d in spec.drifts
+        )
+        return DriftNetwork(drifts, spec.junction_margin, spec.arc_tolerance, chamfers)
+    path = Path(spec.outline)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    polygon = read_outline(path)
+    axes = tuple((a.name, tuple(map(tuple, a.centreline))) for a in spec.axes)
+    return Outline(polygon, axes, spec.junction_margin, chamfers, str(path))
+
+
+def build_obstacle(o: Any) -> Obstacle:
+    if o.kind == "circle":
+        return Circle(o.name, o.x, o.y, o.r)
+    if o.kind == "box":
+        return Box(o.name, o.x, o.y, o.length, o.width, math.radians(o.angle_deg))
+    return PolygonObstacle(o.name, tuple(map(tuple, o.points)))
+
+
+def build_scene(spec: ScenarioSpec, base: Path | None = None) -> Scene:
+    """The scene of a validated spec; base: the scenario file's folder (for outlines).
+
+    Raises OutlineError for an unreadable outline and ValueError for geometry
+    that cannot be built (a fillet or chamfer that does not fit).
+    """
     robot = spec.robot.params()
     fp = Footprint.from_params(robot)
-    params = FieldParams(**fs.model_dump())
-    tunnel = Tunnel(spec.tunnel.width, spec.tunnel.length, tuple(spec.tunnel.range))
-    circles = tuple(Circle(o.name, o.x, o.y, o.r) for o in spec.obstacles)
-    return Scene(
-        tunnel=tunnel, footprint=fp, field=params, obstacles=circles, motion=motion_model(robot)
+    params = FieldParams(**spec.field.model_dump())
+    scene = Scene(
+        tunnel=build_tunnel(spec.tunnel, base),
+        footprint=fp,
+        field=params,
+        obstacles=tuple(build_obstacle(o) for o in spec.obstacles),
+        motion=motion_model(robot),
     )
+    scene.map  # noqa: B018  (build the geometry now, so that its errors surface here)
+    return scene
 
 
 def _pose_rad(p: Pose) -> tuple[float, float, float]:
@@ -420,7 +570,7 @@ def _pose_rad(p: Pose) -> tuple[float, float, float]:
 def semantic_problems(
     label: str, spec: ScenarioSpec, scene: Scene, check_queries: bool = True
 ) -> list[str]:
-    """Problems that need the geometry: dimensions, field, and every query pose.
+    """Problems that need the geometry: dimensions, field, obstacles and every query pose.
 
     Sweep variants skip the query poses: a query that a narrow variant makes
     infeasible is a result (planners report invalid_query), not a bad file.
@@ -428,32 +578,50 @@ def semantic_problems(
     problems = [f"{label}: robot.{k}: {m}" for k, m in scene.footprint.validate()]
     problems += [f"{label}: robot.{k}: {m}" for k, m in scene.motion.problems()]
     problems += [
-        f"{label}: field.{k}: {m}" for k, m in validate_field(scene.field, scene.tunnel.width)
+        f"{label}: field.{k}: {m}" for k, m in validate_field(scene.field, scene.map.width)
     ]
+    if scene.map.kind != "corridor":
+        for i, ob in enumerate(scene.obstacles):
+            centre = np.array(ob.geometry.representative_point().coords)
+            if not scene.map.contains(centre)[0]:
+                where = f"obstacles[{i}]" + (f" ({ob.name})" if ob.name else "")
+                problems.append(f"{label}: {where}: lies outside the tunnel")
     if problems or not check_queries:
         return problems
-    limit = math.degrees(scene.footprint.theta_max)
-    half = scene.tunnel.width / 2
-    lo, hi = scene.tunnel.y_range
     for i, q in enumerate(spec.queries):
         for role in ("start", "goal"):
-            pose = getattr(q, role)
-            where = f"{label}: queries[{i}].{role} ({q.name})"
-            rad = np.array([_pose_rad(pose)])
-            clear = f"clearance {float(scene.clearance(rad)[0]):.4f} m"
-            if abs(pose[2]) > limit:
-                problems.append(
-                    f"{where}: heading {pose[2]:g} deg breaks the limit "
-                    f"of +-{limit:g} deg ({clear})"
-                )
-            elif not (abs(pose[0]) < half and lo <= pose[1] <= hi):
-                problems.append(
-                    f"{where}: ({pose[0]:g}, {pose[1]:g}) lies outside the tunnel "
-                    f"(|x| < {half:g}, y in [{lo:g}, {hi:g}]; {clear})"
-                )
-            elif bool(scene.collides(rad)[0]):
-                problems.append(f"{where}: collides with the scene ({clear})")
+            problem = _pose_problem(scene, getattr(q, role))
+            if problem:
+                problems.append(f"{label}: queries[{i}].{role} ({q.name}): {problem}")
     return problems
+
+
+def _pose_problem(scene: Scene, pose: list[float]) -> str:
+    """Why a query pose cannot be planned from or to, or ''."""
+    rad = np.array([_pose_rad(pose)])
+    clear = f"clearance {float(scene.clearance(rad)[0]):.4f} m"
+    limit = math.degrees(scene.footprint.theta_max)
+    offset = math.degrees(float(scene.heading_offset(rad)[0]))
+    if offset > limit + 1e-9:
+        if scene.map.kind == "corridor":
+            return f"heading {pose[2]:g} deg breaks the limit of +-{limit:g} deg ({clear})"
+        return (
+            f"heading {pose[2]:g} deg is {offset:.3g} deg off the drift axis "
+            f"(limit {limit:g}; {clear})"
+        )
+    if scene.map.kind == "corridor":
+        half = scene.tunnel.width / 2
+        lo, hi = scene.tunnel.y_range
+        if not (abs(pose[0]) < half and lo <= pose[1] <= hi):
+            return (
+                f"({pose[0]:g}, {pose[1]:g}) lies outside the tunnel "
+                f"(|x| < {half:g}, y in [{lo:g}, {hi:g}]; {clear})"
+            )
+    elif not scene.map.contains(rad[:, :2])[0]:
+        return f"({pose[0]:g}, {pose[1]:g}) lies off the tunnel"
+    if bool(scene.collides(rad)[0]):
+        return f"collides with the scene ({clear})"
+    return ""
 
 
 def _build(
@@ -467,7 +635,12 @@ def _build(
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(label, exc)) from None
-    scene = build_scene(spec)
+    try:
+        scene = build_scene(spec, path.parent)
+    except OutlineError as exc:
+        raise ScenarioError([f"{label}: tunnel.outline: {exc}"]) from None
+    except ValueError as exc:
+        raise ScenarioError([f"{label}: tunnel: {exc}"]) from None
     problems = semantic_problems(label, spec, scene, check_queries=not sweep)
     if problems:
         raise ScenarioError(problems)
@@ -497,16 +670,22 @@ def load_scenario(path: str | Path) -> Scenario:
     return _build(path, data, raw)
 
 
-def _set_key(data: dict[str, Any], dotted: str, value: float) -> None:
+def set_key(data: dict[str, Any], dotted: str, value: Any) -> None:
+    """Set a dotted key of a parsed scenario file; numbers index lists
+    ("obstacles.0.width"). Raises KeyError when the key does not exist."""
     node: Any = data
-    parts = dotted.split(".")
-    for part in parts[:-1]:
-        node = node.get(part) if isinstance(node, dict) else None
-        if not isinstance(node, dict):
+    *path, last = dotted.split(".")
+    for part in [*path, last]:
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise KeyError(dotted)
+        elif not isinstance(node, dict) or part not in node:
             raise KeyError(dotted)
-    if not isinstance(node, dict) or parts[-1] not in node:
-        raise KeyError(dotted)
-    node[parts[-1]] = value
+        parent, node = node, (node[int(part)] if isinstance(node, list) else node[part])
+    if isinstance(parent, list):
+        parent[int(last)] = value
+    else:
+        parent[last] = value
 
 
 def load_scenario_variants(path: str | Path) -> list[Scenario]:
@@ -526,7 +705,7 @@ def load_scenario_variants(path: str | Path) -> list[Scenario]:
         variant = copy.deepcopy(data)
         variant.pop("sweep", None)
         try:
-            _set_key(variant, sweep.key, value)
+            set_key(variant, sweep.key, value)
         except KeyError:
             raise ScenarioError(
                 [f"{path.name}: sweep.key: no key {sweep.key!r} in the file"]

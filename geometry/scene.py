@@ -65,11 +65,13 @@ class DriftNetwork:
     drifts: tuple[Drift, ...]
     junction_margin: float = 0.0
     arc_tolerance: float = 0.01
+    chamfers: tuple[tuple[tuple[float, float], float], ...] = ()
 
     def build_map(self) -> TunnelMap:
         return TunnelMap.from_drifts(
             [(d.name, d.filleted(self.arc_tolerance), d.width) for d in self.drifts],
             self.junction_margin,
+            [(np.asarray(c), legs) for c, legs in self.chamfers],
         )
 
     @property
@@ -85,11 +87,17 @@ class Outline:
     polygon: shapely.Geometry
     axes: tuple[tuple[str, tuple[tuple[float, float], ...]], ...] = ()
     junction_margin: float = 0.0
+    chamfers: tuple[tuple[tuple[float, float], float], ...] = ()
     source: str = ""
 
     def build_map(self) -> TunnelMap:
         axes = [(n, np.asarray(p, dtype=float)) for n, p in self.axes] or None
-        return TunnelMap.from_outline(self.polygon, axes, self.junction_margin)
+        return TunnelMap.from_outline(
+            self.polygon,
+            axes,
+            self.junction_margin,
+            [(np.asarray(c), legs) for c, legs in self.chamfers],
+        )
 
 
 TunnelSpec = Tunnel | DriftNetwork | Outline

@@ -94,12 +94,16 @@ class TunnelMap:
 
     @classmethod
     def from_drifts(
-        cls, drifts: list[tuple[str, np.ndarray, float]], junction_margin: float = 0.0
+        cls,
+        drifts: list[tuple[str, np.ndarray, float]],
+        junction_margin: float = 0.0,
+        chamfers: list[tuple[np.ndarray, float]] = (),
     ) -> TunnelMap:
-        """The union of drifts (name, filleted centre-line (M, 2), width)."""
+        """The union of drifts (name, filleted centre-line (M, 2), width), with
+        rock corners cut by chamfers (corner, legs)."""
         axes = tuple(Axis(name, np.asarray(pts, dtype=float), float(w)) for name, pts, w in drifts)
         bands = [drift_polygon(a.points, a.width) for a in axes]
-        region = shapely.union_all(bands)
+        region = cut_chamfers(shapely.union_all(bands), chamfers)
         return cls.build("drifts", region, axes, _junctions(bands, region, junction_margin))
 
     @classmethod
@@ -108,13 +112,14 @@ class TunnelMap:
         region: shapely.Geometry,
         axes: list[tuple[str, np.ndarray]] | None,
         junction_margin: float = 0.0,
+        chamfers: list[tuple[np.ndarray, float]] = (),
     ) -> TunnelMap:
         """An outline polygon; axes given as (name, centre-line), else its medial axis.
 
         Each axis's width is twice the median distance from its points to the
         outline's boundary.
         """
-        region = shapely.make_valid(region)
+        region = cut_chamfers(shapely.make_valid(region), chamfers)
         lines = [np.asarray(p, dtype=float) for _, p in axes] if axes else medial_axis(region)
         names = [n for n, _ in axes] if axes else [f"axis-{i}" for i in range(len(lines))]
         boundary = region.boundary
@@ -242,6 +247,50 @@ def drift_polygon(centreline: np.ndarray, width: float) -> shapely.Polygon:
     )
 
 
+def cut_chamfers(
+    region: shapely.Geometry, chamfers: list[tuple[np.ndarray, float]]
+) -> shapely.Geometry:
+    """The region with the rock corner nearest to each `corner` cut by a triangle
+    whose legs run `legs` metres along the two walls that meet there.
+
+    Raises ValueError when the nearest boundary vertex is not a rock corner
+    (the walls turn away from the free space there) or a leg is longer than
+    its wall.
+    """
+    for k, (corner, legs) in enumerate(chamfers):
+        if legs <= 0:
+            continue
+        ring, i = _nearest_vertex(region, np.asarray(corner, dtype=float))
+        p = ring[i]
+        prev, nxt = ring[i - 1], ring[(i + 1) % len(ring)]
+        a, b = prev - p, nxt - p
+        la, lb = float(np.hypot(*a)), float(np.hypot(*b))
+        # The region lies left of the ring: a rock corner turns right.
+        turn = a[0] * b[1] - a[1] * b[0]
+        if turn <= 0:
+            raise ValueError(f"chamfers[{k}]: the boundary at {tuple(p)} is not a rock corner")
+        if legs > min(la, lb) + 1e-9:
+            raise ValueError(
+                f"chamfers[{k}]: legs {legs:g} m exceed the wall beside the corner "
+                f"({min(la, lb):.3g} m)"
+            )
+        cut = shapely.Polygon([p, p + a / la * legs, p + b / lb * legs])
+        region = shapely.union(region, cut)
+    return region
+
+
+def _nearest_vertex(region: shapely.Geometry, point: np.ndarray) -> tuple[np.ndarray, int]:
+    """The boundary ring (open, the region on its left) and index of the vertex nearest point."""
+    best = (np.inf, None, -1)
+    for ring in _oriented_rings(region, np.inf):
+        pts = ring[:-1]
+        d = np.hypot(*(pts - point).T)
+        i = int(np.argmin(d))
+        if d[i] < best[0]:
+            best = (float(d[i]), pts, i)
+    return best[1], best[2]
+
+
 def _junctions(bands: list, region: shapely.Geometry, margin: float) -> shapely.Geometry:
     """Where two drift bands overlap, grown by margin and kept inside the region."""
     parts = []
@@ -357,26 +406,36 @@ def fillet(points: np.ndarray, radius: float, tolerance: float) -> np.ndarray:
 def medial_axis(region: shapely.Geometry, spacing: float | None = None) -> list[np.ndarray]:
     """Centre-lines of a tunnel outline from its medial axis (shapely's Voronoi edges).
 
-    The boundary is sampled every `spacing` metres (default: a quarter of the
-    narrowest passage, estimated from the area over the half perimeter), the
-    Voronoi edges that lie inside the region and away from the boundary are
-    merged into lines, and spurs shorter than the local width are dropped.
+    The boundary is sampled every `spacing` metres (default: an eighth of the
+    typical passage width, the area over half the perimeter), the Voronoi
+    edges that lie inside the region and away from the boundary are merged
+    into lines, and spurs (lines with a free end, shorter than the passage
+    width) are dropped until none is left.
     """
     width = 2 * region.area / region.boundary.length
     spacing = spacing or width / 8
     pts = shapely.get_coordinates(shapely.segmentize(region.boundary, spacing))
-    edges = shapely.voronoi_polygons(shapely.multipoints(pts), only_edges=True)
-    lines = [g for g in shapely.get_parts(edges) if region.contains(g)]
-    keep = [g for g in lines if region.boundary.distance(g) > width / 8]
-    merged = shapely.line_merge(shapely.union_all(keep))
-    parts = list(shapely.get_parts(merged))
-    # Drop spurs: a line with a free end, shorter than the passage width.
-    ends = shapely.get_coordinates(shapely.boundary(shapely.multilinestrings(parts)))
-    out = []
-    for g in parts:
-        a, b = np.asarray(g.coords)[[0, -1]]
-        shared = [int((np.hypot(*(ends - e).T) < 1e-9).sum()) > 1 for e in (a, b)]
-        if g.length < width and not all(shared) and len(parts) > 1:
-            continue
-        out.append(np.asarray(shapely.simplify(g, spacing / 4).coords))
-    return out
+    edges = shapely.get_parts(shapely.voronoi_polygons(shapely.multipoints(pts), only_edges=True))
+    inside = edges[shapely.contains(region, edges)]
+    keep = inside[shapely.distance(region.boundary, inside) > width / 8]
+    parts = _merged(list(keep), spacing)
+    while len(parts) > 1:
+        ends = np.array([c for g in parts for c in np.asarray(g.coords)[[0, -1]]])
+        spurs = []
+        for g in parts:
+            a, b = np.asarray(g.coords)[[0, -1]]
+            free = [int((np.hypot(*(ends - e).T) < 1e-6).sum()) == 1 for e in (a, b)]
+            if any(free) and g.length < width:
+                spurs.append(g)
+        if not spurs:
+            break
+        parts = _merged([g for g in parts if all(g is not s for s in spurs)], spacing)
+    return [np.asarray(shapely.simplify(g, spacing / 4).coords) for g in parts]
+
+
+def _merged(lines: list, min_length: float) -> list:
+    """Lines merged at their degree-2 nodes; pieces shorter than min_length dropped."""
+    if not lines:
+        return []
+    merged = shapely.line_merge(shapely.union_all(lines))
+    return [g for g in shapely.get_parts(merged) if g.length > min_length]

@@ -47,7 +47,7 @@ def test_negative_width_names_file_and_key(tmp_path, capsys):
         ("width = 6.0", 'width = "6"', "tunnel.width: must be a number"),
         ("psi = 1.0", "psi = 1.0\npsy = 2.0", "field.psy: unknown key"),
         ("[metrics]", "[metrix]", "metrix: unknown key"),
-        ("schema_version = 1", "schema_version = 2", "schema_version: must be 1"),
+        ("schema_version = 1", "schema_version = 3", "schema_version: must be 1 or 2"),
         (
             'predictor = "exact"',
             'predictor = "fast"',
@@ -82,7 +82,7 @@ def test_negative_width_names_file_and_key(tmp_path, capsys):
         (
             "range = [2.0, 14.0]",
             "range = [14.0, 2.0]",
-            "tunnel.range: must satisfy 0 <= start < end",
+            "tunnel: range: must satisfy 0 <= start < end",
         ),
         ("t = 0.8 ", "t = 3.5 ", "field.t: must be below half the tunnel width"),
         ("U_in = 60.0", "U_in = 50.0", "field.U_in: must exceed U_f"),
