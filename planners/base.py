@@ -14,7 +14,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, NamedTuple
+from typing import Any, ClassVar, Literal, NamedTuple, get_args
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from tunnelbench.geometry import MotionModel, Scene, densify, densify_polylines
 from tunnelbench.planners.status import Status
 
 CollisionModel = Literal["predictor", "exact", "grid"]
-COLLISION_MODELS: tuple[str, ...] = ("predictor", "exact", "grid")
+COLLISION_MODELS: tuple[str, ...] = get_args(CollisionModel)
 
 
 def collision_model_problem(name: str, allowed: tuple[str, ...] = COLLISION_MODELS) -> str:
