@@ -23,12 +23,15 @@ the machine can turn from one drift into another.
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 import shapely
+import shapely.ops
 
 from tunnelbench.geometry.motion import motion_heading, wrap
 
@@ -237,6 +240,157 @@ class TunnelMap:
         back = np.abs(wrap(poses[:, 2] - heading - math.pi))
         off = np.where(two_way, np.minimum(off, back), off)
         return np.where(self.in_junction(poses[:, :2]), 0.0, off)
+
+    # ----- routes --------------------------------------------------------------------
+    def route(self, start: np.ndarray, goal: np.ndarray) -> Route:
+        """The shortest way along the drift axes from start to goal (points (2,)).
+
+        Both points are projected onto their nearest axis; axes connect where
+        they cross, or where they come within half their widths of each other
+        (a short link joins them there). Raises ValueError when no chain of
+        axes joins the two.
+        """
+        graph = self._axis_graph
+        a = self._attach(np.asarray(start, dtype=float))
+        b = self._attach(np.asarray(goal, dtype=float))
+        if a[0] == b[0]:  # one axis: the piece between the two projections
+            ax = self.axes[a[0]].line
+            lo, hi = sorted((a[1], b[1]))
+            piece = shapely.ops.substring(ax, lo, hi)
+            pts = np.asarray(piece.coords) if piece.length > 0 else np.array([a[2], a[2]])
+            if a[1] > b[1]:
+                pts = pts[::-1]
+            return Route(pts, (a[0],), self)
+        nodes, edges = graph
+        n0, n1 = len(nodes), len(nodes) + 1
+        extra = {n0: [], n1: []}
+        for node, (axis, at, _) in ((n0, a), (n1, b)):
+            for k, (ax_k, pos) in enumerate(nodes):
+                if ax_k == axis:
+                    extra[node].append((k, abs(pos - at)))
+        path = _dijkstra(edges, extra, n0, n1)
+        if path is None:
+            raise ValueError("no chain of drift axes joins the start and the goal")
+        stops = [(a[0], a[1])] + [nodes[k] for k in path[1:-1]] + [(b[0], b[1])]
+        pts: list[np.ndarray] = []
+        used: list[int] = []
+        for (ax0, pos0), (ax1, pos1) in itertools.pairwise(stops):
+            if ax0 == ax1:
+                piece = shapely.ops.substring(self.axes[ax0].line, pos0, pos1)
+                seg = np.asarray(piece.coords) if piece.length > 0 else np.zeros((0, 2))
+                if len(seg):
+                    pts.append(seg)
+                if not used or used[-1] != ax0:
+                    used.append(ax0)
+            else:  # a link between two axes
+                p0 = np.asarray(self.axes[ax0].line.interpolate(pos0).coords)
+                p1 = np.asarray(self.axes[ax1].line.interpolate(pos1).coords)
+                pts.append(np.vstack([p0, p1]))
+        line = np.vstack(pts)
+        keep = np.concatenate([[True], np.hypot(*np.diff(line, axis=0).T) > 1e-9])
+        return Route(line[keep], tuple(used), self)
+
+    def _attach(self, xy: np.ndarray) -> tuple[int, float, np.ndarray]:
+        """(axis, distance along it, point) of a point's projection on its nearest axis."""
+        seg = int(self.nearest_axis(xy[None, :])[0])
+        axis = int(self._axis_owner[seg])
+        line = self.axes[axis].line
+        at = float(line.project(shapely.Point(xy)))
+        return axis, at, np.asarray(line.interpolate(at).coords)[0]
+
+    @cached_property
+    def _axis_owner(self) -> np.ndarray:
+        owner = []
+        for k, a in enumerate(self.axes):
+            d = np.diff(a.points, axis=0)
+            owner.append(np.full(int((np.hypot(d[:, 0], d[:, 1]) > 0).sum()), k))
+        return np.concatenate(owner)
+
+    @cached_property
+    def _axis_graph(self) -> tuple[list[tuple[int, float]], dict[int, list[tuple[int, float]]]]:
+        """Nodes (axis, distance along it) where axes meet, and weighted edges."""
+        lines = [a.line for a in self.axes]
+        nodes: list[tuple[int, float]] = []
+        links: list[tuple[int, int, float]] = []
+        for i, j in itertools.combinations(range(len(lines)), 2):
+            hit = shapely.intersection(lines[i], lines[j])
+            if not hit.is_empty:
+                for p in shapely.get_parts(hit):
+                    q = p if isinstance(p, shapely.Point) else p.representative_point()
+                    nodes += [(i, float(lines[i].project(q))), (j, float(lines[j].project(q)))]
+                    links.append((len(nodes) - 2, len(nodes) - 1, 0.0))
+                continue
+            gap = float(lines[i].distance(lines[j]))
+            if gap <= (self.axes[i].width + self.axes[j].width) / 2:
+                pi, pj = shapely.ops.nearest_points(lines[i], lines[j])
+                nodes += [(i, float(lines[i].project(pi))), (j, float(lines[j].project(pj)))]
+                links.append((len(nodes) - 2, len(nodes) - 1, gap))
+        edges: dict[int, list[tuple[int, float]]] = {k: [] for k in range(len(nodes))}
+        for u, v, w in links:
+            edges[u].append((v, w))
+            edges[v].append((u, w))
+        for axis in range(len(lines)):  # consecutive nodes along each axis
+            mine = sorted((pos, k) for k, (ax, pos) in enumerate(nodes) if ax == axis)
+            for (p0, k0), (p1, k1) in itertools.pairwise(mine):
+                edges[k0].append((k1, p1 - p0))
+                edges[k1].append((k0, p1 - p0))
+        return nodes, edges
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """A way along the drift axes: its centre-line (M, 2), the axes it follows,
+    and the tunnel it lies in."""
+
+    line: np.ndarray
+    axes: tuple[int, ...]
+    tunnel: TunnelMap
+
+    @property
+    def length(self) -> float:
+        return float(np.hypot(*np.diff(self.line, axis=0).T).sum())
+
+    def corridor(self, margin: float) -> shapely.Geometry:
+        """The free region within the route's drift widths (plus margin) of its centre-line."""
+        reach = max(self.tunnel.axes[a].width for a in self.axes) / 2 + margin
+        line = shapely.LineString(self.line) if len(self.line) > 1 else shapely.Point(self.line[0])
+        return shapely.intersection(line.buffer(reach), self.tunnel.region)
+
+
+def _dijkstra(
+    edges: dict[int, list[tuple[int, float]]],
+    extra: dict[int, list[tuple[int, float]]],
+    source: int,
+    target: int,
+) -> list[int] | None:
+    """Shortest path in a small weighted graph (edges plus the two extra nodes' edges)."""
+    adj: dict[int, list[tuple[int, float]]] = {k: list(v) for k, v in edges.items()}
+    for node, out in extra.items():
+        adj.setdefault(node, [])
+        for k, w in out:
+            adj[node].append((k, w))
+            adj.setdefault(k, []).append((node, w))
+    dist = {source: 0.0}
+    prev: dict[int, int] = {}
+    heap = [(0.0, source)]
+    done = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        if u == target:
+            path = [u]
+            while path[-1] != source:
+                path.append(prev[path[-1]])
+            return path[::-1]
+        for v, w in adj.get(u, ()):
+            nd = d + w
+            if nd < dist.get(v, math.inf):
+                dist[v] = nd
+                prev[v] = u
+                heapq.heappush(heap, (nd, v))
+    return None
 
 
 # ----- geometry helpers ------------------------------------------------------------

@@ -413,3 +413,27 @@ def test_sweeps_reach_into_lists(tmp_path):
     bad = v2(BEND, BEND_QUERY, obstacles=ob, extra=sweep.replace("obstacles.0", "obstacles.3"))
     with pytest.raises(ScenarioError, match="sweep.key: no key 'obstacles.3.width'"):
         load_scenario_variants(write(tmp_path, bad, "b.toml"))
+
+
+def test_routes_follow_the_axes_through_junctions():
+    tm = TunnelMap.from_drifts(
+        [
+            ("main", np.array([[0.0, 0.0], [0.0, 100.0]]), 6.0),
+            ("x", np.array([[0.0, 50.0], [60.0, 50.0]]), 6.0),
+            ("y", np.array([[3.0, 80.0], [60.0, 80.0]]), 6.0),  # starts at the main's wall
+        ]
+    )
+    r = tm.route(np.array([0.5, 10.0]), np.array([40.0, 50.5]))
+    assert r.axes == (0, 1) and r.length == pytest.approx(80.0)
+    r = tm.route(np.array([40.0, 80.0]), np.array([40.0, 50.5]))
+    assert r.axes == (2, 0, 1) and r.length == pytest.approx(37 + 3 + 30 + 40)
+    assert r.corridor(1.0).contains(shapely.Point(0.0, 65.0))
+    assert not r.corridor(1.0).contains(shapely.Point(0.0, 20.0))
+    lone = TunnelMap.from_drifts(
+        [
+            ("a", np.array([[0.0, 0.0], [0.0, 10.0]]), 6.0),
+            ("b", np.array([[50.0, 0.0], [50.0, 10.0]]), 6.0),
+        ]
+    )
+    with pytest.raises(ValueError, match="no chain of drift axes"):
+        lone.route(np.array([0.0, 5.0]), np.array([50.0, 5.0]))
