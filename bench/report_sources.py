@@ -66,13 +66,13 @@ class ScenarioSource:
             return self.scenario.scene
         key = tuple(sorted(sweep.items()))
         if key not in self._scenes:
-            from tunnelbench.bench.scenario import ScenarioSpec, build_scene, set_key
+            from tunnelbench.bench.scenario import ScenarioSpec, apply_sweep, build_scene
 
             data = copy.deepcopy(self.data)
             try:
+                table = data.pop("sweep", {})
                 for dotted, value in sweep.items():
-                    set_key(data, dotted, value)
-                data.pop("sweep", None)
+                    apply_sweep(data, table, dotted, value)
                 spec = ScenarioSpec.model_validate(data)
                 self._scenes[key] = build_scene(spec, self.scenario.path.parent)
             except Exception:  # a swept key the current file no longer has

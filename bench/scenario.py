@@ -9,11 +9,12 @@ docs/scenario-format.md for each key.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import importlib.util
 import math
 import tomllib
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -322,11 +323,33 @@ class VariantSpec(_Strict):
     params: dict[str, Any] = {}
 
 
-class SweepSpec(_Strict):
-    """One scenario variant per value of the key, a dotted path in this file."""
+class FollowSpec(_Strict):
+    """A key that moves with the swept one: its value for each swept value."""
 
     key: Annotated[str, Field(min_length=1)]
     values: Annotated[list[float], Field(min_length=1)]
+
+
+class SweepSpec(_Strict):
+    """One scenario variant per value of the key, a dotted path in this file
+    (numbers index lists: "obstacles.0.width"). label names the value in the
+    variant's name (default: the key's last part); follow lists keys that take
+    their own value for each swept value (parallel lists)."""
+
+    key: Annotated[str, Field(min_length=1)]
+    values: Annotated[list[float], Field(min_length=1)]
+    label: str = ""
+    follow: list[FollowSpec] = []
+
+    @model_validator(mode="after")
+    def _parallel(self) -> SweepSpec:
+        for f in self.follow:
+            if len(f.values) != len(self.values):
+                raise ValueError(
+                    f"follow {f.key!r} needs one value per swept value "
+                    f"({len(self.values)}, got {len(f.values)})"
+                )
+        return self
 
 
 class ScenarioSpec(_Strict):
@@ -395,6 +418,7 @@ class Scenario:
     sha256: str
     planners: dict[str, dict[str, Any]] = field(default_factory=dict)
     sweep: dict[str, float] = field(default_factory=dict)
+    sweep_label: str = ""
 
     @property
     def name(self) -> str:
@@ -402,7 +426,8 @@ class Scenario:
         base = self.spec.metadata.name
         if not self.sweep:
             return base
-        inner = ",".join(f"{k.rsplit('.', 1)[-1]}={v:g}" for k, v in self.sweep.items())
+        label = self.sweep_label
+        inner = ",".join(f"{label or k.rsplit('.', 1)[-1]}={v:g}" for k, v in self.sweep.items())
         return f"{base}[{inner}]"
 
     @property
@@ -688,11 +713,27 @@ def set_key(data: dict[str, Any], dotted: str, value: Any) -> None:
         parent[last] = value
 
 
+def apply_sweep(data: dict[str, Any], sweep: Mapping[str, Any], key: str, value: float) -> None:
+    """Set the swept key to value in a parsed file, and every follow key to its
+    value at the same position (none when the sweep does not list the value,
+    as after an edit of the file). sweep is the file's [sweep] table. Raises
+    KeyError naming a key the file does not have."""
+    set_key(data, key, value)
+    if sweep.get("key") != key:
+        return
+    values = [float(v) for v in sweep.get("values", [])]
+    if float(value) in values:
+        k = values.index(float(value))
+        for f in sweep.get("follow", []):
+            set_key(data, f["key"], f["values"][k])
+
+
 def load_scenario_variants(path: str | Path) -> list[Scenario]:
     """The scenario itself, or one scenario per value of its [sweep].
 
     The file as written must be valid (with its query poses); each variant
-    replaces the swept key and is checked again, without the query poses.
+    replaces the swept key (and its follow keys) and is checked again,
+    without the query poses.
     """
     path = Path(path)
     data, raw = read_toml(path)
@@ -703,14 +744,15 @@ def load_scenario_variants(path: str | Path) -> list[Scenario]:
     out = []
     for value in sweep.values:
         variant = copy.deepcopy(data)
-        variant.pop("sweep", None)
+        table = variant.pop("sweep")
         try:
-            set_key(variant, sweep.key, value)
-        except KeyError:
+            apply_sweep(variant, table, sweep.key, value)
+        except KeyError as exc:
             raise ScenarioError(
-                [f"{path.name}: sweep.key: no key {sweep.key!r} in the file"]
+                [f"{path.name}: sweep: no key {exc.args[0]!r} in the file"]
             ) from None
-        out.append(_build(path, variant, raw, sweep={sweep.key: value}))
+        sc = _build(path, variant, raw, sweep={sweep.key: value})
+        out.append(dataclasses.replace(sc, sweep_label=sweep.label))
     return out
 
 

@@ -301,7 +301,8 @@ def test_check_rejects_an_obstacle_outside_the_tunnel(tmp_path, capsys):
 
 
 def test_check_rejects_a_self_intersecting_polygon_obstacle(tmp_path, capsys):
-    ob = '[[obstacles]]\nkind = "polygon"\npoints = [[0.0, 20.0], [1.0, 21.0], [1.0, 20.0], [0.0, 21.0]]\n'
+    bowtie = "[[0.0, 20.0], [1.0, 21.0], [1.0, 20.0], [0.0, 21.0]]"
+    ob = f'[[obstacles]]\nkind = "polygon"\npoints = {bowtie}\n'
     code, err = check_lines(capsys, write(tmp_path, v2(BEND, BEND_QUERY, obstacles=ob)))
     assert code == 2 and len(err) == 1
     assert "obstacles[0].polygon.points: is not a simple polygon (Self-intersection" in err[0]
@@ -410,8 +411,21 @@ def test_sweeps_reach_into_lists(tmp_path):
     )
     assert [v.scene.obstacles[0].width for v in variants] == [1.0, 1.5, 2.0]
     assert [v.name for v in variants] == ["t[width=1]", "t[width=1.5]", "t[width=2]"]
+    # A key that follows the swept one, and a label for the variants' names.
+    follow = (
+        sweep + 'label = "w"\n[[sweep.follow]]\nkey = "obstacles.0.x"\nvalues = [2.5, 2.25, 2.0]\n'
+    )
+    variants = load_scenario_variants(
+        write(tmp_path, v2(BEND, BEND_QUERY, obstacles=ob, extra=follow), "f.toml")
+    )
+    assert [(o.width, o.x) for o in (v.scene.obstacles[0] for v in variants)] == [
+        (1.0, 2.5),
+        (1.5, 2.25),
+        (2.0, 2.0),
+    ]
+    assert [v.name for v in variants] == ["t[w=1]", "t[w=1.5]", "t[w=2]"]
     bad = v2(BEND, BEND_QUERY, obstacles=ob, extra=sweep.replace("obstacles.0", "obstacles.3"))
-    with pytest.raises(ScenarioError, match="sweep.key: no key 'obstacles.3.width'"):
+    with pytest.raises(ScenarioError, match=r"sweep: no key 'obstacles\.3\.width'"):
         load_scenario_variants(write(tmp_path, bad, "b.toml"))
 
 
