@@ -3,16 +3,33 @@
 ompl-rrtstar, ompl-rrtconnect, ompl-bitstar, ompl-prmstar,
 ompl-informedrrtstar and ompl-aorrtc share one implementation
 (OmplPlanner); each subclass only names its OMPL class and its defaults.
+The run frame (seeding, start and goal checks, collision checks, stats) is
+shared with the kinodynamic planner of planners/ompl_control.py.
 
-The configuration space. By default ("bounded-se2") a RealVectorStateSpace(3)
-over (x, y, yaw_scale_m * theta): x between the walls, y in the planning
-range, theta in [-theta_max, theta_max]. Scaling theta by a length (by
-default the footprint's reach) makes the space's Euclidean distance a
-measure of how far the outline moves, so OMPL's path-length objective trades
-metres against rotation the way the machine's outline does. Linear
-interpolation in this space is the motion the validator assumes between two
-poses. Option "reeds-shepp": ReedsSheppStateSpace(turning_radius_m), the
-heading limit enforced by the validity checks.
+The configuration space, parameter `space`:
+
+* "tracked" (the default): the machine's own motion. A motion a -> b is
+  turn-drive-turn: pivot at a to the heading of travel, drive straight
+  (forwards when the direction of travel lies within +-theta_max; backwards,
+  facing against the motion, when the motion model allows reversing and the
+  opposite direction lies within the limit), pivot to b's heading. A Python
+  MotionValidator accepts a motion only in that form, and the solution path
+  is returned as exactly those poses. The space is a RealVectorStateSpace(3)
+  over (x, y, yaw_scale_m * theta), not SE2: OMPL's SE2 samples headings
+  over the whole circle (nine in ten samples would break the heading limit),
+  a Python StateSpace's distance and interpolation are ignored by OMPL, and
+  with theta scaled by a length (by default the footprint's reach) the
+  Euclidean distance measures how far the outline moves. x is scaled too
+  (lateral_scale, see OmplParams), so that lateral steps, which the machine
+  can only make slowly, count as long. That distance is what the
+  path-length objective minimizes; it counts a pivot only through the
+  heading difference of the two states, not the pivots' full sweep.
+* "reeds-shepp": ReedsSheppStateSpace with the motion model's
+  min_turn_radius, the heading limit enforced by the validity checks. Needs
+  reversing (OMPL's Dubins space cannot reverse and breaks RRT-Connect).
+* "se2": the same RealVectorStateSpace(3) with linear motions in x, y and
+  theta: holonomic, the machine would slide. A reference only; its
+  motion_class() is HOLONOMIC.
 
 Collision checking. States are tested by CollisionChecker(scene, collision)
 one at a time (a Python callback per state). Motions go through a Python
@@ -25,18 +42,25 @@ MotionValidator that checks a whole edge in one go:
   |dp| + r |dtheta|), so the motion is accepted once the samples' clearance
   bubbles cover it, with a margin m (the problem's validate_step / 2, smaller
   if the start or goal is closer): every pose of an accepted motion keeps a
-  clearance above m, which is what makes the densified validation of the
-  interpolated path pass wherever its poses are placed.
+  clearance above m, which is what makes the validation of the returned
+  path pass wherever its poses are placed.
 * "sampled": the edge's poses spaced so that no outline point moves more than
-  problem.validate_step, checked in one batched call; the same poses that
-  the validator checks along each raw segment. The default with
+  problem.validate_step, checked in one batched call. The default with
   collision = "predictor", whose batched risk is cheap.
+
+Every motion of the returned path is checked again after the search: OMPL's
+checkAndRepair (inside the simplifiers) can leave unchecked states behind.
 
 Randomness. OMPL has one random generator per process that accepts its seed
 only before the first planner or sampler exists. The first plan() in a
 process seeds it with the problem's seed; later plans continue that stream
 and report stats["seeded"] = False (run seeded OMPL plans in fresh
 processes). OMPL's console output is switched off for every plan.
+
+Importing this module does not import OMPL: every OMPL object (the
+MotionValidator subclass included) is made inside a function, so that
+listing the planners stays cheap and no OMPL object outlives a plan (nanobind
+reports such objects as leaked at exit).
 """
 
 from __future__ import annotations
@@ -46,27 +70,28 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
-from ompl import base as ob
-from ompl import geometric as og
-from ompl import util as ou
 
-from tunnelbench.geometry import Scene, densify, wrap
+from tunnelbench.geometry import Scene, densify, motion_heading, wrap
 from tunnelbench.planners.base import (
+    HOLONOMIC,
+    MACHINE,
     CollisionChecker,
     Deadline,
     Planner,
     PlanResult,
     Problem,
+    Refusal,
     Status,
     check_start_goal,
+    collision_model_problem,
     register,
 )
 
-SPACES = ("bounded-se2", "reeds-shepp")
-COLLISION_MODELS = ("exact", "predictor")
+SPACES = ("tracked", "reeds-shepp", "se2")
+OMPL_COLLISION_MODELS = ("exact", "predictor")  # the grid model has no clearance or batch
 MOTION_CHECKS = ("auto", "certified", "sampled")
 
 _QUARTER = math.pi / 2
@@ -78,6 +103,12 @@ _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
 _MAX_CACHE = 200_000  # motion results remembered per plan
 _SPACING = 0.05  # first clearance samples along a motion, as a share of the machine length
+# A motion whose translation is below this share of the machine length is a
+# pivot only; it is 10x below geometry.motion's "still" tolerance, so that
+# what is a pivot here is a turn in place for the validator too.
+_STILL_FRACTION = 1e-7
+_SAME_HEADING = 1e-12  # rad: a smaller heading change needs no pivot
+_RAY_TOL = 1e-9  # relative tolerance of "on a shortest start-goal path" (AORRTC)
 
 
 # ----- the process-wide OMPL seed ---------------------------------------------
@@ -100,6 +131,8 @@ def seed_process(seed: int) -> tuple[bool, str]:
 
     seeded is True only for the first plan of a process whose seed OMPL took.
     """
+    from ompl import util as ou
+
     wanted = ompl_seed(seed)
     if _PROCESS_SEED:
         return False, (
@@ -114,20 +147,42 @@ def seed_process(seed: int) -> tuple[bool, str]:
 
 
 # ----- parameters -------------------------------------------------------------
+def check_collision_params(collision: str, motion_check: str) -> str:
+    """'' when the collision model and motion check go together, else the message."""
+    problem = collision_model_problem(collision, OMPL_COLLISION_MODELS)
+    if problem:
+        return problem
+    if motion_check not in MOTION_CHECKS:
+        choices = ", ".join(MOTION_CHECKS)
+        return f"motion_check must be one of {choices} (got {motion_check!r})"
+    if motion_check == "certified" and collision != "exact":
+        return "motion_check = 'certified' needs collision = 'exact' (it uses clearances)"
+    return ""
+
+
 @dataclass(frozen=True)
 class OmplParams:
     """Parameters common to every OMPL planner (the defaults in brackets).
 
-    space ["bounded-se2"]: "bounded-se2" (x, y, scaled theta, linear motions) or
-        "reeds-shepp" (Reeds-Shepp curves, heading limit in the checks).
+    space ["tracked"]: "tracked" (turn-drive-turn motions of the tracked
+        machine), "reeds-shepp" (Reeds-Shepp curves of the motion model's
+        min_turn_radius) or "se2" (linear motions: holonomic, a reference).
     collision ["exact"]: "exact" (python-fcl) or "predictor" (risk > T).
     motion_check ["auto"]: "certified" (clearance walk, exact only), "sampled"
         (batched poses at validate_step) or "auto" (certified for exact,
         sampled for predictor).
-    yaw_scale_m [0]: metres per radian of heading in the bounded-se2 distance;
-        0 means the footprint's reach.
-    turning_radius_m [0]: Reeds-Shepp turning radius; 0 means half the
-        machine's length.
+    yaw_scale_m [0]: metres per radian of heading in the distance of the
+        tracked and se2 spaces; 0 means the footprint's reach.
+    lateral_scale [0]: factor on lateral (x) displacement in the distance of
+        the tracked space; 0 means 3 / tan(theta_max) (8.2 at 20 degrees).
+        The machine drives only within theta_max of the tunnel axis, so a
+        sideways step costs it pivots and 1 / tan(theta_max) metres of travel
+        per metre. With x scaled by k the drivable directions fill a double
+        cone of half-angle atan(k tan(theta_max)) (72 degrees by default, 20
+        unscaled): the nearest tree node to a sample, or to the goal, is then
+        mostly one the machine can drive to. Measured on the eight paper
+        queries (3 seeds): RRT* and Informed RRT* solved 28 of 48 unscaled, 41
+        at k = 1 / tan(theta_max), 47 at k = 8 (the others were unaffected).
     simplify [true]: run OMPL's PathSimplifier on the solution.
     simplify_time_s [0.5]: most time the simplifier may take (it also stays
         within the budget).
@@ -135,11 +190,11 @@ class OmplParams:
         poses of the returned path (m); 0 means 1% of the machine's length.
     """
 
-    space: str = "bounded-se2"
+    space: str = "tracked"
     collision: str = "exact"
     motion_check: str = "auto"
     yaw_scale_m: float = 0.0
-    turning_radius_m: float = 0.0
+    lateral_scale: float = 0.0
     simplify: bool = True
     simplify_time_s: float = 0.5
     interpolate_step: float = 0.0
@@ -147,16 +202,10 @@ class OmplParams:
     def check(self) -> str:
         if self.space not in SPACES:
             return f"space must be one of {', '.join(SPACES)} (got {self.space!r})"
-        if self.collision not in COLLISION_MODELS:
-            return (
-                f"collision must be one of {', '.join(COLLISION_MODELS)} (got {self.collision!r})"
-            )
-        if self.motion_check not in MOTION_CHECKS:
-            choices = ", ".join(MOTION_CHECKS)
-            return f"motion_check must be one of {choices} (got {self.motion_check!r})"
-        if self.motion_check == "certified" and self.collision != "exact":
-            return "motion_check = 'certified' needs collision = 'exact' (it uses clearances)"
-        for name in ("yaw_scale_m", "turning_radius_m", "simplify_time_s", "interpolate_step"):
+        problem = check_collision_params(self.collision, self.motion_check)
+        if problem:
+            return problem
+        for name in ("yaw_scale_m", "lateral_scale", "simplify_time_s", "interpolate_step"):
             if getattr(self, name) < 0:
                 return f"{name} must be >= 0 (got {getattr(self, name)})"
         return ""
@@ -203,10 +252,104 @@ class OmplOptimizingTreeParams(OmplTreeParams):
         return _check_factor(self.cost_threshold_factor) or super().check()
 
 
+# ----- the tracked machine's motions (plain Python) -------------------------------
+def drive_heading(
+    a: np.ndarray, b: np.ndarray, theta_max: float, reverse: bool
+) -> tuple[float, int] | None:
+    """The heading the machine drives a -> b with, and +1 (forwards) or -1 (backwards).
+
+    Forwards when the direction of travel lies within +-theta_max; backwards
+    (facing against the motion) when reverse is allowed and the opposite
+    direction does; None when neither (at most one of them can hold while
+    theta_max < 90 degrees).
+    """
+    phi = float(motion_heading(np.asarray(b[:2], float) - np.asarray(a[:2], float)))
+    if abs(phi) <= theta_max:
+        return phi, 1
+    back = float(wrap(phi + math.pi))
+    if reverse and abs(back) <= theta_max:
+        return back, -1
+    return None
+
+
+def turn_drive_turn(
+    a: np.ndarray, b: np.ndarray, theta_max: float, reverse: bool, still: float
+) -> np.ndarray | None:
+    """The poses of the motion a -> b as the tracked machine drives it, or None.
+
+    [a, (a.xy, psi), (b.xy, psi), b]: pivot at a to the drive heading psi,
+    drive straight, pivot to b's heading. A pivot smaller than 1e-12 rad is
+    left out; when the translation is at most `still` (m) the motion is the
+    pivot [a, b]. None when the drive heading would break the heading limit
+    or needs reversing that is not allowed. Linear interpolation between
+    these poses is the motion: the drive has no slip, the pivots no
+    translation.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if math.hypot(b[0] - a[0], b[1] - a[1]) <= still:
+        return np.stack([a, b])
+    drive = drive_heading(a, b, theta_max, reverse)
+    if drive is None:
+        return None
+    psi = drive[0]
+    out = [a]
+    if abs(a[2] - psi) > _SAME_HEADING:
+        out.append(np.array([a[0], a[1], psi]))
+    if abs(b[2] - psi) > _SAME_HEADING:
+        out.append(np.array([b[0], b[1], psi]))
+    out.append(b)
+    return np.stack(out)
+
+
+def tracked_path(
+    waypoints: np.ndarray, theta_max: float, reverse: bool, still: float
+) -> np.ndarray:
+    """The turn-drive-turn poses through every waypoint, shared ends kept once.
+
+    Raises ValueError if a motion is not turn-drive-turn drivable (the
+    validator never accepts one).
+    """
+    waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
+    out = [waypoints[:1]]
+    for i, (a, b) in enumerate(itertools.pairwise(waypoints)):
+        poses = turn_drive_turn(a, b, theta_max, reverse, still)
+        if poses is None:
+            raise ValueError(f"motion {i} -> {i + 1} is not turn-drive-turn drivable")
+        out.append(poses[1:])
+    return np.concatenate(out)
+
+
+def _polyline_at(
+    poses: np.ndarray, reach: float
+) -> tuple[Callable[[np.ndarray], np.ndarray], float]:
+    """poses_at(u) along a polyline parametrized by the outline's motion bound, and its total.
+
+    u grows by |dp| + reach |dtheta| per segment, so no outline point moves
+    more than |u1 - u2| between the poses at u1 and u2.
+    """
+    delta = np.diff(poses, axis=0)
+    delta[:, 2] = wrap(delta[:, 2])
+    bound = np.hypot(delta[:, 0], delta[:, 1]) + reach * np.abs(delta[:, 2])
+    u = np.concatenate([[0.0], np.cumsum(bound)])
+
+    def poses_at(s: np.ndarray) -> np.ndarray:
+        j = np.clip(np.searchsorted(u, s, side="right") - 1, 0, len(bound) - 1)
+        span = bound[j]
+        t = np.where(span > 0, (s - u[j]) / np.where(span > 0, span, 1.0), 0.0)
+        return poses[j] + np.clip(t, 0.0, 1.0)[:, None] * delta[j]
+
+    return poses_at, float(u[-1])
+
+
 # ----- edge checks in Python (no OMPL objects) ----------------------------------
 @dataclass
-class _Geometry:
-    """What the checks need to know about one problem, in plain Python."""
+class EdgeChecks:
+    """The collision checks of one plan, in plain Python, and their counters.
+
+    Shared by the geometric planners (motions between two states) and the
+    kinodynamic one (its propagated states and its final path).
+    """
 
     scene: Scene
     checker: CollisionChecker
@@ -216,11 +359,16 @@ class _Geometry:
     step: float  # validate_step: most an outline point moves between sampled poses
     margin: float  # certified motions keep every pose's clearance above this
     spacing: float  # first spacing of clearance samples along a certified motion (m)
+    reverse: bool = True  # the motion model allows driving backwards
+    still: float = 0.0  # a translation up to this (m) is a pivot
     clearance_queries: int = 0
     motion_checks: int = 0
     state_checks: int = 0
+    heading_refusals: int = 0  # tracked motions whose drive heading breaks the limit
     refuse_after: float = math.inf  # perf_counter() time after which motions are refused
     refused: int = 0
+    goal_ray: Callable[[np.ndarray, np.ndarray], bool] | None = None  # see OmplAORRTC
+    ray_refusals: int = 0
     _motions: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = field(default_factory=dict)
 
     def clearances(self, poses: np.ndarray) -> np.ndarray:
@@ -237,6 +385,13 @@ class _Geometry:
             self.refused += 1
             return True
         return False
+
+    def on_goal_ray(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True (and counted) when goal_ray is set and refuses the motion a -> b."""
+        if self.goal_ray is None or not self.goal_ray(a, b):
+            return False
+        self.ray_refusals += 1
+        return True
 
     def certify(
         self, poses_at: Callable[[np.ndarray], np.ndarray], length: float, k: float
@@ -267,9 +422,26 @@ class _Geometry:
             c = np.concatenate([c, cm])[order]
         return False
 
-    def line_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the straight (linearly interpolated) motion a -> b is free."""
-        self.motion_checks += 1
+    def polyline_free(self, poses: np.ndarray) -> bool:
+        """Whether the motion along poses (linear interpolation) is free.
+
+        Certified: the clearance walk with the margin. Sampled: the poses that
+        the checker's densification at validate_step places, in one call.
+        """
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        if len(poses) < 2:
+            return self.state_free(tuple(poses[0]))
+        if self.certified:
+            poses_at, total = _polyline_at(poses, self.reach)
+            return self.certify(poses_at, total, 1.0)
+        return bool(self.checker.polylines_free(poses[None], self.step)[0])
+
+    def _cached(self, a: np.ndarray, b: np.ndarray, check: Callable[[], bool]) -> bool:
+        """check() for the motion a -> b, remembered for both directions.
+
+        The motion b -> a sweeps the same poses in reverse order, so its
+        collision verdict is the same.
+        """
         ka, kb = tuple(a.tolist()), tuple(b.tolist())
         key = (ka, kb) if ka <= kb else (kb, ka)
         known = self._motions.get(key)
@@ -277,18 +449,25 @@ class _Geometry:
             return known
         if self.refusing():
             return False
-        if self.certified:
-            d = b - a
-            d[2] = wrap(d[2])
-            move = math.hypot(d[0], d[1]) + self.reach * abs(d[2])
-            scale = 1.0 / move if move > 0 else 0.0
-            free = self.certify(lambda s: a + (s * scale)[:, None] * d, move, 1.0)
-        else:
-            free = bool(self.checker.motions_free(a, b, self.step)[0])
+        free = check()
         if len(self._motions) >= _MAX_CACHE:
             self._motions.clear()
         self._motions[key] = free
         return free
+
+    def line_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight (linearly interpolated) motion a -> b is free."""
+        self.motion_checks += 1
+        return self._cached(a, b, lambda: self.polyline_free(np.stack([a, b])))
+
+    def tracked_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the machine can drive a -> b as turn-drive-turn, free of collision."""
+        self.motion_checks += 1
+        poses = turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
+        if poses is None:
+            self.heading_refusals += 1
+            return False
+        return self._cached(a, b, lambda: self.polyline_free(poses))
 
     def curve_free(self, length: float, radius: float, poses_at: Callable) -> bool:
         """Whether a curve of arc length `length` is free and within the heading limit.
@@ -315,19 +494,126 @@ class _Geometry:
         return not bool(self.checker.blocked(poses_at(np.linspace(0.0, length, n + 1))).any())
 
 
-class _MotionValidator(ob.MotionValidator):
-    """Delegates checkMotion to a Python function of two OMPL states.
+# ----- the run frame shared by every OMPL planner -----------------------------------
+@dataclass
+class OmplRun:
+    """One plan's bookkeeping: deadline, checks, stats and notes.
 
-    It must not hold the SpaceInformation: that would make a reference cycle
-    through C++ that Python cannot collect (nanobind reports it at exit).
+    open() builds it, refusal() runs the start/goal checks and seeds OMPL,
+    result() packs the PlanResult with the counters in the stats.
     """
 
-    def __init__(self, si: ob.SpaceInformation, fn: Callable[[Any, Any], bool]) -> None:
-        super().__init__(si)
-        self._fn = fn
+    problem: Problem
+    deadline: Deadline
+    checker: CollisionChecker
+    edges: EdgeChecks
+    stats: dict[str, Any]
+    notes: list[str] = field(default_factory=list)
 
-    def checkMotion(self, a: Any, b: Any) -> bool:
-        return bool(self._fn(a, b))
+    @classmethod
+    def open(cls, problem: Problem, collision: str, motion_check: str) -> OmplRun:
+        """Start the clock, switch OMPL's console output off, set up the checks."""
+        from ompl import util as ou
+
+        deadline = Deadline(problem.time_budget_s)
+        ou.setLogLevel(ou.LOG_NONE)
+        scene = problem.scene
+        fp = scene.footprint
+        checker = CollisionChecker(scene, collision)
+        certified = motion_check == "certified" or (motion_check == "auto" and collision == "exact")
+        edges = EdgeChecks(
+            scene=scene,
+            checker=checker,
+            certified=certified,
+            reach=fp.reach,
+            theta_max=problem.theta_max,
+            step=problem.validate_step,
+            margin=problem.validate_step / 2,
+            spacing=_SPACING * fp.length,
+            reverse=problem.motion.reverse,
+            still=_STILL_FRACTION * fp.length,
+        )
+        stats: dict[str, Any] = {
+            "expansions": 0,
+            "collision_checks": 0,
+            "search_time_s": 0.0,
+            "smoothing_time_s": 0.0,
+            "seeded": False,
+            "ompl_seed": ompl_seed(problem.seed),
+        }
+        return cls(problem, deadline, checker, edges, stats)
+
+    def refusal(self) -> Refusal | None:
+        """Why the query is not planned, or None; then OMPL is seeded and the margin set.
+
+        Seeded here, after the cheap checks and before any OMPL planner exists.
+        """
+        problem = self.problem
+        refused = check_start_goal(problem, self.checker)
+        if refused:
+            return refused
+        outside = _outside(problem)
+        if outside:
+            return Refusal(Status.INVALID_QUERY, outside)
+        self.stats["seeded"], note = seed_process(problem.seed)
+        if note:
+            self.notes.append(note)
+        edges = self.edges
+        if edges.certified:
+            ends = edges.clearances(np.array([problem.start, problem.goal]))
+            edges.margin = min(edges.margin, float(ends.min()) / 2.5)
+        self.stats["margin_m"] = edges.margin if edges.certified else 0.0
+        return None
+
+    def result(self, status: Status, path: np.ndarray | None, message: str = "") -> PlanResult:
+        edges = self.edges
+        self.stats["collision_checks"] = self.checker.checks + edges.clearance_queries
+        self.stats["clearance_queries"] = edges.clearance_queries
+        self.stats["motion_checks"] = edges.motion_checks
+        self.stats["state_checks"] = edges.state_checks
+        text = "; ".join([m for m in (message, *self.notes) if m])
+        return PlanResult(status, path, dict(self.stats), text)
+
+
+def post_s(budget_s: float) -> float:
+    """Time kept for the final re-check and interpolation of a path."""
+    return min(0.25 * budget_s, _POST_S + _POST_FRACTION * budget_s)
+
+
+def timed_out(status_text: str, deadline: Deadline, reserve: float) -> bool:
+    """Whether a search without an exact solution ran out of time (else it failed)."""
+    return status_text in ("Timeout", "Approximate solution") or (
+        deadline.remaining() <= reserve + 1e-3
+    )
+
+
+def _outside(problem: Problem) -> str:
+    """Why the start or goal lies outside the planning bounds, or ''."""
+    half = problem.scene.tunnel.width / 2
+    lo, hi = problem.scene.tunnel.y_range
+    out = []
+    for name, pose in (("start", problem.start), ("goal", problem.goal)):
+        if not (abs(pose[0]) < half and lo <= pose[1] <= hi):
+            out.append(f"{name} lies outside the planning range")
+    return "; ".join(out)
+
+
+def _model_refusal(space: str, problem: Problem) -> Refusal | None:
+    """A failed Refusal when the space needs a motion the model forbids."""
+    motion = problem.motion
+    if space == "tracked" and not motion.pivot:
+        return Refusal(
+            Status.FAILED,
+            "space 'tracked' turns in place and the motion model forbids pivots "
+            "(use space = 'reeds-shepp')",
+        )
+    if space == "reeds-shepp" and not motion.reverse:
+        return Refusal(
+            Status.FAILED,
+            "space 'reeds-shepp' drives backwards and the motion model forbids reversing "
+            "(OMPL's Dubins space breaks RRT-Connect, so it is not offered)",
+        )
+    return None
 
 
 # ----- the shared implementation ------------------------------------------------
@@ -337,9 +623,20 @@ class _Setup:
 
     space: str
     yaw_scale: float
+    lateral_scale: float  # 1 except in the tracked space
     radius: float
     interpolate_step: float
     budget_s: float
+
+
+class _Space(NamedTuple):
+    """The OMPL objects of one plan and the converters between states and poses."""
+
+    si: Any
+    to_pose: Callable[[Any], tuple[float, float, float]]
+    set_state: Callable[[Any, tuple[float, float, float]], None]
+    motion: Callable[[Any, Any], bool]  # the validator's test of a -> b
+    rs_helper: Any  # (space, scratch state) for Reeds-Shepp interpolation, else None
 
 
 class OmplPlanner(Planner):
@@ -356,8 +653,15 @@ class OmplPlanner(Planner):
     # Share of the budget kept back from solve() for work the OMPL planner does
     # after its termination condition has fired.
     overrun_fraction: ClassVar[float] = 0.0
+    # Refuse, during solve(), motions into the goal from a state on a shortest
+    # start-goal path (AORRTC, see OmplAORRTC).
+    refuse_goal_ray: ClassVar[bool] = False
 
     Params = OmplParams
+
+    def motion_class(self) -> str:
+        """HOLONOMIC for the se2 reference (it slides), MACHINE otherwise."""
+        return HOLONOMIC if self.params.space == "se2" else MACHINE
 
     # --- hooks ---------------------------------------------------------------
     def configure(self, planner: Any) -> None:
@@ -369,276 +673,327 @@ class OmplPlanner(Planner):
     def cost_factor(self) -> float:
         return getattr(self.params, "cost_threshold_factor", 0.0)
 
-    def expansions(self, planner: Any, si: Any, geo: _Geometry) -> int:
+    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
         """Vertices (tree nodes or milestones) in the planner's data."""
+        from ompl import base as ob
+
         data = ob.PlannerData(si)
         planner.getPlannerData(data)
         return int(data.numVertices())
 
     # --- plan ------------------------------------------------------------------
     def plan(self, problem: Problem) -> PlanResult:
-        deadline = Deadline(problem.time_budget_s)
-        ou.setLogLevel(ou.LOG_NONE)
         p = self.params
-        scene = problem.scene
-        fp = scene.footprint
-        checker = CollisionChecker(scene, p.collision)
-        stats: dict[str, Any] = {
-            "expansions": 0,
-            "collision_checks": 0,
-            "search_time_s": 0.0,
-            "smoothing_time_s": 0.0,
-            "seeded": False,
-            "ompl_seed": ompl_seed(problem.seed),
-        }
-        notes: list[str] = []
-        certified = p.motion_check == "certified" or (
-            p.motion_check == "auto" and p.collision == "exact"
-        )
-        geo = _Geometry(
-            scene=scene,
-            checker=checker,
-            certified=certified,
-            reach=fp.reach,
-            theta_max=problem.theta_max,
-            step=problem.validate_step,
-            margin=problem.validate_step / 2,
-            spacing=_SPACING * fp.length,
-        )
-
-        def done(status: Status, path: np.ndarray | None, message: str = "") -> PlanResult:
-            stats["collision_checks"] = checker.checks + geo.clearance_queries
-            stats["clearance_queries"] = geo.clearance_queries
-            stats["motion_checks"] = geo.motion_checks
-            stats["state_checks"] = geo.state_checks
-            text = "; ".join([m for m in (message, *notes) if m])
-            return PlanResult(status, path, dict(stats), text)
-
-        refused = check_start_goal(problem, checker)
+        run = OmplRun.open(problem, p.collision, p.motion_check)
+        refused = _model_refusal(p.space, problem) or run.refusal()
         if refused:
-            return done(refused.status, None, refused.message)
-        outside = _outside(problem)
-        if outside:
-            return done(Status.INVALID_QUERY, None, outside)
-        # Seeded here, after the cheap checks and before any OMPL planner exists.
-        stats["seeded"], note = seed_process(problem.seed)
-        if note:
-            notes.append(note)
-        if certified:
-            ends = geo.clearances(np.array([problem.start, problem.goal]))
-            geo.margin = min(geo.margin, float(ends.min()) / 2.5)
+            return run.result(refused.status, None, refused.message)
+        fp = problem.scene.footprint
         setup = _Setup(
             space=p.space,
             yaw_scale=p.yaw_scale_m or fp.reach,
-            radius=p.turning_radius_m or fp.length / 2,
+            lateral_scale=(p.lateral_scale or 3.0 / math.tan(problem.theta_max))
+            if p.space == "tracked"
+            else 1.0,
+            radius=problem.motion.min_turn_radius,
             interpolate_step=p.interpolate_step or 0.01 * fp.length,
             budget_s=problem.time_budget_s,
         )
-        stats["margin_m"] = geo.margin if certified else 0.0
-        status, path, message = self._solve(problem, setup, geo, deadline, stats)
-        return done(status, path, message)
+        status, path, message = self._solve(problem, setup, run)
+        return run.result(status, path, message)
+
+    def _reserve(self, budget_s: float) -> float:
+        """Time kept back from solve(): the simplification of an optimizing
+        planner's path (RRT-Connect stops at its first path, so it may search
+        on and leave the simplifier whatever remains), or (when longer) what
+        the OMPL planner itself may run past its termination condition."""
+        p = self.params
+        optimizing = hasattr(p, "cost_threshold_factor")
+        simplify_s = min(p.simplify_time_s, 0.25 * budget_s) if p.simplify and optimizing else 0.0
+        return max(simplify_s, self.overrun_fraction * budget_s) + post_s(budget_s)
 
     def _solve(
-        self,
-        problem: Problem,
-        setup: _Setup,
-        geo: _Geometry,
-        deadline: Deadline,
-        stats: dict[str, Any],
+        self, problem: Problem, setup: _Setup, run: OmplRun
     ) -> tuple[Status, np.ndarray | None, str]:
         """Everything that touches OMPL objects; they all die when this returns."""
-        p = self.params
-        rs = setup.space == "reeds-shepp"
-        space, to_pose, set_state = _make_space(problem, setup)
-        si = ob.SpaceInformation(space)
-
-        def valid(state: Any) -> bool:
-            pose = to_pose(state)
-            if abs(pose[2]) > geo.theta_max:
-                return False
-            return geo.state_free(pose)
-
-        si.setStateValidityChecker(valid)
-        if rs:
-            helper_space = ob.ReedsSheppStateSpace(setup.radius)
-            helper_si = ob.SpaceInformation(helper_space)
-            scratch = helper_si.allocState()
-
-            def motion(a: Any, b: Any) -> bool:
-                length = helper_space.distance(a, b)
-
-                def poses_at(s: np.ndarray) -> np.ndarray:
-                    out = np.empty((len(s), 3))
-                    for i, arc in enumerate(s.tolist()):
-                        helper_space.interpolate(a, b, min(1.0, arc / length), scratch)
-                        out[i] = to_pose(scratch)
-                    return out
-
-                return geo.curve_free(length, setup.radius, poses_at)
-        else:
-
-            def motion(a: Any, b: Any) -> bool:
-                return geo.line_free(np.array(to_pose(a)), np.array(to_pose(b)))
-
-        si.setMotionValidator(_MotionValidator(si, motion))
-        extent = space.getMaximumExtent()
-        si.setStateValidityCheckingResolution(min(0.01, problem.validate_step / extent))
-        si.setup()
-
-        start, goal = si.allocState(), si.allocState()
-        set_state(start, problem.start)
-        set_state(goal, problem.goal)
-        pdef = ob.ProblemDefinition(si)
-        pdef.setStartAndGoalStates(start, goal, 1e-9 * extent)
-        objective = ob.PathLengthOptimizationObjective(si)
-        straight = si.distance(start, goal)
-        factor = self.cost_factor()
-        threshold = factor * straight if factor > 0 else 0.0
-        if threshold > 0:
-            objective.setCostThreshold(ob.Cost(threshold))
-        pdef.setOptimizationObjective(objective)
-        stats["cost_threshold"] = threshold
-        stats["straight_cost"] = straight
-
-        # Kept back from solve(): the simplification of an optimizing planner's
-        # path (RRT-Connect stops at its first path, so it may search on and
-        # leave the simplifier whatever remains), or (when longer) what the OMPL
-        # planner itself may run past its termination condition.
-        optimizing = hasattr(p, "cost_threshold_factor")
-        simplify_s = min(p.simplify_time_s, 0.25 * setup.budget_s) if p.simplify else 0.0
-        simplify_s = simplify_s if optimizing else 0.0
-        reserve = max(simplify_s, self.overrun_fraction * setup.budget_s) + _post_s(setup.budget_s)
+        sp = _space_information(problem, setup, run.edges)
+        pdef, threshold = _problem_definition(sp, problem, self.cost_factor(), run.stats)
+        reserve = self._reserve(setup.budget_s)
         t0 = time.perf_counter()
-        planner = None
-        if self.ompl_class == "AORRTC" and si.checkMotion(start, goal):
-            # AORRTC 2.0.1 returns INVALID_GOAL with a zero-length path whenever
-            # the straight start-goal motion is free (its first connect joins the
-            # goal tree to itself); that motion is then the optimum, so take it.
-            pdef.addSolutionPath(og.PathGeometric(si, start, goal), False, 0.0, "straight-line")
-            stats["shortcut"] = "straight-line"
-            status_text, exact = "Exact solution", True
-        else:
-            planner = getattr(og, self.ompl_class)(si)
-            self.configure(planner)
-            planner.setProblemDefinition(pdef)
-            planner.setup()
-            solve_s = deadline.remaining() - reserve
-            if solve_s <= 0:
-                status_text, exact = "no time left to solve", False
-            else:
-                ptc = ob.timedPlannerTerminationCondition(solve_s)
-                if self.ompl_class == "AORRTC" and threshold > 0:
-                    # AORRTC overwrites the objective's threshold with its own
-                    # best cost, so stop it from outside.
-                    def good_enough() -> bool:
-                        return (
-                            pdef.hasExactSolution() and pdef.getSolutionPath().length() <= threshold
-                        )
-
-                    ptc = ob.plannerOrTerminationCondition(
-                        ptc, ob.PlannerTerminationCondition(good_enough)
-                    )
-                result = planner.solve(ptc)
-                del ptc
-                status_text = result.asString()
-                exact = result == ob.PlannerStatus.EXACT_SOLUTION and pdef.hasExactSolution()
-            stats["expansions"] = self.expansions(planner, si, geo)
-            if hasattr(planner, "numIterations"):
-                stats["iterations"] = planner.numIterations()
-        stats["search_time_s"] = time.perf_counter() - t0
-        stats["planner_status"] = status_text
-        stats["approximate"] = bool(not exact and pdef.hasApproximateSolution())
+        status_text, exact = self._search(sp, pdef, threshold, reserve, setup, run)
+        run.stats["search_time_s"] = time.perf_counter() - t0
+        run.stats["planner_status"] = status_text
+        run.stats["approximate"] = bool(not exact and pdef.hasApproximateSolution())
         if not exact:
-            timed_out = status_text in ("Timeout", "Approximate solution") or (
-                deadline.remaining() <= reserve + 1e-3
+            status = (
+                Status.TIMEOUT if timed_out(status_text, run.deadline, reserve) else Status.FAILED
             )
-            status = Status.TIMEOUT if timed_out else Status.FAILED
             return status, None, f"OMPL: {status_text} (no exact solution)"
+        chosen = self._checked_solution(sp, pdef, setup, run)
+        if chosen is None:
+            return Status.FAILED, None, "the solution path failed its re-check"
+        return _finish(_returned_poses(chosen, sp, problem, setup, run), run.edges)
 
+    def _search(
+        self, sp: _Space, pdef: Any, threshold: float, reserve: float, setup: _Setup, run: OmplRun
+    ) -> tuple[str, bool]:
+        """Run the OMPL planner; (its status text, whether it found an exact solution).
+
+        Past the solve's deadline (plus what the planner may overrun) every
+        motion is refused, so that an inner loop that does not look at the
+        termination condition (AORRTC's connect, which can spin forever once
+        its best cost equals the start-goal distance) still ends.
+        """
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        planner = getattr(og, self.ompl_class)(sp.si)
+        self.configure(planner)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        solve_s = run.deadline.remaining() - reserve
+        if solve_s <= 0:
+            return "no time left to solve", False
+        ptc = ob.timedPlannerTerminationCondition(solve_s)
+        if self.ompl_class == "AORRTC" and threshold > 0:
+            # AORRTC overwrites the objective's threshold with its own best
+            # cost, so stop it from outside.
+            def good_enough() -> bool:
+                return pdef.hasExactSolution() and pdef.getSolutionPath().length() <= threshold
+
+            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(good_enough))
+        edges = run.edges
+        overrun = self.overrun_fraction * run.problem.time_budget_s
+        edges.refuse_after = time.perf_counter() + solve_s + overrun
+        if self.refuse_goal_ray:
+            edges.goal_ray = _goal_ray_test(run.problem, setup, sp.rs_helper)
+        try:
+            result = planner.solve(ptc)
+        finally:
+            edges.refuse_after = math.inf
+            edges.goal_ray = None
+        del ptc
+        run.stats["refused_motions"] = edges.refused
+        if self.refuse_goal_ray:
+            run.stats["goal_ray_refusals"] = edges.ray_refusals
+        run.stats["expansions"] = self.expansions(planner, sp.si, edges)
+        if hasattr(planner, "numIterations"):
+            run.stats["iterations"] = planner.numIterations()
+        status_text = result.asString()
+        exact = result == ob.PlannerStatus.EXACT_SOLUTION and pdef.hasExactSolution()
+        return status_text, bool(exact)
+
+    def _checked_solution(self, sp: _Space, pdef: Any, setup: _Setup, run: OmplRun) -> Any:
+        """The simplified solution, else the raw one, whichever passes a re-check of
+        every motion with the validator; None if neither does."""
+        from ompl import geometric as og
+
+        p, stats = self.params, run.stats
         raw_path = og.PathGeometric(pdef.getSolutionPath())
         stats["solution_cost"] = raw_path.length()
         stats["raw_waypoints"] = raw_path.getStateCount()
         candidates = [("raw", raw_path)]
         t1 = time.perf_counter()
         if p.simplify and raw_path.getStateCount() > 2:
-            cap = min(p.simplify_time_s, deadline.remaining() - _post_s(setup.budget_s))
+            cap = min(p.simplify_time_s, run.deadline.remaining() - post_s(setup.budget_s))
             if cap > 0:
                 path = og.PathGeometric(raw_path)
-                _simplify(path, si, geo, cap)
+                _simplify(path, sp.si, run.edges, cap)
                 candidates.insert(0, ("simplified", path))
         stats["smoothing_time_s"] = time.perf_counter() - t1
-        stats["refused_motions"] = geo.refused
-        # Re-check the chosen path's motions: OMPL's checkAndRepair (inside the
-        # simplifiers) overwrites states with unchecked samples when a repair
-        # fails, so a path is trusted only after this.
-        checked = (
-            (label, path)
-            for label, path in candidates
-            if all(motion(a, b) for a, b in itertools.pairwise(path.getStates()))
-        )
-        chosen = next(checked, None)
-        if chosen is None:
-            return Status.FAILED, None, "the solution path failed its re-check"
-        label, path = chosen
-        stats["returned"] = label
-        stats["simplified_cost"] = path.length()
-        waypoints = _waypoints(path, to_pose)
-        stats["waypoints"] = len(waypoints)
-        if rs:
-            dense = _rs_interpolate(path, helper_space, scratch, to_pose, setup, geo)
-        else:
-            dense = densify(waypoints, geo.reach, setup.interpolate_step)
-        dense[0] = problem.start
-        dense[-1] = problem.goal
-        return self._finish(dense, waypoints, rs, geo)
-
-    def _finish(
-        self, dense: np.ndarray, waypoints: np.ndarray, rs: bool, geo: _Geometry
-    ) -> tuple[Status, np.ndarray | None, str]:
-        """The returned path, checked where its construction does not prove it valid.
-
-        The waypoints' motions have just been checked. Certified motions keep a
-        margin of clearance that covers the linear subdivision and the chords of
-        Reeds-Shepp curves; sampled ones were checked at the very poses the
-        validator densifies the waypoints to, so a subdivided path is re-checked
-        and the waypoints themselves are the fallback.
-        """
-        if geo.certified:
-            return Status.SOLVED, dense, ""
-        if bool(geo.checker.motions_free(dense[:-1], dense[1:], geo.step).all()):
-            return Status.SOLVED, dense, ""
-        if not rs:
-            return Status.SOLVED, waypoints, "interpolated path failed its check; raw waypoints"
-        return Status.FAILED, None, "the interpolated Reeds-Shepp path failed its check"
+        for label, path in candidates:
+            if all(sp.motion(a, b) for a, b in itertools.pairwise(path.getStates())):
+                stats["returned"] = label
+                stats["simplified_cost"] = path.length()
+                return path
+        return None
 
 
 # ----- OMPL space helpers ---------------------------------------------------------
-def _post_s(budget_s: float) -> float:
-    """Time kept for the final re-check and interpolation of a path."""
-    return min(0.25 * budget_s, _POST_S + _POST_FRACTION * budget_s)
+def _validator_class() -> type:
+    """The Python MotionValidator: checkMotion delegates to a function of two states.
+
+    Made here, not at import, so that importing this module does not import
+    OMPL. It must not hold the SpaceInformation: that would make a reference
+    cycle through C++ that Python cannot collect (nanobind reports it at exit).
+    """
+    from ompl import base as ob
+
+    class _MotionValidator(ob.MotionValidator):
+        def __init__(self, si: Any, fn: Callable[[Any, Any], bool]) -> None:
+            super().__init__(si)
+            self._fn = fn
+
+        def checkMotion(self, a: Any, b: Any) -> bool:
+            return bool(self._fn(a, b))
+
+    return _MotionValidator
 
 
-def _outside(problem: Problem) -> str:
-    """Why the start or goal lies outside the planning bounds, or ''."""
+def _space_information(problem: Problem, setup: _Setup, edges: EdgeChecks) -> _Space:
+    """The SpaceInformation with its validity checker and motion validator."""
+    from ompl import base as ob
+
+    space, to_pose, set_state = _make_space(problem, setup)
+    si = ob.SpaceInformation(space)
+
+    def valid(state: Any) -> bool:
+        pose = to_pose(state)
+        if abs(pose[2]) > edges.theta_max:
+            return False
+        return edges.state_free(pose)
+
+    si.setStateValidityChecker(valid)
+    rs_helper = None
+    if setup.space == "reeds-shepp":
+        # A second Reeds-Shepp space for interpolation and distances in the
+        # validator: one that the validator may hold without holding si.
+        helper_space = ob.ReedsSheppStateSpace(setup.radius)
+        helper_si = ob.SpaceInformation(helper_space)
+        rs_helper = _RSHelper(helper_space, *(helper_si.allocState() for _ in range(3)))
+        motion = _rs_motion(rs_helper, to_pose, setup.radius, edges)
+    else:
+        free = edges.tracked_free if setup.space == "tracked" else edges.line_free
+
+        def motion(a: Any, b: Any) -> bool:
+            pa, pb = np.array(to_pose(a)), np.array(to_pose(b))
+            return not edges.on_goal_ray(pa, pb) and free(pa, pb)
+
+    si.setMotionValidator(_validator_class()(si, motion))
+    extent = space.getMaximumExtent()
+    si.setStateValidityCheckingResolution(min(0.01, problem.validate_step / extent))
+    si.setup()
+    return _Space(si, to_pose, set_state, motion, rs_helper)
+
+
+class _RSHelper(NamedTuple):
+    """A Reeds-Shepp space apart from the plan's SpaceInformation, and scratch states."""
+
+    space: Any
+    scratch: Any
+    p: Any
+    q: Any
+
+
+def _rs_motion(
+    rs: _RSHelper, to_pose: Callable, radius: float, edges: EdgeChecks
+) -> Callable[[Any, Any], bool]:
+    """The validator's test of a Reeds-Shepp curve between two states."""
+    helper_space, scratch = rs.space, rs.scratch
+
+    def motion(a: Any, b: Any) -> bool:
+        if edges.on_goal_ray(np.array(to_pose(a)), np.array(to_pose(b))):
+            return False
+        length = helper_space.distance(a, b)
+
+        def poses_at(s: np.ndarray) -> np.ndarray:
+            out = np.empty((len(s), 3))
+            for i, arc in enumerate(s.tolist()):
+                helper_space.interpolate(a, b, min(1.0, arc / length), scratch)
+                out[i] = to_pose(scratch)
+            return out
+
+        return edges.curve_free(length, radius, poses_at)
+
+    return motion
+
+
+def _goal_ray_test(
+    problem: Problem, setup: _Setup, rs: _RSHelper | None
+) -> Callable[[np.ndarray, np.ndarray], bool]:
+    """Whether a motion a -> b runs into the goal from a state on a shortest start-goal path.
+
+    In the space's own distance d: b is the goal and d(g, a) + d(a, s) =
+    d(g, s), up to a relative 1e-9. The straight (or Reeds-Shepp) connection
+    from the goal towards the start makes such motions; see OmplAORRTC.
+    """
+    start, goal = np.asarray(problem.start, float), np.asarray(problem.goal, float)
+    if rs is None:
+        weight = np.array([setup.lateral_scale, 1.0, setup.yaw_scale])
+
+        def dist(p: np.ndarray, q: np.ndarray) -> float:
+            return float(np.linalg.norm((q - p) * weight))
+    else:
+
+        def dist(p: np.ndarray, q: np.ndarray) -> float:
+            for state, pose in ((rs.p, p), (rs.q, q)):
+                state.setX(float(pose[0]))
+                state.setY(float(pose[1]))
+                state.setYaw(float(wrap(pose[2] + _QUARTER)))
+            return float(rs.space.distance(rs.p, rs.q))
+
+    whole = dist(goal, start)
+    tol = _RAY_TOL * max(whole, 1.0)
+
+    def on_ray(a: np.ndarray, b: np.ndarray) -> bool:
+        if dist(b, goal) > tol:
+            return False
+        return dist(goal, a) + dist(a, start) <= whole + tol
+
+    return on_ray
+
+
+def _problem_definition(
+    sp: _Space, problem: Problem, factor: float, stats: dict[str, Any]
+) -> tuple[Any, float]:
+    """The ProblemDefinition (start, goal, path-length objective) and its cost threshold."""
+    from ompl import base as ob
+
+    si = sp.si
+    start, goal = si.allocState(), si.allocState()
+    sp.set_state(start, problem.start)
+    sp.set_state(goal, problem.goal)
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(start, goal, 1e-9 * si.getMaximumExtent())
+    objective = ob.PathLengthOptimizationObjective(si)
+    straight = si.distance(start, goal)
+    threshold = factor * straight if factor > 0 else 0.0
+    if threshold > 0:
+        objective.setCostThreshold(ob.Cost(threshold))
+    pdef.setOptimizationObjective(objective)
+    stats["cost_threshold"] = threshold
+    stats["straight_cost"] = straight
+    return pdef, threshold
+
+
+def x_bounds(problem: Problem) -> tuple[float, float]:
+    """The lateral range of poses whose footprint fits between the walls at some heading.
+
+    At heading theta the outline reaches L(theta) towards the left wall and
+    R(theta) towards the right one; a free pose has -W/2 + L < x < W/2 - R, so
+    x lies in [-W/2 + min L, W/2 - min R] over |theta| <= theta_max. The
+    minima come from a fine grid of headings, widened by the most the extents
+    can change between grid points (reach x grid step), so no free pose is
+    left out. Samples outside this band would all be invalid.
+    """
     half = problem.scene.tunnel.width / 2
-    lo, hi = problem.scene.tunnel.y_range
-    out = []
-    for name, pose in (("start", problem.start), ("goal", problem.goal)):
-        if not (abs(pose[0]) < half and lo <= pose[1] <= hi):
-            out.append(f"{name} lies outside the planning range")
-    return "; ".join(out)
+    fp = problem.scene.footprint
+    theta = np.linspace(-problem.theta_max, problem.theta_max, 721)
+    fwd, left = fp.key_points[:, 0], fp.key_points[:, 1]
+    x_off = -np.sin(theta)[:, None] * fwd - np.cos(theta)[:, None] * left  # (T, 9)
+    slack = fp.reach * (theta[1] - theta[0])
+    lo = -half + float((-x_off).max(axis=1).min()) - slack
+    hi = half - float(x_off.max(axis=1).min()) + slack
+    if lo >= hi:  # the machine does not fit: the start check refuses the query
+        return -half, half
+    return max(lo, -half), min(hi, half)
 
 
 def _make_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callable]:
-    """The OMPL state space with its bounds, and state <-> pose converters."""
-    tunnel = problem.scene.tunnel
-    half = tunnel.width / 2
-    lo, hi = tunnel.y_range
+    """The OMPL state space with its bounds, and state <-> pose converters.
+
+    x is bounded by x_bounds() (where the footprint fits between the walls),
+    y by the scenario's planning range, theta by the heading limit.
+    """
+    from ompl import base as ob
+
+    x_lo, x_hi = x_bounds(problem)
+    lo, hi = problem.scene.tunnel.y_range
     if setup.space == "reeds-shepp":
         space = ob.ReedsSheppStateSpace(setup.radius)
         bounds = ob.RealVectorBounds(2)
-        bounds.setLow(0, -half)
-        bounds.setHigh(0, half)
+        bounds.setLow(0, x_lo)
+        bounds.setHigh(0, x_hi)
         bounds.setLow(1, lo)
         bounds.setHigh(1, hi)
         space.setBounds(bounds)
@@ -653,27 +1008,27 @@ def _make_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callabl
             s.setYaw(float(wrap(pose[2] + _QUARTER)))
 
         return space, to_pose, set_state
-    scale = setup.yaw_scale
+    k, scale = setup.lateral_scale, setup.yaw_scale
     yaw = problem.theta_max * scale
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
-    for i, (low, high) in enumerate(((-half, half), (lo, hi), (-yaw, yaw))):
+    for i, (low, high) in enumerate(((k * x_lo, k * x_hi), (lo, hi), (-yaw, yaw))):
         bounds.setLow(i, low)
         bounds.setHigh(i, high)
     space.setBounds(bounds)
 
     def to_pose_rv(s: Any) -> tuple[float, float, float]:
-        return (s[0], s[1], s[2] / scale)
+        return (s[0] / k, s[1], s[2] / scale)
 
     def set_state_rv(s: Any, pose: tuple[float, float, float]) -> None:
-        s[0] = float(pose[0])
+        s[0] = float(pose[0]) * k
         s[1] = float(pose[1])
         s[2] = float(pose[2]) * scale
 
     return space, to_pose_rv, set_state_rv
 
 
-def _simplify(path: Any, si: Any, geo: _Geometry, seconds: float) -> None:
+def _simplify(path: Any, si: Any, edges: EdgeChecks, seconds: float) -> None:
     """Shorten and smooth path in place with OMPL's PathSimplifier, for at most seconds.
 
     The steps of PathSimplifier.simplify (shortcuts, B-spline smoothing, vertex
@@ -684,12 +1039,14 @@ def _simplify(path: Any, si: Any, geo: _Geometry, seconds: float) -> None:
     checkAndRepair() would overwrite states with unchecked samples if a check
     were refused.
     """
+    from ompl import geometric as og
+
     simplifier = og.PathSimplifier(si)
-    geo.refuse_after = time.perf_counter() + seconds
+    edges.refuse_after = time.perf_counter() + seconds
     try:
         for _ in range(_SIMPLIFY_ROUNDS):
             for _ in range(6):
-                if not simplifier.partialShortcutPath(path) or geo.refusing():
+                if not simplifier.partialShortcutPath(path) or edges.refusing():
                     break
             simplifier.smoothBSpline(path, 3, path.length() / 100.0)
             more = simplifier.reduceVertices(path)
@@ -698,18 +1055,65 @@ def _simplify(path: Any, si: Any, geo: _Geometry, seconds: float) -> None:
                 if not more:
                     break
                 more = simplifier.reduceVertices(path)
-            if not more or geo.refusing():
+            if not more or edges.refusing():
                 break
     finally:
-        geo.refuse_after = math.inf
+        edges.refuse_after = math.inf
 
 
-def _waypoints(path: Any, to_pose: Callable) -> np.ndarray:
-    return np.array([to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
+class _Returned(NamedTuple):
+    dense: np.ndarray  # the returned path
+    corners: np.ndarray  # the poses the validator checked (before subdivision)
+    subdivided: bool  # dense subdivides corners linearly (the same motion)
+
+
+def _returned_poses(
+    path: Any, sp: _Space, problem: Problem, setup: _Setup, run: OmplRun
+) -> _Returned:
+    """The poses of the checked solution path, as the validator accepted its motions.
+
+    tracked: the turn-drive-turn poses of every motion; se2: the waypoints;
+    both subdivided linearly (the same motion) to interpolate_step.
+    reeds-shepp: poses along the curves.
+    """
+    edges = run.edges
+    waypoints = np.array([sp.to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
+    run.stats["waypoints"] = len(waypoints)
+    if setup.space == "reeds-shepp":
+        run.stats["turn_radius_m"] = setup.radius
+        dense = _rs_interpolate(path, sp.rs_helper, sp.to_pose, setup, edges)
+        dense[0], dense[-1] = problem.start, problem.goal
+        return _Returned(dense, waypoints, False)
+    corners = waypoints
+    if setup.space == "tracked":
+        corners = tracked_path(waypoints, edges.theta_max, edges.reverse, edges.still)
+        run.stats["turn_drive_turn_poses"] = len(corners)
+    corners[0], corners[-1] = problem.start, problem.goal
+    dense = densify(corners, edges.reach, setup.interpolate_step)
+    return _Returned(dense, corners, True)
+
+
+def _finish(returned: _Returned, edges: EdgeChecks) -> tuple[Status, np.ndarray | None, str]:
+    """The returned path, checked where its construction does not prove it valid.
+
+    The motions have just been checked. Certified motions keep a margin of
+    clearance that covers the linear subdivision and the chords of
+    Reeds-Shepp curves; sampled ones were checked at the very poses the
+    validator densifies the corners to, so a subdivided path is re-checked
+    and the corners themselves are the fallback.
+    """
+    dense = returned.dense
+    if edges.certified:
+        return Status.SOLVED, dense, ""
+    if bool(edges.checker.motions_free(dense[:-1], dense[1:], edges.step).all()):
+        return Status.SOLVED, dense, ""
+    if returned.subdivided:
+        return Status.SOLVED, returned.corners, "subdivided path failed its check; the corners"
+    return Status.FAILED, None, "the interpolated Reeds-Shepp path failed its check"
 
 
 def _rs_interpolate(
-    path: Any, space: Any, scratch: Any, to_pose: Callable, setup: _Setup, geo: _Geometry
+    path: Any, rs_helper: Any, to_pose: Callable, setup: _Setup, edges: EdgeChecks
 ) -> np.ndarray:
     """Poses along the path's Reeds-Shepp curves, close enough for their chords.
 
@@ -717,12 +1121,14 @@ def _rs_interpolate(
     the curve pose by at most ds^2 / (8 R) in position and ds / (2 R) in heading,
     so the outline moves at most ds^2 / (8 R) + reach ds / (2 R); the spacing
     keeps that below the margin that certified motions keep free around the
-    curve, and the outline's step below interpolate_step.
+    curve, and the outline's step below interpolate_step. A chord slips by
+    ds / (2 R) against the machine's axis, under a degree at this spacing.
     """
+    space, scratch = rs_helper.space, rs_helper.scratch
     r = setup.radius
-    ds = setup.interpolate_step / (1.0 + geo.reach / r)
-    if geo.certified:
-        ds = min(ds, geo.margin * r / (geo.reach + 0.25 * geo.margin))
+    ds = setup.interpolate_step / (1.0 + edges.reach / r)
+    if edges.certified:
+        ds = min(ds, edges.margin * r / (edges.reach + 0.25 * edges.margin))
     states = path.getStates()
     out = [to_pose(states[0])]
     for a, b in itertools.pairwise(states):
@@ -777,7 +1183,7 @@ class OmplBITstar(OmplPlanner):
     ompl_class = "BITstar"
     default_budget_s = 2.0
 
-    def expansions(self, planner: Any, si: Any, geo: _Geometry) -> int:
+    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
         """BIT*'s iterations: its getPlannerData leaks the SpaceInformation in OMPL
         2.0.1 (a C++ reference cycle that nanobind reports at exit)."""
         return int(planner.numIterations())
@@ -793,7 +1199,10 @@ class OmplPRMstar(OmplPlanner):
 
     Defaults: budget 3 s (it is the slowest of the six to a first solution
     among obstacles), cost_threshold_factor 1.1; the other parameters are
-    those of OmplParams.
+    those of OmplParams. The roadmap is undirected: it assumes that a motion
+    can be driven both ways, which holds while the motion model allows
+    reversing (without it, the re-check of the solution in its own direction
+    rejects a path that needs a motion backwards).
     """
 
     ompl_class = "PRMstar"
@@ -828,10 +1237,20 @@ class OmplAORRTC(OmplPlanner):
     simplifies each new solution at least once even past its deadline),
     cost_threshold_factor 1.1 (applied by a termination condition: AORRTC
     overwrites the objective's threshold), range_m 0 (OMPL's); the other
-    parameters are those of OmplParams. When the straight start-goal motion is
-    free it is returned without running AORRTC (stats["shortcut"]), working
-    around OMPL 2.0.1 returning an invalid goal in that case. expansions counts
-    the states it checked: AORRTC exposes no planner data.
+    parameters are those of OmplParams. expansions counts the states it
+    checked: AORRTC exposes no planner data.
+
+    AORRTC always runs. OMPL 2.0.1's AORRTC opens every search with a
+    connect from the goal tree towards the start, and when that connect
+    reaches the start it builds the path from the goal to itself (zero
+    length, INVALID_GOAL). During solve() the validator therefore refuses
+    motions into the goal from a state on a shortest start-goal path (the
+    straight line, or the Reeds-Shepp curve): that connect is trapped at its
+    first step and the search goes on as usual (stats["goal_ray_refusals"]
+    counts them). A sampled state lies on that path with probability zero,
+    so no other motion is refused; the straight start-goal motion itself
+    can still be reached by the simplification after solve(), where the
+    refusal is off.
     """
 
     ompl_class = "AORRTC"
@@ -839,10 +1258,11 @@ class OmplAORRTC(OmplPlanner):
     # AORRTC simplifies every new solution with atLeastOnce = true, so one full
     # simplification can run after its deadline.
     overrun_fraction = 0.25
+    refuse_goal_ray = True
 
-    def expansions(self, planner: Any, si: Any, geo: _Geometry) -> int:
+    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
         """States AORRTC generated and checked: it exposes no planner data."""
-        return geo.state_checks
+        return edges.state_checks
 
     @dataclass(frozen=True)
     class Params(OmplOptimizingTreeParams):
