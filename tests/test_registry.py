@@ -88,13 +88,12 @@ def test_available_imports_no_planner_module():
     assert out["modules"] == ["tunnelbench.planners.base", "tunnelbench.planners.status"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="ompl_planners.py imports ompl at module level until the OMPL split lands "
-    "(another change); list needs each planner's class for its summary line",
-)
 def test_list_does_not_import_ompl(tmp_path):
-    """`tunnelbench list` in a fresh interpreter: what it printed and imported."""
+    """`tunnelbench list` in a fresh interpreter: what it printed and imported.
+
+    The summaries need each planner's class, so list imports the planner
+    modules; the OMPL planners import ompl only inside their functions.
+    """
     seen = tmp_path / "modules.json"
     code = (
         "import json, sys\n"
