@@ -250,6 +250,23 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----- generate ---------------------------------------------------------------
+def cmd_generate(args: argparse.Namespace) -> int:
+    import time
+
+    from tunnelbench.bench.generate import generate
+
+    t0 = time.perf_counter()
+    summary = generate(args.kind, args.count, args.seed, Path(args.out), parse_set(args.set))
+    for line in summary.skipped:
+        print(f"generate: {line}", file=sys.stderr)
+    print(
+        f"wrote {len(summary.files)} of {args.count} {args.kind} scenario files "
+        f"({summary.queries} queries) to {args.out} in {time.perf_counter() - t0:.1f} s"
+    )
+    return 0
+
+
 # ----- report -----------------------------------------------------------------
 def cmd_report(args: argparse.Namespace) -> int:
     from tunnelbench.bench.report import render_report
@@ -322,6 +339,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument("--predictor-poses", type=int, default=2000, help="0 skips the study")
     rp.set_defaults(func=cmd_report)
+
+    from tunnelbench.bench.generate import KINDS
+
+    g = sub.add_parser("generate", help="write random scenario files (drifts or networks)")
+    g.add_argument("kind", choices=KINDS)
+    g.add_argument("--count", type=int, required=True, metavar="N", help="files to write")
+    g.add_argument("--seed", type=int, required=True, metavar="S", help="master seed (>= 0)")
+    g.add_argument("--out", required=True, metavar="DIR")
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a distribution parameter (docs/generator.md)",
+    )
+    g.set_defaults(func=cmd_generate)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)
