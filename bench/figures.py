@@ -4,12 +4,23 @@
   field, with footprint outlines along each path (the paper's Fig. 12, all
   planners in one picture), plus the lateral position and the heading along
   the tunnel, where centimetre differences between planners become visible.
+  Any tunnel: the free region's boundary (scene.map.region, pillars
+  included) as walls, the rock beyond hatched, obstacles from their shapely
+  geometry, the field evaluated inside the region (scene_layers and
+  field_grid say what is drawn). Long paths are subsampled (MAX_DRAWN_POSES).
 - box_figure: planning time (log scale) and minimum clearance per variant.
 - sweep_figure: success rate, median time and median clearance against a
   swept scenario value, one line per variant.
+- scaling_figure: median time against a length (a column or a sweep key),
+  log-log, one line per variant, and the time per unit length.
 
-The tunnel runs left to right: the horizontal axis is y (along the tunnel),
-the vertical axis is x (lateral; the left wall x = -W/2 at the bottom).
+A version-1 corridor runs left to right: the horizontal axis is y (along the
+tunnel), the vertical axis is x (lateral; the left wall x = -W/2 at the
+bottom), and the lower panels share y. Any other tunnel is drawn as a plan
+of the paths' window (figure_view): y horizontal and x growing downwards
+when the window is taller than wide (the plan turned a quarter, never
+mirrored), else x horizontal; the lower panels show the lateral offset and
+the heading off the local drift axis against the distance along the path.
 """
 
 from __future__ import annotations
@@ -22,6 +33,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import shapely
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
@@ -103,11 +115,71 @@ def _marks(path: np.ndarray, n: int) -> np.ndarray:
     return np.unique(np.clip(np.searchsorted(d, targets), 1, len(path) - 2))
 
 
-def _outline_yx(scene: Any, poses: np.ndarray) -> np.ndarray:
-    """Closed footprint outlines as (N, 10, 2) in plot coordinates (y, x)."""
+# At most this many poses of a path are drawn (and profiled); long paths are
+# subsampled evenly, their last pose kept, so a 1 km path draws as fast as a short one.
+MAX_DRAWN_POSES = 4000
+# The field is evaluated on at most about this many grid nodes (corridors keep
+# their 160 lateral nodes).
+FIELD_NODES = 160_000
+# Obstacle names are written when the window holds at most this many obstacles.
+MAX_LABELS = 12
+
+
+def subsample(path: np.ndarray, limit: int = MAX_DRAWN_POSES) -> np.ndarray:
+    """Every k-th pose of a path, so that at most limit remain; the last pose kept."""
+    path = np.asarray(path, dtype=float)
+    if len(path) <= limit:
+        return path
+    idx = np.unique(
+        np.r_[np.arange(0, len(path), math.ceil(len(path) / (limit - 1))), len(path) - 1]
+    )
+    return path[idx]
+
+
+@dataclass(frozen=True)
+class View:
+    """The window of a path figure and how world points map onto the plot.
+
+    bounds: (x0, y0, x1, y1) in world metres. swap: the plot's horizontal axis
+    is world y and its vertical axis world x (a version-1 corridor, and any
+    window taller than wide, so the tunnel runs left to right; for any tunnel
+    but a corridor x then grows downwards, so the plan is turned, not
+    mirrored); otherwise world x is horizontal. corridor: the version-1 layout (lateral panels
+    against y, sharing the field panel's axis).
+    """
+
+    bounds: tuple[float, float, float, float]
+    swap: bool
+    corridor: bool
+
+    def uv(self, xy: np.ndarray) -> np.ndarray:
+        """World (..., 2) points in plot coordinates."""
+        xy = np.asarray(xy, dtype=float)
+        return xy[..., ::-1] if self.swap else xy
+
+    @property
+    def plot_window(self) -> tuple[float, float, float, float]:
+        """(u0, u1, v0, v1): horizontal then vertical limits of the field panel."""
+        x0, y0, x1, y1 = self.bounds
+        return (y0, y1, x0, x1) if self.swap else (x0, x1, y0, y1)
+
+    @property
+    def box(self) -> shapely.Polygon:
+        return shapely.box(*self.bounds)
+
+    @property
+    def labels(self) -> tuple[str, str]:
+        """Axis labels (horizontal, vertical) of the field panel."""
+        if self.corridor:
+            return ("y along the tunnel (m)", "x lateral (m)")
+        return ("y (m)", "x (m)") if self.swap else ("x (m)", "y (m)")
+
+
+def _outline_uv(scene: Any, poses: np.ndarray, view: View) -> np.ndarray:
+    """Closed footprint outlines as (N, 10, 2) in plot coordinates."""
     k = scene.outline(np.atleast_2d(poses))
     k = np.concatenate([k, k[:, :1]], axis=1)
-    return k[..., ::-1]
+    return view.uv(k)
 
 
 @dataclass(frozen=True)
@@ -132,50 +204,143 @@ def _choose(runs: pd.DataFrame) -> list[_Drawn]:
     return chosen
 
 
-def _window(scene: Any, ends: np.ndarray, chosen: Sequence[_Drawn]) -> tuple[float, ...]:
-    """(y0, y1, x0, x1): the plotted window, every footprint drawn inside it."""
-    width = scene.tunnel.width
-    pts = [_outline_yx(scene, ends).reshape(-1, 2)]
-    for d in chosen:
-        if d.path is not None and len(d.path):
-            pts.append(_outline_yx(scene, d.path[:: max(1, len(d.path) // 50)]).reshape(-1, 2))
+def figure_view(scene: Any, ends: np.ndarray, paths: Sequence[np.ndarray]) -> View:
+    """The window: every footprint at the ends and along the paths, plus a margin.
+
+    A version-1 corridor keeps its lateral window (the walls and 12 % of the
+    width beyond them); any other tunnel gets the footprints' bounding box
+    grown by 4 % of its larger side or 12 % of the widest drift, whichever is more.
+    """
+    corridor = scene.map.kind == "corridor"
+    pts = [scene.outline(np.atleast_2d(ends)).reshape(-1, 2)]
+    for path in paths:
+        if path is not None and len(path):
+            pts.append(scene.outline(path[:: max(1, len(path) // 50)]).reshape(-1, 2))
+            pts.append(scene.outline(path[-1:]).reshape(-1, 2))
     pts = np.concatenate(pts)
-    pad = 0.04 * max(width, float(np.ptp(pts[:, 0])))
-    y0, y1 = float(pts[:, 0].min()) - pad, float(pts[:, 0].max()) + pad
-    x_pad = 0.12 * width
-    return y0, y1, -width / 2 - x_pad, width / 2 + x_pad
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    if corridor:
+        width = scene.tunnel.width
+        pad = 0.04 * max(width, float(hi[1] - lo[1]))
+        x_pad = 0.12 * width
+        bounds = (-width / 2 - x_pad, float(lo[1]) - pad, width / 2 + x_pad, float(hi[1]) + pad)
+        return View(bounds, swap=True, corridor=True)
+    pad = max(0.04 * float(np.max(hi - lo)), 0.12 * scene.map.max_width)
+    bounds = (float(lo[0]) - pad, float(lo[1]) - pad, float(hi[0]) + pad, float(hi[1]) + pad)
+    swap = (bounds[3] - bounds[1]) >= (bounds[2] - bounds[0])
+    return View(bounds, swap=swap, corridor=False)
 
 
-def _canvas(window: tuple[float, ...]) -> tuple[Figure, Any, Any, Any]:
+@dataclass(frozen=True)
+class SceneLayers:
+    """What the field panel draws of a scene inside a window, in world coordinates.
+
+    walls: the free region's boundary (exterior and pillar holes) clipped to
+    the window, as polylines (M, 2); rock: the window minus the free region;
+    obstacles: (obstacle, its shapely geometry) for those that meet the window.
+    """
+
+    walls: list[np.ndarray]
+    rock: shapely.Geometry
+    obstacles: list[tuple[Any, shapely.Geometry]]
+
+
+def scene_layers(scene: Any, bounds: tuple[float, float, float, float]) -> SceneLayers:
+    """The walls, rock and obstacles of scene.map.region inside bounds (x0, y0, x1, y1)."""
+    box = shapely.box(*bounds)
+    region = scene.map.region
+    boundary = shapely.intersection(region.boundary, box)
+    walls = [
+        np.asarray(g.coords)
+        for g in shapely.get_parts(
+            shapely.line_merge(boundary) if not boundary.is_empty else boundary
+        )
+        if isinstance(g, shapely.LineString) and not g.is_empty
+    ]
+    rock = shapely.difference(box, shapely.intersection(region, box))
+    obstacles = [(o, o.geometry) for o in scene.obstacles if shapely.intersects(o.geometry, box)]
+    return SceneLayers(walls, rock, obstacles)
+
+
+def _polygon_patch(geom: shapely.Geometry, view: View, **style: Any) -> Any:
+    """A matplotlib patch of a (multi)polygon with holes, in plot coordinates."""
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path as MPath
+
+    verts: list[np.ndarray] = []
+    codes: list[int] = []
+    for poly in shapely.get_parts(geom):
+        if not isinstance(poly, shapely.Polygon) or poly.is_empty:
+            continue
+        poly = shapely.geometry.polygon.orient(poly, sign=1.0)
+        for ring in (poly.exterior, *poly.interiors):
+            xy = view.uv(np.asarray(ring.coords))
+            verts.append(xy)
+            codes += [MPath.MOVETO] + [MPath.LINETO] * (len(xy) - 2) + [MPath.CLOSEPOLY]
+    if not verts:
+        return None
+    return PathPatch(MPath(np.concatenate(verts), codes), **style)
+
+
+def _canvas(view: View) -> tuple[Figure, Any, Any, Any]:
     """The figure and its three panels: the field, the lateral position, the heading."""
-    y0, y1, x0, x1 = window
+    u0, u1, v0, v1 = view.plot_window
     # The field panel's box is made a little taller than equal aspect needs,
     # so that the lateral limits grow (never shrink) to keep the aspect.
     long_in = 8.4
-    field_h = max(2.2, min(7.0, 1.2 * long_in * (x1 - x0) / (y1 - y0)))
+    field_h = max(2.2, min(7.0, 1.2 * long_in * (v1 - v0) / (u1 - u0)))
     fig = Figure(figsize=(12.5, field_h + 4.4), dpi=DPI, layout="constrained")
     gs = fig.add_gridspec(3, 1, height_ratios=[field_h + 0.6, 1.9, 1.9])
     ax = fig.add_subplot(gs[0])
-    ax_x = fig.add_subplot(gs[1], sharex=ax)
-    ax_h = fig.add_subplot(gs[2], sharex=ax)
+    if view.corridor:
+        ax_x = fig.add_subplot(gs[1], sharex=ax)
+        ax_h = fig.add_subplot(gs[2], sharex=ax)
+    else:
+        ax_x = fig.add_subplot(gs[1])
+        ax_h = fig.add_subplot(gs[2], sharex=ax_x)
     return fig, ax, ax_x, ax_h
 
 
-def _draw_field(fig: Figure, ax: Any, scene: Any, y0: float, y1: float) -> None:
+def field_grid(scene: Any, view: View) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World grid (X, Y) over the free region's part of the window and U_complex
+    on it (Eq. 7); NaN outside the free region (rock)."""
+    if view.corridor:
+        _, y0, _, y1 = view.bounds
+        half = scene.tunnel.width / 2
+        n_lat = 160
+        n_long = int(min(900, max(200, n_lat * (y1 - y0) / scene.tunnel.width)))
+        xs, ys = np.linspace(-half, half, n_lat), np.linspace(y0, y1, n_long)
+        yy, xx = np.meshgrid(ys, xs)
+        return xx, yy, scene.potential(np.stack([xx, yy], axis=-1))
+    inside = shapely.intersection(scene.map.region, view.box)
+    if inside.is_empty:
+        return np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0))
+    gx0, gy0, gx1, gy1 = inside.bounds
+    sx, sy = max(gx1 - gx0, 1e-9), max(gy1 - gy0, 1e-9)
+    cell = max(math.sqrt(sx * sy / FIELD_NODES), max(sx, sy) / 900)
+    nx, ny = max(2, math.ceil(sx / cell) + 1), max(2, math.ceil(sy / cell) + 1)
+    xx, yy = np.meshgrid(np.linspace(gx0, gx1, nx), np.linspace(gy0, gy1, ny))
+    u = np.full(xx.shape, np.nan)
+    free = scene.map.contains(np.column_stack([xx.ravel(), yy.ravel()])).reshape(xx.shape)
+    if free.any():
+        u[free] = scene.potential(np.column_stack([xx[free], yy[free]]))
+    return xx, yy, u
+
+
+def _draw_field(fig: Figure, ax: Any, scene: Any, view: View) -> None:
     """The composite field inside the walls (Eq. 7) and the predictor's limit contour."""
-    width = scene.tunnel.width
-    half = width / 2
-    ny = 160
-    nlong = int(min(900, max(200, ny * (y1 - y0) / width)))
-    ys = np.linspace(y0, y1, nlong)
-    xs = np.linspace(-half, half, ny)
-    yy, xx = np.meshgrid(ys, xs)
-    u = scene.potential(np.stack([xx, yy], axis=-1))
-    top = float(np.nanmax(u)) if np.isfinite(u).any() else 1.0
+    xx, yy, u = field_grid(scene, view)
+    if u.size == 0 or not np.isfinite(u).any():
+        return
+    top = float(np.nanmax(u))
+    # imshow wants rows along the vertical axis: world x rows when swapped.
+    grid = u if view.swap == (xx[0, 0] == xx[0, -1]) else u.T
+    hu, hv = view.uv(np.stack([xx, yy], axis=-1)).transpose(2, 0, 1)
+    extent = (float(hu.min()), float(hu.max()), float(hv.min()), float(hv.max()))
     mesh = ax.imshow(
-        u,
+        np.ma.masked_invalid(grid),
         origin="lower",
-        extent=(y0, y1, -half, half),
+        extent=extent,
         cmap=_field_cmap(),
         vmin=0.0,
         vmax=top,
@@ -185,11 +350,11 @@ def _draw_field(fig: Figure, ax: Any, scene: Any, y0: float, y1: float) -> None:
     cb = fig.colorbar(mesh, ax=ax, location="top", shrink=0.5, aspect=40, pad=0.02)
     cb.set_label("composite potential U_complex (Eq. 7)")
     level = scene.field.T * scene.field.U_f
-    if float(np.nanmin(u)) < level < float(np.nanmax(u)):
+    if float(np.nanmin(u)) < level < top:
         ax.contour(
-            yy,
-            xx,
-            u,
+            hu,
+            hv,
+            np.ma.masked_invalid(u),
             levels=[level],
             colors=["#7b3294"],
             linewidths=1.4,
@@ -197,38 +362,97 @@ def _draw_field(fig: Figure, ax: Any, scene: Any, y0: float, y1: float) -> None:
         )
 
 
-def _draw_walls_and_obstacles(ax: Any, scene: Any) -> None:
-    """Hatched walls beyond x = +-W/2 and the named circular obstacles."""
-    width = scene.tunnel.width
-    half = width / 2
-    for sign in (-1, 1):
-        lo, hi = (-half - 3 * width, -half) if sign < 0 else (half, half + 3 * width)
-        ax.axhspan(lo, hi, facecolor="0.55", edgecolor="0.35", hatch="///", lw=0)
-        ax.axhline(sign * half, color="black", lw=1.6)
-    for c in scene.obstacles:
-        ax.add_patch(Circle((c.y, c.x), c.r, facecolor="0.85", edgecolor="black", hatch="xx", lw=1))
-        if c.name:
-            # On the wall side of the obstacle, away from the paths in the middle.
-            up = c.x >= 0
-            ax.annotate(
-                c.name,
-                (c.y, c.x + (c.r if up else -c.r)),
-                xytext=(0, 3 if up else -3),
-                textcoords="offset points",
-                ha="center",
-                va="bottom" if up else "top",
-                fontsize=8,
-            )
+_ROCK = {"facecolor": "0.55", "edgecolor": "0.35", "hatch": "///", "lw": 0}
+_OBSTACLE = {"facecolor": "0.85", "edgecolor": "black", "hatch": "xx", "lw": 1}
 
 
-def _draw_ends(ax: Any, ax_x: Any, scene: Any, ends: np.ndarray) -> None:
+def _draw_walls_and_obstacles(ax: Any, scene: Any, view: View) -> None:
+    """Hatched rock, the walls (the free region's boundary) and the named obstacles."""
+    layers = scene_layers(scene, view.bounds)
+    patch = _polygon_patch(layers.rock, view, **_ROCK)
+    if patch is not None:
+        ax.add_patch(patch)
+    for line in layers.walls:
+        uv = view.uv(line)
+        ax.plot(uv[:, 0], uv[:, 1], color="black", lw=1.6, solid_capstyle="butt")
+    for ob, geom in layers.obstacles:
+        if ob.kind == "circle":
+            u, v = view.uv(np.array([ob.x, ob.y]))
+            ax.add_patch(Circle((u, v), ob.r, **_OBSTACLE))
+        else:
+            ax.add_patch(_polygon_patch(geom, view, **_OBSTACLE))
+        if ob.name and len(layers.obstacles) <= MAX_LABELS:
+            _label_obstacle(ax, scene, ob, geom, view)
+
+
+def _label_obstacle(ax: Any, scene: Any, ob: Any, geom: shapely.Geometry, view: View) -> None:
+    """The obstacle's name on its wall side, away from the paths in the middle."""
+    centre = np.asarray(geom.centroid.coords[0])
+    if scene.map.kind == "corridor":
+        out = np.array([1.0 if centre[0] >= 0 else -1.0, 0.0])
+    else:
+        lines = [a.line for a in scene.map.axes]
+        nearest = min(lines, key=lambda g: g.distance(shapely.Point(centre)))
+        on_axis = np.asarray(nearest.interpolate(nearest.project(shapely.Point(centre))).coords[0])
+        out = centre - on_axis
+        out = out / np.hypot(*out) if np.hypot(*out) > 1e-9 else np.array([1.0, 0.0])
+    pts = np.asarray(geom.exterior.coords)
+    anchor = view.uv(pts[int(np.argmax(pts @ out))])
+    du, dv = view.uv(out)
+    if abs(dv) >= abs(du):
+        ha, va, off = "center", ("bottom" if dv > 0 else "top"), (0, 3 if dv > 0 else -3)
+    else:
+        ha, va, off = ("left" if du > 0 else "right"), "center", (3 if du > 0 else -3, 0)
+    ax.annotate(
+        ob.name, tuple(anchor), xytext=off, textcoords="offset points", ha=ha, va=va, fontsize=8
+    )
+
+
+def path_profile(
+    scene: Any, path: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(along, lateral, heading_deg, in_junction) of the poses drawn in the lower panels.
+
+    A version-1 corridor: y, x and theta, as the paper plots them. Any other
+    tunnel: the distance travelled along the path, the signed offset of the
+    pose origin from the nearest drift axis (left positive) and the signed
+    heading off that axis (either way along a two-way axis), with the poses
+    inside a junction (where the heading limit is lifted) marked.
+    """
+    path = np.asarray(path, dtype=float)
+    if scene.map.kind == "corridor":
+        return path[:, 1], path[:, 0], np.degrees(path[:, 2]), np.zeros(len(path), dtype=bool)
+    from tunnelbench.geometry import wrap
+
+    xy = path[:, :2]
+    along = np.r_[0.0, np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]
+    heading, _, two_way = scene.map.axis_at(xy)
+    lines = np.array([a.line for a in scene.map.axes], dtype=object)
+    pts = shapely.points(xy)
+    which = shapely.STRtree(lines).query_nearest(pts, all_matches=False)
+    nearest = np.empty(len(xy), dtype=np.int64)
+    nearest[which[0]] = which[1]
+    foot = shapely.get_coordinates(shapely.shortest_line(pts, lines[nearest]))[1::2]
+    left = np.column_stack([-np.cos(heading), -np.sin(heading)])
+    lateral = np.einsum("ij,ij->i", xy - foot, left)
+    off = wrap(path[:, 2] - heading)
+    flip = two_way & (np.abs(off) > math.pi / 2)
+    off = np.where(flip, wrap(off - math.pi), off)
+    lateral = np.where(flip, -lateral, lateral)
+    return along, lateral, np.degrees(off), scene.map.in_junction(xy)
+
+
+def _draw_ends(ax: Any, ax_x: Any, scene: Any, ends: np.ndarray, view: View) -> None:
     """The start (solid) and goal (dashed) footprints and their markers."""
-    start_k, goal_k = _outline_yx(scene, ends)
+    start_k, goal_k = _outline_uv(scene, ends, view)
     ax.plot(start_k[:, 0], start_k[:, 1], color="black", lw=1.6, ls="-")
     ax.plot(goal_k[:, 0], goal_k[:, 1], color="black", lw=1.6, ls="--")
-    for k in (ax, ax_x):
-        k.plot(*ends[0, [1, 0]], "o", color="black", ms=5, zorder=5)
-        k.plot(*ends[1, [1, 0]], "s", color="black", ms=5, mfc="white", zorder=5)
+    s, g = view.uv(ends[0, :2]), view.uv(ends[1, :2])
+    ax.plot(*s, "o", color="black", ms=5, zorder=5)
+    ax.plot(*g, "s", color="black", ms=5, mfc="white", zorder=5)
+    if view.corridor:
+        ax_x.plot(*s, "o", color="black", ms=5, zorder=5)
+        ax_x.plot(*g, "s", color="black", ms=5, mfc="white", zorder=5)
 
 
 def _scene_handles(scene: Any) -> list[Any]:
@@ -267,6 +491,7 @@ def _draw_variants(
     chosen: Sequence[_Drawn],
     colours: Mapping[str, Any],
     n_outlines: int,
+    view: View,
 ) -> list[Any]:
     """Each variant's path, footprints, lateral position and heading; its legend entry."""
     ax, ax_x, ax_h = axes
@@ -279,13 +504,20 @@ def _draw_variants(
             label = f"{d.variant}: no path ({_failure_text(d.runs)})"
             handles.append(Line2D([], [], color=colour, lw=0, marker="x", label=label))
             continue
-        path = d.path
+        path = subsample(d.path)
         ls = "-" if d.how != "invalid" else "--"
-        ax.plot(path[:, 1], path[:, 0], color=colour, lw=lw, ls=ls, zorder=4)
-        for k in _outline_yx(scene, path[_marks(path, n_outlines)]):
+        uv = view.uv(path[:, :2])
+        ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=lw, ls=ls, zorder=4)
+        for k in _outline_uv(scene, d.path[_marks(d.path, n_outlines)], view):
             ax.plot(k[:, 0], k[:, 1], color=colour, lw=1.0, ls=ls, alpha=0.9, zorder=3)
-        ax_x.plot(path[:, 1], path[:, 0], color=colour, lw=lw, ls=ls)
-        ax_h.plot(path[:, 1], np.degrees(path[:, 2]), color=colour, lw=lw, ls=ls)
+        along, lateral, heading, junction = path_profile(scene, path)
+        ax_x.plot(along, lateral, color=colour, lw=lw, ls=ls)
+        if junction.any():
+            # The heading limit is lifted in a junction: that stretch is drawn thin.
+            ax_h.plot(along, np.where(junction, np.nan, heading), color=colour, lw=lw, ls=ls)
+            ax_h.plot(along, np.where(junction, heading, np.nan), color=colour, lw=1.0, ls=":")
+        else:
+            ax_h.plot(along, heading, color=colour, lw=lw, ls=ls)
         n_ok = len(_valid(d.runs))
         repeat = int(d.row["repeat"])
         if d.how == "invalid":
@@ -296,16 +528,28 @@ def _draw_variants(
     return handles
 
 
-def _style_field(ax: Any, window: tuple[float, ...], title: str, n_outlines: int) -> None:
-    """Equal aspect on a shared x axis, the field panel's labels and title."""
-    y0, y1, x0, x1 = window
-    # The lateral limits give way (datalim), centred on the window, so the
-    # three panels keep one width.
-    ax.dataLim.set_points(np.array([[y0, x0], [y1, x1]]))
+def _style_field(ax: Any, view: View, title: str, n_outlines: int) -> None:
+    """Equal aspect, the field panel's labels and title."""
+    u0, u1, v0, v1 = view.plot_window
+    # A corridor's vertical limits give way (datalim), centred on the window,
+    # so the three panels keep one width.
+    ax.dataLim.set_points(np.array([[u0, v0], [u1, v1]]))
     ax.margins(0)
     ax.autoscale_view()
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_ylabel("x lateral (m)")
+    if view.corridor:
+        ax.set_aspect("equal", adjustable="datalim")
+    else:
+        # Any other tunnel: the panel's box fits the window, so no part of the
+        # plot lies outside what was drawn.
+        # Swapped axes are a plan turned a quarter clockwise (world x grows
+        # downwards), never a mirror image.
+        ax.set_xlim(u0, u1)
+        ax.set_ylim((v1, v0) if view.swap else (v0, v1))
+        ax.set_aspect("equal", adjustable="box")
+    horizontal, vertical = view.labels
+    ax.set_ylabel(vertical)
+    if not view.corridor:
+        ax.set_xlabel(horizontal)
     ax.set_title(
         f"{title}: the median-time valid run of each variant over the potential field\n"
         f"footprints at the start (black), the goal (black dashed) and {n_outlines} "
@@ -314,32 +558,54 @@ def _style_field(ax: Any, window: tuple[float, ...], title: str, n_outlines: int
     )
 
 
-def _style_lateral(ax_x: Any, scene: Any, ends: np.ndarray, chosen: Sequence[_Drawn]) -> None:
-    """The lateral panel: walls, and limits stretched to the paths' lateral spread."""
-    width = scene.tunnel.width
-    half = width / 2
-    ax_x.set_ylabel("x lateral (m)")
-    ax_x.axhline(half, color="black", lw=1)
-    ax_x.axhline(-half, color="black", lw=1)
-    lat = np.concatenate([ends[:, 0]] + [d.path[:, 0] for d in chosen if d.path is not None])
-    span = max(float(np.ptp(lat)), 0.02 * width)
-    ax_x.set_ylim(float(lat.min()) - 0.25 * span, float(lat.max()) + 0.25 * span)
-    ax_x.set_title("lateral position of the pose origin (stretched)", fontsize=9)
+def _style_lateral(
+    ax_x: Any, scene: Any, ends: np.ndarray, chosen: Sequence[_Drawn], view: View
+) -> None:
+    """The lateral panel: walls (corridor), limits stretched to the paths' lateral spread."""
+    width = scene.map.width
+    lat = [path_profile(scene, subsample(d.path))[1] for d in chosen if d.path is not None]
+    if view.corridor:
+        half = scene.tunnel.width / 2
+        ax_x.set_ylabel("x lateral (m)")
+        ax_x.axhline(half, color="black", lw=1)
+        ax_x.axhline(-half, color="black", lw=1)
+        lat.append(ends[:, 0])
+        ax_x.set_title("lateral position of the pose origin (stretched)", fontsize=9)
+    else:
+        ax_x.set_ylabel("lateral (m)")
+        ax_x.set_title(
+            "lateral offset of the pose origin from the nearest drift axis, left positive "
+            "(stretched)",
+            fontsize=9,
+        )
+    if lat:
+        lat = np.concatenate(lat)
+        span = max(float(np.ptp(lat)), 0.02 * width)
+        ax_x.set_ylim(float(lat.min()) - 0.25 * span, float(lat.max()) + 0.25 * span)
 
 
-def _style_heading(ax_h: Any, scene: Any, chosen: Sequence[_Drawn]) -> None:
+def _style_heading(ax_h: Any, scene: Any, chosen: Sequence[_Drawn], view: View) -> None:
     """The heading panel: the limit theta_max, limits fitted to the headings drawn."""
     limit = math.degrees(scene.footprint.theta_max)
     ax_h.axhline(limit, color="0.4", lw=0.8, ls="--")
     ax_h.axhline(-limit, color="0.4", lw=0.8, ls="--")
-    heads = [np.degrees(d.path[:, 2]) for d in chosen if d.path is not None]
-    hmax = max([1.0] + [float(np.abs(h).max()) for h in heads])
+    heads = [path_profile(scene, subsample(d.path))[2] for d in chosen if d.path is not None]
+    hmax = max([1.0] + [float(np.nanmax(np.abs(h))) for h in heads if len(h)])
     ax_h.set_ylim(-1.15 * min(max(hmax, 1.0), limit), 1.15 * min(max(hmax, 1.0), limit))
-    ax_h.set_ylabel("heading (deg)")
-    ax_h.set_xlabel("y along the tunnel (m)")
-    ax_h.set_title(
-        f"heading; dashed: the limit ±{limit:g} deg (off the axis if not reached)", fontsize=9
-    )
+    if view.corridor:
+        ax_h.set_ylabel("heading (deg)")
+        ax_h.set_xlabel("y along the tunnel (m)")
+        ax_h.set_title(
+            f"heading; dashed: the limit ±{limit:g} deg (off the axis if not reached)", fontsize=9
+        )
+    else:
+        ax_h.set_ylabel("heading off axis (deg)")
+        ax_h.set_xlabel("distance along the path (m)")
+        ax_h.set_title(
+            f"heading off the local drift axis; dashed: the limit ±{limit:g} deg (off the "
+            "panel if not reached); dotted: in a junction, where the limit is lifted",
+            fontsize=9,
+        )
 
 
 def path_figure(
@@ -353,24 +619,27 @@ def path_figure(
 ) -> Path:
     """Paths of one query, one representative run per variant, over U_complex.
 
-    n_outlines footprints are drawn along each path (default: 3 for up to three
-    variants, 2 for up to five, else 1, so that the picture stays legible).
+    Any tunnel: the free region's boundary (walls and pillars) from
+    scene.map.region, rock hatched, obstacles from their geometry, the field
+    evaluated inside the region. n_outlines footprints are drawn along each
+    path (default: 3 for up to three variants, 2 for up to five, else 1, so
+    that the picture stays legible).
     """
     chosen = _choose(runs)
     if n_outlines is None:
         drawn = sum(d.path is not None for d in chosen)
         n_outlines = 3 if drawn <= 3 else 2 if drawn <= 5 else 1
     ends = np.array([query.start, query.goal], dtype=float)
-    window = _window(scene, ends, chosen)
-    fig, ax, ax_x, ax_h = _canvas(window)
-    _draw_field(fig, ax, scene, window[0], window[1])
-    _draw_walls_and_obstacles(ax, scene)
-    _draw_ends(ax, ax_x, scene, ends)
+    view = figure_view(scene, ends, [d.path for d in chosen])
+    fig, ax, ax_x, ax_h = _canvas(view)
+    _draw_field(fig, ax, scene, view)
+    _draw_walls_and_obstacles(ax, scene, view)
+    _draw_ends(ax, ax_x, scene, ends, view)
     handles = _scene_handles(scene)
-    handles += _draw_variants((ax, ax_x, ax_h), scene, chosen, colours, n_outlines)
-    _style_field(ax, window, title, n_outlines)
-    _style_lateral(ax_x, scene, ends, chosen)
-    _style_heading(ax_h, scene, chosen)
+    handles += _draw_variants((ax, ax_x, ax_h), scene, chosen, colours, n_outlines, view)
+    _style_field(ax, view, title, n_outlines)
+    _style_lateral(ax_x, scene, ends, chosen, view)
+    _style_heading(ax_h, scene, chosen, view)
     for k in (ax_x, ax_h):
         k.grid(True, lw=0.4, alpha=0.5)
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
@@ -528,6 +797,98 @@ def sweep_figure(
         ax.grid(True, lw=0.4, alpha=0.6)
     fig.suptitle(
         f"{title}: sweep over {key}, queries pooled; missing points: no valid run", fontsize=10
+    )
+    fig.legend(loc="outside right upper", fontsize=8, frameon=False)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
+
+
+# ----- time against a length -------------------------------------------------------
+def scaling_table(frame: pd.DataFrame, x: str) -> pd.DataFrame:
+    """Per variant x value of x: runs, valid runs and the median time over valid runs.
+
+    x is a numeric column of frame (values rounded to 6 significant digits
+    before grouping) or a key of the runs' sweep mappings. Rows whose x is
+    missing or not positive (a log axis cannot show them) are left out.
+    """
+    if x in frame.columns:
+        values = pd.to_numeric(frame[x], errors="coerce")
+    else:
+        values = pd.to_numeric(
+            frame["sweep"].map(lambda s: s.get(x) if isinstance(s, Mapping) else None),
+            errors="coerce",
+        )
+    values = values.map(lambda v: float(f"{v:.6g}") if pd.notna(v) else math.nan)
+    keep = values.notna() & (values > 0)
+    rows = []
+    for (variant, value), g in frame[keep].groupby([frame["variant"][keep], values[keep]]):
+        ok = _valid(g)
+        rows.append(
+            {
+                "variant": variant,
+                "x": float(value),
+                "runs": len(g),
+                "valid_runs": len(ok),
+                "time_s_median": float(ok["time_s"].median()) if len(ok) else math.nan,
+            }
+        )
+    cols = ["variant", "x", "runs", "valid_runs", "time_s_median"]
+    return pd.DataFrame(rows, columns=cols).sort_values(["variant", "x"], ignore_index=True)
+
+
+def scaling_figure(
+    frame: pd.DataFrame,
+    x: str,
+    colours: Mapping[str, Any],
+    out: Path,
+    title: str,
+    x_label: str | None = None,
+) -> Path:
+    """Median time over valid runs against x (log-log), one line per variant,
+    and the same time per unit of x.
+
+    x: a numeric column of frame or a sweep key (scaling_table). A value
+    where a variant has no valid run leaves a gap in its line. The dashed
+    grey line has slope 1 (time proportional to x) through the smallest x's
+    fastest median, so a line steeper than it grows faster than linearly.
+    """
+    table = scaling_table(frame, x)
+    fig = Figure(figsize=(13, 4.4), dpi=DPI, layout="constrained")
+    ax, ax_rate = fig.subplots(1, 2)
+    order = sorted(table["variant"].unique(), key=lambda v: (v not in _FIXED, v))
+    for i, variant in enumerate(order):
+        g = table[table["variant"] == variant]
+        style = {
+            "color": colours.get(variant, "tab:gray"),
+            "lw": max(1.0, 3.4 - 0.4 * i),
+            "ms": max(3.5, 8.0 - 0.8 * i),
+        }
+        n_ok = int((g["valid_runs"] > 0).sum())
+        ax.plot(g["x"], g["time_s_median"], "o-", label=f"{variant} ({n_ok}/{len(g)})", **style)
+        ax_rate.plot(g["x"], g["time_s_median"] / g["x"], "o-", **style)
+    timed = table.dropna(subset=["time_s_median"])
+    timed = timed[timed["time_s_median"] > 0]
+    if len(timed):
+        x0 = float(timed["x"].min())
+        t0 = float(timed.loc[timed["x"] == x0, "time_s_median"].min())
+        xs = np.array([x0, float(table["x"].max())])
+        ax.plot(xs, t0 * xs / x0, ls="--", color="0.5", lw=1.0, label="∝ x (slope 1)")
+        for k in (ax, ax_rate):
+            k.set_xscale("log")
+            k.set_yscale("log")
+            _plain_log_labels(k.xaxis)
+    label = x_label or x
+    ax.set_xlabel(label)
+    ax_rate.set_xlabel(label)
+    ax.set_ylabel("median time over valid runs (s)")
+    ax_rate.set_ylabel(f"median time / {label} (s per unit)")
+    for k in (ax, ax_rate):
+        k.grid(True, which="both", lw=0.4, alpha=0.5)
+    fig.suptitle(
+        f"{title}: time against {label}, log-log; (k/n): values with a valid run; "
+        "gaps: no valid run",
+        fontsize=10,
     )
     fig.legend(loc="outside right upper", fontsize=8, frameon=False)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -367,6 +367,22 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
         )
     )
     lines += [f"![success and time against {key}](figures/{png.name})", ""]
+    if is_length_sweep(key, sub_runs):
+        png = ctx.keep(
+            figures.scaling_figure(
+                sub_runs,
+                key.split(",")[0],
+                ctx.colours,
+                ctx.fig_dir / f"scaling_{slug(base)}_{slug(key)}.png",
+                base,
+            )
+        )
+        lines += [
+            f"Time against {key}, log-log (a length sweep: {LENGTH_SWEEP_RULE}):",
+            "",
+            f"![time against {key}, log-log](figures/{png.name})",
+            "",
+        ]
     queries = queries_of(ctx.sources.get(base))
     links = []
     for name, qname in sweep_picks(sub_runs, names):
@@ -382,6 +398,24 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
             "",
         ]
     return lines
+
+
+LENGTH_SWEEP_RULE = (
+    "the swept key's last part contains 'length', or its values are all positive and "
+    "span more than a factor 10"
+)
+
+
+def is_length_sweep(key: str, frame: pd.DataFrame) -> bool:
+    """Whether a sweep gets the log-log time figure (LENGTH_SWEEP_RULE); the first
+    key of a multi-key sweep decides."""
+    first = key.split(",")[0]
+    if "length" in first.rsplit(".", 1)[-1].lower():
+        return True
+    values = pd.to_numeric(
+        pd.Series([s.get(first) for s in frame["sweep"]], dtype=object), errors="coerce"
+    ).dropna()
+    return bool(len(values)) and bool((values > 0).all()) and values.max() > 10 * values.min()
 
 
 def sweeps_section(ctx: ReportContext) -> list[str]:
