@@ -16,8 +16,13 @@ The parts live in flat modules: tables (runs.csv, summary.csv, their
 Markdown, the grouping by motion class), report_sources (scenario files found
 again), report_paper (the paper comparison and its claims), report_failures
 (failures.csv, counts by reason, goals never reached), report_sweeps (sweep
-tables and thresholds), report_sections (one function per section of
-report.md). This module puts the sections in order.
+tables and thresholds), report_instances (generated instances: success with
+Wilson intervals, ranks, solved alone), report_sections (one function per
+section of report.md). This module puts the sections in order.
+
+Generated instances (scenario files written by `tunnelbench generate`) get
+no scenario section and no predictor study each: the "Generated instances"
+section aggregates them, with a few path figures.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import pandas as pd
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.records import RUNS_FILE, read_runs
 from tunnelbench.bench.report_failures import failures_table, reason_counts_markdown
+from tunnelbench.bench.report_instances import generated_scenarios, instances_section
 from tunnelbench.bench.report_paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
 from tunnelbench.bench.report_sections import (
     PREDICTOR_POSES,
@@ -122,7 +128,9 @@ def render_report(
     md = intro_section(len(runs), len(headers))
     md += provenance_section(headers, sources)
     md += outcomes_section(frame)
-    plain = [name for name, sweep in scenario_order(frame) if not sweep]
+    # Generated instances are aggregated in their own section, not one section each.
+    generated = generated_scenarios(frame, sources)
+    plain = [n for n, sweep in scenario_order(frame) if not sweep and n not in generated]
     all_ratios: list[RoleRatios] = []
     for name in plain:
         lines, ratios = scenario_section(ctx, name)
@@ -131,8 +139,10 @@ def render_report(
     if plain:
         md += all_claims_section(all_ratios, summary)
     md += sweeps_section(ctx)
+    md += instances_section(ctx)
     md += failures_section(ctx)
-    md += predictor_section(out_dir, sources, predictor_poses)
+    studied = {n: s for n, s in sources.items() if n not in generated}
+    md += predictor_section(out_dir, studied, predictor_poses)
     md += ompl_logs_section(ctx)
     md += figures_list_section(ctx.written)
     md += [f"_Rendered in {time.perf_counter() - t0:.1f} s._", ""]
