@@ -51,8 +51,9 @@ defaults are in PARAMETERS and docs/generator.md):
   U[query_length_min, query_length_max] apart along the axis, in a random
   direction of travel; in a network, with odds turn_share, a turn from the
   main drift into a cross-cut (start U[query_length_min, query_length_max] / 2
-  before or after the junction, goal as far into the cross-cut, or the
-  reverse, with equal odds), else a query along the main drift. Poses lie at
+  before or after the junction facing it, goal a new U[...] / 2, at least the
+  main width + 10 m, into the cross-cut facing away; or the reverse, with
+  equal odds), else a query along the main drift. Poses lie at
   a lateral offset ~ U[-lateral_max, lateral_max] from the axis and face the
   direction of travel along the local axis. A pose is kept only when it is
   exactly valid: in the tunnel, heading within the limit of the local axis

@@ -257,3 +257,16 @@ def test_floats_and_strings_round_trip_exactly():
     )
     with pytest.raises(ValueError, match="cannot write"):
         gen.toml_value(math.inf)
+
+
+def test_docs_list_every_parameter_with_its_default():
+    from helpers import ROOT
+
+    rows = {}
+    for line in (ROOT / "docs" / "generator.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`"):
+            keys = [k.strip(" `") for k in cells[0].split(",")]
+            values = [float(v) for v in cells[1].split(",")]
+            rows |= dict(zip(keys, values, strict=True))
+    assert rows == {k: float(p.default) for k, p in gen.PARAMETERS.items()}
