@@ -74,7 +74,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from tunnelbench.geometry import Scene, densify, motion_heading, wrap
+from tunnelbench.geometry import Scene, Tunnel, densify, motion_heading, wrap
 from tunnelbench.planners.base import (
     HOLONOMIC,
     MACHINE,
@@ -326,18 +326,23 @@ def _polyline_at(
     """poses_at(u) along a polyline parametrized by the outline's motion bound, and its total.
 
     u grows by |dp| + reach |dtheta| per segment, so no outline point moves
-    more than |u1 - u2| between the poses at u1 and u2.
+    more than |u1 - u2| between the poses at u1 and u2. The vertices come out
+    exactly (so that their clearances are measured once).
     """
     delta = np.diff(poses, axis=0)
-    delta[:, 2] = wrap(delta[:, 2])
+    wrapped = np.abs(delta[:, 2]) >= math.pi  # turn the short way round
+    delta[wrapped, 2] = wrap(delta[wrapped, 2])
     bound = np.hypot(delta[:, 0], delta[:, 1]) + reach * np.abs(delta[:, 2])
     u = np.concatenate([[0.0], np.cumsum(bound)])
+    ends = poses[1:].copy()  # each segment's end, its heading unwrapped from the start's
+    ends[wrapped, 2] = poses[:-1][wrapped, 2] + delta[wrapped, 2]
 
     def poses_at(s: np.ndarray) -> np.ndarray:
         j = np.clip(np.searchsorted(u, s, side="right") - 1, 0, len(bound) - 1)
         span = bound[j]
         t = np.where(span > 0, (s - u[j]) / np.where(span > 0, span, 1.0), 0.0)
-        return poses[j] + np.clip(t, 0.0, 1.0)[:, None] * delta[j]
+        t = np.clip(t, 0.0, 1.0)[:, None]
+        return (1.0 - t) * poses[j] + t * ends[j]
 
     return poses_at, float(u[-1])
 
@@ -370,10 +375,24 @@ class EdgeChecks:
     goal_ray: Callable[[np.ndarray, np.ndarray], bool] | None = None  # see OmplAORRTC
     ray_refusals: int = 0
     _motions: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = field(default_factory=dict)
+    _clearance: dict[tuple[float, ...], float] = field(default_factory=dict)
 
     def clearances(self, poses: np.ndarray) -> np.ndarray:
-        self.clearance_queries += len(poses)
-        return self.scene.clearance(poses)
+        """Exact clearances, each pose measured once per plan (motions share their ends)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        keys = [tuple(p) for p in poses.tolist()]
+        known = self._clearance
+        out = np.array([known.get(k, math.nan) for k in keys])
+        todo = np.flatnonzero(np.isnan(out))
+        if len(todo):
+            self.clearance_queries += len(todo)
+            out[todo] = self.scene.clearance(poses[todo])
+            if len(known) + len(todo) > _MAX_CACHE:
+                known.clear()
+            known.update(
+                (keys[i], c) for i, c in zip(todo.tolist(), out[todo].tolist(), strict=True)
+            )
+        return out
 
     def state_free(self, pose: tuple[float, float, float]) -> bool:
         self.state_checks += 1
@@ -549,6 +568,12 @@ class OmplRun:
         Seeded here, after the cheap checks and before any OMPL planner exists.
         """
         problem = self.problem
+        if not isinstance(problem.scene.tunnel, Tunnel):
+            return Refusal(
+                Status.FAILED,
+                "the OMPL planners plan in a straight corridor only (schema 1): their "
+                "bounds and heading limit are those of a tunnel along y",
+            )
         refused = check_start_goal(problem, self.checker)
         if refused:
             return refused

@@ -3,7 +3,9 @@
 Each check_* function states one property of the planner contract. They run on
 every planner that the registry knows, the third-party one that arrives only
 through the entry-point group included. A planner that cannot meet a check
-declares it in KNOWN_EXCEPTIONS with the reason; nothing is skipped silently.
+declares it in KNOWN_EXCEPTIONS with the reason. Nothing is skipped: a
+declared case still runs, as a strict xfail, so its check must fail with an
+AssertionError (a pass, or any other error, fails the test).
 """
 
 from __future__ import annotations
@@ -24,10 +26,35 @@ from tunnelbench.planners.base import MACHINE, PlanResult, Status, available, pl
 
 PLANNERS = available()
 
-# (planner, check) -> why the planner cannot meet it.
+# (planner, check) -> why the planner cannot meet it, as measured.
 KNOWN_EXCEPTIONS = {
     (DEMO_PLANNER, "lab"): "a straight line from S1 to G runs through obstacle B",
+    # KPIECE picks random controls and never steers to a pose. Measured with the
+    # defaults (6000 propagation steps, 5 seeds per paper query): it ends 3.3-34 cm
+    # from the roadheader's goals (goal_tol 1 cm); on the lab, 0.9-3.5 cm from the
+    # goal in 4 of 10 runs (goal_tol 1 mm), 0.33-1.26 m short of it in the others.
+    # With 30 s and no work budget: 14.5-18.8 cm off D1->O1's goal, and 4.3 mm and
+    # 5 degrees off S1->G's (2 seeds each). Its paths are drivable and certified
+    # collision-free; they miss the goal.
+    ("ompl-control-kpiece", "roadheader"): "lands near the goal, not on it: 3.3-34 cm off, "
+    "the tolerance is 1 cm",
+    ("ompl-control-kpiece", "lab"): "lands near the goal, not on it: 0.9-3.5 cm off or short "
+    "of the obstacles, the tolerance is 1 mm",
 }
+
+
+def planners_for(check: str, planners: list[str] | None = None) -> list:
+    """The planners as parameters; a declared exception runs as a strict xfail."""
+    out = []
+    for name in PLANNERS if planners is None else planners:
+        reason = KNOWN_EXCEPTIONS.get((name, check))
+        marks = (
+            [pytest.mark.xfail(strict=True, raises=AssertionError, reason=f"known: {reason}")]
+            if reason
+            else []
+        )
+        out.append(pytest.param(name, marks=marks, id=name))
+    return out
 
 
 def test_registry_sees_builtin_and_entry_point_planners():
@@ -85,6 +112,14 @@ def check_budget_respected(wall: float, budget: float) -> None:
     assert wall <= budget * 1.25 + 0.5, (wall, budget)
 
 
+def check_reproduces(a: dict, b: dict, path_a, path_b) -> None:
+    """The same seed gave the same outcome and the same path (validity is judged
+    by the checks above; a planner that lands near the goal reproduces too)."""
+    assert a["status"] == b["status"], (a["message"], b["message"])
+    assert path_a.exists() and path_b.exists(), a["message"]
+    assert path_a.read_text() == path_b.read_text()
+
+
 def problem_snapshot(problem):
     scene = problem.scene
     return (
@@ -98,12 +133,6 @@ def problem_snapshot(problem):
         scene.field,
         scene.obstacles,
     )
-
-
-def declared(planner: str, check: str) -> None:
-    reason = KNOWN_EXCEPTIONS.get((planner, check))
-    if reason:
-        pytest.xfail(f"known exception: {reason}")
 
 
 def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
@@ -122,27 +151,24 @@ def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
 
 
 # ----- the suite ------------------------------------------------------------------
-@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("planner", planners_for("roadheader"))
 @pytest.mark.parametrize("query", ["D1->O1", "O1->M"])
 def test_roadheader_queries(planner, query, roadheader):
-    declared(planner, "roadheader")
     result, _, q, _, motion = plan(roadheader, query, planner)
     check_solves_and_validates(result, roadheader, q, motion)
     check_heading_limit(result, roadheader)
 
 
-@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("planner", planners_for("lab"))
 def test_lab_query(planner, lab):
-    declared(planner, "lab")
     result, _, q, _, motion = plan(lab, "S1->G", planner)
     check_solves_and_validates(result, lab, q, motion)
     check_heading_limit(result, lab)
 
 
-@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("planner", planners_for("narrow"))
 def test_tunnel_narrower_than_the_machine(planner, roadheader):
     """A 3 m tunnel cannot hold the 3.5 m machine: no path, never a 'solved'."""
-    declared(planner, "narrow")
     scene = roadheader.scene
     narrow = dataclasses.replace(scene, tunnel=dataclasses.replace(scene.tunnel, width=3.0))
     result, wall, _, problem, _ = plan(roadheader, "M->O2", planner, budget=0.5, scene=narrow)
@@ -150,10 +176,9 @@ def test_tunnel_narrower_than_the_machine(planner, roadheader):
     check_budget_respected(wall, problem.time_budget_s)
 
 
-@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("planner", planners_for("blocked"))
 def test_blocked_passage(planner, lab):
     """A row of obstacles across the passage: start and goal free, no way through."""
-    declared(planner, "blocked")
     scene = lab.scene
     gate = tuple(Circle(f"g{i}", x, 1.25, 0.05) for i, x in enumerate(np.arange(-0.3, 0.31, 0.06)))
     blocked = dataclasses.replace(scene, obstacles=scene.obstacles + gate)
@@ -162,9 +187,10 @@ def test_blocked_passage(planner, lab):
     check_budget_respected(wall, problem.time_budget_s)
 
 
-@pytest.mark.parametrize("planner", [p for p in PLANNERS if planner_class(p).deterministic])
+@pytest.mark.parametrize(
+    "planner", planners_for("repeat", [p for p in PLANNERS if planner_class(p).deterministic])
+)
 def test_deterministic_planners_repeat_themselves(planner, roadheader):
-    declared(planner, "repeat")
     a, *_ = plan(roadheader, "M->O2", planner, seed=1)
     b, *_ = plan(roadheader, "M->O2", planner, seed=2)
     assert a.status == b.status == Status.SOLVED
@@ -198,11 +224,11 @@ def _plan_in_fresh_process(planner: str, seed: int, out) -> dict:
     return json.loads(res.stdout)
 
 
-@pytest.mark.parametrize("planner", [p for p in PLANNERS if not planner_class(p).deterministic])
+@pytest.mark.parametrize(
+    "planner", planners_for("seed", [p for p in PLANNERS if not planner_class(p).deterministic])
+)
 def test_seeded_planners_repeat_in_fresh_processes(planner, tmp_path):
     """OMPL's seed is per process: the same seed in two fresh processes, the same path."""
-    declared(planner, "seed")
     a = _plan_in_fresh_process(planner, 7, tmp_path / "a.csv")
     b = _plan_in_fresh_process(planner, 7, tmp_path / "b.csv")
-    assert a["status"] == b["status"] == "solved"
-    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    check_reproduces(a, b, tmp_path / "a.csv", tmp_path / "b.csv")

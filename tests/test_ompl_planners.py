@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from tunnelbench.bench.execute import build_problem, run_once
-from tunnelbench.geometry import Circle, densify, validate_path
+from tunnelbench.geometry import Circle, Drift, DriftNetwork, densify, validate_path
 from tunnelbench.planners import ompl_planners as op
 from tunnelbench.planners.base import (
     HOLONOMIC,
@@ -466,3 +466,12 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
     assert all(ok for ok, _, _ in results), results
     assert [seeded for _, seeded, _ in results] == [True] + [False] * (len(results) - 1)
     assert "earlier plan in this process" in results[1][2]
+
+
+def test_a_tunnel_network_is_refused_with_a_message(roadheader):
+    """The planners' bounds and heading limit are a straight corridor's."""
+    drift = Drift("a", ((0.0, 0.0), (0.0, 20.0)), 6.0)
+    scene = dataclasses.replace(roadheader.scene, tunnel=DriftNetwork((drift,)))
+    result = make("ompl-rrtconnect").plan(_problem(roadheader, "M->O2", scene=scene))
+    assert result.status == Status.FAILED and result.path is None
+    assert "straight corridor" in result.message

@@ -31,8 +31,31 @@ def scenarios():
     }
 
 
-# The test suite's throwaway third-party planner is not part of the reference results.
-@pytest.mark.parametrize("planner", [p for p in available() if p != DEMO_PLANNER])
+# planner -> why it cannot solve the paper queries validly, as measured. The
+# case still runs and records its row: a strict xfail, so the assertion below
+# must fail (and a valid solution would fail the test, to be declared no more).
+KNOWN_EXCEPTIONS = {
+    "ompl-control-kpiece": "kinodynamic KPIECE lands near the goal, not on it: 3-34 cm off the "
+    "roadheader's goals (goal_tol 1 cm), 0.9-3.5 cm off the lab's or short of its obstacles "
+    "(goal_tol 1 mm), over 5 seeds per query",
+}
+
+
+def _planners() -> list:
+    """Every planner but the test suite's throwaway third-party one (not part of the
+    reference results); a declared exception runs as a strict xfail."""
+    out = []
+    for name in available():
+        if name == DEMO_PLANNER:
+            continue
+        reason = KNOWN_EXCEPTIONS.get(name)
+        xfail = pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason or "")
+        marks = [xfail] if reason else []
+        out.append(pytest.param(name, marks=marks, id=name))
+    return out
+
+
+@pytest.mark.parametrize("planner", _planners())
 @pytest.mark.parametrize(("scenario", "query"), CASES)
 def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     sc = scenarios[scenario]
