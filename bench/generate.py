@@ -950,7 +950,7 @@ def render_file(kind: str, params: Mapping[str, float], seed: int, k: int, inst:
 
 @dataclass
 class GenerateSummary:
-    """What a generator run wrote and what it had to skip."""
+    """What a generator run wrote; skipped: what it had to skip, and notices."""
 
     files: list[Path]
     skipped: list[str]
@@ -994,4 +994,10 @@ def generate(
             raise RuntimeError(f"generated {path.name} fails check: {exc.problems[0]}") from None
         n_queries += len(sc.queries)
         files.append(path)
+    others = sorted(set(out.glob("*.toml")) - set(files))
+    if others:
+        skipped.append(
+            f"{out} also holds {len(others)} other .toml file(s) (e.g. {others[0].name}) "
+            "that `tunnelbench run DIR/*.toml` would run too"
+        )
     return GenerateSummary(files, skipped, n_queries)

@@ -268,7 +268,9 @@ def instances_section(ctx: Any) -> list[str]:
         "the queries of one file share its tunnel). Rank per problem: the solvers by median "
         "time over valid runs (1 = fastest; equal times share their places' mean), every "
         "variant that does not solve it tied for last (the mean of the remaining places). "
-        "Solved alone: the problems no other variant solves. The per-problem rows are in "
+        "Solved alone: the problems no other variant solves. Time: the median, over the "
+        "problems a variant solves, of its median time there (variants solve different "
+        "problems: the ranks compare them on the same ones). The per-problem rows are in "
         f"[{INSTANCES_FILE}]({INSTANCES_FILE}).",
         "",
     ]
@@ -298,8 +300,8 @@ def instances_section(ctx: Any) -> list[str]:
                 links.append(f"[{scen} {qname}](figures/{png.name})")
         if links:
             lines += [
-                "Path figures (a problem solved alone, one solved by none, the first): "
-                + ", ".join(links),
+                "Path figures (the first problem solved alone, the first solved by none, "
+                "then the first problems): " + ", ".join(links),
                 "",
             ]
     ctx.keep(write_csv(pd.concat(tables, ignore_index=True), ctx.out_dir / INSTANCES_FILE))

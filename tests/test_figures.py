@@ -317,3 +317,14 @@ def test_the_log_log_figure_goes_with_length_sweeps():
         "tunnel.width", frame([]).assign(sweep=[{"tunnel.width": 5.0}, {"tunnel.width": 7.0}])
     )
     assert not is_length_sweep("x", pd.DataFrame({"sweep": [{"x": -1.0}, {"x": 100.0}]}))
+
+
+def test_a_length_sweep_section_draws_the_log_log_figure(tmp_path):
+    from tunnelbench.bench.report_sections import ReportContext, sweeps_section
+    from tunnelbench.bench.tables import summary_table
+
+    frame = scaling_frame()
+    ctx = ReportContext(tmp_path, [], [], frame, summary_table(frame), {})
+    lines = sweeps_section(ctx)
+    png = tmp_path / "figures" / "scaling_long_queries.0.length.png"
+    assert png.is_file() and f"(figures/{png.name})" in "\n".join(lines)

@@ -270,3 +270,11 @@ def test_docs_list_every_parameter_with_its_default():
             values = [float(v) for v in cells[1].split(",")]
             rows |= dict(zip(keys, values, strict=True))
     assert rows == {k: float(p.default) for k, p in gen.PARAMETERS.items()}
+
+
+def test_other_scenario_files_in_the_folder_are_pointed_out(tmp_path, capsys):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "old.toml").write_text("")
+    code, _ = run_generate(tmp_path, "drift", 1, 0)
+    assert code == 0
+    assert "also holds 1 other .toml file(s) (e.g. old.toml)" in capsys.readouterr().err
