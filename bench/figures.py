@@ -303,14 +303,15 @@ def _canvas(view: View) -> tuple[Figure, Any, Any, Any]:
 
 def field_grid(scene: Any, view: View) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World grid (X, Y) over the free region's part of the window and U_complex
-    on it (Eq. 7); NaN outside the free region (rock)."""
+    on it (Eq. 7); NaN outside the free region (rock). Rows run along world y,
+    columns along world x."""
     if view.corridor:
         _, y0, _, y1 = view.bounds
         half = scene.tunnel.width / 2
         n_lat = 160
         n_long = int(min(900, max(200, n_lat * (y1 - y0) / scene.tunnel.width)))
         xs, ys = np.linspace(-half, half, n_lat), np.linspace(y0, y1, n_long)
-        yy, xx = np.meshgrid(ys, xs)
+        xx, yy = np.meshgrid(xs, ys)
         return xx, yy, scene.potential(np.stack([xx, yy], axis=-1))
     inside = shapely.intersection(scene.map.region, view.box)
     if inside.is_empty:
@@ -333,8 +334,8 @@ def _draw_field(fig: Figure, ax: Any, scene: Any, view: View) -> None:
     if u.size == 0 or not np.isfinite(u).any():
         return
     top = float(np.nanmax(u))
-    # imshow wants rows along the vertical axis: world x rows when swapped.
-    grid = u if view.swap == (xx[0, 0] == xx[0, -1]) else u.T
+    # imshow's rows run along the vertical axis: world x when swapped.
+    grid = u.T if view.swap else u
     hu, hv = view.uv(np.stack([xx, yy], axis=-1)).transpose(2, 0, 1)
     extent = (float(hu.min()), float(hu.max()), float(hv.min()), float(hv.max()))
     mesh = ax.imshow(
