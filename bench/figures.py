@@ -400,6 +400,8 @@ def _label_obstacle(ax: Any, scene: Any, ob: Any, geom: shapely.Geometry, view: 
     pts = np.asarray(geom.exterior.coords)
     anchor = view.uv(pts[int(np.argmax(pts @ out))])
     du, dv = view.uv(out)
+    if view.swap and not view.corridor:
+        dv = -dv  # that vertical axis is inverted: world x grows downwards on the screen
     if abs(dv) >= abs(du):
         ha, va, off = "center", ("bottom" if dv > 0 else "top"), (0, 3 if dv > 0 else -3)
     else:
