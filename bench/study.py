@@ -38,6 +38,8 @@ def sample_near_poses(sc: Scenario, n: int, band: float, seed: int) -> np.ndarra
     again when there are none). Clearance decides which candidates are kept.
     """
     scene = sc.scene
+    if scene.map.kind != "corridor":
+        return _sample_near_in_network(sc, n, band, seed)
     fp = scene.footprint
     rng = np.random.default_rng(seed)
     half = scene.tunnel.width / 2
@@ -69,6 +71,57 @@ def sample_near_poses(sc: Scenario, n: int, band: float, seed: int) -> np.ndarra
     return np.concatenate(kept)[:n]
 
 
+def _sample_near_in_network(sc: Scenario, n: int, band: float, seed: int) -> np.ndarray:
+    """sample_near_poses in a drift network or outline: candidates along the axes
+    (by length), anywhere across the drift, heading within the limit about the
+    local axis; half of them around the obstacles when there are any."""
+    import shapely
+
+    scene = sc.scene
+    fp, tmap = scene.footprint, scene.map
+    rng = np.random.default_rng(seed)
+    lines = [a.line for a in tmap.axes]
+    lengths = np.array([line.length for line in lines])
+    anchors = [np.asarray(o.geometry.representative_point().coords)[0] for o in scene.obstacles]
+    kept: list[np.ndarray] = []
+    total = 0
+    for _ in range(200):
+        m = max(2 * n, 1000)
+        which = rng.choice(len(lines), size=m, p=lengths / lengths.sum())
+        at = rng.uniform(0, lengths[which])
+        xy = np.array(
+            [np.asarray(lines[k].interpolate(d).coords)[0] for k, d in zip(which, at, strict=True)]
+        )
+        width = np.array([tmap.axes[k].width for k in which])
+        heading, _, _ = tmap.axis_at(xy)
+        left = np.column_stack([-np.cos(heading), -np.sin(heading)])
+        xy = xy + left * rng.uniform(-0.5, 0.5, m)[:, None] * width[:, None]
+        if anchors:
+            near = rng.random(m) < 0.5
+            pick = np.array(anchors)[rng.integers(len(anchors), size=m)]
+            xy = np.where(near[:, None], pick + rng.uniform(-fp.reach, fp.reach, (m, 2)), xy)
+            heading, _, _ = tmap.axis_at(xy)
+        theta = heading + rng.uniform(-fp.theta_max, fp.theta_max, m)
+        cand = np.column_stack([xy, theta])
+        cand = cand[shapely.contains_xy(tmap.region, cand[:, 0], cand[:, 1])]
+        c = scene.clearance(cand)
+        good = cand[np.abs(c) <= band]
+        kept.append(good)
+        total += len(good)
+        if total >= n:
+            break
+    return np.concatenate(kept)[:n]
+
+
+def _timed(fn, poses: np.ndarray) -> float:
+    """Seconds of one call on poses, after a first call has built what the model
+    builds on first use (fcl objects near the poses, the paper's grid blocks)."""
+    fn(poses)
+    t0 = time.perf_counter()
+    fn(poses)
+    return time.perf_counter() - t0
+
+
 def _rate(n: int, seconds: float) -> float:
     return n / seconds if seconds > 0 else float("inf")
 
@@ -83,14 +136,12 @@ def predictor_study(
     scene = sc.scene
     band = band if band is not None else 0.2 * scene.footprint.W_b
     poses = sample_near_poses(sc, n_poses, band, seed)
-    t0 = time.perf_counter()
     truth = scene.collides(poses)
-    t_fcl = time.perf_counter() - t0
-    rows, rates = [], [("exact FCL collides()", _rate(len(poses), t_fcl))]
+    rows, rates = [], [("exact FCL collides()", _rate(len(poses), _timed(scene.collides, poses)))]
     for mode in ("exact", "paper"):
-        t0 = time.perf_counter()
         risk = scene.risk(poses, mode=mode)
-        rates.append((f"predictor risk() {mode}", _rate(len(poses), time.perf_counter() - t0)))
+        seconds = _timed(lambda p, m=mode: scene.risk(p, mode=m), poses)
+        rates.append((f"predictor risk() {mode}", _rate(len(poses), seconds)))
         for T in sorted({*thresholds, scene.field.T}):
             pred = risk > T
             tp = int((pred & truth).sum())
@@ -137,7 +188,8 @@ def predictor_markdown(study: PredictorStudy) -> str:
         "",
         conf.to_markdown(index=False, floatfmt=".4f"),
         "",
-        "Throughput on the same poses, one process:",
+        "Throughput on the same poses, one process, after a warm-up pass (the fcl objects "
+        "near the poses and the paper grid's blocks are built on first use):",
         "",
         study.throughput.to_markdown(index=False, floatfmt=".1f"),
         "",

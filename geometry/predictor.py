@@ -46,7 +46,9 @@ from tunnelbench.geometry.tunnel import TunnelMap
 
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
 _TILES = 4096  # cached local wall sets (LRU-free: bounded by clearing)
-_BLOCK = 64  # grid nodes per side of one cached block of the paper grid
+_SHIFT = 6
+_BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
+_MASK = _BLOCK - 1
 _BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
 
 
@@ -250,37 +252,51 @@ class Predictor:
 
         Nodes come in blocks of _BLOCK x _BLOCK, each computed from the closed
         form when a point first falls in it; a dense index over the tunnel's
-        bounding box finds a point's block without sorting.
+        bounding box (grown by the footprint's reach) finds a point's block
+        without sorting.
         """
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
         node = np.floor((pts.reshape(-1, 2) - (x0, y0)) / g + 0.5).astype(np.int64)
-        bi, li = np.divmod(node[:, 0], _BLOCK)
-        bj, lj = np.divmod(node[:, 1], _BLOCK)
+        node += self._node_pad
         index = self._block_index
         ni, nj = index.shape
+        bi, bj = node[:, 0] >> _SHIFT, node[:, 1] >> _SHIFT
         inside = (bi >= 0) & (bi < ni) & (bj >= 0) & (bj < nj)
-        out = np.empty(len(node))
-        if not inside.all():  # off the tunnel's box: the closed form at the node
+        if not inside.all():  # far off the tunnel (a bad pose): the closed form at the node
+            out = np.empty(len(node))
             off = ~inside
-            out[off] = self._wall_field_at(node[off] * g + (x0, y0))
-        bi, bj, li, lj = bi[inside], bj[inside], li[inside], lj[inside]
+            out[off] = self._wall_field_at((node[off] - self._node_pad) * g + (x0, y0))
+            out[inside] = self._lookup(node[inside], bi[inside], bj[inside])
+            return out.reshape(pts.shape[:-1])
+        return self._lookup(node, bi, bj).reshape(pts.shape[:-1])
+
+    def _lookup(self, node: np.ndarray, bi: np.ndarray, bj: np.ndarray) -> np.ndarray:
+        index = self._block_index
         slot = index[bi, bj]
         missing = slot < 0
         if missing.any():
+            nj = index.shape[1]
             for k in np.unique(bi[missing] * nj + bj[missing]).tolist():
                 self._add_block(*divmod(k, nj))
             slot = index[bi, bj]
-        out[inside] = self._block_values[slot, li, lj]
-        return out.reshape(pts.shape[:-1])
+        flat = (slot.astype(np.int64) << (2 * _SHIFT)) | ((node[:, 0] & _MASK) << _SHIFT)
+        flat |= node[:, 1] & _MASK
+        return self._block_values.reshape(-1)[flat]
+
+    @cached_property
+    def _node_pad(self) -> int:
+        """Nodes added below the tunnel's box so that footprints near it index from 0."""
+        return _BLOCK * (int(self.footprint.reach / (_BLOCK * self.field.paper_grid)) + 1)
 
     @cached_property
     def _block_index(self) -> np.ndarray:
         """Slot of each grid block in _block_values (-1: not computed yet)."""
         x0, y0, x1, y1 = self.tunnel.bounds
         span = _BLOCK * self.field.paper_grid
-        ni = int(np.ceil((x1 - x0) / span)) + 2
-        nj = int(np.ceil((y1 - y0) / span)) + 2
+        pad = 2 * self._node_pad // _BLOCK
+        ni = int(np.ceil((x1 - x0) / span)) + pad + 1
+        nj = int(np.ceil((y1 - y0) / span)) + pad + 1
         self._block_values = np.empty((0, _BLOCK, _BLOCK))
         return np.full((ni, nj), -1, dtype=np.int32)
 
@@ -291,8 +307,8 @@ class Predictor:
             self._block_values = np.empty((0, _BLOCK, _BLOCK))
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        i = np.arange(_BLOCK) + bi * _BLOCK
-        j = np.arange(_BLOCK) + bj * _BLOCK
+        i = np.arange(_BLOCK) + bi * _BLOCK - self._node_pad
+        j = np.arange(_BLOCK) + bj * _BLOCK - self._node_pad
         gx, gy = np.meshgrid(x0 + i * g, y0 + j * g, indexing="ij")
         values = self._wall_field_at(np.column_stack([gx.ravel(), gy.ravel()]))
         index[bi, bj] = len(self._block_values)
