@@ -102,7 +102,7 @@ _POST_FRACTION = 0.05  # share of the budget kept for re-checks and interpolatio
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
 _MAX_CACHE = 200_000  # motion results remembered per plan
-_SPACING = 0.05  # first clearance samples along a motion, as a share of the machine length
+_SPACING = 0.25  # first clearance samples along a motion, as a share of the body width
 # A motion whose translation is below this share of the machine length is a
 # pivot only; it is 10x below geometry.motion's "still" tolerance, so that
 # what is a pivot here is a turn in place for the validator too.
@@ -548,7 +548,7 @@ class OmplRun:
             theta_max=problem.theta_max,
             step=problem.validate_step,
             margin=problem.validate_step / 2,
-            spacing=_SPACING * fp.length,
+            spacing=_SPACING * fp.W_b,
             reverse=problem.motion.reverse,
             still=_STILL_FRACTION * fp.length,
         )
