@@ -76,6 +76,7 @@ import numpy as np
 
 from tunnelbench.geometry import Scene, Tunnel, densify, motion_heading, wrap
 from tunnelbench.planners.base import (
+    COLLISION_MODELS,
     HOLONOMIC,
     MACHINE,
     CollisionChecker,
@@ -91,7 +92,8 @@ from tunnelbench.planners.base import (
 )
 
 SPACES = ("tracked", "reeds-shepp", "se2")
-OMPL_COLLISION_MODELS = ("exact", "predictor")  # the grid model has no clearance or batch
+# The grid model has no clearances for the certified walk and ignores headings.
+OMPL_COLLISION_MODELS = tuple(m for m in COLLISION_MODELS if m != "grid")
 MOTION_CHECKS = ("auto", "certified", "sampled")
 
 _QUARTER = math.pi / 2
@@ -562,9 +564,11 @@ class OmplRun:
         }
         return cls(problem, deadline, checker, edges, stats)
 
-    def refusal(self) -> Refusal | None:
+    def refusal(self, planner_refusal: Refusal | None = None) -> Refusal | None:
         """Why the query is not planned, or None; then OMPL is seeded and the margin set.
 
+        A query the exact checks reject is refused as such before any
+        planner_refusal (what the planner cannot do with this motion model).
         Seeded here, after the cheap checks and before any OMPL planner exists.
         """
         problem = self.problem
@@ -580,6 +584,8 @@ class OmplRun:
         outside = _outside(problem)
         if outside:
             return Refusal(Status.INVALID_QUERY, outside)
+        if planner_refusal:
+            return planner_refusal
         self.stats["seeded"], note = seed_process(problem.seed)
         if note:
             self.notes.append(note)
@@ -661,7 +667,7 @@ class _Space(NamedTuple):
     to_pose: Callable[[Any], tuple[float, float, float]]
     set_state: Callable[[Any, tuple[float, float, float]], None]
     motion: Callable[[Any, Any], bool]  # the validator's test of a -> b
-    rs_helper: Any  # (space, scratch state) for Reeds-Shepp interpolation, else None
+    rs_helper: Any  # _RSHelper for Reeds-Shepp interpolation and distances, else None
 
 
 class OmplPlanner(Planner):
@@ -710,7 +716,7 @@ class OmplPlanner(Planner):
     def plan(self, problem: Problem) -> PlanResult:
         p = self.params
         run = OmplRun.open(problem, p.collision, p.motion_check)
-        refused = _model_refusal(p.space, problem) or run.refusal()
+        refused = run.refusal(_model_refusal(p.space, problem))
         if refused:
             return run.result(refused.status, None, refused.message)
         fp = problem.scene.footprint

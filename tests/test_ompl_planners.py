@@ -84,11 +84,12 @@ def test_registered_with_summaries():
         assert 0 < cls.default_budget_s <= 3
 
 
-def test_importing_the_module_does_not_import_ompl():
+def test_importing_the_modules_does_not_import_ompl():
     proc = _python(
         """
         import sys
         import tunnelbench.planners.ompl_planners
+        import tunnelbench.planners.ompl_control
         assert "ompl" not in sys.modules, sorted(m for m in sys.modules if "ompl" in m)
         """
     )
@@ -289,6 +290,9 @@ def test_spaces_that_need_what_the_model_forbids_fail_with_a_message(roadheader)
     result = make("ompl-rrtconnect", space="reeds-shepp").plan(no_reverse)
     assert result.status == Status.FAILED and result.path is None
     assert "forbids reversing" in result.message
+    # a start that collides is an invalid query whatever the space
+    bad = dataclasses.replace(no_pivot, start=(2.5, 6.0, 0.0))
+    assert make("ompl-rrtconnect").plan(bad).status == Status.INVALID_QUERY
 
 
 def test_no_reversing_means_no_way_back(roadheader):
