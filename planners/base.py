@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, NamedTuple, get_args
 
 import numpy as np
+import shapely
 
 from tunnelbench.geometry import MotionModel, Scene, densify, densify_polylines
 from tunnelbench.planners.status import Status
@@ -164,19 +165,21 @@ class Refusal(NamedTuple):
 def check_start_goal(problem: Problem, checker: CollisionChecker) -> Refusal | None:
     """A Refusal when the query cannot be planned, None when it is fine.
 
-    invalid_query: the start or goal breaks the heading limit or collides in
-    truth (exact check). failed: it is free in truth but blocked under the
-    planner's own model (the predictor's safety margin, or the grid); that
-    is the planner's limitation, not the query's. The predictor only reads
-    the outline, so it would pass a footprint that swallows a small
-    obstacle: the exact check always runs.
+    invalid_query: the start or goal breaks the heading limit (about its
+    local drift axis, scene.heading_offset, as the validator judges it) or
+    collides in truth (exact check). failed: it is free in truth but blocked
+    under the planner's own model (the predictor's safety margin, or the
+    grid); that is the planner's limitation, not the query's. The predictor
+    only reads the outline, so it would pass a footprint that swallows a
+    small obstacle: the exact check always runs.
     """
     poses = np.array([problem.start, problem.goal])
     names = ("start", "goal")
+    offset = problem.scene.heading_offset(poses)
     invalid = [
-        f"{n} breaks the heading limit"
-        for n, pose in zip(names, poses, strict=True)
-        if abs(pose[2]) > problem.theta_max + 1e-9
+        f"{n} breaks the heading limit ({math.degrees(o):.1f} deg off the drift axis)"
+        for n, o in zip(names, offset, strict=True)
+        if o > problem.theta_max + 1e-9
     ]
     truth = problem.scene.collides(poses)
     invalid += [f"{n} collides" for n, t in zip(names, truth, strict=True) if t]
@@ -207,21 +210,53 @@ def check_start_goal(problem: Problem, checker: CollisionChecker) -> Refusal | N
 def reverse_refusal(problem: Problem) -> Refusal | None:
     """failed when the goal lies behind the start and the motion model forbids reversing.
 
-    Within the heading limit (|theta| <= theta_max < 90 degrees) the machine's
-    axis always has a +y component, so driving forwards never loses y: a goal
-    more than goal_tol behind the start cannot be reached. A planner that
-    would otherwise drive backwards says so instead of searching in vain.
+    Within the heading limit (theta_max < 90 degrees) the machine's axis
+    points along its drift, the way it faces, so driving forwards never goes
+    back along the drift. In a version-1 corridor the axis is +y: a goal more
+    than goal_tol behind the start in y cannot be reached. In other tunnels
+    the rule holds along the route from start to goal (scene.map.route) when
+    the route stays on one drift and meets no junction (where the limit is
+    lifted and the machine might turn round): the goal lies behind when the
+    machine faces against the route's direction of travel. Elsewhere nothing
+    is claimed and the planner searches. A planner that would otherwise drive
+    backwards says so instead of searching in vain.
     """
     if problem.motion.reverse or problem.theta_max >= math.pi / 2:
         return None
-    behind = problem.start[1] - problem.goal[1]
+    scene = problem.scene
+    if scene.map.kind == "corridor":
+        behind = problem.start[1] - problem.goal[1]
+        along = "in y"
+    else:
+        behind, along = _behind_along_route(problem), "along its drift"
     if behind <= problem.goal_tol:
         return None
     return Refusal(
         Status.FAILED,
-        f"the goal lies {behind:.3g} m behind the start and the motion model forbids "
-        "reversing (driving forwards within the heading limit never loses y)",
+        f"the goal lies {behind:.3g} m behind the start {along} and the motion model forbids "
+        "reversing (driving forwards within the heading limit never goes back along the drift)",
     )
+
+
+def _behind_along_route(problem: Problem) -> float:
+    """How far the goal lies behind the start along a junction-free one-drift route (m);
+    0 when it lies ahead or the rule cannot be applied."""
+    tunnel = problem.scene.map
+    try:
+        route = tunnel.route(problem.start_pose[:2], problem.goal_pose[:2])
+    except ValueError:
+        return 0.0
+    line = route.line
+    if len(route.axes) != 1 or len(line) < 2 or route.length <= 0:
+        return 0.0
+    if not tunnel.junctions.is_empty and shapely.intersects(
+        tunnel.junctions, shapely.LineString(line)
+    ):
+        return 0.0
+    travel = line[1] - line[0]
+    theta = problem.start[2]
+    facing = np.array([-math.sin(theta), math.cos(theta)])
+    return route.length if float(facing @ travel) < 0 else 0.0
 
 
 # ----- planners and their registry ------------------------------------------

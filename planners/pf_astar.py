@@ -15,6 +15,7 @@ path turns along its curves instead.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import math
 import time
@@ -36,7 +37,12 @@ from tunnelbench.planners.base import (
     register,
     reverse_refusal,
 )
-from tunnelbench.planners.smoothing import Corner, plan_corners, sample_corner
+from tunnelbench.planners.frames import FrameError, RouteFrame
+from tunnelbench.planners.smoothing import Corner, max_sample_turn, plan_corners, sample_corner
+
+# Below this slip tolerance (deg) curves are sampled as if it were this one; the
+# validator then judges the chords.
+_MIN_SLIP_DEG = 0.5
 
 
 @dataclass(frozen=True)
@@ -94,9 +100,16 @@ class _LatticePlanner(Planner):
         if refused:
             stats["collision_checks"] = checker.checks
             return PlanResult(refused.status, None, stats, refused.message)
-        search = _LatticeSearch(
-            self.params, self._settings(problem), problem, checker, self._check_step(problem)
-        )
+        if problem.motion.kind == "tracked" and not problem.motion.pivot:
+            message = "the lattice turns in place at its nodes and the motion model forbids pivots"
+            return PlanResult(Status.FAILED, None, stats, message)
+        try:
+            geo = _lattice(problem, p)
+        except _NoLattice as exc:
+            stats["collision_checks"] = checker.checks
+            return PlanResult(Status.FAILED, None, stats, str(exc))
+        check = self._check_step(problem)
+        search = _LatticeSearch(p, self._settings(problem), problem, checker, check, geo)
         outcome = search.run(deadline)
         stats["expansions"] = outcome.expansions
         stats["search_time_s"] = time.perf_counter() - t0
@@ -107,15 +120,13 @@ class _LatticePlanner(Planner):
                 status, None, stats, "no lattice path" if not outcome.timed_out else ""
             )
         t1 = time.perf_counter()
-        direction = 1.0 if problem.goal[1] >= problem.start[1] else -1.0
         corners: list[Corner] = []
         if self._smooth():
-            corners, fallbacks = self._smooth_corners(
-                problem, checker, outcome.waypoints, direction
-            )
+            corners, fallbacks = self._smooth_corners(problem, checker, outcome.waypoints, geo)
             stats["smoothing_fallbacks"] = fallbacks
             stats["corners"] = len(corners)
-        path = _assemble(outcome.waypoints, corners, direction, problem, self._check_step(problem))
+        path = _assemble(outcome.waypoints, corners, geo.direction, problem, check)
+        path = geo.continuous(path)
         stats["smoothing_time_s"] = time.perf_counter() - t1 if self._smooth() else 0.0
         stats["waypoints"] = len(outcome.waypoints)
         stats["collision_checks"] = checker.checks
@@ -127,7 +138,7 @@ class _LatticePlanner(Planner):
         problem: Problem,
         checker: CollisionChecker,
         waypoints: np.ndarray,
-        direction: float,
+        geo: _StraightLattice | _RouteLattice,
     ) -> tuple[list[Corner], int]:
         """Corners that pass the collision model and the heading limit.
 
@@ -139,13 +150,13 @@ class _LatticePlanner(Planner):
         if not corners:
             return [], 0
         spacing = self._check_step(problem)
+        max_turn = _max_sample_turn(problem)
         poses, owner = [], []
         limit_ok = []
         for idx, c in enumerate(corners):
-            pts, tan = sample_corner(c, spacing)
-            theta = _heading(tan, direction)
-            limit_ok.append(bool(np.all(np.abs(theta) <= problem.theta_max + 1e-12)))
-            pose = np.column_stack([pts, theta])
+            pts, tan = sample_corner(c, spacing, max_turn)
+            pose = np.column_stack([pts, _heading(tan, geo.direction)])
+            limit_ok.append(geo.poses_keep_limit(pose) and max_sample_turn(tan) <= max_turn)
             poses.append(pose)
             owner.append(np.full(len(pose) - 1, idx))
         starts = np.vstack([q[:-1] for q in poses])
@@ -157,64 +168,54 @@ class _LatticePlanner(Planner):
         return kept, len(corners) - len(kept)
 
 
-# ----- the search (Algorithm 2) -------------------------------------------------
-_GOAL = ("goal",)  # the state of the final connection to the goal
-_START = (0, 0, -1)
+# ----- where the lattice lies: a corridor's straight lattice, or a route frame ------
+class _NoLattice(Exception):
+    """The query has no lattice: its message says why (a failed plan, not an error)."""
 
 
-class _LatticeSearch:
-    """One search of the heading-limited lattice (Algorithm 2) for one plan().
+@dataclass
+class _Children:
+    """The steps out of one node: arrival poses (m, 3), and per step whether it is
+    usable (lateral bound, heading limit), its length, its heading for Eq. 13's
+    k term, and its arrival point (for the heuristic)."""
 
-    A state is a lattice node (i lateral units, j rows from the start); with
-    heading_states it also carries the step that entered it, which decides
-    the turn out of it. Every child motion turns in place onto its step's
-    heading and then drives one step. Motions are checked lazily: a child is
-    queued once its arrival pose is free, and the whole motion into it is
-    checked when it is popped, in the same predictor call as the arrival
-    poses of its own children.
-    """
+    arrive: np.ndarray
+    usable: list[bool]
+    length: list[float]
+    heading: list[float]
+    x: list[float]
+    y: list[float]
 
-    def __init__(
-        self,
-        params: LatticeParams,
-        evaluation: _Evaluation,
-        problem: Problem,
-        checker: CollisionChecker,
-        check_step: float,
-    ) -> None:
-        self.p, self.s, self.checker = params, evaluation, checker
-        scene = problem.scene
-        self.check, self.reach = check_step, scene.footprint.reach
+
+class _StraightLattice:
+    """The lattice of a version-1 corridor: the frame is the identity up to a
+    shift (l = x, s = the distance along y from the start), so it is computed
+    in world coordinates directly, as in the paper, with relative motion tables
+    shared by all nodes."""
+
+    def __init__(self, problem: Problem) -> None:
         self.sx, self.sy, self.sth = problem.start
         self.gx, self.gy, self.gth = problem.goal
-        self.goal = problem.goal
         self.direction = 1.0 if self.gy >= self.sy else -1.0
-        # Step along the tunnel, lateral unit and subdivisions per side (Fig. 8).
-        step = params.step_m or params.step_frac * scene.tunnel.width
-        n = int(params.subdivisions)
-        lateral = step * math.tan(problem.theta_max) / n
-        span = abs(self.gy - self.sy)
-        if params.fit_rows:
-            # Shorten the step so that the goal lies on the last row.
-            rows = max(1, math.ceil(span / step - 1e-9))
-            step = span / rows
-            lateral = step * math.tan(problem.theta_max) / n
-        self.step, self.lateral = step, lateral
-        self.rows = math.floor(span / step + 1e-9)  # whole rows short of (or on) the goal
-        self.half = scene.tunnel.width / 2
-        self.connect = params.connect_steps * step
-        self.end_slope = min(math.tan(problem.theta_max), params.end_units * lateral / step)
+        self.span = abs(self.gy - self.sy)
+        self.width = problem.scene.tunnel.width
+        self.half = self.width / 2
+        self.theta_max = problem.theta_max
+        self.goal_heading = self.gth  # theta_e of Eq. 13
+        self.start_heading = self.sth
+
+    def setup(self, step: float, lateral: float, n: int, reach: float, check: float) -> None:
+        self.step, self.lateral, self.reach, self.check = step, lateral, reach, check
         offsets = np.arange(-n, n + 1)
         self.shifts = offsets * lateral
         self.headings = _heading(
             np.column_stack([self.shifts, np.full(len(offsets), self.direction * step)]),
             self.direction,
         )
-        self.first_ok = (np.abs(self.shifts) <= self.end_slope * step + 1e-12).tolist()
         self.m = len(offsets)
-        self.offsets_l = offsets.tolist()
         self.shifts_l = self.shifts.tolist()
         self.headings_l = self.headings.tolist()
+        self.lengths_l = [math.hypot(s, step) for s in self.shifts_l]
         # Poses of every child motion relative to the parent, per entering step:
         # turn in place onto the step's heading, then drive one step. The last
         # pose of each child's block is its arrival at the child node.
@@ -223,26 +224,10 @@ class _LatticeSearch:
         arrive = np.column_stack(
             [self.shifts, np.full(self.m, self.direction * step), self.headings]
         )
-        self.straight = _motion_poses(self.turn_to, arrive, self.reach, self.check)
+        self.straight = _motion_poses(self.turn_to, arrive, reach, check)
         self.enter_heading = {-1: self.sth, **{c: float(self.headings[c]) for c in range(self.m)}}
         self.tables: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self.entered_by: dict[Any, int] = {}
-        self.parent: dict[Any, Any] = {}
-        self.closed: set[Any] = set()
-        self.heap: list[tuple] = []
-        self.counter = 0
-        self.expansions = 0
 
-    # ----- evaluation (Eqs. 11 and 13) ----------------------------------------
-    def h(self, x: float, y: float) -> float:
-        return math.hypot(self.gx - x, self.gy - y)
-
-    def evaluate(self, g: float, hh: float, theta: float, risk: float) -> float:
-        s = self.s
-        weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
-        return g + weight * hh + s.k * abs(theta - self.gth)
-
-    # ----- motions -------------------------------------------------------------
     def node_xy(self, state: tuple) -> tuple[float, float]:
         return self.sx + state[0] * self.lateral, self.sy + self.direction * state[1] * self.step
 
@@ -262,97 +247,333 @@ class _LatticeSearch:
             self.tables[entered] = (poses[order], starts, ends)
         return self.tables[entered]
 
-    def into(self, via: tuple, c: int) -> np.ndarray:
+    def motion(
+        self, via: tuple, entered_via: int, heading_in: float, node: tuple, c: int, theta: float
+    ) -> np.ndarray:
         """Poses of the motion from state via along step c: turn, then drive."""
-        poses, starts, ends = self.table(self.entered_by[via])
+        poses, starts, ends = self.table(entered_via)
         vx, vy = self.node_xy(via)
         return poses[starts[c] : ends[c] + 1] + np.array([vx, vy, 0.0])
 
-    def goal_free(self, via: tuple) -> bool:
-        """Whether the final connection from state via to the goal is free."""
+    def children(self, node: tuple, x: float, y: float) -> _Children:
+        cy = y + self.direction * self.step
+        arrive = np.column_stack([x + self.shifts, np.full(self.m, cy), self.headings])
+        xs = [x + s for s in self.shifts_l]
+        usable = [abs(cx) < self.half for cx in xs]
+        return _Children(arrive, usable, self.lengths_l, self.headings_l, xs, [cy] * self.m)
+
+    def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
+        """(along, lateral) from node to the goal in the frame."""
+        return abs(self.gy - y), self.gx - x
+
+    def connection(self, x: float, y: float) -> tuple[float, float, bool]:
+        """Heading of the final connection from (x, y), its Eq. 13 heading, and
+        whether it keeps the heading limit."""
+        theta = float(_heading(np.array([self.gx - x, self.gy - y]), self.direction))
+        return theta, theta, True
+
+    def poses_keep_limit(self, poses: np.ndarray) -> bool:
+        return bool(np.all(np.abs(poses[:, 2]) <= self.theta_max + 1e-12))
+
+    def continuous(self, path: np.ndarray) -> np.ndarray:
+        return path
+
+
+class _RouteLattice:
+    """The lattice along a route frame (planners/frames.py): node (i, j) lies at
+    s = s0 + j step, l = l0 + i lateral; every step is a straight chord in world
+    coordinates whose heading (along it, or against it when reversing) must keep
+    the heading limit about the local drift axis at both of its ends."""
+
+    def __init__(self, problem: Problem, params: LatticeParams) -> None:
+        scene = problem.scene
+        self.scene, self.theta_max = scene, problem.theta_max
+        self.goal = problem.goal_pose
+        self.sth = problem.start[2]
+        try:
+            route = scene.map.route(problem.start_pose[:2], self.goal[:2])
+        except ValueError as exc:
+            raise _NoLattice(str(exc)) from None
+        self.width = min(scene.map.axes[a].width for a in route.axes)
+        self.half = self.width / 2
+        line = route.line
+        first = line[min(1, len(line) - 1)] - line[0]
+        toward = float(motion_heading(first)) if np.hypot(*first) > 0 else self.sth
+        self.direction = 1.0 if abs(float(wrap(self.sth - toward))) <= math.pi / 2 else -1.0
+        leaves = "query leaves its drift: " if len(route.axes) > 1 else "no lattice frame: "
+        try:
+            self.frame = RouteFrame.build(
+                line,
+                self.direction,
+                params.corner_radius_frac * self.width,
+                math.radians(params.sharp_turn_deg),
+                self.half,
+                0.02 * self.width,
+            )
+        except FrameError as exc:
+            raise _NoLattice(leaves + str(exc)) from None
+        turns = round((self.sth - float(self.frame.facing_heading(np.array([0.0]))[0])) / math.tau)
+        if turns:
+            self.frame = dataclasses.replace(self.frame, psi=self.frame.psi + turns * math.tau)
+        self.s0, self.l0 = self.frame.coordinates(problem.start_pose[:2], 0.0)
+        self.sg, self.lg = self.frame.coordinates(self.goal[:2], self.frame.length)
+        self.span = self.sg - self.s0
+        self._check_facing(problem)
+        self.start_heading = float(self.frame.relative_heading(self.sth, self.s0))
+        self.goal_heading = float(self.frame.relative_heading(self.goal[2], self.sg))
+        # Node (0, 0) is the start itself.
+        self.xy: dict[tuple[int, int], tuple[float, float]] = {(0, 0): problem.start[:2]}
+
+    def _check_facing(self, problem: Problem) -> None:
+        if self.span <= 1e-9:
+            raise _NoLattice("the goal does not lie ahead of the start along the route")
+        if self.direction < 0 and not problem.motion.reverse:
+            raise _NoLattice(
+                "the machine faces against the route and the motion model forbids "
+                "reversing; the lattice keeps the machine's facing and cannot turn it round"
+            )
+        off = abs(float(self.frame.relative_heading(self.goal[2], self.sg)))
+        if off > math.pi / 2:
+            raise _NoLattice(
+                "the goal faces the other way along the route; the lattice keeps the "
+                "machine's facing and cannot turn it round"
+            )
+
+    def setup(self, step: float, lateral: float, n: int, reach: float, check: float) -> None:
+        self.step, self.lateral, self.reach, self.check = step, lateral, reach, check
+        self.offsets = np.arange(-n, n + 1)
+        self.m = len(self.offsets)
+
+    def node_xy(self, state: tuple) -> tuple[float, float]:
+        key = (state[0], state[1])
+        if key not in self.xy:
+            s = self.s0 + state[1] * self.step
+            p = self.frame.point(np.array([s]), np.array([self.l0 + state[0] * self.lateral]))
+            self.xy[key] = (float(p[0, 0]), float(p[0, 1]))
+        return self.xy[key]
+
+    def headings(self, chord: np.ndarray, s_mid: float) -> tuple[np.ndarray, np.ndarray]:
+        """Machine headings along chords (continuous with the frame) and their
+        offsets from the frame's facing direction at s_mid."""
+        ref = float(self.frame.facing_heading(np.array([s_mid]))[0])
+        rel = wrap(_heading(chord, self.direction) - ref)
+        return ref + rel, rel
+
+    def motion(
+        self, via: tuple, entered_via: int, heading_in: float, node: tuple, c: int, theta: float
+    ) -> np.ndarray:
+        """Poses of the motion from via to node at heading theta: turn, then drive."""
         vx, vy = self.node_xy(via)
-        gx, gy = self.gx, self.gy
-        theta = float(_heading(np.array([gx - vx, gy - vy]), self.direction))
-        th_in = self.enter_heading[self.entered_by[via]]
-        motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, self.gth]])
-        return self.checker.motion_free(motion, self.check)
+        nx, ny = self.node_xy(node)
+        line = np.array([[[vx, vy, heading_in], [vx, vy, theta], [nx, ny, theta]]])
+        return densify_polylines(line, self.reach, self.check)[0]
+
+    def children(self, node: tuple, x: float, y: float) -> _Children:
+        i, j = node[0], node[1]
+        s = self.s0 + (j + 1) * self.step
+        lat = self.l0 + (i + self.offsets) * self.lateral
+        pts = self.frame.point(np.full(self.m, s), lat)
+        chord = pts - np.array([x, y])
+        theta, rel = self.headings(chord, s - self.step / 2)
+        arrive = np.column_stack([pts, theta])
+        depart = np.column_stack([np.full(self.m, x), np.full(self.m, y), theta])
+        off = self.scene.heading_offset(np.vstack([depart, arrive]))
+        limit = self.theta_max + 1e-9
+        usable = (off[: self.m] <= limit) & (off[self.m :] <= limit) & (np.abs(lat) < self.half)
+        length = np.hypot(chord[:, 0], chord[:, 1])
+        return _Children(
+            arrive,
+            usable.tolist(),
+            length.tolist(),
+            rel.tolist(),
+            pts[:, 0].tolist(),
+            pts[:, 1].tolist(),
+        )
+
+    def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
+        s = self.s0 + node[1] * self.step
+        return self.sg - s, self.lg - (self.l0 + node[0] * self.lateral)
+
+    def connection(self, x: float, y: float) -> tuple[float, float, bool]:
+        chord = np.array([[self.goal[0] - x, self.goal[1] - y]])
+        theta, rel = self.headings(chord, self.sg - self.step / 2)
+        poses = np.array([[x, y, theta[0]], [self.goal[0], self.goal[1], theta[0]]])
+        ok = bool((self.scene.heading_offset(poses) <= self.theta_max + 1e-9).all())
+        return float(theta[0]), float(rel[0]), ok
+
+    def poses_keep_limit(self, poses: np.ndarray) -> bool:
+        return bool((self.scene.heading_offset(poses) <= self.theta_max + 1e-9).all())
+
+    def continuous(self, path: np.ndarray) -> np.ndarray:
+        out = path.copy()
+        out[:, 2] = np.unwrap(out[:, 2])
+        return out
+
+
+def _lattice(problem: Problem, params: LatticeParams) -> _StraightLattice | _RouteLattice:
+    """The corridor's straight lattice, or a lattice along the route frame."""
+    if problem.scene.map.kind == "corridor":
+        return _StraightLattice(problem)
+    return _RouteLattice(problem, params)
+
+
+# ----- the search (Algorithm 2) -------------------------------------------------
+_GOAL = ("goal",)  # the state of the final connection to the goal
+_START = (0, 0, -1)
+
+
+class _LatticeSearch:
+    """One search of the heading-limited lattice (Algorithm 2) for one plan().
+
+    A state is a lattice node (i lateral units, j rows from the start); with
+    heading_states it also carries the step that entered it, which decides
+    the turn out of it. Every child motion turns in place onto its step's
+    heading and then drives one step. Motions are checked lazily: a child is
+    queued once its arrival pose is free, and the whole motion into it is
+    checked when it is popped, in the same predictor call as the arrival
+    poses of its own children. Where the nodes lie in the world is the
+    lattice geometry's business (geo).
+    """
+
+    def __init__(
+        self,
+        params: LatticeParams,
+        evaluation: _Evaluation,
+        problem: Problem,
+        checker: CollisionChecker,
+        check_step: float,
+        geo: _StraightLattice | _RouteLattice,
+    ) -> None:
+        self.p, self.s, self.checker, self.geo = params, evaluation, checker, geo
+        scene = problem.scene
+        self.gx, self.gy, _ = problem.goal
+        self.goal = problem.goal
+        self.gth = geo.goal_heading
+        # Step along the drift, lateral unit and subdivisions per side (Fig. 8).
+        step = params.step_m or params.step_frac * geo.width
+        n = int(params.subdivisions)
+        lateral = step * math.tan(problem.theta_max) / n
+        span = geo.span
+        if params.fit_rows:
+            # Shorten the step so that the goal lies on the last row.
+            rows = max(1, math.ceil(span / step - 1e-9))
+            step = span / rows
+            lateral = step * math.tan(problem.theta_max) / n
+        self.step, self.lateral = step, lateral
+        self.rows = math.floor(span / step + 1e-9)  # whole rows short of (or on) the goal
+        self.connect = params.connect_steps * step
+        self.end_slope = min(math.tan(problem.theta_max), params.end_units * lateral / step)
+        geo.setup(step, lateral, n, scene.footprint.reach, check_step)
+        offsets = np.arange(-n, n + 1)
+        self.first_ok = (np.abs(offsets * lateral) <= self.end_slope * step + 1e-12).tolist()
+        self.m = len(offsets)
+        self.offsets_l = offsets.tolist()
+        self.entered_by: dict[Any, int] = {}
+        self.heading_in: dict[Any, float] = {}
+        self.parent: dict[Any, Any] = {}
+        self.closed: set[Any] = set()
+        self.heap: list[tuple] = []
+        self.counter = 0
+        self.expansions = 0
+
+    # ----- evaluation (Eqs. 11 and 13) ----------------------------------------
+    def h(self, x: float, y: float) -> float:
+        return math.hypot(self.gx - x, self.gy - y)
+
+    def evaluate(self, g: float, hh: float, theta: float, risk: float) -> float:
+        s = self.s
+        weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
+        return g + weight * hh + s.k * abs(theta - self.gth)
+
+    def goal_free(self, via: tuple, theta: float) -> bool:
+        """Whether the final connection from state via to the goal is free."""
+        vx, vy = self.geo.node_xy(via)
+        gx, gy, gth = self.goal
+        th_in = self.heading_in[via]
+        motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, gth]])
+        return self.checker.motion_free(motion, self.geo.check)
 
     # ----- the search ------------------------------------------------------------
     def run(self, deadline: Deadline) -> _Outcome:
-        # heap entries: f, h, tie-break, state, parent state, entering step, g
-        f0 = self.evaluate(0.0, self.h(self.sx, self.sy), self.sth, 0.0)
-        self.heap = [(f0, 0.0, 0, _START, None, -1, 0.0)]
+        # heap entries: f, h, tie-break, state, parent state, entering step, g,
+        # heading of the entering step
+        sx, sy = self.geo.node_xy(_START)
+        f0 = self.evaluate(0.0, self.h(sx, sy), self.geo.start_heading, 0.0)
+        self.heap = [(f0, 0.0, 0, _START, None, -1, 0.0, self.geo.sth)]
         while self.heap:
             if deadline.expired():
                 return _Outcome(None, self.expansions, True)
-            _, _, _, node, via, c_in, g = heapq.heappop(self.heap)
+            _, _, _, node, via, c_in, g, theta = heapq.heappop(self.heap)
             if node in self.closed:
                 continue
             if node == _GOAL:
-                if not self.goal_free(via):
+                if not self.goal_free(via, theta):
                     continue
                 self.parent[node] = via
                 return _Outcome(self.trace(node), self.expansions, False)
-            self.expand(node, via, c_in, g)
+            self.expand(node, via, c_in, g, theta)
         return _Outcome(None, self.expansions, False)
 
-    def expand(self, node: tuple, via: tuple | None, c_in: int, g: float) -> None:
+    def expand(self, node: tuple, via: tuple | None, c_in: int, g: float, theta: float) -> None:
         """Close node if the motion into it is free, and queue its children."""
         j = node[1]
-        x, y = self.node_xy(node)
+        x, y = self.geo.node_xy(node)
         grows = j < self.rows and not (self.p.fit_rows and j == self.rows - 1)
-        cy = y + self.direction * self.step
         # One predictor call: the motion into this node (checked only now,
         # lazily) and the arrival poses of its children.
-        motion = self.into(via, c_in) if via is not None else np.zeros((0, 3))
-        arrive = (
-            np.column_stack([x + self.shifts, np.full(self.m, cy), self.headings])
-            if grows
-            else np.zeros((0, 3))
-        )
+        if via is not None:
+            motion = self.geo.motion(
+                via, self.entered_by[via], self.heading_in[via], node, c_in, theta
+            )
+        else:
+            motion = np.zeros((0, 3))
+        kids = self.geo.children(node, x, y) if grows else None
+        arrive = kids.arrive if kids is not None else np.zeros((0, 3))
         blocked, risk = self.checker.blocked_and_risk(np.vstack([motion, arrive]))
         if blocked[: len(motion)].any():
             return
         self.closed.add(node)
-        self.parent[node], self.entered_by[node] = via, c_in
+        self.parent[node], self.entered_by[node], self.heading_in[node] = via, c_in, theta
         self.expansions += 1
-        if grows:
+        if kids is not None:
             k = len(motion)
-            self.push_children(node, x, cy, g, blocked[k:].tolist(), risk[k:].tolist())
+            self.push_children(node, kids, g, blocked[k:].tolist(), risk[k:].tolist())
         self.push_goal(node, x, y, g)
 
     def push_children(
-        self, node: tuple, x: float, cy: float, g: float, blocked: list, risk: list
+        self, node: tuple, kids: _Children, g: float, blocked: list, risk: list
     ) -> None:
         i, j, _ = node
         for c in range(self.m):
-            cx = x + self.shifts_l[c]
             key = (i + self.offsets_l[c], j + 1, c if self.p.heading_states else 0)
-            if blocked[c] or abs(cx) >= self.half or key in self.closed:
+            if blocked[c] or not kids.usable[c] or key in self.closed:
                 continue
             if j == 0 and not self.first_ok[c]:
                 continue
-            new_g = g + math.hypot(self.shifts_l[c], self.step)
-            hh = self.h(cx, cy)
+            new_g = g + kids.length[c]
+            hh = self.h(kids.x[c], kids.y[c])
             self.counter += 1
-            f = self.evaluate(new_g, hh, self.headings_l[c], risk[c])
-            heapq.heappush(self.heap, (f, hh, self.counter, key, node, c, new_g))
+            f = self.evaluate(new_g, hh, kids.heading[c], risk[c])
+            theta = float(kids.arrive[c, 2])
+            heapq.heappush(self.heap, (f, hh, self.counter, key, node, c, new_g, theta))
 
     def push_goal(self, node: tuple, x: float, y: float, g: float) -> None:
         """Queue the final connection from node when the goal is in its reach."""
-        dy, dx = abs(self.gy - y), self.gx - x
+        dy, dx = self.geo.goal_offsets(node, x, y)
         if dy <= self.connect + 1e-9 and dy > 1e-12 and abs(dx) <= self.end_slope * dy + 1e-12:
-            theta = float(_heading(np.array([dx, self.gy - y]), self.direction))
-            new_g = g + math.hypot(dx, dy)
+            theta, rel, ok = self.geo.connection(x, y)
+            if not ok:
+                return
+            new_g = g + math.hypot(self.gx - x, self.gy - y)
             self.counter += 1
-            f = self.evaluate(new_g, 0.0, theta, 0.0)
-            heapq.heappush(self.heap, (f, 0.0, self.counter, _GOAL, node, -1, new_g))
+            f = self.evaluate(new_g, 0.0, rel, 0.0)
+            heapq.heappush(self.heap, (f, 0.0, self.counter, _GOAL, node, -1, new_g, theta))
 
     def trace(self, node: Any) -> np.ndarray:
         """Waypoints (K, 2) from the start to node."""
         pts = []
         while node is not None:
-            pts.append((self.goal[0], self.goal[1]) if node == _GOAL else self.node_xy(node))
+            pts.append((self.goal[0], self.goal[1]) if node == _GOAL else self.geo.node_xy(node))
             node = self.parent[node]
         return np.array(pts[::-1])
 
@@ -364,6 +585,15 @@ def _motion_poses(
     poses, owner = densify_polylines(np.stack([starts, ends], axis=1), reach, max_move)
     order = np.argsort(owner, kind="stable")
     return poses[order], owner[order]
+
+
+def _max_sample_turn(problem: Problem) -> float:
+    """The most a smoothed curve's heading may turn between two of its poses: the
+    motion model's max_slip (a chord between them slips by about half the turn)."""
+    motion = problem.motion
+    if motion.kind == "holonomic":
+        return math.inf
+    return math.radians(max(motion.max_slip_deg, _MIN_SLIP_DEG))
 
 
 def _assemble(
@@ -392,7 +622,7 @@ def _assemble(
     while i < last_wp:
         c = by_first.get(i)
         if c is not None:
-            pts, tan = sample_corner(c, spacing)
+            pts, tan = sample_corner(c, spacing, _max_sample_turn(problem))
             theta = _heading(tan, direction)
             turn(*pts[0], float(theta[0]))
             out.extend(
@@ -421,6 +651,8 @@ class LatticeParams:
     end_units: float = 1.0
     fit_rows: bool = True
     heading_states: bool = False
+    corner_radius_frac: float = 0.6
+    sharp_turn_deg: float = 10.0
 
     def check(self) -> str:
         bad = collision_model_problem(self.collision)
@@ -438,6 +670,11 @@ class LatticeParams:
             return f"connect_steps must be >= 1 (got {self.connect_steps})"
         if self.end_units <= 0:
             return f"end_units must be > 0 (got {self.end_units})"
+        if self.corner_radius_frac < 0.55:
+            # The frame's lines of constant l cross where the radius is under l.
+            return f"corner_radius_frac must be >= 0.55 (got {self.corner_radius_frac})"
+        if not 0 < self.sharp_turn_deg < 90:
+            return f"sharp_turn_deg must be in (0, 90) (got {self.sharp_turn_deg})"
         return ""
 
 

@@ -96,12 +96,34 @@ def plan_corners(xy: np.ndarray, min_turn: float, reach: float) -> list[Corner]:
     return corners
 
 
-def sample_corner(corner: Corner, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """Points (M, 2) and unit tangents (M, 2) along a corner at about spacing apart."""
+_REFINEMENTS = 4
+_MAX_SAMPLES = 20_000  # a curve that needs more (a cusp) is left unrefined; callers check
+
+
+def max_sample_turn(tangents: np.ndarray) -> float:
+    """The largest turn (rad) between consecutive tangents (M, 2)."""
+    ang = np.arctan2(tangents[:, 1], tangents[:, 0])
+    return float(np.abs(wrap(np.diff(ang))).max(initial=0.0))
+
+
+def sample_corner(
+    corner: Corner, spacing: float, max_turn: float = math.inf
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 2) and unit tangents (M, 2) along a corner at about spacing apart.
+
+    Where the tangent turns by more than max_turn (rad) between two samples,
+    the samples are refined until it does not: a machine that drives the
+    chords between them at the tangents' headings slips by about half the turn.
+    """
     chord = float(np.hypot(*np.diff(corner.control, axis=0).T).sum())
     n = max(2, math.ceil(chord / spacing) + 1)
-    t = np.linspace(0.0, 1.0, n)
-    pts = bezier(corner.control, t)
-    tan = bezier_tangent(corner.control, t)
+    for _ in range(_REFINEMENTS):
+        t = np.linspace(0.0, 1.0, n)
+        pts = bezier(corner.control, t)
+        tan = bezier_tangent(corner.control, t)
+        worst = max_sample_turn(tan)
+        if worst <= max_turn or n >= _MAX_SAMPLES:
+            break
+        n = min(_MAX_SAMPLES, (n - 1) * math.ceil(1.5 * worst / max_turn) + 1)
     tan /= np.maximum(np.hypot(tan[:, 0], tan[:, 1]), 1e-300)[:, None]
     return pts, tan

@@ -168,7 +168,7 @@ def test_cubic_stays_inside_its_corner_and_is_tangent():
 
 def test_failed_curves_fall_back_to_raw_corners(roadheader):
     """A curve the collision model rejects is replaced by the unsmoothed corner."""
-    from tunnelbench.planners.pf_astar import PFAStar
+    from tunnelbench.planners.pf_astar import PFAStar, _lattice
 
     class RejectAll:
         model = "predictor"
@@ -181,7 +181,8 @@ def test_failed_curves_fall_back_to_raw_corners(roadheader):
     q = roadheader.query("M->O2")
     problem = build_problem(roadheader, q, 5.0, 0)
     waypoints = polyline([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]) + np.array([0.0, 6.0])
-    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, 1.0)
+    geo = _lattice(problem, planner.params)
+    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, geo)
     assert kept == [] and fallbacks == len(plan_corners(waypoints, 1e-6, 0.5)) > 0
 
 

@@ -1,0 +1,172 @@
+"""A curvilinear frame along a route: arc length s and lateral offset l.
+
+The lattice planners (pf-astar, weighted-astar) search in (s, l) along the
+centre-line of the route from the start to the goal (TunnelMap.route); every
+lattice pose is mapped to world coordinates, where the collision checks, the
+predictor and the heading limit are evaluated.
+
+The frame is built from the route's polyline:
+
+- corners sharper than `sharp_turn` (where the route changes drifts at a
+  junction, or a drift's own unfilleted corner) are rounded by circular arcs
+  of `radius`, which must exceed the lateral half-width so that the lines of
+  constant l never cross;
+- between the vertices, the position runs along the polyline and the
+  tangent's heading is interpolated linearly in s between vertex headings
+  (the mean of the two adjacent segments'), so the frame is continuous across
+  the vertices of a finely sampled arc.
+
+l is measured to the right of the machine's facing direction (facing = +1:
+along the route's direction of travel, -1: against it, reversing). In a
+version-1 corridor facing +y this makes l the world x, as in the lattice of
+the paper.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tunnelbench.geometry import motion_heading, wrap
+
+
+class FrameError(ValueError):
+    """The route cannot carry a frame (a corner too sharp to round, a bend too tight)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RouteFrame:
+    """The frame: vertices (M, 2), cumulative arc length s (M,), vertex tangent
+    headings psi (M,) (our convention: tangent (-sin psi, cos psi)), and facing."""
+
+    points: np.ndarray
+    s: np.ndarray
+    psi: np.ndarray
+    facing: float
+
+    @classmethod
+    def build(
+        cls,
+        line: np.ndarray,
+        facing: float,
+        radius: float,
+        sharp_turn: float,
+        half_width: float,
+        spacing: float,
+    ) -> RouteFrame:
+        """The frame of a route line (M, 2); raises FrameError when it has none."""
+        pts = _drop_collinear(np.asarray(line, dtype=float))
+        if len(pts) < 2:
+            raise FrameError("the route has no length")
+        pts = round_corners(pts, radius, sharp_turn, spacing)
+        d = np.diff(pts, axis=0)
+        seg = np.hypot(d[:, 0], d[:, 1])
+        heading = np.unwrap(motion_heading(d))
+        psi = np.concatenate([heading[:1], (heading[:-1] + heading[1:]) / 2, heading[-1:]])
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        frame = cls(pts, s, psi, float(facing))
+        frame.check_fold(half_width)
+        return frame
+
+    @property
+    def length(self) -> float:
+        return float(self.s[-1])
+
+    def check_fold(self, half_width: float) -> None:
+        """FrameError where lines of constant |l| <= half_width would cross (the
+        frame turns faster than 1 / half_width somewhere)."""
+        ds = np.diff(self.s)
+        kappa = np.abs(np.diff(self.psi)) / np.maximum(ds, 1e-300)
+        worst = int(np.argmax(kappa))
+        if kappa[worst] * half_width >= 0.95:
+            x, y = self.points[worst]
+            raise FrameError(
+                f"the route turns with radius {1 / kappa[worst]:.3g} m near ({x:.1f}, {y:.1f}), "
+                f"under the lattice's half-width {half_width:.3g} m"
+            )
+
+    def _locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Segment index, distance into it, and tangent heading at arc lengths s."""
+        s = np.asarray(s, dtype=float)
+        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
+        u = s - self.s[k]
+        ds = self.s[k + 1] - self.s[k]
+        psi = self.psi[k] + (self.psi[k + 1] - self.psi[k]) * np.clip(u / ds, 0.0, 1.0)
+        return k, u, psi
+
+    def point(self, s: np.ndarray, l: np.ndarray) -> np.ndarray:
+        """World points (N, 2) at arc lengths s and lateral offsets l (broadcast)."""
+        s, l = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(l, dtype=float))
+        k, u, psi = self._locate(s.ravel())
+        d = self.points[k + 1] - self.points[k]
+        unit = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        base = self.points[k] + u[:, None] * unit
+        normal = self.facing * np.column_stack([np.cos(psi), np.sin(psi)])
+        return base + l.ravel()[:, None] * normal
+
+    def facing_heading(self, s: np.ndarray) -> np.ndarray:
+        """The heading of a machine that faces its way along the frame at s."""
+        _, _, psi = self._locate(np.asarray(s, dtype=float))
+        return psi if self.facing > 0 else psi + math.pi
+
+    def coordinates(self, xy: np.ndarray, at_s: float) -> tuple[float, float]:
+        """(s, l) of a world point near arc length at_s (a local inverse: the
+        point's offsets along the tangent and the normal at at_s)."""
+        base = self.point(np.array([at_s]), np.array([0.0]))[0]
+        _, _, psi = self._locate(np.array([at_s]))
+        t = np.array([-math.sin(psi[0]), math.cos(psi[0])])
+        n = self.facing * np.array([math.cos(psi[0]), math.sin(psi[0])])
+        rel = np.asarray(xy, dtype=float) - base
+        return at_s + float(rel @ t), float(rel @ n)
+
+    def relative_heading(self, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Heading off the facing direction at s (rad, wrapped)."""
+        return wrap(np.asarray(theta, dtype=float) - self.facing_heading(s))
+
+
+def _drop_collinear(pts: np.ndarray) -> np.ndarray:
+    """The polyline without repeated points and without vertices that do not turn."""
+    keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])
+    pts = pts[keep]
+    if len(pts) < 3:
+        return pts
+    d = np.diff(pts, axis=0)
+    cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
+    dot = np.einsum("ij,ij->i", d[:-1], d[1:])
+    straight = (np.abs(np.arctan2(cross, dot)) < 1e-9) & (dot > 0)
+    return pts[np.concatenate([[True], ~straight, [True]])]
+
+
+def round_corners(pts: np.ndarray, radius: float, sharp_turn: float, spacing: float) -> np.ndarray:
+    """The polyline with every vertex that turns by more than sharp_turn replaced
+    by an arc of radius (points about spacing apart), tangent to both segments.
+
+    Raises FrameError when an arc needs more than half of an adjacent segment.
+    """
+    out = [pts[0]]
+    for i in range(1, len(pts) - 1):
+        a, b, c = pts[i - 1], pts[i], pts[i + 1]
+        u, v = b - a, c - b
+        lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
+        u, v = u / lu, v / lv
+        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+        if abs(turn) <= sharp_turn:
+            out.append(b)
+            continue
+        tangent = radius * math.tan(abs(turn) / 2)
+        if tangent > min(lu, lv) / 2 + 1e-9:
+            raise FrameError(
+                f"the route turns {math.degrees(abs(turn)):.0f} deg at ({b[0]:.1f}, {b[1]:.1f}) "
+                f"with {min(lu, lv):.3g} m of drift beside the turn; rounding it with radius "
+                f"{radius:.3g} m needs {2 * tangent:.3g} m"
+            )
+        start = b - u * tangent
+        centre = start + np.array([-u[1], u[0]]) * math.copysign(radius, turn)
+        n = max(2, math.ceil(abs(turn) * radius / spacing) + 1)
+        a0 = math.atan2(*(start - centre)[::-1])
+        angles = a0 + np.linspace(0.0, turn, n)
+        out.extend(centre + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
+    out.append(pts[-1])
+    return np.array(out)
