@@ -36,6 +36,7 @@ import pandas as pd
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.records import RUNS_FILE, read_runs
 from tunnelbench.bench.report_failures import failures_table, reason_counts_markdown
+from tunnelbench.bench.report_ladder import ladder_section
 from tunnelbench.bench.report_instances import generated_scenarios, instances_section
 from tunnelbench.bench.report_paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
 from tunnelbench.bench.report_sections import (
@@ -138,6 +139,7 @@ def render_report(
         all_ratios += ratios
     if plain:
         md += all_claims_section(all_ratios, summary)
+    md += ladder_section(frame[frame["scenario"].isin(plain)])
     md += sweeps_section(ctx)
     md += instances_section(ctx)
     md += failures_section(ctx)
