@@ -36,8 +36,8 @@ import pandas as pd
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.records import RUNS_FILE, read_runs
 from tunnelbench.bench.report_failures import failures_table, reason_counts_markdown
-from tunnelbench.bench.report_ladder import ladder_section
 from tunnelbench.bench.report_instances import generated_scenarios, instances_section
+from tunnelbench.bench.report_ladder import ladder_section
 from tunnelbench.bench.report_paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
 from tunnelbench.bench.report_sections import (
     PREDICTOR_POSES,
