@@ -111,6 +111,7 @@ _SPACING = 0.25  # first clearance samples along a motion, as a share of the bod
 _STILL_FRACTION = 1e-7
 _SAME_HEADING = 1e-12  # rad: a smaller heading change needs no pivot
 _RAY_TOL = 1e-9  # relative tolerance of "on a shortest start-goal path" (AORRTC)
+_LATERAL = 10.0  # default lateral_scale x tan(theta_max)
 
 
 # ----- the process-wide OMPL seed ---------------------------------------------
@@ -176,15 +177,21 @@ class OmplParams:
     yaw_scale_m [0]: metres per radian of heading in the distance of the
         tracked and se2 spaces; 0 means the footprint's reach.
     lateral_scale [0]: factor on lateral (x) displacement in the distance of
-        the tracked space; 0 means 3 / tan(theta_max) (8.2 at 20 degrees).
+        the tracked space; 0 means 10 / tan(theta_max) (27.5 at 20 degrees).
         The machine drives only within theta_max of the tunnel axis, so a
         sideways step costs it pivots and 1 / tan(theta_max) metres of travel
         per metre. With x scaled by k the drivable directions fill a double
-        cone of half-angle atan(k tan(theta_max)) (72 degrees by default, 20
-        unscaled): the nearest tree node to a sample, or to the goal, is then
-        mostly one the machine can drive to. Measured on the eight paper
-        queries (3 seeds): RRT* and Informed RRT* solved 28 of 48 unscaled, 41
-        at k = 1 / tan(theta_max), 47 at k = 8 (the others were unaffected).
+        cone of half-angle atan(k tan(theta_max)) (84 degrees by default, 20
+        unscaled), so the nearest tree node to a sample, or to the goal, is
+        mostly one the machine can drive to (a tree whose nearest node lies
+        beside the goal tries that node again at every goal sample). Measured
+        with RRT* and Informed RRT*, the single-tree planners (the other four
+        solved every paper run at 3 / tan and at 10 / tan): on the eight paper
+        queries, 3 seeds, 28 of 48 runs solved unscaled, 41 at 1 / tan, 47 at
+        3 / tan, 48 at 10 / tan, 43 at 30 / tan (lab runs lost); in the
+        narrowing sweep (3 seeds) RRT* solved every run down to 4.6 m at
+        3 / tan and down to 4.2 m at 10 / tan, Informed RRT* missed runs from
+        5.5 m down at 3 / tan and none down to 4.2 m at 10 / tan.
     simplify [true]: run OMPL's PathSimplifier on the solution.
     simplify_time_s [0.5]: most time the simplifier may take (it also stays
         within the budget).
@@ -723,7 +730,7 @@ class OmplPlanner(Planner):
         setup = _Setup(
             space=p.space,
             yaw_scale=p.yaw_scale_m or fp.reach,
-            lateral_scale=(p.lateral_scale or 3.0 / math.tan(problem.theta_max))
+            lateral_scale=(p.lateral_scale or _LATERAL / math.tan(problem.theta_max))
             if p.space == "tracked"
             else 1.0,
             radius=problem.motion.min_turn_radius,

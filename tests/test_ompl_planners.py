@@ -140,7 +140,7 @@ def _tracked_verdicts(problem, motions):
     setup = op._Setup(
         space="tracked",
         yaw_scale=fp.reach,
-        lateral_scale=3.0 / math.tan(problem.theta_max),
+        lateral_scale=10.0 / math.tan(problem.theta_max),
         radius=problem.motion.min_turn_radius,
         interpolate_step=0.01 * fp.length,
         budget_s=problem.time_budget_s,
