@@ -112,6 +112,8 @@ _STILL_FRACTION = 1e-7
 _SAME_HEADING = 1e-12  # rad: a smaller heading change needs no pivot
 _RAY_TOL = 1e-9  # relative tolerance of "on a shortest start-goal path" (AORRTC)
 _LATERAL = 10.0  # default lateral_scale x tan(theta_max)
+_MAX_REPEATS = 1000  # the same motion asked this often in a row is refused (AORRTC's loop)
+_ON_SEGMENT = 1e-9  # relative tolerance of "lies on an accepted motion's segment"
 
 
 # ----- the process-wide OMPL seed ---------------------------------------------
@@ -356,6 +358,17 @@ def _polyline_at(
     return poses_at, float(u[-1])
 
 
+def _on_segment(p: np.ndarray, u: np.ndarray, v: np.ndarray) -> bool:
+    """Whether p lies on the straight segment u -> v (up to a relative 1e-9)."""
+    d, w = v - u, p - u
+    dd = float(d @ d)
+    if dd == 0.0:
+        return bool(np.abs(w).max() == 0.0)
+    t = float(w @ d) / dd
+    tol = _ON_SEGMENT * (1.0 + math.sqrt(dd))
+    return -1e-12 <= t <= 1.0 + 1e-12 and float(np.linalg.norm(w - t * d)) <= tol
+
+
 # ----- edge checks in Python (no OMPL objects) ----------------------------------
 @dataclass
 class EdgeChecks:
@@ -383,6 +396,13 @@ class EdgeChecks:
     refused: int = 0
     goal_ray: Callable[[np.ndarray, np.ndarray], bool] | None = None  # see OmplAORRTC
     ray_refusals: int = 0
+    repeat_refusals: int = 0
+    _last: tuple[tuple[float, ...], int] = ((), 0)  # the last motion asked, and its repeats
+    lenient: bool = False  # accept sub-motions of accepted motions (see sub_motion)
+    lenient_accepts: int = 0
+    _parents: dict[tuple[float, ...], list[tuple[np.ndarray, np.ndarray]]] = field(
+        default_factory=dict
+    )
     _motions: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = field(default_factory=dict)
     _clearance: dict[tuple[float, ...], float] = field(default_factory=dict)
 
@@ -412,6 +432,51 @@ class EdgeChecks:
         if self.refuse_after < math.inf and time.perf_counter() > self.refuse_after:
             self.refused += 1
             return True
+        return False
+
+    def spinning(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True (and counted) once the same motion is asked _MAX_REPEATS times in a row.
+
+        OMPL 2.0.1's AORRTC can loop in its connect step, which never looks at
+        the termination condition: once its best cost equals the start-goal
+        distance, it extends from the tree's root to the same state again and
+        again (measured on D1->O1: 8 of 24 seeds hung past a 1 s budget).
+        Refusing the repeated motion traps that connect and ends the loop; no
+        planner asks one motion a thousand times in a row otherwise.
+        """
+        key = (*a.tolist(), *b.tolist())
+        last, repeats = self._last
+        repeats = repeats + 1 if key == last else 0
+        self._last = (key, repeats)
+        if repeats < _MAX_REPEATS:
+            return False
+        self.repeat_refusals += 1
+        return True
+
+    def accepted(self, a: np.ndarray, b: np.ndarray, parent: tuple | None = None) -> None:
+        """Remember that a -> b was accepted, as a part of the segment parent (or itself)."""
+        parent = parent or (a, b)
+        for end in (a, b):
+            self._parents.setdefault(tuple(end.tolist()), []).append(parent)
+
+    def sub_motion(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether a and b both lie on the straight segment of an accepted motion.
+
+        OMPL's path simplifier (subdivision, partial shortcuts) inserts states
+        on a path's segments and takes the motions between them as valid
+        without asking, which holds for straight-line motions but not for
+        turn-drive-turn (the machine would pivot at the new state). When it
+        then re-checks them and a check fails, checkAndRepair() overwrites
+        states with unchecked samples. In lenient mode (AORRTC, which
+        simplifies inside solve()) such sub-motions are accepted and counted;
+        the path that comes back is re-checked strictly and repaired.
+        """
+        for end in (a, b):
+            for u, v in self._parents.get(tuple(end.tolist()), ()):
+                if _on_segment(a, u, v) and _on_segment(b, u, v):
+                    self.lenient_accepts += 1
+                    self.accepted(a, b, (u, v))
+                    return True
         return False
 
     def on_goal_ray(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -694,6 +759,9 @@ class OmplPlanner(Planner):
     # Refuse, during solve(), motions into the goal from a state on a shortest
     # start-goal path (AORRTC, see OmplAORRTC).
     refuse_goal_ray: ClassVar[bool] = False
+    # The planner runs OMPL's path simplifier inside solve() (AORRTC): the
+    # tracked validator is lenient there (EdgeChecks.sub_motion).
+    simplifies_in_solve: ClassVar[bool] = False
 
     Params = OmplParams
 
@@ -775,13 +843,7 @@ class OmplPlanner(Planner):
     def _search(
         self, sp: _Space, pdef: Any, threshold: float, reserve: float, setup: _Setup, run: OmplRun
     ) -> tuple[str, bool]:
-        """Run the OMPL planner; (its status text, whether it found an exact solution).
-
-        Past the solve's deadline (plus what the planner may overrun) every
-        motion is refused, so that an inner loop that does not look at the
-        termination condition (AORRTC's connect, which can spin forever once
-        its best cost equals the start-goal distance) still ends.
-        """
+        """Run the OMPL planner; (its status text, whether it found an exact solution)."""
         from ompl import base as ob
         from ompl import geometric as og
 
@@ -801,17 +863,18 @@ class OmplPlanner(Planner):
 
             ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(good_enough))
         edges = run.edges
-        overrun = self.overrun_fraction * run.problem.time_budget_s
-        edges.refuse_after = time.perf_counter() + solve_s + overrun
         if self.refuse_goal_ray:
             edges.goal_ray = _goal_ray_test(run.problem, setup, sp.rs_helper)
+        edges.lenient = self.simplifies_in_solve and setup.space == "tracked"
         try:
             result = planner.solve(ptc)
         finally:
-            edges.refuse_after = math.inf
             edges.goal_ray = None
+            edges.lenient = False
         del ptc
-        run.stats["refused_motions"] = edges.refused
+        run.stats["repeat_refusals"] = edges.repeat_refusals
+        if self.simplifies_in_solve:
+            run.stats["lenient_accepts"] = edges.lenient_accepts
         if self.refuse_goal_ray:
             run.stats["goal_ray_refusals"] = edges.ray_refusals
         run.stats["expansions"] = self.expansions(planner, sp.si, edges)
@@ -821,9 +884,12 @@ class OmplPlanner(Planner):
         exact = result == ob.PlannerStatus.EXACT_SOLUTION and pdef.hasExactSolution()
         return status_text, bool(exact)
 
-    def _checked_solution(self, sp: _Space, pdef: Any, setup: _Setup, run: OmplRun) -> Any:
+    def _checked_solution(
+        self, sp: _Space, pdef: Any, setup: _Setup, run: OmplRun
+    ) -> _Chosen | None:
         """The simplified solution, else the raw one, whichever passes a re-check of
-        every motion with the validator; None if neither does."""
+        every motion with the validator; in the tracked space the raw one repaired
+        (_repair) when neither does; None if nothing passes."""
         from ompl import geometric as og
 
         p, stats = self.params, run.stats
@@ -839,12 +905,55 @@ class OmplPlanner(Planner):
                 _simplify(path, sp.si, run.edges, cap)
                 candidates.insert(0, ("simplified", path))
         stats["smoothing_time_s"] = time.perf_counter() - t1
+        stats["refused_motions"] = run.edges.refused
         for label, path in candidates:
             if all(sp.motion(a, b) for a, b in itertools.pairwise(path.getStates())):
                 stats["returned"] = label
                 stats["simplified_cost"] = path.length()
-                return path
-        return None
+                return _Chosen(path, _waypoints(path, sp))
+        if setup.space != "tracked":
+            return None
+        repaired = _repair(_waypoints(raw_path, sp), run.edges)
+        if repaired is None:
+            return None
+        stats["returned"] = "repaired"
+        return _Chosen(None, repaired)
+
+
+class _Chosen(NamedTuple):
+    """The returned solution: the OMPL path (None when repaired) and its waypoints."""
+
+    path: Any
+    waypoints: np.ndarray
+
+
+def _waypoints(path: Any, sp: _Space) -> np.ndarray:
+    return np.array([sp.to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
+
+
+def _repair(waypoints: np.ndarray, edges: EdgeChecks) -> np.ndarray | None:
+    """The waypoints with those removed that the strict validator refuses, or None.
+
+    A waypoint left behind by OMPL's simplifier on an accepted motion's
+    segment (see EdgeChecks.sub_motion) can need a pivot that collides. The
+    first refused motion is bridged by dropping the waypoint after it, else
+    the one before it, each bridge checked by the validator (tracked_free);
+    None when neither bridge is free.
+    """
+    points = list(waypoints)
+    i = 0
+    while i < len(points) - 1:
+        if edges.tracked_free(points[i], points[i + 1]):
+            i += 1
+            continue
+        if i + 2 < len(points) and edges.tracked_free(points[i], points[i + 2]):
+            del points[i + 1]
+        elif i >= 1 and edges.tracked_free(points[i - 1], points[i + 1]):
+            del points[i]
+            i -= 1
+        else:
+            return None
+    return np.array(points)
 
 
 # ----- OMPL space helpers ---------------------------------------------------------
@@ -895,7 +1004,13 @@ def _space_information(problem: Problem, setup: _Setup, edges: EdgeChecks) -> _S
 
         def motion(a: Any, b: Any) -> bool:
             pa, pb = np.array(to_pose(a)), np.array(to_pose(b))
-            return not edges.on_goal_ray(pa, pb) and free(pa, pb)
+            if edges.spinning(pa, pb) or edges.on_goal_ray(pa, pb):
+                return False
+            if free(pa, pb):
+                if edges.lenient:
+                    edges.accepted(pa, pb)
+                return True
+            return edges.lenient and edges.sub_motion(pa, pb)
 
     si.setMotionValidator(_validator_class()(si, motion))
     extent = space.getMaximumExtent()
@@ -920,7 +1035,8 @@ def _rs_motion(
     helper_space, scratch = rs.space, rs.scratch
 
     def motion(a: Any, b: Any) -> bool:
-        if edges.on_goal_ray(np.array(to_pose(a)), np.array(to_pose(b))):
+        pa, pb = np.array(to_pose(a)), np.array(to_pose(b))
+        if edges.spinning(pa, pb) or edges.on_goal_ray(pa, pb):
             return False
         length = helper_space.distance(a, b)
 
@@ -1106,20 +1222,20 @@ class _Returned(NamedTuple):
 
 
 def _returned_poses(
-    path: Any, sp: _Space, problem: Problem, setup: _Setup, run: OmplRun
+    chosen: _Chosen, sp: _Space, problem: Problem, setup: _Setup, run: OmplRun
 ) -> _Returned:
-    """The poses of the checked solution path, as the validator accepted its motions.
+    """The poses of the checked solution, as the validator accepted its motions.
 
     tracked: the turn-drive-turn poses of every motion; se2: the waypoints;
     both subdivided linearly (the same motion) to interpolate_step.
     reeds-shepp: poses along the curves.
     """
     edges = run.edges
-    waypoints = np.array([sp.to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
+    waypoints = chosen.waypoints
     run.stats["waypoints"] = len(waypoints)
     if setup.space == "reeds-shepp":
         run.stats["turn_radius_m"] = setup.radius
-        dense = _rs_interpolate(path, sp.rs_helper, sp.to_pose, setup, edges)
+        dense = _rs_interpolate(chosen.path, sp.rs_helper, sp.to_pose, setup, edges)
         dense[0], dense[-1] = problem.start, problem.goal
         return _Returned(dense, waypoints, False)
     corners = waypoints
@@ -1288,7 +1404,9 @@ class OmplAORRTC(OmplPlanner):
     counts them). A sampled state lies on that path with probability zero,
     so no other motion is refused; the straight start-goal motion itself
     can still be reached by the simplification after solve(), where the
-    refusal is off.
+    refusal is off. Its connect step can also loop forever once its best cost
+    equals the start-goal distance; EdgeChecks.spinning() ends that loop
+    (stats["repeat_refusals"]).
     """
 
     ompl_class = "AORRTC"
@@ -1297,6 +1415,7 @@ class OmplAORRTC(OmplPlanner):
     # simplification can run after its deadline.
     overrun_fraction = 0.25
     refuse_goal_ray = True
+    simplifies_in_solve = True
 
     def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
         """States AORRTC generated and checked: it exposes no planner data."""

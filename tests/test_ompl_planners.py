@@ -209,6 +209,43 @@ def test_the_returned_path_is_the_validated_turn_drive_turn_poses(lab, monkeypat
     assert report.metrics["max_slip_deg"] < 1e-6  # pivots and straight drives only
 
 
+def _edges(scenario, query="M->O2"):
+    return op.OmplRun.open(_problem(scenario, query), "exact", "auto").edges
+
+
+def test_sub_motions_of_accepted_motions_pass_only_in_lenient_mode(roadheader):
+    """OMPL's simplifier takes parts of accepted motions as valid; so does the
+    lenient mode that AORRTC's solve() runs in, and nothing else does."""
+    edges = _edges(roadheader)
+    a, b = np.array([0.0, 6.0, 0.0]), np.array([0.5, 9.0, 0.1])
+    edges.accepted(a, b)
+    mid, quarter = a + 0.5 * (b - a), a + 0.25 * (b - a)
+    assert edges.sub_motion(a, mid) and edges.sub_motion(mid, b)
+    assert edges.sub_motion(quarter, mid)  # both inside, a state inserted on an inserted one
+    assert not edges.sub_motion(a, mid + np.array([0.01, 0.0, 0.0]))  # off the segment
+    assert not edges.sub_motion(a, b + (b - a))  # beyond its end
+    assert edges.lenient_accepts == 3
+
+
+def test_repair_drops_a_waypoint_whose_pivot_collides(roadheader):
+    edges = _edges(roadheader)
+    start, goal = np.array([0.0, 6.0, 0.0]), np.array([0.0, 11.0, 0.0])
+    bad = np.array([1.2, 8.5, 0.0])  # 50 degrees off the axis from both ends
+    repaired = op._repair(np.stack([start, bad, goal]), edges)
+    assert np.array_equal(repaired, [start, goal])
+    beside = np.array([2.0, 6.0, 0.0])  # beside the start: no drive heading reaches it
+    assert op._repair(np.stack([start, beside]), edges) is None
+
+
+def test_a_motion_asked_again_and_again_is_refused_at_last(roadheader):
+    edges = _edges(roadheader)
+    a, b = np.array([0.0, 6.0, 0.0]), np.array([0.0, 7.0, 0.0])
+    asked = [edges.spinning(a, b) for _ in range(op._MAX_REPEATS + 2)]
+    assert not any(asked[: op._MAX_REPEATS]) and all(asked[op._MAX_REPEATS :])
+    assert not edges.spinning(b, a)  # another motion starts the count again
+    assert edges.repeat_refusals == 2
+
+
 # ----- the planners in the machine's motion ---------------------------------------
 @pytest.mark.parametrize("planner", OMPL)
 @pytest.mark.parametrize(("scenario", "query"), [("roadheader", "O2->M"), ("lab", "S2->G")])
@@ -240,6 +277,7 @@ def test_aorrtc_runs_when_the_straight_line_is_free(roadheader):
     assert "shortcut" not in stats
     assert stats["planner_status"] == "Exact solution"
     assert stats["goal_ray_refusals"] >= 1  # its opening connect was trapped
+    assert stats["lenient_accepts"] >= 0 and stats["repeat_refusals"] >= 0
     assert stats["expansions"] > 2
     assert rec["metrics"]["length_m"] <= 1.01 * rec["metrics"]["straight_m"]
 
@@ -349,8 +387,8 @@ def test_full_budget_is_respected(planner, lab):
 
 def test_aorrtc_with_a_free_straight_line_ends_within_its_budget(roadheader):
     """Running on past the optimum, OMPL 2.0.1's AORRTC can loop in its connect
-    step (which never looks at the deadline); refusing every motion past the
-    deadline ends it."""
+    step (which never looks at the deadline), asking one motion again and
+    again; refusing a motion asked a thousand times in a row ends it."""
     budget = 1.0
     rec = _run(roadheader, "D1->O1", "ompl-aorrtc", {"cost_threshold_factor": 0.0}, budget=budget)
     assert rec["time_s"] <= budget + SLACK_S
