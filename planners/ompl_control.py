@@ -142,12 +142,14 @@ class Unicycle:
 class OmplControlKPIECE(Planner):
     """OMPL control-based KPIECE1 with a tracked-vehicle model (kinodynamic; lands near the goal).
 
-    Defaults: budget 3 s, 6000 propagation steps (1 to 1.5 s here); the
+    Defaults: budget 5 s, 6000 propagation steps (1.4 s on a quiet machine
+    here, up to 2.6 s at a load of 3 on 2 cores: the budget leaves room for
+    the work budget to stop the search, so that a seed reproduces); the
     other parameters are those of KpieceParams.
     """
 
     deterministic: ClassVar[bool] = False
-    default_budget_s: ClassVar[float] = 3.0
+    default_budget_s: ClassVar[float] = 5.0
     Params = KpieceParams
 
     def plan(self, problem: Problem) -> PlanResult:

@@ -48,8 +48,15 @@ MotionValidator that checks a whole edge in one go:
   problem.validate_step, checked in one batched call. The default with
   collision = "predictor", whose batched risk is cheap.
 
-Every motion of the returned path is checked again after the search: OMPL's
-checkAndRepair (inside the simplifiers) can leave unchecked states behind.
+Every motion of the returned path is checked again after the search. OMPL's
+path simplifier takes the parts of an accepted motion as valid (it inserts
+states on a path's straight segments without asking), which turn-drive-turn
+motions do not satisfy (the machine would pivot at the inserted state), and
+its checkAndRepair() can leave unchecked states behind. The simplified path
+is therefore returned only if every motion passes the validator, else the
+raw one; AORRTC, which simplifies inside solve(), runs with a lenient
+validator there (EdgeChecks.sub_motion) and its path is repaired by dropping
+waypoints if needed (_repair).
 
 Randomness. OMPL has one random generator per process that accepts its seed
 only before the first planner or sampler exists. The first plan() in a
@@ -1298,12 +1305,14 @@ def _rs_interpolate(
 class OmplRRTstar(OmplPlanner):
     """OMPL RRT* (asymptotically optimal tree), stops at a cost threshold.
 
-    Defaults: budget 1.5 s, cost_threshold_factor 1.1, range_m 0 (OMPL's);
-    the other parameters are those of OmplParams.
+    Defaults: budget 2.5 s (a single tree reaches the lab's goal slowest of
+    the six: 1 of 10 lab runs missed it at 1.5 s on a loaded machine),
+    cost_threshold_factor 1.1, range_m 0 (OMPL's); the other parameters are
+    those of OmplParams.
     """
 
     ompl_class = "RRTstar"
-    default_budget_s = 1.5
+    default_budget_s = 2.5
 
     @dataclass(frozen=True)
     class Params(OmplOptimizingTreeParams):
@@ -1371,12 +1380,12 @@ class OmplPRMstar(OmplPlanner):
 class OmplInformedRRTstar(OmplPlanner):
     """OMPL Informed RRT* (RRT* with informed sampling), stops at a cost threshold.
 
-    Defaults: budget 1.5 s, cost_threshold_factor 1.1, range_m 0 (OMPL's);
-    the other parameters are those of OmplParams.
+    Defaults: budget 2.5 s (as RRT*), cost_threshold_factor 1.1, range_m 0
+    (OMPL's); the other parameters are those of OmplParams.
     """
 
     ompl_class = "InformedRRTstar"
-    default_budget_s = 1.5
+    default_budget_s = 2.5
 
     @dataclass(frozen=True)
     class Params(OmplOptimizingTreeParams):
