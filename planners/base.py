@@ -199,8 +199,9 @@ def check_start_goal(problem: Problem, checker: CollisionChecker) -> Refusal | N
             if b
         ]
     else:
+        fixed = f" (its footprint is fixed at heading {math.degrees(checker.grid.heading):g} deg)"
         why = [
-            f"{n} blocked under the {checker.model} model"
+            f"{n} blocked under the {checker.model} model{fixed}"
             for n, b in zip(names, blocked, strict=True)
             if b
         ]

@@ -11,10 +11,11 @@ The frame is built from the route's polyline:
   junction, or a drift's own unfilleted corner) are rounded by circular arcs
   of `radius`, which must exceed the lateral half-width so that the lines of
   constant l never cross;
-- between the vertices, the position runs along the polyline and the
-  tangent's heading is interpolated linearly in s between vertex headings
-  (the mean of the two adjacent segments'), so the frame is continuous across
-  the vertices of a finely sampled arc.
+- the position runs along the polyline; the tangent's heading is each
+  segment's own, blended linearly across each vertex over half the shorter
+  of its two segments on either side (through the mean of the two headings
+  at the vertex), so the frame is continuous across the vertices of a finely
+  sampled arc and exact along straight segments.
 
 l is measured to the right of the machine's facing direction (facing = +1:
 along the route's direction of travel, -1: against it, reversing). In a
@@ -38,11 +39,13 @@ class FrameError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class RouteFrame:
-    """The frame: vertices (M, 2), cumulative arc length s (M,), vertex tangent
-    headings psi (M,) (our convention: tangent (-sin psi, cos psi)), and facing."""
+    """The frame: vertices (M, 2), their cumulative arc length s (M,), the tangent's
+    heading as a piecewise-linear function of s (knots and values; our
+    convention: tangent (-sin psi, cos psi)), and facing."""
 
     points: np.ndarray
     s: np.ndarray
+    knots: np.ndarray
     psi: np.ndarray
     facing: float
 
@@ -64,9 +67,18 @@ class RouteFrame:
         d = np.diff(pts, axis=0)
         seg = np.hypot(d[:, 0], d[:, 1])
         heading = np.unwrap(motion_heading(d))
-        psi = np.concatenate([heading[:1], (heading[:-1] + heading[1:]) / 2, heading[-1:]])
         s = np.concatenate([[0.0], np.cumsum(seg)])
-        frame = cls(pts, s, psi, float(facing))
+        # Knots at each interior vertex and half the shorter segment either side.
+        blend = np.minimum(seg[:-1], seg[1:]) / 2
+        inner = s[1:-1]
+        knots = np.concatenate(
+            [[s[0]], np.column_stack([inner - blend, inner, inner + blend]).ravel(), [s[-1]]]
+        )
+        mid = (heading[:-1] + heading[1:]) / 2
+        values = np.concatenate(
+            [heading[:1], np.column_stack([heading[:-1], mid, heading[1:]]).ravel(), heading[-1:]]
+        )
+        frame = cls(pts, s, knots, values, float(facing))
         frame.check_fold(half_width)
         return frame
 
@@ -77,11 +89,11 @@ class RouteFrame:
     def check_fold(self, half_width: float) -> None:
         """FrameError where lines of constant |l| <= half_width would cross (the
         frame turns faster than 1 / half_width somewhere)."""
-        ds = np.diff(self.s)
-        kappa = np.abs(np.diff(self.psi)) / np.maximum(ds, 1e-300)
+        dk = np.diff(self.knots)
+        kappa = np.where(dk > 0, np.abs(np.diff(self.psi)) / np.maximum(dk, 1e-300), 0.0)
         worst = int(np.argmax(kappa))
         if kappa[worst] * half_width >= 0.95:
-            x, y = self.points[worst]
+            x, y = self.point(self.knots[worst : worst + 1], np.zeros(1))[0]
             raise FrameError(
                 f"the route turns with radius {1 / kappa[worst]:.3g} m near ({x:.1f}, {y:.1f}), "
                 f"under the lattice's half-width {half_width:.3g} m"
@@ -92,9 +104,7 @@ class RouteFrame:
         s = np.asarray(s, dtype=float)
         k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
         u = s - self.s[k]
-        ds = self.s[k + 1] - self.s[k]
-        psi = self.psi[k] + (self.psi[k + 1] - self.psi[k]) * np.clip(u / ds, 0.0, 1.0)
-        return k, u, psi
+        return k, u, np.interp(s, self.knots, self.psi)
 
     def point(self, s: np.ndarray, l: np.ndarray) -> np.ndarray:
         """World points (N, 2) at arc lengths s and lateral offsets l (broadcast)."""

@@ -1,9 +1,10 @@
 """grid-astar: the classical grid-occupancy A* that the paper calls "traditional".
 
-The footprint is rasterized once at a fixed heading of 0 (the idealized
-configuration-space grid), the configuration-space obstacle map is computed
-once per plan, and A* searches the 8-connected cells. The machine never turns:
-every diagonal or lateral move is a sideways slide, which is exactly what the
+The footprint is rasterized once at a fixed heading of 0 (world frame: the
+idealized configuration-space grid), the occupancy grid and the
+configuration-space map are built lazily, tile by tile, where the search
+goes, and A* searches the 8-connected cells. The machine never turns: every
+diagonal or lateral move is a sideways slide, which is exactly what the
 benchmark contrasts with heading-aware planners.
 """
 
@@ -12,9 +13,11 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from tunnelbench.geometry import OccupancyGrid, Scene, densify
 from tunnelbench.planners.base import (
@@ -34,23 +37,23 @@ _SQRT2 = math.sqrt(2.0)
 _DEADLINE_EVERY = 256  # expansions between two looks at the clock
 
 
-def configuration_space(grid: OccupancyGrid) -> np.ndarray:
-    """blocked[i, j]: the footprint placed at cell (i, j) touches an occupied cell.
+def configuration_space(occupied: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """blocked[i, j]: the footprint placed at cell (i, j) of the inner block touches an
+    occupied cell.
 
-    The same answer as grid.collides_cells over every cell (off-grid footprint
-    cells count as occupied), computed as a dilation of the occupied map by the
-    footprint's offsets. The offsets of each lateral row are split into runs of
-    consecutive cells, and each run is one box sum over a prefix sum along y,
-    so the cost is (number of runs) x (number of cells), with no loop over cells.
+    occupied covers the inner block plus a margin of the offsets' reach on
+    every side (max |di| rows, max |dj| columns), so each footprint cell of an
+    inner cell is inside it. The answer is grid.collides_cells over the inner
+    cells, computed as a dilation: the offsets of each lateral row are split
+    into runs of consecutive cells, and each run is one box sum over a prefix
+    sum along y, so the cost is (number of runs) x (number of cells), with no
+    loop over cells.
     """
-    occupied = grid.occupied
-    nx, ny = occupied.shape
-    di, dj = grid.offsets[:, 0], grid.offsets[:, 1]
-    pi, pj = int(np.abs(di).max(initial=0)), int(np.abs(dj).max(initial=0))
-    padded = np.ones((nx + 2 * pi, ny + 2 * pj), dtype=np.int32)
-    padded[pi : pi + nx, pj : pj + ny] = occupied
-    prefix = np.zeros((padded.shape[0], padded.shape[1] + 1), dtype=np.int32)
-    np.cumsum(padded, axis=1, out=prefix[:, 1:])
+    di, dj = offsets[:, 0], offsets[:, 1]
+    pi, pj = _reach(offsets)
+    nx, ny = occupied.shape[0] - 2 * pi, occupied.shape[1] - 2 * pj
+    prefix = np.zeros((occupied.shape[0], occupied.shape[1] + 1), dtype=np.int32)
+    np.cumsum(occupied, axis=1, out=prefix[:, 1:])
     blocked = np.zeros((nx, ny), dtype=bool)
     for row in np.unique(di):
         cols = np.sort(dj[di == row])
@@ -64,14 +67,93 @@ def configuration_space(grid: OccupancyGrid) -> np.ndarray:
     return blocked
 
 
+def _reach(offsets: np.ndarray) -> tuple[int, int]:
+    """How far (cells) the footprint's offsets reach along i and along j."""
+    return int(np.abs(offsets[:, 0]).max(initial=0)), int(np.abs(offsets[:, 1]).max(initial=0))
+
+
+class GridTooLarge(Exception):
+    """The search has reached more cells than max_cells."""
+
+
+class CSpace:
+    """The configuration-space map, built tile by tile when the search first reaches
+    a tile (the occupancy tiles it needs too, the footprint's reach around it).
+
+    A cell is blocked when the footprint at heading 0 placed there touches an
+    occupied cell, or when its centre lies outside the planning area: a
+    version-1 corridor's range (more than half a cell outside y_range), or
+    elsewhere the corridor around the route from start to goal. Tiles hold
+    flat bytes (i-major) for the search's inner loop.
+    """
+
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        inside: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        max_cells: int,
+    ) -> None:
+        self.grid, self.inside, self.max_cells = grid, inside, max_cells
+        self.tile = grid.tile
+        self.pi, self.pj = _reach(grid.offsets)
+        self.blocked: dict[tuple[int, int], bytes] = {}
+        self.free_cells = 0
+
+    @property
+    def cells(self) -> int:
+        return len(self.blocked) * self.tile * self.tile
+
+    def build(self, key: tuple[int, int]) -> bytes:
+        """The blocked flags of tile key, flat (i-major), computing it on first use."""
+        if key in self.blocked:
+            return self.blocked[key]
+        if self.cells + self.tile**2 > self.max_cells:
+            raise GridTooLarge
+        n, (ti, tj) = self.tile, key
+        i0, j0 = ti * n, tj * n
+        block = self.grid.occupied_block(
+            i0 - self.pi, j0 - self.pj, i0 + n + self.pi, j0 + n + self.pj
+        )
+        blocked = configuration_space(block, self.grid.offsets)
+        ii, jj = np.meshgrid(np.arange(i0, i0 + n), np.arange(j0, j0 + n), indexing="ij")
+        centres = self.grid.centre_of(np.column_stack([ii.ravel(), jj.ravel()]))
+        blocked |= ~self.inside(centres[:, 0], centres[:, 1]).reshape(n, n)
+        self.free_cells += int((~blocked).sum())
+        self.blocked[key] = blocked.astype(np.uint8).tobytes()
+        return self.blocked[key]
+
+    def heuristic(self, key: tuple[int, int], goal: tuple[int, int]) -> list[float]:
+        """The Euclidean distance in cells from each cell of tile key to goal, flat."""
+        n, (ti, tj) = self.tile, key
+        ii, jj = np.meshgrid(
+            np.arange(ti * n, ti * n + n), np.arange(tj * n, tj * n + n), indexing="ij"
+        )
+        return np.hypot(ii - goal[0], jj - goal[1]).ravel().tolist()
+
+    def blocked_cells(self, cells: np.ndarray) -> np.ndarray:
+        """Whether each cell (N, 2) is blocked."""
+        n = self.tile
+        out = np.empty(len(cells), dtype=bool)
+        for k, (i, j) in enumerate(np.asarray(cells, dtype=np.int64).tolist()):
+            ti, li = divmod(i, n)
+            tj, lj = divmod(j, n)
+            out[k] = bool(self.build((ti, tj))[li * n + lj])
+        return out
+
+
 @register("grid-astar")
 class GridAStar(Planner):
     """Classical 8-connected grid A* at a fixed heading of 0 (the "traditional" baseline).
 
     The footprint is rasterized once at theta = 0 into the scene's occupancy
-    grid (tunnelbench.geometry.OccupancyGrid), a configuration-space map says
-    which cells the footprint may occupy (cells whose centre lies more than
-    half a cell outside the tunnel's planning range are excluded), and A*
+    grid (tunnelbench.geometry.OccupancyGrid: cells touching rock or any
+    obstacle), a configuration-space map says which cells the footprint may
+    occupy (in a version-1 corridor, cells whose centre lies more than half a
+    cell outside the planning range are excluded; in other tunnels, cells
+    whose centre lies outside the corridor around the route from start to
+    goal, scene.map.route), both computed by tiles when the search first
+    reaches them (the occupancy tiles within the footprint's reach of a
+    configuration-space tile), so nothing is sized by the tunnel, and A*
     searches the cells with 8-connected moves of cost 1 or sqrt(2) times the
     resolution and the Euclidean distance to the goal cell as its admissible
     (and consistent) heuristic. A diagonal move needs both cells beside it to
@@ -93,10 +175,12 @@ class GridAStar(Planner):
     moves). Deterministic: the seed is not used.
 
     Stats: expansions; collision_checks (one footprint test per cell of the
-    map, plus the grid poses checked for the query and the path's pieces);
-    search_time_s (the whole plan: grid, map and search); smoothing_time_s
-    (always 0.0, nothing is smoothed); grid_cells, free_cells, resolution_m,
-    and cell_path_cells / cell_path_length_m of the unthinned cell path.
+    configuration-space tiles built, plus the grid poses checked for the
+    query and the path's pieces); search_time_s (the whole plan: tiles and
+    search); smoothing_time_s (always 0.0, nothing is smoothed); grid_cells
+    (cells of the occupancy tiles built), occupancy_tiles, cspace_tiles,
+    free_cells (of the tiles built), resolution_m, and cell_path_cells /
+    cell_path_length_m of the unthinned cell path.
 
     Parameters:
         resolution: cell size in metres; 0.0 (default) means
@@ -110,8 +194,12 @@ class GridAStar(Planner):
             occupancy grid's, which the benchmark compares with the others.
         thin: drop the cells inside straight runs and keep every turning
             cell (default true); the path's geometry is unchanged.
-        max_cells: refuse (status failed) a grid with more cells than this
-            (default 4000000), which would need too much memory and time.
+        max_cells: fail (status failed) once the search would build more
+            configuration-space cells than this (default 4000000): too much
+            memory and time.
+        corridor_margin_wb: outside a version-1 corridor, how far beyond the
+            route's drifts (in body widths W_b) cell centres may lie
+            (default 1.0: the drifts beside a junction and its chamfers).
     """
 
     default_budget_s = 10.0
@@ -127,6 +215,7 @@ class GridAStar(Planner):
         collision: str = "grid"
         thin: bool = True
         max_cells: int = 4_000_000
+        corridor_margin_wb: float = 1.0
 
         def check(self) -> str:
             if self.resolution < 0:
@@ -138,6 +227,8 @@ class GridAStar(Planner):
                 return bad
             if self.max_cells < 1:
                 return f"max_cells must be >= 1, got {self.max_cells}"
+            if self.corridor_margin_wb < 0:
+                return f"corridor_margin_wb must be >= 0, got {self.corridor_margin_wb}"
             return ""
 
     def resolution_for(self, scene: Scene) -> float:
@@ -158,60 +249,63 @@ class GridAStar(Planner):
             "grid_cells": 0,
             "resolution_m": res,
         }
+        checker = CollisionChecker(scene, "grid", res)
+        cspace: CSpace | None = None
 
         def done(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
             stats["search_time_s"] = time.perf_counter() - t0
+            stats["grid_cells"] = checker.grid.cells_built
+            stats["occupancy_tiles"] = checker.grid.tiles_built
+            # One footprint test per cell of the configuration-space tiles.
+            built = cspace.cells if cspace is not None else 0
+            stats["cspace_tiles"] = len(cspace.blocked) if cspace is not None else 0
+            stats["free_cells"] = cspace.free_cells if cspace is not None else 0
+            stats["collision_checks"] = checker.checks + built
             return PlanResult(status, path, dict(stats), message)
 
-        cells = _estimated_cells(scene, res)
-        if cells > self.params.max_cells:
-            return done(
-                Status.FAILED,
-                None,
-                f"a grid at {res:g} m would have about {cells} cells (max_cells "
-                f"{self.params.max_cells}); raise resolution",
-            )
-        checker = CollisionChecker(scene, "grid", res)
-        grid = checker.grid
-        nx, ny = grid.shape
-        stats["grid_cells"] = nx * ny
         refused = check_start_goal(problem, checker)
         if refused:
-            stats["collision_checks"] = checker.checks
             return done(refused.status, None, refused.message)
-
-        blocked = configuration_space(grid)
-        # One test of the footprint per cell for the map.
-        cspace_checks = nx * ny
-        lo, hi = scene.tunnel.y_range
-        cy = grid.origin[1] + np.arange(ny) * res
-        blocked[:, (cy < lo - res / 2) | (cy > hi + res / 2)] = True
-        stats["free_cells"] = int((~blocked).sum())
-
-        def finish(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
-            stats["collision_checks"] = checker.checks + cspace_checks
-            return done(status, path, message)
-
+        try:
+            inside = _planning_area(problem, self.params.corridor_margin_wb, res)
+        except ValueError as exc:
+            return done(Status.FAILED, None, str(exc))
+        cspace = CSpace(checker.grid, inside, self.params.max_cells)
         if deadline.expired():
-            return finish(Status.TIMEOUT, None, "time budget spent on the configuration space")
+            return done(Status.TIMEOUT, None, "time budget spent before the search")
+        try:
+            return done(*self._search(problem, checker, cspace, deadline, stats))
+        except GridTooLarge:
+            message = (
+                f"the search reached {cspace.cells} cells of the grid at {res:g} m "
+                f"(max_cells {self.params.max_cells}); raise resolution"
+            )
+            return done(Status.FAILED, None, message)
 
-        step = problem.validate_step
-        start = problem.start_pose
-        goal = problem.goal_pose
-        first = _join_cell(checker, blocked, start, step, leaving=True)
-        last = _join_cell(checker, blocked, goal, step, leaving=False)
+    def _search(
+        self,
+        problem: Problem,
+        checker: CollisionChecker,
+        cspace: CSpace,
+        deadline: Deadline,
+        stats: dict[str, float | int],
+    ) -> tuple[Status, np.ndarray | None, str]:
+        """Join start and goal to free cells, search the cells, and build the path."""
+        grid, step = checker.grid, problem.validate_step
+        start, goal = problem.start_pose, problem.goal_pose
+        first = _join_cell(checker, cspace, start, step, leaving=True)
+        last = _join_cell(checker, cspace, goal, step, leaving=False)
         if first is None or last is None:
             which = "start" if first is None else "goal"
-            return finish(Status.FAILED, None, f"no free cell joins the {which}")
-
-        cells_path, expansions, timed_out = _astar(blocked, first, last, deadline)
+            return Status.FAILED, None, f"no free cell joins the {which}"
+        cells_path, expansions, timed_out = _astar(cspace, first, last, deadline)
         stats["expansions"] = expansions
         if timed_out:
-            return finish(Status.TIMEOUT, None, f"time budget spent after {expansions} expansions")
+            return Status.TIMEOUT, None, f"time budget spent after {expansions} expansions"
         if cells_path is None:
-            return finish(Status.FAILED, None, "no cell path: the open list ran empty")
+            return Status.FAILED, None, "no cell path: the open list ran empty"
         stats["cell_path_cells"] = len(cells_path)
-        stats["cell_path_length_m"] = res * _cell_length(cells_path)
+        stats["cell_path_length_m"] = grid.resolution * _cell_length(cells_path)
         if self.params.thin:
             cells_path = _corners(cells_path)
         centres = grid.centre_of(cells_path)
@@ -222,18 +316,34 @@ class GridAStar(Planner):
         if len(path) == 1:  # start == goal
             path = np.vstack([path, goal])
         # Every straight piece must be free under the grid model.
-        if not _grid_free(checker, densify(path, scene.footprint.reach, step)):
-            return finish(Status.FAILED, None, "a straight piece of the path is blocked (grid)")
-        return finish(Status.SOLVED, path, "")
+        if not _grid_free(checker, densify(path, problem.scene.footprint.reach, step)):
+            return Status.FAILED, None, "a straight piece of the path is blocked (grid)"
+        return Status.SOLVED, path, ""
 
 
-def _estimated_cells(scene: Scene, res: float) -> int:
-    """A slight overestimate of the cells that scene.occupancy(res) builds, known beforehand."""
-    pad = scene.footprint.reach + res
-    lo, hi = scene.tunnel.y_range
-    nx = 2 * (math.ceil(scene.tunnel.width / 2 / res) + 1) + 1
-    ny = math.ceil((hi - lo + 2 * pad) / res) + 3
-    return nx * ny
+def _planning_area(
+    problem: Problem, margin_wb: float, res: float
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """Where cell centres may lie: a version-1 corridor's range (half a cell of
+    slack), elsewhere the corridor around the route from start to goal, margin_wb
+    body widths beyond its drifts. Raises ValueError when no route joins them."""
+    scene = problem.scene
+    if scene.map.kind == "corridor":
+        lo, hi = scene.tunnel.y_range
+        lo, hi = lo - res / 2, hi + res / 2
+
+        def in_range(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            return (y >= lo) & (y <= hi)
+
+        return in_range
+    route = scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
+    area = route.corridor(margin_wb * scene.footprint.W_b)
+    shapely.prepare(area)
+
+    def in_corridor(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return shapely.contains_xy(area, x, y)
+
+    return in_corridor
 
 
 def _grid_free(checker: CollisionChecker, poses: np.ndarray) -> bool:
@@ -250,7 +360,7 @@ def _grid_free(checker: CollisionChecker, poses: np.ndarray) -> bool:
 
 def _join_cell(
     checker: CollisionChecker,
-    blocked: np.ndarray,
+    cspace: CSpace,
     pose: np.ndarray,
     step: float,
     leaving: bool,
@@ -263,14 +373,11 @@ def _join_cell(
     The segment runs pose -> centre when leaving, centre -> pose otherwise.
     """
     grid = checker.grid
-    nx, ny = blocked.shape
     base = grid.cell_of(pose[:2])[0]
     d = np.arange(-2, 3)
     ci, cj = np.meshgrid(base[0] + d, base[1] + d, indexing="ij")
     cand = np.column_stack([ci.ravel(), cj.ravel()])
-    inside = (cand[:, 0] >= 0) & (cand[:, 0] < nx) & (cand[:, 1] >= 0) & (cand[:, 1] < ny)
-    cand = cand[inside]
-    cand = cand[~blocked[cand[:, 0], cand[:, 1]]]
+    cand = cand[~cspace.blocked_cells(cand)]
     if not len(cand):
         return None
     dist = np.hypot(*(grid.centre_of(cand) - pose[:2]).T)
@@ -285,71 +392,72 @@ def _join_cell(
     return None
 
 
+# (di, dj, cost, diagonal): a diagonal move needs both orthogonal cells beside it free
+_MOVES = [(1, 0, 1.0, False), (-1, 0, 1.0, False), (0, 1, 1.0, False), (0, -1, 1.0, False)]
+_MOVES += [(a, b, _SQRT2, True) for a in (1, -1) for b in (1, -1)]
+
+
 def _astar(
-    blocked: np.ndarray,
+    cspace: CSpace,
     start: tuple[int, int],
     goal: tuple[int, int],
     deadline: Deadline,
 ) -> tuple[np.ndarray | None, int, bool]:
     """A* over free cells: (cell path (M, 2) or None, expansions, timed out).
 
-    Works on the map padded by one blocked ring, so flat neighbour indices
-    never wrap. Costs are in cells; the heuristic is the Euclidean distance
-    to the goal cell. Ties in f go to the smaller h, then to the earlier push.
+    The map is the lazily built configuration space: a tile is computed when
+    the search first looks at one of its cells. Costs are in cells; the
+    heuristic is the Euclidean distance to the goal cell. Ties in f go to the
+    smaller h, then to the earlier push.
     """
-    nx, ny = blocked.shape
-    w = ny + 2
-    pad = np.ones((nx + 2, w), dtype=bool)
-    pad[1:-1, 1:-1] = blocked
-    ii, jj = np.meshgrid(np.arange(nx + 2), np.arange(w), indexing="ij")
-    h_arr = np.hypot(ii - (goal[0] + 1), jj - (goal[1] + 1)).ravel().tolist()
-    wall = pad.ravel().tolist()
-    s = (start[0] + 1) * w + start[1] + 1
-    t = (goal[0] + 1) * w + goal[1] + 1
-    # (flat offset, cost, the two orthogonal cells a diagonal move passes)
-    moves = [(w, 1.0, 0, 0), (-w, 1.0, 0, 0), (1, 1.0, 0, 0), (-1, 1.0, 0, 0)]
-    moves += [(a * w + b, _SQRT2, a * w, b) for a in (1, -1) for b in (1, -1)]
-    n = len(wall)
-    g = [math.inf] * n
-    parent = [-1] * n
-    closed = bytearray(n)
-    g[s] = 0.0
-    heap = [(h_arr[s], h_arr[s], 0, s)]
-    pushes = 1
-    expansions = 0
-    found = False
+    n = cspace.tile
+    tiles: dict[tuple[int, int], tuple[bytes, list[float]]] = {}
+
+    def cell(i: int, j: int) -> tuple[int, float]:
+        """(blocked, heuristic) of cell (i, j)."""
+        ti, li = divmod(i, n)
+        tj, lj = divmod(j, n)
+        tile = tiles.get((ti, tj))
+        if tile is None:
+            tile = tiles[(ti, tj)] = (cspace.build((ti, tj)), cspace.heuristic((ti, tj), goal))
+        k = li * n + lj
+        return tile[0][k], tile[1][k]
+
+    h0 = cell(*start)[1]
+    g: dict[tuple[int, int], float] = {start: 0.0}
+    parent: dict[tuple[int, int], tuple[int, int]] = {}
+    closed: set[tuple[int, int]] = set()
+    heap = [(h0, h0, 0, start)]
+    pushes, expansions = 1, 0
     while heap:
         _, _, _, u = heapq.heappop(heap)
-        if closed[u]:
+        if u in closed:
             continue
-        closed[u] = 1
+        closed.add(u)
         expansions += 1
-        if u == t:
-            found = True
-            break
+        if u == goal:
+            chain = [u]
+            while chain[-1] != start:
+                chain.append(parent[chain[-1]])
+            return np.array(chain[::-1], dtype=np.int64), expansions, False
         if expansions % _DEADLINE_EVERY == 0 and deadline.expired():
             return None, expansions, True
+        i, j = u
         gu = g[u]
-        for off, cost, side_a, side_b in moves:
-            v = u + off
-            if wall[v] or closed[v]:
+        for di, dj, cost, diagonal in _MOVES:
+            v = (i + di, j + dj)
+            wall, hv = cell(*v)
+            if wall or v in closed:
                 continue
-            if side_a and (wall[u + side_a] or wall[u + side_b]):
+            if diagonal and (cell(i + di, j)[0] or cell(i, j + dj)[0]):
                 continue
             gv = gu + cost
-            if gv < g[v]:
+            if gv < g.get(v, math.inf):
                 g[v] = gv
                 parent[v] = u
-                hv = h_arr[v]
                 heapq.heappush(heap, (gv + hv, hv, pushes, v))
                 pushes += 1
-    if not found:
-        return None, expansions, False
-    chain = [t]
-    while chain[-1] != s:
-        chain.append(parent[chain[-1]])
-    flat = np.array(chain[::-1], dtype=np.int64)
-    return np.column_stack([flat // w - 1, flat % w - 1]), expansions, False
+    return None, expansions, False
 
 
 def _cell_length(cells: np.ndarray) -> float:

@@ -2,11 +2,12 @@
 
 After Dolgov, Thrun, Montemerlo and Diebel, "Practical search techniques in
 path planning for autonomous driving" (2008), adapted to a machine whose
-heading must stay within +-theta_max everywhere.
+heading must stay within +-theta_max of the local drift axis everywhere
+outside junctions.
 
-A* over (x, y, theta) cells whose nodes keep continuous poses. Nodes grow by
-forward and (where the motion model allows it) reverse arcs whose heading
-never leaves [-theta_max, theta_max]; the heuristic is the larger of the
+A* over world (x, y, theta) cells whose nodes keep continuous poses. Nodes
+grow by forward and (where the motion model allows it) reverse arcs whose
+heading never leaves the limit about the local axis; the heuristic is the larger of the
 obstacle-free Reeds-Shepp length (OMPL; Dubins where reversing is not
 allowed) and a grid lower bound on the holonomic distance around obstacles;
 an "analytic shot" along that curve to the goal ends the search once it is
@@ -19,6 +20,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -40,6 +42,9 @@ from tunnelbench.planners.base import (
     register,
     reverse_refusal,
 )
+from tunnelbench.planners.holonomic import HolonomicBound, inradius
+
+__all__ = ["HolonomicBound", "HybridAStar", "Primitives", "inradius"]
 
 
 # ----- motion primitives ------------------------------------------------------
@@ -70,15 +75,17 @@ class Primitives:
         return cls(direction, np.tile(kappa, len(ways)), length, samples)
 
     def expand(
-        self, pose: np.ndarray, theta_max: float
+        self, pose: np.ndarray, theta_max: float, axis: float = 0.0
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Poses along every primitive from pose: (poses, arc_len, direction, curvature).
 
         poses is (P, samples, 3), the start excluded. An arc that would carry
-        the heading past +-theta_max turns only up to the limit and goes
+        the heading past axis +- theta_max turns only up to the limit and goes
         straight for the rest of its length (saturation), so every pose keeps
-        |theta| <= theta_max; a primitive that saturates at once would repeat
-        the straight one and is dropped. Consecutive poses are close enough
+        |theta - axis| <= theta_max (axis: the local drift axis's heading, the
+        way the machine faces; theta_max = inf where the limit is lifted); a
+        primitive that saturates at once would repeat the straight one and is
+        dropped. Consecutive poses are close enough
         that linear interpolation between them is the arc up to its chord
         error. arc_len is the turning part of each kept primitive, direction
         and curvature its row of the steering set.
@@ -87,7 +94,7 @@ class Primitives:
         d, kappa = self.direction, self.curvature
         rate = kappa * d  # dtheta per metre travelled along the primitive
         with np.errstate(divide="ignore", invalid="ignore"):
-            sat = np.where(rate != 0, (np.sign(rate) * theta_max - th0) / rate, np.inf)
+            sat = np.where(rate != 0, (axis + np.sign(rate) * theta_max - th0) / rate, np.inf)
         sat = np.maximum(sat, 0.0)
         keep = (rate == 0) | (sat > 1e-9 * self.length)
         d, kappa, sat = d[keep], kappa[keep], sat[keep]
@@ -103,112 +110,9 @@ class Primitives:
         out = np.empty((len(d), self.samples, 3))
         out[..., 0] = x0 - chord * np.sin(mid) - d[:, None] * sig_line * np.sin(th1)
         out[..., 1] = y0 + chord * np.cos(mid) + d[:, None] * sig_line * np.cos(th1)
-        out[..., 2] = np.clip(th1, -theta_max, theta_max)
+        out[..., 2] = np.clip(th1, axis - theta_max, axis + theta_max)
         arc_len = np.minimum(sat, self.length)
         return out, arc_len, d, kappa
-
-
-# ----- the holonomic lower bound ---------------------------------------------
-def inradius(scene: Scene) -> float:
-    """Radius of the largest disc about the pose's origin inside the footprint.
-
-    Any pose whose origin lies within this distance of a wall or an obstacle
-    overlaps it, at every heading: the basis of the holonomic bound.
-    """
-    outline = shapely.Polygon(scene.footprint.key_points)
-    origin = shapely.Point(0.0, 0.0)
-    return float(outline.exterior.distance(origin)) if outline.contains(origin) else 0.0
-
-
-@dataclass(frozen=True, eq=False)
-class HolonomicBound:
-    """Lower bound, in metres, on the length of any collision-free path to the goal.
-
-    Cells of size `cell` cover the tunnel's width and the planning rows. A
-    cell is blocked when its whole square lies within the footprint's
-    inradius of one wall or one obstacle: no free pose has its origin there.
-
-    Why it is admissible: follow a free path of the origin from its point p
-    in cell a until it first leaves the block of cells within `hop`
-    (Chebyshev) of a. It leaves through the outer side of a free ring cell b
-    at offset (di, dj), max(|di|, |dj|) = hop, after at least
-    cell * hypot(hop, max(min(|di|, |dj|) - 1, 0)) metres: the weight of
-    edge a -> b. Restart from there in b; the last piece reaches the goal
-    inside the block of its cell, at least the distance from that square
-    to the goal point. So every free path yields a chain of edges whose
-    weights sum to at most its length, and the shortest chain (computed
-    here) is a lower bound. It is exact on straight runs along the axes,
-    within hypot(hop, hop - 1) / (hop sqrt 2) on diagonals, it sees detours
-    around obstacles thicker than hop cells, and it is inf, a proof that no
-    free path exists, where no chain reaches the goal. Unlike the cell
-    counts of PythonRobotics' grid heuristic, it is in metres.
-    """
-
-    cell: float
-    x0: float
-    y0: float
-    dist: np.ndarray  # (nx, ny), inf where no chain reaches the goal
-
-    @classmethod
-    def build(
-        cls, scene: Scene, goal: np.ndarray, y_lo: float, y_hi: float, cell: float, hop: int
-    ) -> HolonomicBound:
-        half_w = scene.tunnel.width / 2
-        nx = max(1, math.ceil(2 * half_w / cell))
-        ny = math.floor((y_hi - y_lo) / cell) + 1
-        x0, y0 = -half_w, y_lo
-        xc = x0 + (np.arange(nx) + 0.5) * cell
-        yc = y0 + (np.arange(ny) + 0.5) * cell
-        cx, cy = np.meshgrid(xc, yc, indexing="ij")
-        h = cell / 2
-        rho = inradius(scene)
-        blocked = (cx + h < -half_w + rho) | (cx - h > half_w - rho)
-        for c in scene.obstacles:
-            far = np.hypot(np.abs(cx - c.x) + h, np.abs(cy - c.y) + h)
-            blocked |= far < c.r + rho
-        # The goal's neighbourhood: distance from each square to the goal point.
-        gx = min(max(int((goal[0] - x0) // cell), 0), nx - 1)
-        gy = min(max(int((goal[1] - y0) // cell), 0), ny - 1)
-        dist = np.full((nx, ny), np.inf)
-        i0, i1 = max(gx - hop, 0), min(gx + hop, nx - 1) + 1
-        j0, j1 = max(gy - hop, 0), min(gy + hop, ny - 1) + 1
-        ddx = np.maximum(np.abs(cx[i0:i1, j0:j1] - goal[0]) - h, 0.0)
-        ddy = np.maximum(np.abs(cy[i0:i1, j0:j1] - goal[1]) - h, 0.0)
-        dist[i0:i1, j0:j1] = np.hypot(ddx, ddy)
-        dist[blocked] = np.inf
-        # Ring edges only: the chain argument needs nothing else, and more
-        # edges could only lower (weaken) the bound.
-        ring = [
-            (di, dj)
-            for di in range(-hop, hop + 1)
-            for dj in range(-hop, hop + 1)
-            if max(abs(di), abs(dj)) == hop
-        ]
-        weights = [cell * math.hypot(hop, max(min(abs(a), abs(b)) - 1, 0)) for a, b in ring]
-        # Label-correcting sweeps until nothing changes: the shortest-chain
-        # values a Dijkstra would give, in vectorized form.
-        closed_to = np.where(blocked, np.inf, 0.0)  # blocked cells never take a value
-        while True:
-            before = dist.copy()
-            for (di, dj), w in zip(ring, weights, strict=True):
-                a0, a1 = max(0, -di), min(nx, nx - di)
-                b0, b1 = max(0, -dj), min(ny, ny - dj)
-                if a0 >= a1 or b0 >= b1:
-                    continue
-                target = dist[a0:a1, b0:b1]
-                source = dist[a0 + di : a1 + di, b0 + dj : b1 + dj]
-                np.minimum(target, source + (w + closed_to[a0:a1, b0:b1]), out=target)
-            if np.array_equal(before, dist):
-                break
-        return cls(cell, x0, y0, dist)
-
-    def __call__(self, x: float, y: float) -> float:
-        nx, ny = self.dist.shape
-        i = int((x - self.x0) // self.cell)
-        j = int((y - self.y0) // self.cell)
-        if not (0 <= i < nx and 0 <= j < ny):
-            return math.inf
-        return float(self.dist[i, j])
 
 
 # ----- Reeds-Shepp through OMPL ----------------------------------------------
@@ -266,6 +170,26 @@ class ReedsShepp:
         out[:, 2] = np.unwrap(out[:, 2])
         return out
 
+    def pieces(self, pose: np.ndarray, n: int, size: int) -> Iterator[np.ndarray]:
+        """The poses of curve(pose, n) in consecutive pieces of up to size + 1 poses,
+        each beginning with the last pose of the one before: a caller that stops
+        at the first blocked piece pays for the curve up to there only."""
+        self._set(self._a, pose)
+        o = self._out
+        last = None
+        for k0 in range(0, n, size):
+            k1 = min(n, k0 + size)
+            out = np.empty((k1 - k0 + 1, 3))
+            for m, k in enumerate(range(k0, k1 + 1)):
+                self.space.interpolate(self._a, self._goal, k / n, o)
+                out[m] = (-o.getY(), o.getX(), o.getYaw())
+            out[0] = pose if last is None else last
+            if k1 == n:
+                out[-1] = self.goal
+            out[:, 2] = np.unwrap(out[:, 2])
+            last = out[-1].copy()
+            yield out
+
 
 class Dubins(ReedsShepp):
     """The forward-only counterpart (OMPL's Dubins space), where reversing is not
@@ -280,6 +204,11 @@ class Dubins(ReedsShepp):
 def steering_curves(radius: float, goal: np.ndarray, extent: float, reverse: bool) -> ReedsShepp:
     """Reeds-Shepp curves at radius, or Dubins curves where reverse is not allowed."""
     return (ReedsShepp if reverse else Dubins)(radius, goal, extent)
+
+
+# Samples per piece of an analytic shot's curve (90 m of coarse samples for the
+# roadheader, 9 m of dense ones).
+_SHOT_PIECE = 256
 
 
 # ----- search bookkeeping -----------------------------------------------------
@@ -315,10 +244,18 @@ class HybridAStar(Planner):
     forbids reversing) and checks
     all of them in one batched call under the chosen collision model, each
     as straight motions between poses path_spacing apart, densified to the
-    problem's validate_step. An arc that would break |theta| <= theta_max
-    turns to the limit and goes straight (the heading limit holds at every
-    pose of every primitive). Origins must stay in the tunnel's planning
-    range (widened to include start and goal).
+    problem's validate_step. An arc that would break the heading limit about
+    the local drift axis (the nearest axis, the way the machine faces; the
+    +y axis of a version-1 corridor) turns to the limit and goes straight;
+    in a junction the limit is lifted and arcs turn freely, and a primitive
+    any of whose poses breaks the limit (scene.heading_offset: the axis
+    turns in a bend, a junction ends) is refused, so the limit holds at
+    every pose of every primitive. Origins must stay in the planning area:
+    in a version-1 corridor the planning range (cut to window_wb before and
+    after the query, widened to include start and goal), elsewhere the
+    corridor around the route from start to goal (TunnelMap.route,
+    corridor_margin_wb beyond its drifts). The holonomic bound covers that
+    area only (planners/holonomic.py), so nothing is sized by the network.
 
     Cost: length (times reverse_penalty when reversing) + steer_penalty x
     length of arc x |curvature| R + switch_penalty_wb x W_b per change of
@@ -380,6 +317,17 @@ class HybridAStar(Planner):
             0.01: a chord deviates from the arc by under 0.3 degrees of slip
             at radius R = W_b, the presets' min_turn_radius).
         grid_resolution_wb: cell of the "grid" model (default 0.05).
+        shot_max_wb: no analytic shot from a node whose steering-curve
+            distance exceeds this (default 0: no limit; shots are checked
+            piece by piece and stop at the first blocked piece, so a long
+            free shot costs its length and a blocked one what lies before
+            the block).
+        window_wb: in a version-1 corridor, the planning range is cut to
+            this far before and after the query (default 10: 35 m for the
+            roadheader, 2 m for the lab robot; the bundled ranges are
+            shorter), so a long range costs nothing.
+        corridor_margin_wb: outside a version-1 corridor, how far beyond
+            the route's drifts origins may go (default 1.0).
     """
 
     default_budget_s = 10.0
@@ -401,6 +349,9 @@ class HybridAStar(Planner):
         holonomic_hop: int = 6
         path_spacing_wb: float = 0.01
         grid_resolution_wb: float = 0.05
+        shot_max_wb: float = 0.0
+        window_wb: float = 10.0
+        corridor_margin_wb: float = 1.0
 
         def check(self) -> str:
             bad = collision_model_problem(self.collision)
@@ -412,6 +363,7 @@ class HybridAStar(Planner):
                 "step_wb",
                 "path_spacing_wb",
                 "grid_resolution_wb",
+                "window_wb",
             )
             for name in positive:
                 if not getattr(self, name) > 0:
@@ -420,7 +372,14 @@ class HybridAStar(Planner):
                 return f"steer_levels must be >= 0 (got {self.steer_levels})"
             if self.reverse_penalty < 1:
                 return f"reverse_penalty must be >= 1 (got {self.reverse_penalty})"
-            for name in ("switch_penalty_wb", "steer_penalty", "shot_near_wb"):
+            names = (
+                "switch_penalty_wb",
+                "steer_penalty",
+                "shot_near_wb",
+                "shot_max_wb",
+                "corridor_margin_wb",
+            )
+            for name in names:
                 if getattr(self, name) < 0:
                     return f"{name} must be >= 0 (got {getattr(self, name)})"
             if self.shot_every < 1:
@@ -450,22 +409,116 @@ class HybridAStar(Planner):
         refused = check_start_goal(problem, checker) or reverse_refusal(problem)
         if refused:
             return done(refused.status, None, refused.message)
+        try:
+            area = _planning_area(problem, p)
+        except ValueError as exc:
+            return done(Status.FAILED, None, str(exc))
         start, goal = problem.start_pose, problem.goal_pose
-        lo, hi = scene.tunnel.y_range
-        y_lo, y_hi = min(lo, start[1], goal[1]), max(hi, start[1], goal[1])
         holo = None
         if p.holonomic:
-            cell = p.cell_size_wb * wb
-            holo = HolonomicBound.build(scene, goal, y_lo, y_hi, cell, p.holonomic_hop)
-            st.extra["holonomic_free_cells"] = int(np.isfinite(holo.dist).sum())
+            holo = area.holonomic(scene, goal, p.cell_size_wb * wb, p.holonomic_hop)
+            st.extra["holonomic_free_cells"] = holo.free_cells
+            st.extra["holonomic_cells"] = holo.cells
             if not math.isfinite(holo(*start[:2])):
                 return done(
                     Status.FAILED,
                     None,
                     "no free corridor joins start and goal (the holonomic bound is infinite)",
                 )
-        search = _HybridSearch(p, problem, checker, st, holo, (y_lo, y_hi))
+        search = _HybridSearch(p, problem, checker, st, holo, area)
         return done(*search.run(deadline))
+
+
+# ----- where origins may go ----------------------------------------------------
+class _CorridorArea:
+    """A version-1 corridor: origins within the rows y_lo..y_hi, |theta| <= theta_max
+    (the corridor's axis is +y). Cells are counted from (-width / 2, y_lo)."""
+
+    def __init__(self, scene: Scene, y_lo: float, y_hi: float, theta_max: float) -> None:
+        self.y_lo, self.y_hi, self.theta_max = y_lo, y_hi, theta_max
+        self.x0, self.y0 = -scene.tunnel.width / 2, y_lo
+        self.extent = 2 * max(abs(y_lo), abs(y_hi), scene.tunnel.width) + 1.0
+
+    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> HolonomicBound:
+        return HolonomicBound.build(scene, goal, self.y_lo, self.y_hi, cell, hop)
+
+    def axis(self, pose: np.ndarray) -> tuple[float, float]:
+        """(axis heading, limit) that the primitives from pose saturate against."""
+        return 0.0, self.theta_max
+
+    def primitives_ok(self, poses: np.ndarray) -> np.ndarray:
+        """Which primitives (P, S, 3) keep their origins in the rows (their headings
+        saturate within the limit)."""
+        return (poses[..., 1] >= self.y_lo).all(axis=1) & (poses[..., 1] <= self.y_hi).all(axis=1)
+
+    def curve_ok(self, poses: np.ndarray) -> bool:
+        """Every pose keeps the heading limit and the rows."""
+        return bool(
+            (np.abs(poses[:, 2]) <= self.theta_max + 1e-9).all()
+            and (poses[:, 1] >= self.y_lo).all()
+            and (poses[:, 1] <= self.y_hi).all()
+        )
+
+
+class _RouteArea:
+    """Any other tunnel: origins inside the corridor around the route from start to
+    goal (route.corridor), headings within the limit about the local drift axis
+    (scene.heading_offset; lifted in junctions). Cells are counted from the
+    corridor's lower-left corner, rounded down to a whole cell."""
+
+    def __init__(self, problem: Problem, params: HybridAStar.Params) -> None:
+        scene = problem.scene
+        self.scene, self.theta_max = scene, problem.theta_max
+        self.route = scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
+        margin = params.corridor_margin_wb * scene.footprint.W_b
+        self.reach = max(scene.map.axes[a].width for a in self.route.axes) / 2 + margin
+        self.polygon = self.route.corridor(margin)
+        shapely.prepare(self.polygon)
+        cell = params.cell_size_wb * scene.footprint.W_b
+        x0, y0, x1, y1 = self.polygon.bounds
+        self.x0, self.y0 = math.floor(x0 / cell) * cell, math.floor(y0 / cell) * cell
+        self.extent = 2 * max(abs(x0), abs(y0), abs(x1), abs(y1)) + 1.0
+
+    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> HolonomicBound:
+        return HolonomicBound.over_area(
+            scene, goal, self.polygon, self.route.line, self.reach, cell, hop
+        )
+
+    def axis(self, pose: np.ndarray) -> tuple[float, float]:
+        xy = pose[None, :2]
+        if self.scene.map.in_junction(xy)[0]:
+            return 0.0, math.inf
+        heading, _, two_way = self.scene.map.axis_at(xy)
+        rel = float(wrap(pose[2] - heading[0]))
+        if two_way[0] and abs(rel) > math.pi / 2:
+            rel = float(wrap(rel - math.pi))
+        return float(pose[2]) - rel, self.theta_max
+
+    def _keeps(self, poses: np.ndarray) -> np.ndarray:
+        """Per pose (N, 3): origin inside the corridor and heading within the limit."""
+        inside = shapely.contains_xy(self.polygon, poses[:, 0], poses[:, 1])
+        return inside & (self.scene.heading_offset(poses) <= self.theta_max + 1e-9)
+
+    def primitives_ok(self, poses: np.ndarray) -> np.ndarray:
+        return self._keeps(poses.reshape(-1, 3)).reshape(poses.shape[:2]).all(axis=1)
+
+    def curve_ok(self, poses: np.ndarray) -> bool:
+        return bool(self._keeps(poses).all())
+
+
+def _planning_area(problem: Problem, params: HybridAStar.Params) -> _CorridorArea | _RouteArea:
+    """Where the search may go. In a version-1 corridor: the planning range, cut to
+    window_wb body widths before and after the query (and widened to hold start
+    and goal); elsewhere the route's corridor. Raises ValueError without a route."""
+    scene = problem.scene
+    if scene.map.kind != "corridor":
+        return _RouteArea(problem, params)
+    lo, hi = scene.tunnel.y_range
+    sy, gy = problem.start[1], problem.goal[1]
+    window = params.window_wb * scene.footprint.W_b
+    y_lo = min(max(lo, min(sy, gy) - window), sy, gy)
+    y_hi = max(min(hi, max(sy, gy) + window), sy, gy)
+    return _CorridorArea(scene, y_lo, y_hi, problem.theta_max)
 
 
 def _result(
@@ -510,7 +563,7 @@ class _HybridSearch:
         checker: CollisionChecker,
         st: _Stats,
         holo: HolonomicBound | None,
-        y_range: tuple[float, float],
+        area: _CorridorArea | _RouteArea,
     ) -> None:
         p = self.p = params
         self.problem, self.checker, self.st, self.holo = problem, checker, st, holo
@@ -520,7 +573,7 @@ class _HybridSearch:
         self.wb = wb
         self.start, self.goal = problem.start_pose, problem.goal_pose
         self.theta_max = problem.theta_max
-        self.y_lo, self.y_hi = y_range
+        self.area = area
         self.cell = p.cell_size_wb * wb
         self.radius = motion.min_turn_radius
         self.spacing = p.path_spacing_wb * wb
@@ -529,9 +582,8 @@ class _HybridSearch:
         self.vstep = problem.validate_step
         self.machine_length = scene.footprint.length
         self.switch_cost = p.switch_penalty_wb * wb
-        self.half_w = scene.tunnel.width / 2
-        extent = 2 * max(abs(self.y_lo), abs(self.y_hi), scene.tunnel.width) + 1.0
-        self.rs = steering_curves(self.radius, self.goal, extent, motion.reverse)
+        self.shot_max = p.shot_max_wb * wb if p.shot_max_wb > 0 else math.inf
+        self.rs = steering_curves(self.radius, self.goal, area.extent, motion.reverse)
         self.prims = Primitives.build(
             self.radius, p.steer_levels, self.step, self.spacing, reverse=motion.reverse
         )
@@ -550,8 +602,8 @@ class _HybridSearch:
 
     def key(self, pose: np.ndarray, direction: float) -> tuple[int, int, int, int]:
         return (
-            int((pose[0] + self.half_w) // self.cell),
-            int((pose[1] - self.y_lo) // self.cell),
+            int((pose[0] - self.area.x0) // self.cell),
+            int((pose[1] - self.area.y0) // self.cell),
             round(pose[2] / self.bin_rad),
             int(direction),
         )
@@ -588,29 +640,39 @@ class _HybridSearch:
         )
 
     def shot(self, node: _Node) -> np.ndarray | None:
-        """Poses of a free steering curve from node to the goal, or None."""
+        """Poses of a free steering curve from node to the goal, or None.
+
+        The curve is screened on coarse samples, then checked densely, both
+        piece by piece from the node, stopping at the first piece that leaves
+        the planning area, breaks the heading limit or is blocked.
+        """
         st, rs = self.st, self.rs
         st.analytic_shots += 1
         if node.rs <= 1e-12:
             return np.zeros((0, 3))
-        coarse = rs.curve(node.pose, max(2, math.ceil(node.rs / (self.step / 2))))
-        if not _within(coarse, self.theta_max, self.y_lo, self.y_hi):
-            return None
-        if self.checker.blocked(coarse[1:-1]).any():
-            return None
+        n = max(2, math.ceil(node.rs / (self.step / 2)))
+        for k, piece in enumerate(rs.pieces(node.pose, n, _SHOT_PIECE)):
+            if not self.area.curve_ok(piece):
+                return None
+            # The node's pose and the goal themselves are not screened.
+            inner = piece[1:-1] if (k + 1) * _SHOT_PIECE >= n else piece[1:]
+            if self.checker.blocked(inner).any():
+                return None
         st.analytic_shots_checked += 1
-        dense = rs.curve(node.pose, max(1, math.ceil(node.rs / self.spacing)))
-        if not _within(dense, self.theta_max, self.y_lo, self.y_hi):
-            return None
-        if not self.checker.motions_free(dense[:-1], dense[1:], self.vstep).all():
-            return None
+        dense = [node.pose[None, :]]
+        n = max(1, math.ceil(node.rs / self.spacing))
+        for piece in rs.pieces(node.pose, n, _SHOT_PIECE):
+            if not self.area.curve_ok(piece):
+                return None
+            if not self.checker.motions_free(piece[:-1], piece[1:], self.vstep).all():
+                return None
+            dense.append(piece[1:])
+        dense = np.concatenate(dense)
         # The samples are chords of the curve: a cusp between two of them
         # hides a short reverse stretch, and its chord turns faster than 1 / R.
         # Keep only shots that the motion model accepts as sampled.
         offset = self.problem.scene.heading_offset(dense)
-        if motion_problems(
-            dense, self.problem.motion, offset, self.theta_max, self.machine_length
-        ):
+        if motion_problems(dense, self.problem.motion, offset, self.theta_max, self.machine_length):
             return None
         return dense[1:]
 
@@ -631,7 +693,8 @@ class _HybridSearch:
             if k in self.closed or node.g > self.best_g.get(k, math.inf):
                 continue
             self.closed.add(k)
-            if st.expansions % p.shot_every == 0 or node.rs <= p.shot_near_wb * self.wb:
+            near = node.rs <= p.shot_near_wb * self.wb
+            if (st.expansions % p.shot_every == 0 or near) and node.rs <= self.shot_max:
                 tail = self.shot(node)
                 if tail is not None:
                     path = np.concatenate([self.path_to(index), tail])
@@ -648,8 +711,9 @@ class _HybridSearch:
         """Queue the free successors of node index; the index of one in the goal
         region ends the search."""
         p, node = self.p, self.nodes[index]
-        poses, arc_len, direction, kappa = self.prims.expand(node.pose, self.theta_max)
-        ok = (poses[..., 1] >= self.y_lo).all(axis=1) & (poses[..., 1] <= self.y_hi).all(axis=1)
+        axis, limit = self.area.axis(node.pose)
+        poses, arc_len, direction, kappa = self.prims.expand(node.pose, limit, axis)
+        ok = self.area.primitives_ok(poses)
         starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
         free = ok & self.checker.polylines_free(starts, self.vstep)
         length = self.prims.length
@@ -677,12 +741,3 @@ class _HybridSearch:
             )
             self.seq += 1
         return None
-
-
-def _within(poses: np.ndarray, theta_max: float, y_lo: float, y_hi: float) -> bool:
-    """Every pose keeps the heading limit and the planning range."""
-    return bool(
-        (np.abs(poses[:, 2]) <= theta_max + 1e-9).all()
-        and (poses[:, 1] >= y_lo).all()
-        and (poses[:, 1] <= y_hi).all()
-    )

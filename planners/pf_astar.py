@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from tunnelbench.geometry import densify_polylines, motion_heading, wrap
+from tunnelbench.geometry.motion import segments
 from tunnelbench.planners.base import (
     CollisionChecker,
     Deadline,
@@ -156,7 +157,11 @@ class _LatticePlanner(Planner):
         for idx, c in enumerate(corners):
             pts, tan = sample_corner(c, spacing, max_turn)
             pose = np.column_stack([pts, _heading(tan, geo.direction)])
-            limit_ok.append(geo.poses_keep_limit(pose) and max_sample_turn(tan) <= max_turn)
+            limit_ok.append(
+                geo.poses_keep_limit(pose)
+                and max_sample_turn(tan) <= max_turn
+                and _drivable_curve(pose, problem)
+            )
             poses.append(pose)
             owner.append(np.full(len(pose) - 1, idx))
         starts = np.vstack([q[:-1] for q in poses])
@@ -588,12 +593,21 @@ def _motion_poses(
 
 
 def _max_sample_turn(problem: Problem) -> float:
-    """The most a smoothed curve's heading may turn between two of its poses: the
-    motion model's max_slip (a chord between them slips by about half the turn)."""
+    """The most a smoothed curve's heading may turn between two of its poses: 1.5 x
+    the motion model's max_slip (a chord between two tangent samples slips by
+    about half their turn; up to 0.6 of it on the bundled corners)."""
     motion = problem.motion
     if motion.kind == "holonomic":
         return math.inf
-    return math.radians(max(motion.max_slip_deg, _MIN_SLIP_DEG))
+    return 1.5 * math.radians(max(motion.max_slip_deg, _MIN_SLIP_DEG))
+
+
+def _drivable_curve(poses: np.ndarray, problem: Problem) -> bool:
+    """Whether the chords between a curve's poses keep the motion model's slip."""
+    if problem.motion.kind == "holonomic" or len(poses) < 2:
+        return True
+    seg = segments(poses, problem.scene.footprint.length)
+    return bool(seg.slip_deg.max() <= problem.motion.max_slip_deg)
 
 
 def _assemble(
@@ -682,19 +696,31 @@ class LatticeParams:
 class PFAStar(_LatticePlanner):
     """The paper's improved A*: heading-limited lattice, exp(P_U) heuristic, Bezier smoothing.
 
-    Sec. 3.3-3.4, Eq. 13, Algorithm 2. One step of step_m along the tunnel
-    (forward or backward as the goal needs; the machine keeps facing +y) with
-    the lateral offset split into `subdivisions` parts on each side, up to
-    step_m tan(theta_max) (Fig. 8). The heading of a step is its direction of
-    motion. A motion on which the predictor exceeds T is rejected. f = g +
-    b h + k |theta_c - theta_e|, with b exp(P_U) h instead of b h where
-    P_U > P_T; g and h are Euclidean. Off-lattice goals are reached by a final
-    connection within the heading limit. The corners are then smoothed with
-    cubic, quartic or quintic Bezier curves; each curve is re-checked and
-    falls back to the raw corner when it collides or breaks the limit.
+    Sec. 3.3-3.4, Eq. 13, Algorithm 2. One step of step_m along the drift
+    (forward or backward as the goal needs; the machine keeps its facing)
+    with the lateral offset split into `subdivisions` parts on each side, up
+    to step_m tan(theta_max) (Fig. 8). In a version-1 corridor "along" is +y.
+    Elsewhere the lattice lies in a frame along the route from start to goal
+    (TunnelMap.route; planners/frames.py): arc length and lateral offset,
+    each node mapped to world coordinates, where the collision checks, the
+    predictor and the heading limit (about the local drift axis,
+    scene.heading_offset, at both ends of every step) are evaluated; the
+    route's corners sharper than sharp_turn_deg (where it changes drifts at
+    a junction) are rounded with arcs of corner_radius_frac x the drift
+    width, and a query whose corner cannot be rounded fails with "query
+    leaves its drift". The heading of a step is its direction of motion. A
+    motion on which the predictor exceeds T is rejected. f = g + b h + k
+    |theta_c - theta_e| (headings relative to the frame), with b exp(P_U) h
+    instead of b h where P_U > P_T; g and h are Euclidean. Off-lattice goals
+    are reached by a final connection within the heading limit. The corners
+    are then smoothed with cubic, quartic or quintic Bezier curves, sampled
+    so that the heading turns by at most 1.5 x max_slip between poses; each
+    curve is re-checked and falls back to the raw corner when it collides,
+    breaks the limit or slips. The lattice turns in place at its nodes: a
+    motion model without pivots is refused.
 
-    Parameters (defaults): step_m (0: step_frac x tunnel width), step_frac
-    (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m passage), subdivisions
+    Parameters (defaults): step_m (0: step_frac x the route's narrowest
+    drift width), step_frac (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m passage), subdivisions
     (5), b (1.0), k (0.1), collision ("predictor"; or "exact", "grid"),
     check_step_m (0: check_frac x W_b; the most any outline point moves
     between two checked poses), check_frac (0.05: under the predictor's
@@ -705,8 +731,12 @@ class PFAStar(_LatticePlanner):
     place at the start and goal gentle), fit_rows (true: shorten the step so
     the goal lies on a row), heading_states (false: states are lattice nodes
     as in Algorithm 2; true: also the entering step, a complete search),
-    smooth (true), min_turn_rad (1e-6: smaller direction changes are not
-    corners), corner_reach (0.5: a curve may use this fraction of each leg).
+    corner_radius_frac (0.6: 3.6 m in a 6 m drift, above the lateral
+    half-width so the frame's lines never cross), sharp_turn_deg (10: the
+    finely sampled arcs of bends turn less per vertex and are followed as
+    they are), smooth (true), min_turn_rad (1e-6: smaller direction changes
+    are not corners), corner_reach (0.5: a curve may use this fraction of
+    each leg).
     """
 
     @dataclass(frozen=True)
@@ -747,11 +777,12 @@ class WeightedAStar(_LatticePlanner):
     tunnel; the paper's "before" max turns of 0.15-0.18 rad are lattice
     corners, not 45 degree steps.
 
-    Parameters (defaults): step_m (0: step_frac x tunnel width), step_frac
-    (1/6), subdivisions (5), b (1.0), collision ("predictor"; or "exact",
-    "grid"), check_step_m (0: check_frac x W_b), check_frac (0.05),
-    connect_steps (1.5), end_units (1.0), fit_rows (true), heading_states
-    (false): the same meaning as for pf-astar.
+    Parameters (defaults): step_m (0: step_frac x the route's narrowest
+    drift width), step_frac (1/6), subdivisions (5), b (1.0), collision
+    ("predictor"; or "exact", "grid"), check_step_m (0: check_frac x W_b),
+    check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
+    (true), heading_states (false), corner_radius_frac (0.6), sharp_turn_deg
+    (10): the same meaning as for pf-astar.
     """
 
     Params = LatticeParams

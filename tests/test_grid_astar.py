@@ -13,7 +13,7 @@ from tunnelbench.bench.execute import build_problem, run_once
 from tunnelbench.bench.scenario import Scenario, bundled_scenarios, load_scenario
 from tunnelbench.geometry import Circle, path_length
 from tunnelbench.planners.base import PlannerError, Problem, Status, make
-from tunnelbench.planners.grid_astar import configuration_space
+from tunnelbench.planners.grid_astar import CSpace, configuration_space
 
 
 def _scenario(name: str) -> Scenario:
@@ -123,13 +123,31 @@ def test_heading_fixed_and_ends_exact(lab: Scenario) -> None:
 
 
 def test_cspace_matches_grid_collides_cells(lab: Scenario) -> None:
+    """The configuration space, tile by tile, equals the footprint test per cell."""
     grid = lab.scene.occupancy(0.015)
+    cspace = CSpace(grid, lambda x, y: np.ones(len(x), dtype=bool), max_cells=10**9)
     nx, ny = grid.shape
-    cells = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1)
-    expected = grid.collides_cells(cells.reshape(-1, 2)).reshape(nx, ny)
-    got = configuration_space(grid)
+    n = grid.tile
+    cells = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij"), -1).reshape(-1, 2)
+    expected = grid.collides_cells(cells)
+    got = cspace.blocked_cells(cells)
     assert expected.any() and (~expected).any()
     np.testing.assert_array_equal(got, expected)
+    # Only the tiles over the window were built, each once.
+    assert len(cspace.blocked) == math.ceil(nx / n) * math.ceil(ny / n)
+
+
+def test_dilation_of_one_occupied_cell_is_the_mirrored_footprint(lab: Scenario) -> None:
+    grid = lab.scene.occupancy(0.015)
+    pi = int(np.abs(grid.offsets[:, 0]).max())
+    pj = int(np.abs(grid.offsets[:, 1]).max())
+    occupied = np.zeros((2 * pi + 9, 2 * pj + 9), dtype=bool)
+    occupied[pi + 4, pj + 4] = True
+    blocked = configuration_space(occupied, grid.offsets)
+    # Cell (a, b) is blocked when a footprint offset lands on (4, 4).
+    expected = {(4 - di, 4 - dj) for di, dj in grid.offsets.tolist()}
+    got = {tuple(c) for c in np.argwhere(blocked).tolist()}
+    assert got == {c for c in expected if 0 <= c[0] < 9 and 0 <= c[1] < 9}
 
 
 # ----- optimality on the grid ----------------------------------------------------

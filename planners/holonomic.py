@@ -1,0 +1,300 @@
+"""The holonomic lower bound of hybrid-astar: shortest chains of cells to the goal.
+
+Cells of size `cell` cover the planning area only: in a version-1 corridor
+its width and the planning rows, elsewhere the corridor around the route
+from start to goal (TunnelMap.route), so nothing is sized by the network.
+Cells are kept sparse (the area's cells only) and the chains are solved by
+delta-stepping in vectorized buckets, so the cost is linear in the area.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from tunnelbench.geometry import Circle, Scene
+
+
+def inradius(scene: Scene) -> float:
+    """Radius of the largest disc about the pose's origin inside the footprint.
+
+    Any pose whose origin lies within this distance of a wall or an obstacle
+    overlaps it, at every heading: the basis of the holonomic bound.
+    """
+    outline = shapely.Polygon(scene.footprint.key_points)
+    origin = shapely.Point(0.0, 0.0)
+    return float(outline.exterior.distance(origin)) if outline.contains(origin) else 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class HolonomicBound:
+    """Lower bound, in metres, on the length of any collision-free path to the goal.
+
+    A cell is blocked when its whole square lies within the footprint's
+    inradius of rock or of an obstacle: no free pose has its origin there.
+
+    Why it is admissible: follow a free path of the origin from its point p
+    in cell a until it first leaves the block of cells within `hop`
+    (Chebyshev) of a. It leaves through the outer side of a free ring cell b
+    at offset (di, dj), max(|di|, |dj|) = hop, after at least
+    cell * hypot(hop, max(min(|di|, |dj|) - 1, 0)) metres: the weight of
+    edge a -> b. Restart from there in b; the last piece reaches the goal
+    inside the block of its cell, at least the distance from that square
+    to the goal point. So every free path yields a chain of edges whose
+    weights sum to at most its length, and the shortest chain (computed
+    here) is a lower bound, for every path whose origin stays in the area's
+    cells (the search keeps its origins there). It is exact on straight runs
+    along the axes, within hypot(hop, hop - 1) / (hop sqrt 2) on diagonals, it
+    sees detours around obstacles thicker than hop cells, and it is inf, a
+    proof that no free path exists, where no chain reaches the goal. Unlike
+    the cell counts of PythonRobotics' grid heuristic, it is in metres.
+
+    values: the finite bounds by cell (i, j), cell (i, j) covering
+    [x0 + i cell, x0 + (i + 1) cell) x [y0 + j cell, ...); cells: how many
+    cells the area has (blocked ones included).
+    """
+
+    cell: float
+    x0: float
+    y0: float
+    values: dict[tuple[int, int], float]
+    cells: int
+
+    @classmethod
+    def build(
+        cls, scene: Scene, goal: np.ndarray, y_lo: float, y_hi: float, cell: float, hop: int
+    ) -> HolonomicBound:
+        """The bound over a version-1 corridor's width and the rows y_lo..y_hi."""
+        half_w = scene.tunnel.width / 2
+        nx = max(1, math.ceil(2 * half_w / cell))
+        ny = math.floor((y_hi - y_lo) / cell) + 1
+        x0, y0 = -half_w, y_lo
+        ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        ii, jj = ii.ravel(), jj.ravel()
+        cx = x0 + (ii + 0.5) * cell
+        cy = y0 + (jj + 0.5) * cell
+        h = cell / 2
+        rho = inradius(scene)
+        blocked = (cx + h < -half_w + rho) | (cx - h > half_w - rho)
+        blocked |= _blocked_by_obstacles(scene, cx, cy, h, rho)
+        # The goal's cell, clipped into the rows and columns.
+        gi = min(max(int((goal[0] - x0) // cell), 0), nx - 1)
+        gj = min(max(int((goal[1] - y0) // cell), 0), ny - 1)
+        init = _goal_start(ii, jj, cx, cy, (gi, gj), goal, h, hop)
+        dist = _chains(ii, jj, ~blocked, init, cell, hop)
+        return cls(cell, x0, y0, _finite(ii, jj, dist), len(ii))
+
+    @classmethod
+    def over_area(
+        cls,
+        scene: Scene,
+        goal: np.ndarray,
+        area: shapely.Geometry,
+        line: np.ndarray,
+        reach: float,
+        cell: float,
+        hop: int,
+    ) -> HolonomicBound:
+        """The bound over the cells that meet area, a corridor of the given reach
+        (no point of it farther) around the route line."""
+        x0 = math.floor(area.bounds[0] / cell) * cell
+        y0 = math.floor(area.bounds[1] / cell) * cell
+        h = cell / 2
+        ii, jj = _area_cells(area, line, reach, cell, x0, y0)
+        cx = x0 + (ii + 0.5) * cell
+        cy = y0 + (jj + 0.5) * cell
+        rho = inradius(scene)
+        slack = h * math.sqrt(2)  # the farthest a square's point lies from its centre
+        inside = shapely.contains_xy(scene.map.region, cx, cy)
+        points = shapely.points(cx, cy)
+        (at, _), dist = scene.map.wall_tree.query_nearest(
+            points, return_distance=True, all_matches=False
+        )
+        d_wall = np.full(len(cx), np.inf)
+        d_wall[at] = dist
+        blocked = ~inside & (slack < rho)
+        blocked |= inside & (d_wall + slack < rho)
+        blocked |= _blocked_by_obstacles(scene, cx, cy, h, rho)
+        gi = int((goal[0] - x0) // cell)
+        gj = int((goal[1] - y0) // cell)
+        init = _goal_start(ii, jj, cx, cy, (gi, gj), goal, h, hop)
+        dist = _chains(ii, jj, ~blocked, init, cell, hop)
+        return cls(cell, x0, y0, _finite(ii, jj, dist), len(ii))
+
+    @property
+    def free_cells(self) -> int:
+        """Cells with a finite bound."""
+        return len(self.values)
+
+    def __call__(self, x: float, y: float) -> float:
+        i = int((x - self.x0) // self.cell)
+        j = int((y - self.y0) // self.cell)
+        return self.values.get((i, j), math.inf)
+
+
+def _blocked_by_obstacles(
+    scene: Scene, cx: np.ndarray, cy: np.ndarray, h: float, rho: float
+) -> np.ndarray:
+    """Cells whose whole square lies within rho of one obstacle.
+
+    A circle by the square's farthest corner from its centre (exact); a box
+    or polygon by shapely's distance from the cell's centre plus the half
+    diagonal (a square within rho of the shape for sure).
+    """
+    blocked = np.zeros(len(cx), dtype=bool)
+    others = []
+    for c in scene.obstacles:
+        if isinstance(c, Circle):
+            far = np.hypot(np.abs(cx - c.x) + h, np.abs(cy - c.y) + h)
+            blocked |= far < c.r + rho
+        else:
+            others.append(c.geometry)
+    if others:
+        slack = h * math.sqrt(2)
+        tree = shapely.STRtree(others)
+        points = shapely.points(cx, cy)
+        (idx, _), dist = tree.query_nearest(
+            points, max_distance=rho, return_distance=True, all_matches=False
+        )
+        near = np.zeros(len(cx), dtype=bool)
+        near[idx] = dist + slack < rho
+        blocked |= near
+    return blocked
+
+
+def _goal_start(
+    ii: np.ndarray,
+    jj: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    goal_cell: tuple[int, int],
+    goal: np.ndarray,
+    h: float,
+    hop: int,
+) -> np.ndarray:
+    """The chains' start values: the distance from each square within hop of the
+    goal's cell to the goal point; inf elsewhere."""
+    init = np.full(len(ii), np.inf)
+    near = (np.abs(ii - goal_cell[0]) <= hop) & (np.abs(jj - goal_cell[1]) <= hop)
+    ddx = np.maximum(np.abs(cx[near] - goal[0]) - h, 0.0)
+    ddy = np.maximum(np.abs(cy[near] - goal[1]) - h, 0.0)
+    init[near] = np.hypot(ddx, ddy)
+    return init
+
+
+def _ring(cell: float, hop: int) -> tuple[list[tuple[int, int]], list[float]]:
+    """The ring edges (offsets of Chebyshev length hop) and their weights in metres.
+
+    Ring edges only: the chain argument needs nothing else, and more edges
+    could only lower (weaken) the bound.
+    """
+    ring = [
+        (di, dj)
+        for di in range(-hop, hop + 1)
+        for dj in range(-hop, hop + 1)
+        if max(abs(di), abs(dj)) == hop
+    ]
+    weights = [cell * math.hypot(hop, max(min(abs(a), abs(b)) - 1, 0)) for a, b in ring]
+    return ring, weights
+
+
+def _chains(
+    ii: np.ndarray, jj: np.ndarray, free: np.ndarray, init: np.ndarray, cell: float, hop: int
+) -> np.ndarray:
+    """Shortest-chain values over the free cells (inf where blocked or unreached).
+
+    Delta-stepping with buckets of width cell x hop, the lightest edge: the
+    cells of one bucket cannot improve one another, so each bucket is final
+    once relaxed, in one vectorized step over all its cells and ring edges.
+    A cell that rounding puts back into the current bucket is relaxed again,
+    so the result is the least fixpoint d(v) = min(init(v), d(u) + w(u, v)),
+    the same as any label-correcting order.
+    """
+    dist = np.full(len(ii), np.inf)
+    idx = np.flatnonzero(free)
+    if not len(idx):
+        return dist
+    ring, weights = _ring(cell, hop)
+    i0, j0 = ii[idx].min() - hop - 1, jj[idx].min() - hop - 1
+    width = int(jj[idx].max() - j0) + hop + 2
+    key = (ii[idx] - i0) * width + (jj[idx] - j0)
+    order = np.argsort(key)
+    sorted_key = key[order]
+    shift = np.array([di * width + dj for di, dj in ring], dtype=np.int64)
+    w = np.array(weights)
+    d = init[idx].astype(float)
+    delta = cell * hop
+    buckets: dict[int, list[np.ndarray]] = {}
+    _file(buckets, np.flatnonzero(np.isfinite(d)), d, delta)
+    while buckets:
+        b = min(buckets)
+        nodes = np.unique(np.concatenate(buckets.pop(b)))
+        nodes = nodes[np.floor(d[nodes] / delta) <= b]
+        if not len(nodes):
+            continue
+        want = (key[nodes][:, None] + shift[None, :]).ravel()
+        pos = np.minimum(np.searchsorted(sorted_key, want), len(sorted_key) - 1)
+        hit = sorted_key[pos] == want
+        target = order[pos[hit]]
+        cand = (d[nodes][:, None] + w[None, :]).ravel()[hit]
+        better = cand < d[target]
+        if better.any():
+            target = target[better]
+            np.minimum.at(d, target, cand[better])
+            _file(buckets, np.unique(target), d, delta)
+    dist[idx] = d
+    return dist
+
+
+def _file(buckets: dict[int, list[np.ndarray]], nodes: np.ndarray, d: np.ndarray, delta: float):
+    """Put nodes into the buckets of their current values."""
+    if not len(nodes):
+        return
+    b = np.floor(d[nodes] / delta).astype(np.int64)
+    order = np.argsort(b, kind="stable")
+    b, nodes = b[order], nodes[order]
+    cuts = np.flatnonzero(np.diff(b)) + 1
+    for part, k in zip(np.split(nodes, cuts), b[np.concatenate([[0], cuts])], strict=True):
+        buckets.setdefault(int(k), []).append(part)
+
+
+def _finite(ii: np.ndarray, jj: np.ndarray, dist: np.ndarray) -> dict[tuple[int, int], float]:
+    ok = np.isfinite(dist)
+    return dict(
+        zip(zip(ii[ok].tolist(), jj[ok].tolist(), strict=True), dist[ok].tolist(), strict=True)
+    )
+
+
+def _area_cells(
+    area: shapely.Geometry, line: np.ndarray, reach: float, cell: float, x0: float, y0: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (i, j) of the cells whose squares may meet area (their centres lie
+    within half a diagonal of it), found chunk by chunk along the route line so
+    that the work is linear in its length."""
+    h = cell / 2
+    grown = area.buffer(h * math.sqrt(2) * (1 + 1e-9))
+    shapely.prepare(grown)
+    reach = reach + cell
+    pts = np.asarray(line, dtype=float).reshape(-1, 2)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    cut = np.floor(s / _CHUNK_M).astype(np.int64)
+    keys = []
+    for k in np.unique(cut):
+        mine = np.flatnonzero(cut == k)
+        chunk = pts[max(mine[0] - 1, 0) : mine[-1] + 2]
+        lo, hi = chunk.min(axis=0) - reach, chunk.max(axis=0) + reach
+        i = np.arange(math.floor((lo[0] - x0) / cell), math.ceil((hi[0] - x0) / cell) + 1)
+        j = np.arange(math.floor((lo[1] - y0) / cell), math.ceil((hi[1] - y0) / cell) + 1)
+        gi, gj = np.meshgrid(i, j, indexing="ij")
+        gi, gj = gi.ravel(), gj.ravel()
+        keep = shapely.contains_xy(grown, x0 + (gi + 0.5) * cell, y0 + (gj + 0.5) * cell)
+        keys.append(np.column_stack([gi[keep], gj[keep]]))
+    cells = np.unique(np.concatenate(keys), axis=0)
+    return cells[:, 0], cells[:, 1]
+
+
+# The route line is cut into pieces of this length (m) to find the area's cells.
+_CHUNK_M = 20.0

@@ -1,0 +1,414 @@
+"""The four search planners in real tunnels: a bend, a T junction, parked equipment, an outline.
+
+Each planner either solves with a path that the validator accepts, or fails
+with a message; never a 'solved' path that is invalid (grid-astar's slides
+aside: it is the holonomic reference, and its finding is that it is not
+drivable). Then what makes each planner local: pf-astar's lattice keeps the
+heading limit about the local axis, grid-astar builds only the tiles it
+reaches, and hybrid-astar's holonomic bound covers only the route corridor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+import shapely
+from helpers import SCENARIOS
+
+from tunnelbench.bench.execute import build_problem, run_once
+from tunnelbench.bench.scenario import load_scenario
+from tunnelbench.geometry import Box, Drift, DriftNetwork, MetricSettings, validate_path
+from tunnelbench.planners.base import Status, check_start_goal, make, reverse_refusal
+from tunnelbench.planners.frames import FrameError, RouteFrame, round_corners
+
+HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
+ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
+PLANNERS = ["pf-astar", "weighted-astar", "hybrid-astar", "grid-astar"]
+BUDGET_S = 4.0
+
+
+def scenario(tmp_path, tunnel: str, queries: str, obstacles: str = "", name: str = "s"):
+    text = (
+        f'schema_version = 2\n[metadata]\nname = "{name}"\n{tunnel}\n'
+        f"{ROBOT_FIELD_METRICS}{obstacles}\n{queries}"
+    )
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return load_scenario(path)
+
+
+def query(start, goal, name="q"):
+    return f'[[queries]]\nname = "{name}"\nstart = {list(start)}\ngoal = {list(goal)}\n'
+
+
+# A 60 degree bend of 30 m radius; the query runs from before the arc to after it.
+BEND = """[tunnel]
+[[tunnel.drifts]]
+name = "drift"
+centreline = [[0.0, 0.0], [0.0, 60.0], [-51.96152422706632, 90.0]]
+width = 6.0
+bend_radius = 30.0
+"""
+# A T junction: a cross-cut to the right, both corners of the turn chamfered 6 m.
+TEE = """[tunnel]
+junction_margin = 3.0
+[[tunnel.drifts]]
+name = "main"
+centreline = [[0.0, 0.0], [0.0, 80.0]]
+width = 6.0
+[[tunnel.drifts]]
+name = "cross"
+centreline = [[0.0, 50.0], [50.0, 50.0]]
+width = 6.0
+[[tunnel.chamfers]]
+corner = [3.0, 47.0]
+legs = 6.0
+[[tunnel.chamfers]]
+corner = [3.0, 53.0]
+legs = 6.0
+"""
+STRAIGHT = """[tunnel]
+[[tunnel.drifts]]
+name = "drift"
+centreline = [[0.0, 0.0], [0.0, 60.0]]
+width = 6.0
+"""
+PARKED = """[[obstacles]]
+kind = "box"
+name = "loader"
+x = 2.2
+y = 30.0
+length = 9.0
+width = 1.4
+angle_deg = 0.0
+"""
+
+
+def bend_end(distance: float) -> tuple[float, float, float]:
+    """The pose on the bend's axis `distance` metres past the arc's end, facing along it."""
+    pts = np.array([[0.0, 0.0], [0.0, 60.0], [-51.96152422706632, 90.0]])
+    corner, out = pts[1], (pts[2] - pts[1]) / np.hypot(*(pts[2] - pts[1]))
+    tangent = 30.0 * math.tan(math.radians(30))
+    p = corner + out * (tangent + distance)
+    return (float(p[0]), float(p[1]), 60.0)
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    """The four real tunnels with one query each."""
+    tmp = tmp_path_factory.mktemp("real")
+    (tmp / "pillar.wkt").write_text(
+        shapely.box(-6, 0, 6, 80).difference(shapely.box(-1, 35, 1, 45)).wkt
+    )
+    outline = (
+        '[tunnel]\noutline = "pillar.wkt"\n'
+        '[[tunnel.axes]]\nname = "main"\ncentreline = [[0.0, 0.0], [0.0, 80.0]]\n'
+    )
+    return {
+        "bend": scenario(tmp, BEND, query((0.0, 35.0, 0.0), bend_end(5.0)), name="bend"),
+        "tee": scenario(tmp, TEE, query((0.0, 25.0, 0.0), (25.0, 50.0, -90.0)), name="tee"),
+        "parked": scenario(
+            tmp, STRAIGHT, query((0.0, 10.0, 0.0), (0.0, 50.0, 0.0)), PARKED, name="parked"
+        ),
+        "outline": scenario(
+            tmp, outline, query((0.0, 15.0, 0.0), (0.0, 65.0, 0.0)), name="outline"
+        ),
+    }
+
+
+@pytest.fixture(scope="module")
+def records(scenes):
+    """One run of every planner on every scene, through the runner's own code."""
+    out = {}
+    for name, sc in scenes.items():
+        for planner in PLANNERS:
+            q = sc.queries[0]
+            out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
+    return out
+
+
+# ----- solved means valid; otherwise a message ------------------------------------------
+@pytest.mark.parametrize("scene", ["bend", "tee", "parked", "outline"])
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_solves_validly_or_fails_with_a_message(records, scene, planner):
+    rec = records[(scene, planner)]
+    if rec["status"] in ("solved", "invalid"):
+        m = rec["metrics"]
+        # A returned path is certified collision-free and reaches the goal...
+        assert m["collision_free"] and m["certified"] and m["goal_reached"], rec["message"]
+        # ... and drivable, except for the sliding grid baseline.
+        if planner != "grid-astar":
+            assert rec["status"] == "solved" and rec["valid"], rec["message"]
+        elif not m["drivable"]:
+            assert rec["status"] == "invalid" and "slip" in rec["message"]
+    else:
+        assert rec["status"] in ("failed", "timeout"), rec
+        assert rec["message"], rec
+
+
+@pytest.mark.parametrize("scene", ["bend", "tee", "parked", "outline"])
+def test_the_lattice_planners_solve_every_real_tunnel(records, scene):
+    for planner in ("pf-astar", "weighted-astar"):
+        rec = records[(scene, planner)]
+        assert rec["status"] == "solved" and rec["valid"], (planner, rec["message"])
+
+
+def test_grid_astar_says_why_it_cannot_turn(records):
+    """Its footprint is fixed at heading 0: the goals facing along the bend's second
+    leg and the cross-cut are blocked under its own model."""
+    for scene in ("bend", "tee"):
+        rec = records[(scene, "grid-astar")]
+        assert rec["status"] == "failed"
+        assert "goal blocked under the grid model" in rec["message"]
+        assert "fixed at heading 0" in rec["message"]
+    assert records[("parked", "grid-astar")]["metrics"]["collision_free"]
+
+
+# ----- pf-astar: the lattice follows the route ------------------------------------------
+def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
+    sc = scenes["bend"]
+    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    for smooth in (False, True):
+        result = make("pf-astar", smooth=smooth).plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        path = result.path
+        offset = sc.scene.heading_offset(path)
+        assert (offset <= problem.theta_max + 1e-9).all()
+        # The heading itself turns with the drift: far past +-theta_max.
+        assert np.abs(path[:, 2]).max() > math.radians(50)
+    # Raw lattice: every waypoint lies on the route's frame within the half-width.
+    route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
+    line = shapely.LineString(route.line)
+    raw = make("pf-astar", smooth=False).plan(problem).path
+    assert (shapely.distance(shapely.points(raw[:, :2]), line) < 3.0).all()
+
+
+def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
+    sc = scenes["tee"]
+    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    path = make("pf-astar").plan(problem).path
+    report = validate_path(sc.scene, path, MetricSettings(), problem.start_pose, problem.goal_pose)
+    assert report.valid, report.problems
+    # The turn happens inside the junction, where the limit is lifted: the poses
+    # that are off both drifts' axes by more than theta_max all lie there.
+    off_main = np.abs((path[:, 2] + math.pi / 2) % math.pi - math.pi / 2)
+    off_cross = np.abs(path[:, 2] % math.pi - math.pi / 2)
+    limit = problem.theta_max + 1e-6
+    turning = (off_main > limit) & (off_cross > limit)
+    assert turning.sum() > 3
+    assert sc.scene.map.in_junction(path[turning, :2]).all()
+
+
+def test_a_corner_too_close_to_the_start_leaves_the_drift(tmp_path):
+    sc = scenario(tmp_path, TEE, query((0.0, 45.5, 0.0), (25.0, 50.0, -90.0)))
+    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    for planner in ("pf-astar", "weighted-astar"):
+        result = make(planner).plan(problem)
+        assert result.status is Status.FAILED and result.path is None
+        assert result.message.startswith("query leaves its drift: the route turns 90 deg")
+
+
+def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
+    line = np.array([[0.0, 0.0], [0.0, 20.0], [20.0, 20.0]])
+    frame = RouteFrame.build(line, 1.0, 3.6, math.radians(10), 3.0, 0.05)
+    # On the first leg, l is the distance to the right of +y: world x.
+    p = frame.point(np.array([5.0, 5.0]), np.array([-2.0, 2.5]))
+    assert p == pytest.approx(np.array([[-2.0, 5.0], [2.5, 5.0]]))
+    # The corner became an arc of radius 3.6: shorter than the polyline.
+    assert frame.length == pytest.approx(40 - 2 * 3.6 + math.pi * 3.6 / 2, rel=1e-3)
+    # Lines of constant l stay apart: along the frame, points at l = +-2.9
+    # advance monotonically (no fold) through the arc.
+    s = np.linspace(0.0, frame.length, 400)
+    for lateral in (-2.9, 2.9):
+        q = frame.point(s, np.full(len(s), lateral))
+        step = np.hypot(*np.diff(q, axis=0).T)
+        assert (step > 0).all()
+    # Facing against the route (reversing), l is to the machine's right: -x here.
+    back = RouteFrame.build(line, -1.0, 3.6, math.radians(10), 3.0, 0.05)
+    assert back.point(np.array([5.0]), np.array([2.0]))[0] == pytest.approx([-2.0, 5.0])
+    with pytest.raises(FrameError, match="turns 90 deg"):
+        round_corners(np.array([[0.0, 0.0], [0.0, 5.0], [20.0, 5.0]]), 3.6, 0.1, 0.05)
+    with pytest.raises(FrameError, match="under the lattice's half-width"):
+        RouteFrame.build(line, 1.0, 2.0, math.radians(10), 3.0, 0.05)
+
+
+# ----- base: the heading limit and reversing outside a corridor ---------------------------
+def test_check_start_goal_judges_the_heading_about_the_local_axis(scenes):
+    sc = scenes["bend"]
+    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    assert abs(problem.goal[2]) > problem.theta_max  # 60 deg, along the axis there
+
+    class Exact:
+        model = "exact"
+
+    assert check_start_goal(problem, Exact()) is None
+    off_axis = dataclasses.replace(problem, goal=(*problem.goal[:2], 0.0))
+    refused = check_start_goal(off_axis, Exact())
+    assert refused.status is Status.INVALID_QUERY
+    assert "goal breaks the heading limit (60.0 deg off the drift axis)" in refused.message
+
+
+def test_reverse_refusal_along_a_drift_and_not_past_a_junction(scenes):
+    forwards_only = dataclasses.replace(scenes["parked"].scene.motion, reverse=False)
+    sc = scenes["parked"]
+    scene = dataclasses.replace(sc.scene, motion=forwards_only)
+    problem = dataclasses.replace(
+        build_problem(sc, sc.queries[0], 5.0, 0),
+        scene=scene,
+        start=(0.0, 50.0, 0.0),
+        goal=(0.0, 10.0, 0.0),
+    )
+    refused = reverse_refusal(problem)
+    assert refused.status is Status.FAILED
+    assert "behind the start along its drift" in refused.message
+    # Facing the other way (theta = pi, along the two-way axis) it drives forwards.
+    assert reverse_refusal(dataclasses.replace(problem, start=(0.0, 50.0, math.pi))) is None
+    # Past a junction the machine might turn round there: nothing is claimed.
+    tee = scenes["tee"]
+    tee_scene = dataclasses.replace(tee.scene, motion=forwards_only)
+    past = dataclasses.replace(
+        build_problem(tee, tee.queries[0], 5.0, 0),
+        scene=tee_scene,
+        start=(0.0, 70.0, 0.0),
+        goal=(0.0, 20.0, 0.0),
+    )
+    assert reverse_refusal(past) is None
+
+
+# ----- grid-astar: tiles where the search goes ------------------------------------------
+def long_drift(sc, length: float):
+    """The parked scene's drift stretched to `length` metres (the query unchanged)."""
+    drift = Drift("drift", ((0.0, 0.0), (0.0, length)), 6.0)
+    return dataclasses.replace(sc.scene, tunnel=DriftNetwork((drift,)))
+
+
+def test_grid_astar_builds_only_the_tiles_it_reaches(scenes):
+    sc = scenes["parked"]
+    stats = []
+    for length in (100.0, 3000.0):
+        problem = dataclasses.replace(
+            build_problem(sc, sc.queries[0], 30.0, 0), scene=long_drift(sc, length)
+        )
+        result = make("grid-astar").plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        stats.append(result.stats)
+    short, long = stats
+    # The same tiles whatever the drift's length ...
+    for key in ("occupancy_tiles", "cspace_tiles", "grid_cells", "expansions"):
+        assert short[key] == long[key], key
+    # ... and only those near the 40 m query: tiles of 64 cells (11.2 m) over
+    # the query plus the footprint's reach on each side, three columns wide.
+    tile_m = 64 * result.stats["resolution_m"]
+    reach = problem.scene.footprint.reach
+    rows = math.ceil((40 + 2 * reach) / tile_m) + 2
+    assert long["cspace_tiles"] <= 3 * rows
+    assert long["occupancy_tiles"] <= 5 * (rows + 2)
+    assert long["grid_cells"] == long["occupancy_tiles"] * 64 * 64
+
+
+def test_occupancy_tiles_agree_with_a_shapely_oracle(scenes):
+    """A cell is occupied when its square touches rock or an obstacle, in a bend
+    with a box, a polygon and a circle."""
+    sc = scenes["bend"]
+    from tunnelbench.geometry import Circle, PolygonObstacle
+
+    obstacles = (
+        Box("b", -2.0, 40.0, 6.0, 1.2, 0.0),
+        PolygonObstacle("p", ((2.9, 55.0), (1.5, 56.0), (2.2, 57.5), (2.9, 57.0))),
+        Circle("c", -12.0, 79.0, 0.4),
+    )
+    scene = dataclasses.replace(sc.scene, obstacles=obstacles)
+    grid = scene.occupancy(0.25)
+    rng = np.random.default_rng(1)
+    xy = np.column_stack([rng.uniform(-20, 6, 3000), rng.uniform(30, 90, 3000)])
+    cells = grid.cell_of(xy)
+    centres = grid.centre_of(cells)
+    h = grid.resolution / 2
+    squares = shapely.box(
+        centres[:, 0] - h, centres[:, 1] - h, centres[:, 0] + h, centres[:, 1] + h
+    )
+    truth = ~shapely.within(squares, scene.map.region)
+    for o in obstacles[:2]:
+        truth |= shapely.intersects(squares, o.geometry)
+    c = obstacles[2]
+    truth |= shapely.distance(squares, shapely.Point(c.x, c.y)) <= c.r
+    got = grid.occupied_cells(cells)
+    assert truth.any() and (~truth).any()
+    np.testing.assert_array_equal(got, truth)
+
+
+# ----- hybrid-astar: the holonomic bound over the route corridor --------------------------
+def test_hybrid_holonomic_bound_covers_only_the_route_corridor(scenes):
+    sc = scenes["tee"]
+    # A long side drift that the route from the main drift into the cross-cut
+    # never uses: it must not add a single cell.
+    side = Drift("side", ((0.0, 70.0), (-2000.0, 70.0)), 6.0)
+    net = dataclasses.replace(sc.scene.tunnel, drifts=(*sc.scene.tunnel.drifts, side))
+    cells = []
+    for scene in (sc.scene, dataclasses.replace(sc.scene, tunnel=net)):
+        problem = dataclasses.replace(build_problem(sc, sc.queries[0], 0.5, 0), scene=scene)
+        result = make("hybrid-astar").plan(problem)
+        cells.append(result.stats["holonomic_cells"])
+    assert cells[0] == cells[1]
+    # Every cell with a bound meets the route's corridor (1 W_b beyond its drifts).
+    from tunnelbench.planners.hybrid_astar import _RouteArea
+
+    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    p = make("hybrid-astar").params
+    area = _RouteArea(problem, p)
+    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
+    ij = np.array(list(bound.values))
+    centres = np.column_stack(
+        [bound.x0 + (ij[:, 0] + 0.5) * bound.cell, bound.y0 + (ij[:, 1] + 0.5) * bound.cell]
+    )
+    d = shapely.distance(shapely.points(centres), area.polygon)
+    assert (d <= bound.cell / math.sqrt(2) + 1e-9).all()
+    assert bound.free_cells < 0.8 * bound.cells  # the walls' inradius band is blocked
+
+
+def test_hybrid_holonomic_bound_is_a_lower_bound_in_a_bend(scenes):
+    """Below the length of the lattice planner's valid path from each of its poses."""
+    sc = scenes["bend"]
+    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    path = make("pf-astar").plan(problem).path
+    rest = np.concatenate([np.cumsum(np.hypot(*np.diff(path[::-1, :2], axis=0).T))[::-1], [0]])
+    from tunnelbench.planners.hybrid_astar import _RouteArea
+
+    p = make("hybrid-astar").params
+    area = _RouteArea(problem, p)
+    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
+    values = np.array([bound(x, y) for x, y in path[:, :2]])
+    assert np.isfinite(values).all()
+    assert (values <= rest + 1e-9).all()
+    assert values[0] > 0.9 * rest[0]  # and not a trivial one
+
+
+def test_hybrid_primitives_saturate_about_the_local_axis(scenes):
+    """After the bend the axis heads 60 degrees: arcs from a pose on it turn up to
+    60 +- 20 degrees, not to +-20."""
+    from tunnelbench.planners.hybrid_astar import Primitives, _RouteArea
+
+    sc = scenes["bend"]
+    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    area = _RouteArea(problem, make("hybrid-astar").params)
+    pose = np.array(bend_end(2.0))
+    pose[2] = math.radians(60.0) + math.radians(18.0)
+    axis, limit = area.axis(pose)
+    assert axis == pytest.approx(math.radians(60.0), abs=1e-6)
+    prims = Primitives.build(3.5, levels=2, length=5.0, spacing=0.05)
+    poses, _, direction, _ = prims.expand(pose, limit, axis)
+    rel = poses[..., 2] - axis
+    assert rel.max() == pytest.approx(problem.theta_max)
+    assert rel.min() < 0
+    # Ahead, along the straight leg, every arc keeps the limit; reverse arcs back
+    # into the bend (where the axis turns away) break it and are refused.
+    offset = sc.scene.heading_offset(poses.reshape(-1, 3)).reshape(poses.shape[:2])
+    ahead = direction > 0
+    assert (offset[ahead] <= problem.theta_max + 1e-9).all()
+    ok = area.primitives_ok(poses)
+    inside = shapely.contains_xy(area.polygon, poses[..., 0], poses[..., 1]).all(axis=1)
+    np.testing.assert_array_equal(ok, (offset <= problem.theta_max + 1e-9).all(axis=1) & inside)
+    assert not ok.all()
