@@ -182,14 +182,13 @@ class _NoLattice(Exception):
 class _Children:
     """The steps out of one node: arrival poses (m, 3), and per step whether it is
     usable (lateral bound, heading limit), its length, its heading for Eq. 13's
-    k term, and its arrival point (for the heuristic)."""
+    k term, and the heuristic at its arrival."""
 
     arrive: np.ndarray
     usable: list[bool]
     length: list[float]
     heading: list[float]
-    x: list[float]
-    y: list[float]
+    h: list[float]
 
 
 class _StraightLattice:
@@ -265,7 +264,15 @@ class _StraightLattice:
         arrive = np.column_stack([x + self.shifts, np.full(self.m, cy), self.headings])
         xs = [x + s for s in self.shifts_l]
         usable = [abs(cx) < self.half for cx in xs]
-        return _Children(arrive, usable, self.lengths_l, self.headings_l, xs, [cy] * self.m)
+        h = [self.h(cx, cy) for cx in xs]
+        return _Children(arrive, usable, self.lengths_l, self.headings_l, h)
+
+    def h(self, x: float, y: float) -> float:
+        """The heuristic: the Euclidean distance to the goal."""
+        return math.hypot(self.gx - x, self.gy - y)
+
+    def start_h(self) -> float:
+        return self.h(self.sx, self.sy)
 
     def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
         """(along, lateral) from node to the goal in the frame."""
@@ -386,14 +393,15 @@ class _RouteLattice:
         limit = self.theta_max + 1e-9
         usable = (off[: self.m] <= limit) & (off[self.m :] <= limit) & (np.abs(lat) < self.half)
         length = np.hypot(chord[:, 0], chord[:, 1])
-        return _Children(
-            arrive,
-            usable.tolist(),
-            length.tolist(),
-            rel.tolist(),
-            pts[:, 0].tolist(),
-            pts[:, 1].tolist(),
-        )
+        h = np.hypot(self.sg - s, self.lg - lat)
+        return _Children(arrive, usable.tolist(), length.tolist(), rel.tolist(), h.tolist())
+
+    def start_h(self) -> float:
+        """The heuristic: the distance to the goal in the frame, hypot(ds, dl), the
+        Euclidean distance of a straight drift; around a bend it follows the
+        drift instead of cutting through the rock (the cost g stays the world
+        length)."""
+        return math.hypot(self.sg - self.s0, self.lg - self.l0)
 
     def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
         s = self.s0 + node[1] * self.step
@@ -482,9 +490,6 @@ class _LatticeSearch:
         self.expansions = 0
 
     # ----- evaluation (Eqs. 11 and 13) ----------------------------------------
-    def h(self, x: float, y: float) -> float:
-        return math.hypot(self.gx - x, self.gy - y)
-
     def evaluate(self, g: float, hh: float, theta: float, risk: float) -> float:
         s = self.s
         weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
@@ -502,8 +507,7 @@ class _LatticeSearch:
     def run(self, deadline: Deadline) -> _Outcome:
         # heap entries: f, h, tie-break, state, parent state, entering step, g,
         # heading of the entering step
-        sx, sy = self.geo.node_xy(_START)
-        f0 = self.evaluate(0.0, self.h(sx, sy), self.geo.start_heading, 0.0)
+        f0 = self.evaluate(0.0, self.geo.start_h(), self.geo.start_heading, 0.0)
         self.heap = [(f0, 0.0, 0, _START, None, -1, 0.0, self.geo.sth)]
         while self.heap:
             if deadline.expired():
@@ -556,7 +560,7 @@ class _LatticeSearch:
             if j == 0 and not self.first_ok[c]:
                 continue
             new_g = g + kids.length[c]
-            hh = self.h(kids.x[c], kids.y[c])
+            hh = kids.h[c]
             self.counter += 1
             f = self.evaluate(new_g, hh, kids.heading[c], risk[c])
             theta = float(kids.arrive[c, 2])

@@ -186,6 +186,20 @@ def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     assert (shapely.distance(shapely.points(raw[:, :2]), line) < 3.0).all()
 
 
+def test_pf_astar_follows_a_bend_row_by_row(scenes):
+    """The heuristic is the distance in the route's frame: around a bend the
+    search expands about one node per row, as in a straight drift (with the
+    Euclidean distance through the rock it expanded thousands)."""
+    sc = scenes["bend"]
+    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
+    rows = route.length / (sc.scene.map.width / 6)
+    for planner in ("pf-astar", "weighted-astar"):
+        result = make(planner).plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        assert result.stats["expansions"] <= 1.5 * rows
+
+
 def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     sc = scenes["tee"]
     problem = build_problem(sc, sc.queries[0], 10.0, 0)
