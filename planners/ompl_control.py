@@ -20,6 +20,15 @@ goal_heading_error_deg); the runner counts it solved only when it meets the
 scenario's tolerance. KPIECE's grid is a projection on (x, y), 20 cells
 across each extent (OMPL's default for SE2).
 
+Real tunnels. In a drift network or an outline the state space is the
+world's (x, y, reach * theta) bounded by the box of the route chart's image
+(planners/ompl_planners.RouteChart: the drifts along the route from start to
+goal, nothing else of the network) and by the chart's range of headings; a
+state is valid when its origin lies in that image and its heading keeps the
+limit about the local axis (scene.heading_offset, lifted in junctions). The
+grid's cells are a twentieth of that box. The goal's heading is taken on the
+branch that the start's heading continues.
+
 Collisions. Each propagated state is checked under the collision model
 (CollisionChecker, as in the geometric planners); the returned path, one
 pose per propagation step, is checked over its continuous motion (linear
@@ -44,13 +53,17 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+import shapely
 
-from tunnelbench.geometry import wrap
-from tunnelbench.planners.base import Planner, PlanResult, Problem, Status, register
+from tunnelbench.geometry import Tunnel, wrap
+from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status, register
 from tunnelbench.planners.ompl_planners import (
+    ChartError,
     OmplRun,
+    RouteChart,
     check_collision_params,
     post_s,
+    route_chart,
     timed_out,
     x_bounds,
 )
@@ -158,9 +171,11 @@ class OmplControlKPIECE(Planner):
         # One propagation step is short: check it from its two ends first (the
         # clearance walk halves it only where their bubbles do not cover it).
         run.edges.spacing = problem.scene.footprint.length
-        refused = run.refusal()
+        regions: list[_Box | _Band] = []
+        refused = run.refusal(prepare=lambda: _region_refusal(problem, regions))
         if refused:
             return run.result(refused.status, None, refused.message)
+        region = regions[0]
         fp = problem.scene.footprint
         motion = problem.motion
         model = Unicycle(
@@ -170,16 +185,16 @@ class OmplControlKPIECE(Planner):
             pivot=motion.pivot,
             min_turn_radius=motion.min_turn_radius,
         )
-        status, path, message = self._solve(problem, model, run)
+        status, path, message = self._solve(problem, model, region, run)
         return run.result(status, path, message)
 
     def _solve(
-        self, problem: Problem, model: Unicycle, run: OmplRun
+        self, problem: Problem, model: Unicycle, region: _Box | _Band, run: OmplRun
     ) -> tuple[Status, np.ndarray | None, str]:
         """Everything that touches OMPL objects; they all die when this returns."""
         run.stats["propagations"] = 0
-        si, to_pose = _control_space(problem, model, self.params, run)
-        pdef = _goal_region(si, problem, run)
+        si, to_pose = _control_space(problem, model, self.params, region, run)
+        pdef = _goal_region(si, problem, region, run)
         reserve = post_s(problem.time_budget_s) + _CERTIFY_FRACTION * problem.time_budget_s
         t0 = time.perf_counter()
         status_text = self._search(si, pdef, reserve, run)
@@ -194,7 +209,7 @@ class OmplControlKPIECE(Planner):
         path.interpolate()  # one state per propagation step (propagated again)
         run.stats["propagations"] = run.stats["expansions"]
         poses = np.array([to_pose(s) for s in path.getStates()], dtype=float)
-        return _finish(poses, problem, self.params, run)
+        return _finish(poses, problem, self.params, region, run)
 
     def _search(self, si: Any, pdef: Any, reserve: float, run: OmplRun) -> str:
         """Run KPIECE1 until the goal ball, the work budget or the deadline; its status."""
@@ -222,17 +237,31 @@ class OmplControlKPIECE(Planner):
         return result.asString()
 
 
-def _control_space(problem: Problem, model: Unicycle, p: KpieceParams, run: OmplRun) -> tuple:
+def _region_refusal(problem: Problem, out: list) -> Refusal | None:
+    """Append the region where states may lie (a corridor's box, or the band along
+    the route of a real tunnel) to out, or a failed Refusal saying why there is none."""
+    if isinstance(problem.scene.tunnel, Tunnel):
+        out.append(_Box(*x_bounds(problem), *problem.scene.tunnel.y_range, problem.theta_max))
+        return None
+    try:
+        out.append(_Band.along(problem, route_chart(problem)))
+    except ChartError as exc:
+        return Refusal(Status.FAILED, str(exc))
+    return None
+
+
+def _control_space(
+    problem: Problem, model: Unicycle, p: KpieceParams, box: _Box | _Band, run: OmplRun
+) -> tuple:
     """The control SpaceInformation (bounds, projection, propagator, validity) and to_pose."""
     from ompl import base as ob
     from ompl import control as oc
 
     scale = problem.scene.footprint.reach
-    box = _Box(*x_bounds(problem), *problem.scene.tunnel.y_range, problem.theta_max)
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
-    yaw = box.theta_max * scale
-    for i, (low, high) in enumerate(((box.x_lo, box.x_hi), (box.y_lo, box.y_hi), (-yaw, yaw))):
+    yaw_lo, yaw_hi = box.theta_lo * scale, box.theta_hi * scale
+    for i, (low, high) in enumerate(((box.x_lo, box.x_hi), (box.y_lo, box.y_hi), (yaw_lo, yaw_hi))):
         bounds.setLow(i, low)
         bounds.setHigh(i, high)
     space.setBounds(bounds)
@@ -269,6 +298,19 @@ class _Box:
     y_hi: float
     theta_max: float
 
+    @property
+    def theta_lo(self) -> float:
+        return -self.theta_max
+
+    @property
+    def theta_hi(self) -> float:
+        return self.theta_max
+
+    @property
+    def blocked_theta(self) -> float:
+        """A heading that holds() rejects (a propagation step that collided)."""
+        return 2.0 * self.theta_max
+
     def holds(self, pose: tuple[float, float, float]) -> bool:
         x, y, theta = pose
         return (
@@ -277,8 +319,74 @@ class _Box:
             and (abs(theta) <= self.theta_max)
         )
 
+    def goal_heading(self, theta: float) -> float:
+        return theta
 
-def _propagator(model: Unicycle, box: _Box, scale: float, run: OmplRun) -> Any:
+
+@dataclass(frozen=True, eq=False)
+class _Band:
+    """The states of a real tunnel: origin inside the route chart's image (the
+    drifts along the route, planners/ompl_planners.RouteChart), heading within the
+    limit about the local axis (scene.heading_offset) and in the chart's range of
+    headings; x, y and theta bounded by the image's box and that range."""
+
+    x_lo: float
+    x_hi: float
+    y_lo: float
+    y_hi: float
+    theta_lo: float
+    theta_hi: float
+    theta_max: float
+    image: Any  # prepared shapely polygon
+    offset: Any  # scene.heading_offset
+    chart: RouteChart
+
+    @classmethod
+    def along(cls, problem: Problem, chart: RouteChart) -> _Band:
+        knots = chart.knots
+        sides = [
+            chart.frame.point(knots, bound * chart.lat_gain)
+            for bound in (chart.lower[0], chart.upper[0])
+        ]
+        image = shapely.Polygon(np.vstack([sides[0], sides[1][::-1]]))
+        if not image.is_valid:
+            image = shapely.make_valid(image)
+        shapely.prepare(image)
+        facing = chart.frame.facing_heading(knots)
+        spread = chart.upper[2] * chart.head_gain
+        x0, y0, x1, y1 = image.bounds
+        return cls(
+            float(x0),
+            float(x1),
+            float(y0),
+            float(y1),
+            float((facing - spread).min()),
+            float((facing + spread).max()),
+            problem.theta_max,
+            image,
+            problem.scene.heading_offset,
+            chart,
+        )
+
+    @property
+    def blocked_theta(self) -> float:
+        return self.theta_hi + 1.0
+
+    def holds(self, pose: tuple[float, float, float]) -> bool:
+        x, y, theta = pose
+        return (
+            self.theta_lo <= theta <= self.theta_hi
+            and bool(shapely.contains_xy(self.image, x, y))
+            and float(self.offset(np.array(pose))[0]) <= self.theta_max
+        )
+
+    def goal_heading(self, theta: float) -> float:
+        """theta on the branch of the chart's headings (the start's)."""
+        facing = float(self.chart.frame.facing_heading(np.array([self.chart.goal[1]]))[0])
+        return facing + float(wrap(theta - facing))
+
+
+def _propagator(model: Unicycle, box: _Box | _Band, scale: float, run: OmplRun) -> Any:
     """OMPL's state propagator: one step of the unicycle, and the step's collision check.
 
     OMPL's control planners check only the states at the step ends; the
@@ -288,7 +396,7 @@ def _propagator(model: Unicycle, box: _Box, scale: float, run: OmplRun) -> Any:
     which the validity checker rejects, so the propagation stops before it.
     """
     stats, edges = run.stats, run.edges
-    blocked = 2.0 * box.theta_max * scale
+    blocked = box.blocked_theta * scale
 
     def propagate(start: Any, control: Any, duration: float, result: Any) -> None:
         stats["propagations"] += 1
@@ -302,18 +410,20 @@ def _propagator(model: Unicycle, box: _Box, scale: float, run: OmplRun) -> Any:
     return propagate
 
 
-def _goal_region(si: Any, problem: Problem, run: OmplRun) -> Any:
+def _goal_region(si: Any, problem: Problem, box: _Box | _Band, run: OmplRun) -> Any:
     """The ProblemDefinition: the start, and the goal ball of radius goal_tol.
 
     In the distance sqrt(dx^2 + dy^2 + (reach dtheta)^2) the ball's radius is
     at most goal_tol and at most reach x goal_heading_tol, so a state inside
-    it meets both tolerances.
+    it meets both tolerances. The goal's heading is taken on the branch that
+    the start's heading continues (the same angle up to turns).
     """
     from ompl import base as ob
 
     scale = problem.scene.footprint.reach
     start, goal = si.allocState(), si.allocState()
-    for state, pose in ((start, problem.start), (goal, problem.goal)):
+    goal_pose = (*problem.goal[:2], box.goal_heading(problem.goal[2]))
+    for state, pose in ((start, problem.start), (goal, goal_pose)):
         state[0], state[1], state[2] = float(pose[0]), float(pose[1]), float(pose[2]) * scale
     radius = min(problem.goal_tol, scale * problem.goal_heading_tol)
     pdef = ob.ProblemDefinition(si)
@@ -323,7 +433,7 @@ def _goal_region(si: Any, problem: Problem, run: OmplRun) -> Any:
 
 
 def _finish(
-    poses: np.ndarray, problem: Problem, p: KpieceParams, run: OmplRun
+    poses: np.ndarray, problem: Problem, p: KpieceParams, box: _Box | _Band, run: OmplRun
 ) -> tuple[Status, np.ndarray | None, str]:
     """The found path with its goal error, if it ends near the goal and is free."""
     stats = run.stats
@@ -341,4 +451,6 @@ def _finish(
         return Status.TIMEOUT, None, f"closest approach {where} (farther than {approach:g} m)"
     if not run.edges.polyline_free(poses):
         return Status.FAILED, None, f"the path found ({where}) collides between its poses"
+    if not all(box.holds(tuple(pose)) for pose in poses[1:].tolist()):
+        return Status.FAILED, None, f"the path found ({where}) leaves its states' region"
     return Status.SOLVED, poses, "" if reached else f"approximate: {where}"

@@ -31,6 +31,39 @@ The configuration space, parameter `space`:
   theta: holonomic, the machine would slide. A reference only; its
   motion_class() is HOLONOMIC.
 
+Where states live. In a version-1 corridor the space's bounds are the
+corridor's: x where the footprint fits between the walls (x_bounds), y the
+scenario's planning range, theta within +-theta_max. In a drift network or
+an outline nothing is sized by the network: the space is a chart along the
+route from start to goal (TunnelMap.route; RouteChart, route_chart), with
+coordinates (u, s, v): s the arc length along the route's centre-line
+(planners/frames.py, corners rounded by arcs of 0.6 x the widest drift's
+width), from a machine length before the start to a machine length past the
+goal; u the offset to the right of the machine's facing, bounded as x in a
+corridor of the widest drift's width; v the heading off the route's tangent,
+within +-theta_max. Over a junction (where the centre-line lies in the zone
+where the heading limit is lifted) u widens to the whole half-width and v to
+theta_max plus the route's turn there, so that the machine can turn into a
+cross-cut. Uniform sampling covers the route's drifts only; every state maps
+to a world pose (the start and goal states to the query's poses exactly), and
+everything that is checked is checked in world coordinates: collisions, the
+heading limit about the local axis (scene.heading_offset, lifted in
+junctions) and the motions between the two states' world poses. In the
+tracked space a motion is turn-drive-turn between the world poses, driving
+forwards or backwards whichever needs the smaller pivots, and the heading
+limit is checked at every pose of the returned path (the motion densified to
+interpolate_step, as the path is). The chart's own distance (the space's)
+is what the planners minimize: it measures lateral steps and heading
+changes against the route as the corridor's space does against +y. The
+se2 reference moves linearly between the world poses; reeds-shepp is
+refused in real tunnels (its curves and heading limit are world SE2's). A
+query whose route has no chart (no chain of drifts, a corner too tight to
+round, a start or goal facing the other way along the route) fails with
+the reason. AORRTC's in-solve simplifier can leave waypoints on chart
+segments whose world motions fail; when dropping waypoints does not mend
+the path, the shortest chain of the motions the strict check accepted
+during the search (its trees) is returned instead (tree_path).
+
 Collision checking. States are tested by CollisionChecker(scene, collision)
 one at a time (a Python callback per state). Motions go through a Python
 MotionValidator that checks a whole edge in one go:
@@ -72,6 +105,8 @@ reports such objects as leaked at exit).
 
 from __future__ import annotations
 
+import dataclasses
+import heapq
 import itertools
 import math
 import time
@@ -97,6 +132,7 @@ from tunnelbench.planners.base import (
     collision_model_problem,
     register,
 )
+from tunnelbench.planners.frames import FrameError, RouteFrame
 
 SPACES = ("tracked", "reeds-shepp", "se2")
 # The grid model has no clearances for the certified walk and ignores headings.
@@ -111,6 +147,7 @@ _POST_FRACTION = 0.05  # share of the budget kept for re-checks and interpolatio
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
 _MAX_CACHE = 200_000  # motion results remembered per plan
+_MAX_STRICT = 50_000  # strictly accepted motions remembered for tree_path (AORRTC)
 _SPACING = 0.25  # first clearance samples along a motion, as a share of the body width
 # A motion whose translation is below this share of the machine length is a
 # pivot only; it is 10x below geometry.motion's "still" tolerance, so that
@@ -320,18 +357,60 @@ def turn_drive_turn(
     return np.stack(out)
 
 
+def turn_drive_turn_free(
+    a: np.ndarray, b: np.ndarray, reverse: bool, still: float
+) -> np.ndarray | None:
+    """turn_drive_turn() for a heading limit about a local axis (real tunnels).
+
+    The drive heading is the direction of travel (forwards) or, when
+    reversing is allowed, its opposite (backwards), whichever needs the
+    smaller of the two pivots; the pivots turn the short way. The caller
+    checks the heading limit along the poses (EdgeChecks.keeps_limit). None
+    when a pivot would turn by more than half a turn.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    if math.hypot(b[0] - a[0], b[1] - a[1]) <= still:
+        return np.stack([a, b])
+    phi = float(motion_heading(b[:2] - a[:2]))
+    best = None
+    for psi in (phi, phi + math.pi) if reverse else (phi,):
+        psi = a[2] + float(wrap(psi - a[2]))  # unwrapped next to a's heading
+        worst = max(abs(psi - a[2]), abs(b[2] - psi))
+        if best is None or worst < best[0]:
+            best = (worst, psi)
+    worst, psi = best
+    if worst >= math.pi:
+        return None
+    out = [a]
+    if abs(a[2] - psi) > _SAME_HEADING:
+        out.append(np.array([a[0], a[1], psi]))
+    if abs(b[2] - psi) > _SAME_HEADING:
+        out.append(np.array([b[0], b[1], psi]))
+    out.append(b)
+    return np.stack(out)
+
+
 def tracked_path(
-    waypoints: np.ndarray, theta_max: float, reverse: bool, still: float
+    waypoints: np.ndarray,
+    theta_max: float,
+    reverse: bool,
+    still: float,
+    drive: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
 ) -> np.ndarray:
     """The turn-drive-turn poses through every waypoint, shared ends kept once.
 
-    Raises ValueError if a motion is not turn-drive-turn drivable (the
-    validator never accepts one).
+    drive(a, b) gives a motion's poses (EdgeChecks.motion_poses); by default
+    turn_drive_turn() about +y. Raises ValueError if a motion is not
+    turn-drive-turn drivable (the validator never accepts one).
     """
     waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
     out = [waypoints[:1]]
     for i, (a, b) in enumerate(itertools.pairwise(waypoints)):
-        poses = turn_drive_turn(a, b, theta_max, reverse, still)
+        if drive is None:
+            poses = turn_drive_turn(a, b, theta_max, reverse, still)
+        else:
+            poses = drive(a, b)
         if poses is None:
             raise ValueError(f"motion {i} -> {i + 1} is not turn-drive-turn drivable")
         out.append(poses[1:])
@@ -376,6 +455,169 @@ def _on_segment(p: np.ndarray, u: np.ndarray, v: np.ndarray) -> bool:
     return -1e-12 <= t <= 1.0 + 1e-12 and float(np.linalg.norm(w - t * d)) <= tol
 
 
+# ----- real tunnels: a chart along the route ------------------------------------------
+_CORNER_RADIUS = 0.6  # route corners are rounded with this x the widest drift's width
+_SHARP_TURN = math.radians(10.0)  # route corners that turn by more are rounded
+_KNOT_SPACING = 0.25  # m between the knots of the junction gains
+_INVERSE_STEPS = 12  # refinements of the arc length of a pose's foot point
+
+
+class ChartError(ValueError):
+    """The query has no chart: no chain of drifts, or a route the frame cannot follow."""
+
+
+@dataclass(frozen=True, eq=False)
+class RouteChart:
+    """Chart coordinates c = (u, s, v) along the route from start to goal.
+
+    s is the arc length along the route's centre-line (planners/frames.py:
+    corners sharper than 10 degrees rounded by arcs of 0.6 x the widest
+    drift's width), l = u * lat_gain(s) the offset to the right of the
+    machine's facing, and the heading theta = facing_heading(s) + v *
+    head_gain(s). Both gains are 1 along plain drift, so there u and v are
+    the lateral offset and the heading off the route's tangent; over a
+    junction stretch (where the centre-line lies in the junction zone, with
+    a ramp of half a width on either side) they widen the chart to the
+    whole width and to theta_max plus the route's turn there, because the
+    heading limit is lifted in a junction. lower and upper bound c; the
+    chart's image lies within `reach` of the extended centre-line.
+    """
+
+    frame: RouteFrame
+    lower: tuple[float, float, float]
+    upper: tuple[float, float, float]
+    knots: np.ndarray
+    lat_gain: np.ndarray
+    head_gain: np.ndarray
+    reach: float
+    start: tuple[float, float, float]  # chart coordinates of the start and the goal
+    goal: tuple[float, float, float]
+
+    def world(self, c: tuple[float, float, float]) -> tuple[float, float, float]:
+        """The world pose at chart coordinates c."""
+        u, s, v = c
+        at = np.array([s])
+        lat = u * float(np.interp(s, self.knots, self.lat_gain))
+        xy = self.frame.point(at, np.array([lat]))[0]
+        theta = float(self.frame.facing_heading(at)[0]) + v * float(
+            np.interp(s, self.knots, self.head_gain)
+        )
+        return (float(xy[0]), float(xy[1]), theta)
+
+    def worlds(self, c: np.ndarray) -> np.ndarray:
+        """world() of many chart coordinates (N, 3)."""
+        c = np.asarray(c, dtype=float).reshape(-1, 3)
+        s = c[:, 1]
+        xy = self.frame.point(s, c[:, 0] * np.interp(s, self.knots, self.lat_gain))
+        theta = self.frame.facing_heading(s) + c[:, 2] * np.interp(s, self.knots, self.head_gain)
+        return np.column_stack([xy, theta])
+
+    def coordinates(self, pose: np.ndarray, near_s: float) -> tuple[float, float, float]:
+        """Chart coordinates of a world pose whose foot point lies near arc length near_s."""
+        pose = np.asarray(pose, dtype=float)
+        s = near_s
+        for _ in range(_INVERSE_STEPS):
+            s_next, lat = self.frame.coordinates(pose[:2], s)
+            if abs(s_next - s) <= 1e-12 * max(1.0, abs(s)):
+                break
+            s = s_next
+        s, lat = s_next, self.frame.coordinates(pose[:2], s_next)[1]
+        rel = float(self.frame.relative_heading(np.array([pose[2]]), np.array([s]))[0])
+        u = lat / float(np.interp(s, self.knots, self.lat_gain))
+        return (u, s, rel / float(np.interp(s, self.knots, self.head_gain)))
+
+
+def route_chart(problem: Problem) -> RouteChart:
+    """The chart of a query in a drift network or outline; raises ChartError."""
+    scene, start, goal = problem.scene, problem.start_pose, problem.goal_pose
+    tmap, fp = scene.map, scene.footprint
+    try:
+        route = tmap.route(start[:2], goal[:2])
+    except ValueError as exc:
+        raise ChartError(f"no route: {exc}") from None
+    width = max(tmap.axes[a].width for a in route.axes)
+    half = width / 2
+    line = _route_line(route.line, start, tmap, fp.length)
+    first = line[1] - line[0]
+    facing = 1.0 if abs(float(wrap(start[2] - motion_heading(first)))) <= _QUARTER else -1.0
+    try:
+        frame = RouteFrame.build(
+            line, facing, _CORNER_RADIUS * width, _SHARP_TURN, half, 0.02 * width
+        )
+    except FrameError as exc:
+        raise ChartError(f"no chart along the route: {exc}") from None
+    turns = round((start[2] - float(frame.facing_heading(np.array([0.0]))[0])) / math.tau)
+    if turns:
+        frame = dataclasses.replace(frame, psi=frame.psi + turns * math.tau)
+    ext = fp.length
+    n = max(2, math.ceil((frame.length + 2 * ext) / _KNOT_SPACING) + 1)
+    knots = np.linspace(-ext, frame.length + ext, n)
+    band = lateral_band(fp, problem.theta_max, half)
+    lat_gain, head_gain = _junction_gains(
+        frame, knots, tmap, half / max(-band[0], band[1]), problem.theta_max, half
+    )
+    chart = RouteChart(
+        frame,
+        (band[0], -ext, -problem.theta_max),
+        (band[1], frame.length + ext, problem.theta_max),
+        knots,
+        lat_gain,
+        head_gain,
+        half,
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+    )
+    c_start = chart.coordinates(start, 0.0)
+    c_goal = chart.coordinates(goal, frame.length)
+    _check_chart_ends(chart, c_start, c_goal)
+    lower = tuple(min(b, p, q) for b, p, q in zip(chart.lower, c_start, c_goal, strict=True))
+    upper = tuple(max(b, p, q) for b, p, q in zip(chart.upper, c_start, c_goal, strict=True))
+    return dataclasses.replace(chart, lower=lower, upper=upper, start=c_start, goal=c_goal)
+
+
+def _route_line(line: np.ndarray, start: np.ndarray, tmap: Any, length: float) -> np.ndarray:
+    """The route's centre-line; for a start and goal on one point of an axis, a
+    piece of that axis of the machine's length through it."""
+    if len(line) >= 2 and float(np.hypot(*(line[-1] - line[0]))) > 1e-9:
+        return line
+    heading = float(tmap.axis_at(start[None, :2])[0][0])
+    along = np.array([-math.sin(heading), math.cos(heading)]) * length / 2
+    return np.array([line[0] - along, line[0] + along])
+
+
+def _junction_gains(
+    frame: RouteFrame, knots: np.ndarray, tmap: Any, lat_max: float, theta_max: float, ramp: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """lat_gain and head_gain at the knots: 1 off junctions; over each stretch where
+    the centre-line lies in a junction zone, lat_max and 1 + turn / theta_max (turn:
+    how far the route's tangent turns there), ramped down over `ramp` metres."""
+    inside = tmap.in_junction(frame.point(knots, np.zeros_like(knots)))
+    lat_gain, head_gain = np.ones_like(knots), np.ones_like(knots)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+    for i0, i1 in zip(edges[::2], edges[1::2] - 1, strict=True):
+        s0, s1 = knots[i0], knots[i1]
+        psi = frame.facing_heading(np.array([s0, s1]))
+        turn = abs(float(psi[1] - psi[0]))
+        gap = np.maximum(np.maximum(s0 - knots, knots - s1), 0.0)
+        weight = np.clip(1.0 - gap / ramp, 0.0, 1.0)
+        lat_gain = np.maximum(lat_gain, 1.0 + (max(lat_max, 1.0) - 1.0) * weight)
+        head_gain = np.maximum(head_gain, 1.0 + turn / theta_max * weight)
+    return lat_gain, head_gain
+
+
+def _check_chart_ends(
+    chart: RouteChart, c_start: tuple[float, ...], c_goal: tuple[float, ...]
+) -> None:
+    """ChartError when the start or goal lies off the chart or faces the other way."""
+    for name, c in (("start", c_start), ("goal", c_goal)):
+        gain = float(np.interp(c[1], chart.knots, chart.head_gain))
+        if abs(c[2]) * gain > _QUARTER:
+            raise ChartError(
+                f"the {name} faces the other way along the route ({math.degrees(c[2] * gain):.0f}"
+                " deg off the facing direction at its place); a chart keeps the machine's facing"
+            )
+
+
 # ----- edge checks in Python (no OMPL objects) ----------------------------------
 @dataclass
 class EdgeChecks:
@@ -395,6 +637,10 @@ class EdgeChecks:
     spacing: float  # first spacing of clearance samples along a certified motion (m)
     reverse: bool = True  # the motion model allows driving backwards
     still: float = 0.0  # a translation up to this (m) is a pivot
+    # Real tunnels: scene.heading_offset, checked at the poses of the returned
+    # path (motions densified to dense_step); None in a corridor (|theta| about +y).
+    offsets: Callable[[np.ndarray], np.ndarray] | None = None
+    dense_step: float = 0.0
     clearance_queries: int = 0
     motion_checks: int = 0
     state_checks: int = 0
@@ -409,6 +655,10 @@ class EdgeChecks:
     lenient_accepts: int = 0
     _parents: dict[tuple[float, ...], list[tuple[np.ndarray, np.ndarray]]] = field(
         default_factory=dict
+    )
+    # Motions the strict check accepted in lenient mode: (chart a, chart b, pose a, pose b).
+    strict: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=list
     )
     _motions: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = field(default_factory=dict)
     _clearance: dict[tuple[float, ...], float] = field(default_factory=dict)
@@ -460,8 +710,17 @@ class EdgeChecks:
         self.repeat_refusals += 1
         return True
 
-    def accepted(self, a: np.ndarray, b: np.ndarray, parent: tuple | None = None) -> None:
-        """Remember that a -> b was accepted, as a part of the segment parent (or itself)."""
+    def accepted(
+        self,
+        a: np.ndarray,
+        b: np.ndarray,
+        parent: tuple | None = None,
+        poses: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """Remember that a -> b was accepted, as a part of the segment parent (or itself);
+        poses: the world poses of a strictly accepted motion (kept for tree_path)."""
+        if poses is not None and len(self.strict) < _MAX_STRICT:
+            self.strict.append((a, b, *poses))
         parent = parent or (a, b)
         for end in (a, b):
             self._parents.setdefault(tuple(end.tolist()), []).append(parent)
@@ -555,15 +814,39 @@ class EdgeChecks:
         self._motions[key] = free
         return free
 
+    def keeps_limit(self, poses: np.ndarray) -> bool:
+        """Whether the motion along poses keeps the heading limit about the local axis
+        at every pose of the returned path (the poses densified to dense_step, as
+        _returned_poses does; the validator reads the limit at those poses)."""
+        offsets = self.offsets
+        if offsets is None:
+            return True
+        if (offsets(poses) > self.theta_max).any():
+            return False
+        return not bool(
+            (offsets(densify(poses, self.reach, self.dense_step)) > self.theta_max).any()
+        )
+
     def line_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight (linearly interpolated) motion a -> b is free."""
         self.motion_checks += 1
-        return self._cached(a, b, lambda: self.polyline_free(np.stack([a, b])))
+        poses = np.stack([a, b])
+        if not self.keeps_limit(poses):
+            self.heading_refusals += 1
+            return False
+        return self._cached(a, b, lambda: self.polyline_free(poses))
+
+    def motion_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The turn-drive-turn poses of a -> b, or None when they break the heading limit."""
+        if self.offsets is None:
+            return turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
+        poses = turn_drive_turn_free(a, b, self.reverse, self.still)
+        return poses if poses is not None and self.keeps_limit(poses) else None
 
     def tracked_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the machine can drive a -> b as turn-drive-turn, free of collision."""
         self.motion_checks += 1
-        poses = turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
+        poses = self.motion_poses(a, b)
         if poses is None:
             self.heading_refusals += 1
             return False
@@ -643,28 +926,31 @@ class OmplRun:
         }
         return cls(problem, deadline, checker, edges, stats)
 
-    def refusal(self, planner_refusal: Refusal | None = None) -> Refusal | None:
+    def refusal(
+        self,
+        planner_refusal: Refusal | None = None,
+        prepare: Callable[[], Refusal | None] | None = None,
+    ) -> Refusal | None:
         """Why the query is not planned, or None; then OMPL is seeded and the margin set.
 
         A query the exact checks reject is refused as such before any
-        planner_refusal (what the planner cannot do with this motion model).
-        Seeded here, after the cheap checks and before any OMPL planner exists.
+        planner_refusal (what the planner cannot do with this motion model),
+        and that before prepare() (which builds what the plan needs, such as
+        the route chart of a real tunnel, and says why it cannot). Seeded
+        here, after those checks and before any OMPL planner exists.
         """
         problem = self.problem
-        if not isinstance(problem.scene.tunnel, Tunnel):
-            return Refusal(
-                Status.FAILED,
-                "the OMPL planners plan in a straight corridor only (schema 1): their "
-                "bounds and heading limit are those of a tunnel along y",
-            )
         refused = check_start_goal(problem, self.checker)
         if refused:
             return refused
-        outside = _outside(problem)
+        outside = _outside(problem) if isinstance(problem.scene.tunnel, Tunnel) else ""
         if outside:
             return Refusal(Status.INVALID_QUERY, outside)
         if planner_refusal:
             return planner_refusal
+        refused = prepare() if prepare is not None else None
+        if refused:
+            return refused
         self.stats["seeded"], note = seed_process(problem.seed)
         if note:
             self.notes.append(note)
@@ -726,6 +1012,24 @@ def _model_refusal(space: str, problem: Problem) -> Refusal | None:
     return None
 
 
+def _chart_refusal(space: str, problem: Problem, out: list[RouteChart]) -> Refusal | None:
+    """In a real tunnel: append the route chart to out, or a failed Refusal saying why
+    there is none (a version-1 corridor needs none)."""
+    if isinstance(problem.scene.tunnel, Tunnel):
+        return None
+    if space == "reeds-shepp":
+        return Refusal(
+            Status.FAILED,
+            "space 'reeds-shepp' plans in world SE2 with the heading limit about +y, a "
+            "straight corridor's; in drift networks and outlines use space 'tracked'",
+        )
+    try:
+        out.append(route_chart(problem))
+    except ChartError as exc:
+        return Refusal(Status.FAILED, str(exc))
+    return None
+
+
 # ----- the shared implementation ------------------------------------------------
 @dataclass(frozen=True)
 class _Setup:
@@ -737,16 +1041,22 @@ class _Setup:
     radius: float
     interpolate_step: float
     budget_s: float
+    chart: RouteChart | None = None  # real tunnels: the chart along the route
 
 
 class _Space(NamedTuple):
-    """The OMPL objects of one plan and the converters between states and poses."""
+    """The OMPL objects of one plan and the converters between states and poses.
+
+    to_pose gives a state's world pose, to_chart its chart coordinates (the
+    space's coordinates unscaled: the world pose itself in a corridor).
+    """
 
     si: Any
     to_pose: Callable[[Any], tuple[float, float, float]]
     set_state: Callable[[Any, tuple[float, float, float]], None]
     motion: Callable[[Any, Any], bool]  # the validator's test of a -> b
     rs_helper: Any  # _RSHelper for Reeds-Shepp interpolation and distances, else None
+    to_chart: Callable[[Any], tuple[float, float, float]] | None = None
 
 
 class OmplPlanner(Planner):
@@ -798,7 +1108,10 @@ class OmplPlanner(Planner):
     def plan(self, problem: Problem) -> PlanResult:
         p = self.params
         run = OmplRun.open(problem, p.collision, p.motion_check)
-        refused = run.refusal(_model_refusal(p.space, problem))
+        charts: list[RouteChart] = []
+        refused = run.refusal(
+            _model_refusal(p.space, problem), lambda: _chart_refusal(p.space, problem, charts)
+        )
         if refused:
             return run.result(refused.status, None, refused.message)
         fp = problem.scene.footprint
@@ -811,7 +1124,12 @@ class OmplPlanner(Planner):
             radius=problem.motion.min_turn_radius,
             interpolate_step=p.interpolate_step or 0.01 * fp.length,
             budget_s=problem.time_budget_s,
+            chart=charts[0] if charts else None,
         )
+        if setup.chart is not None:
+            run.edges.offsets = problem.scene.heading_offset
+            run.edges.dense_step = setup.interpolate_step
+            run.stats["chart_length_m"] = setup.chart.frame.length
         status, path, message = self._solve(problem, setup, run)
         return run.result(status, path, message)
 
@@ -921,9 +1239,14 @@ class OmplPlanner(Planner):
         if setup.space != "tracked":
             return None
         repaired = _repair(_waypoints(raw_path, sp), run.edges)
-        if repaired is None:
-            return None
         stats["returned"] = "repaired"
+        if repaired is None and run.edges.strict:
+            ends = raw_path.getStates()
+            repaired = tree_path(run.edges, sp.to_chart(ends[0]), sp.to_chart(ends[-1]))
+            stats["returned"] = "tree"
+        if repaired is None:
+            stats["returned"] = "none"
+            return None
         return _Chosen(None, repaired)
 
 
@@ -963,6 +1286,69 @@ def _repair(waypoints: np.ndarray, edges: EdgeChecks) -> np.ndarray | None:
     return np.array(points)
 
 
+def tree_path(
+    edges: EdgeChecks, start: tuple[float, ...], goal: tuple[float, ...]
+) -> np.ndarray | None:
+    """World waypoints of the shortest chain of strictly accepted motions from start
+    to goal (chart coordinates), each re-checked; None when there is none.
+
+    In a real tunnel AORRTC's in-solve simplifier can leave a path whose
+    waypoints lie on chart segments of accepted motions but whose world
+    motions between them fail (a chart segment is not a world segment), and
+    dropping waypoints (_repair) may not mend it. The motions the strict
+    check accepted during solve() include the planner's trees, so they chain
+    the start to the goal; the chain's length counts how far the outline
+    moves (|dp| + reach |dtheta|).
+    """
+    index: dict[tuple[float, ...], int] = {}
+    poses: list[np.ndarray] = []
+    adjacency: dict[int, list[tuple[int, float]]] = {}
+    for ca, cb, pa, pb in edges.strict:
+        ends = []
+        for c, pose in ((ca, pa), (cb, pb)):
+            key = tuple(c.tolist())
+            if key not in index:
+                index[key] = len(poses)
+                poses.append(pose)
+            ends.append(index[key])
+        d = pb - pa
+        weight = math.hypot(d[0], d[1]) + edges.reach * abs(float(wrap(d[2])))
+        adjacency.setdefault(ends[0], []).append((ends[1], weight))
+        adjacency.setdefault(ends[1], []).append((ends[0], weight))
+    source, target = index.get(tuple(start)), index.get(tuple(goal))
+    if source is None or target is None:
+        return None
+    chain = _shortest_chain(adjacency, source, target)
+    if chain is None:
+        return None
+    waypoints = np.array([poses[k] for k in chain])
+    if not all(edges.tracked_free(a, b) for a, b in itertools.pairwise(waypoints)):
+        return None
+    return waypoints
+
+
+def _shortest_chain(
+    adjacency: dict[int, list[tuple[int, float]]], source: int, target: int
+) -> list[int] | None:
+    """Dijkstra's shortest chain of nodes from source to target, or None."""
+    dist, prev, heap, done = {source: 0.0}, {}, [(0.0, source)], set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        if u == target:
+            chain = [u]
+            while chain[-1] != source:
+                chain.append(prev[chain[-1]])
+            return chain[::-1]
+        done.add(u)
+        for v, w in adjacency.get(u, ()):
+            if d + w < dist.get(v, math.inf):
+                dist[v], prev[v] = d + w, u
+                heapq.heappush(heap, (d + w, v))
+    return None
+
+
 # ----- OMPL space helpers ---------------------------------------------------------
 def _validator_class() -> type:
     """The Python MotionValidator: checkMotion delegates to a function of two states.
@@ -988,15 +1374,26 @@ def _space_information(problem: Problem, setup: _Setup, edges: EdgeChecks) -> _S
     """The SpaceInformation with its validity checker and motion validator."""
     from ompl import base as ob
 
-    space, to_pose, set_state = _make_space(problem, setup)
+    if setup.chart is None:
+        space, to_pose, set_state = _make_space(problem, setup)
+        to_chart = to_pose
+
+        def valid(state: Any) -> bool:
+            pose = to_pose(state)
+            if abs(pose[2]) > edges.theta_max:
+                return False
+            return edges.state_free(pose)
+    else:
+        space, to_pose, set_state, to_chart = _chart_space(problem, setup)
+        offset = problem.scene.heading_offset
+
+        def valid(state: Any) -> bool:
+            pose = to_pose(state)
+            if offset(np.array(pose))[0] > edges.theta_max:
+                return False
+            return edges.state_free(pose)
+
     si = ob.SpaceInformation(space)
-
-    def valid(state: Any) -> bool:
-        pose = to_pose(state)
-        if abs(pose[2]) > edges.theta_max:
-            return False
-        return edges.state_free(pose)
-
     si.setStateValidityChecker(valid)
     rs_helper = None
     if setup.space == "reeds-shepp":
@@ -1009,21 +1406,27 @@ def _space_information(problem: Problem, setup: _Setup, edges: EdgeChecks) -> _S
     else:
         free = edges.tracked_free if setup.space == "tracked" else edges.line_free
 
+        identity = to_chart is to_pose
+
         def motion(a: Any, b: Any) -> bool:
-            pa, pb = np.array(to_pose(a)), np.array(to_pose(b))
-            if edges.spinning(pa, pb) or edges.on_goal_ray(pa, pb):
+            # The repeat guard, the goal ray and the lenient sub-motions live in
+            # the space's (chart) coordinates, the collision and heading checks
+            # in the world poses of the two states.
+            ca, cb = np.array(to_chart(a)), np.array(to_chart(b))
+            if edges.spinning(ca, cb) or edges.on_goal_ray(ca, cb):
                 return False
+            pa, pb = (ca, cb) if identity else (np.array(to_pose(a)), np.array(to_pose(b)))
             if free(pa, pb):
                 if edges.lenient:
-                    edges.accepted(pa, pb)
+                    edges.accepted(ca, cb, poses=None if identity else (pa, pb))
                 return True
-            return edges.lenient and edges.sub_motion(pa, pb)
+            return edges.lenient and edges.sub_motion(ca, cb)
 
     si.setMotionValidator(_validator_class()(si, motion))
     extent = space.getMaximumExtent()
     si.setStateValidityCheckingResolution(min(0.01, problem.validate_step / extent))
     si.setup()
-    return _Space(si, to_pose, set_state, motion, rs_helper)
+    return _Space(si, to_pose, set_state, motion, rs_helper, to_chart)
 
 
 class _RSHelper(NamedTuple):
@@ -1069,6 +1472,8 @@ def _goal_ray_test(
     from the goal towards the start makes such motions; see OmplAORRTC.
     """
     start, goal = np.asarray(problem.start, float), np.asarray(problem.goal, float)
+    if setup.chart is not None:  # the space's distance is the chart's
+        start, goal = np.asarray(setup.chart.start), np.asarray(setup.chart.goal)
     if rs is None:
         weight = np.array([setup.lateral_scale, 1.0, setup.yaw_scale])
 
@@ -1127,9 +1532,16 @@ def x_bounds(problem: Problem) -> tuple[float, float]:
     can change between grid points (reach x grid step), so no free pose is
     left out. Samples outside this band would all be invalid.
     """
-    half = problem.scene.tunnel.width / 2
-    fp = problem.scene.footprint
-    theta = np.linspace(-problem.theta_max, problem.theta_max, 721)
+    return lateral_band(problem.scene.footprint, problem.theta_max, problem.scene.tunnel.width / 2)
+
+
+def lateral_band(fp: Any, theta_max: float, half: float) -> tuple[float, float]:
+    """x_bounds() for walls at -half and +half and headings within +-theta_max of the axis.
+
+    x is the offset to the right of the machine's facing (the world x of a
+    corridor facing +y).
+    """
+    theta = np.linspace(-theta_max, theta_max, 721)
     fwd, left = fp.key_points[:, 0], fp.key_points[:, 1]
     x_off = -np.sin(theta)[:, None] * fwd - np.cos(theta)[:, None] * left  # (T, 9)
     slack = fp.reach * (theta[1] - theta[0])
@@ -1141,7 +1553,8 @@ def x_bounds(problem: Problem) -> tuple[float, float]:
 
 
 def _make_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callable]:
-    """The OMPL state space with its bounds, and state <-> pose converters.
+    """The OMPL state space of a version-1 corridor with its bounds, and state <-> pose
+    converters (real tunnels: _chart_space).
 
     x is bounded by x_bounds() (where the footprint fits between the walls),
     y by the scenario's planning range, theta by the heading limit.
@@ -1187,6 +1600,51 @@ def _make_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callabl
         s[2] = float(pose[2]) * scale
 
     return space, to_pose_rv, set_state_rv
+
+
+def _chart_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callable, Callable]:
+    """The RealVectorStateSpace(3) over the route chart, and its converters.
+
+    A state holds (lateral_scale u, s, yaw_scale v) of chart coordinates (u,
+    s, v), so that the space's distance measures lateral steps and heading
+    changes as the corridor's space does. The start and goal states map to
+    the query's poses exactly (pinned), every other state through
+    RouteChart.world().
+    """
+    from ompl import base as ob
+
+    chart = setup.chart
+    k, scale = setup.lateral_scale, setup.yaw_scale
+    space = ob.RealVectorStateSpace(3)
+    bounds = ob.RealVectorBounds(3)
+    for i, f in enumerate((k, 1.0, scale)):
+        bounds.setLow(i, chart.lower[i] * f)
+        bounds.setHigh(i, chart.upper[i] * f)
+    space.setBounds(bounds)
+    pinned: dict[tuple[float, ...], tuple[float, float, float]] = {}
+    raw_of: dict[tuple[float, ...], tuple[float, float, float]] = {}
+    for c, pose in ((chart.start, problem.start), (chart.goal, problem.goal)):
+        raw = (float(c[0]) * k, float(c[1]), float(c[2]) * scale)
+        pose = tuple(float(x) for x in pose)
+        pinned[raw], raw_of[pose] = pose, raw
+
+    def to_chart(s: Any) -> tuple[float, float, float]:
+        return (s[0] / k, s[1], s[2] / scale)
+
+    def to_pose(s: Any) -> tuple[float, float, float]:
+        pose = pinned.get((s[0], s[1], s[2]))
+        return pose if pose is not None else chart.world(to_chart(s))
+
+    def set_state(s: Any, pose: tuple[float, float, float]) -> None:
+        raw = raw_of.get(tuple(float(x) for x in pose))
+        if raw is None:
+            centre = chart.frame.point(chart.knots, np.zeros_like(chart.knots))
+            near = float(chart.knots[np.argmin(np.hypot(*(centre - pose[:2]).T))])
+            c = chart.coordinates(np.asarray(pose, dtype=float), near)
+            raw = (c[0] * k, c[1], c[2] * scale)
+        s[0], s[1], s[2] = raw
+
+    return space, to_pose, set_state, to_chart
 
 
 def _simplify(path: Any, si: Any, edges: EdgeChecks, seconds: float) -> None:
@@ -1246,7 +1704,12 @@ def _returned_poses(
         dense[0], dense[-1] = problem.start, problem.goal
         return _Returned(dense, waypoints, False)
     corners = waypoints
-    if setup.space == "tracked":
+    if setup.space == "tracked" and edges.offsets is not None:
+        corners = tracked_path(
+            waypoints, edges.theta_max, edges.reverse, edges.still, edges.motion_poses
+        )
+        run.stats["turn_drive_turn_poses"] = len(corners)
+    elif setup.space == "tracked":
         corners = tracked_path(waypoints, edges.theta_max, edges.reverse, edges.still)
         run.stats["turn_drive_turn_poses"] = len(corners)
     corners[0], corners[-1] = problem.start, problem.goal

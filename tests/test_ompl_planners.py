@@ -510,10 +510,14 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
     assert "earlier plan in this process" in results[1][2]
 
 
-def test_a_tunnel_network_is_refused_with_a_message(roadheader):
-    """The planners' bounds and heading limit are a straight corridor's."""
+def test_a_tunnel_network_is_planned_along_its_route(roadheader):
+    """A one-drift network holding the paper's query: planned in the route chart
+    (tests/test_ompl_real_tunnels.py), with a path the validator accepts."""
     drift = Drift("a", ((0.0, 0.0), (0.0, 20.0)), 6.0)
     scene = dataclasses.replace(roadheader.scene, tunnel=DriftNetwork((drift,)))
-    result = make("ompl-rrtconnect").plan(_problem(roadheader, "M->O2", scene=scene))
-    assert result.status == Status.FAILED and result.path is None
-    assert "straight corridor" in result.message
+    problem = _problem(roadheader, "M->O2", budget=2.0, scene=scene)
+    result = make("ompl-rrtconnect").plan(problem)
+    assert result.status == Status.SOLVED, result.message
+    assert result.stats["chart_length_m"] == pytest.approx(11.2 - 6.0)  # along the axis
+    report = _validate(scene, roadheader, problem, result.path)
+    assert report.valid, report.problems
