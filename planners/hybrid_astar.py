@@ -265,7 +265,12 @@ class HybridAStar(Planner):
     reversing every motion is forward, and the Dubins length at R replaces
     the Reeds-Shepp one;
     heuristic_weight > 1 inflates it (weighted A*: faster, bounded
-    suboptimality instead of admissibility).
+    suboptimality instead of admissibility). Outside version-1 corridors it
+    is inflated by route_heuristic_weight too (default 1.5): over a bend's
+    diagonal runs the holonomic bound loses up to ~7% per metre (its chain
+    edges lose a cell sideways per hop), and the admissible search floods the
+    drift's lateral, heading and reverse cells on the way (mine-curve:
+    10975 expansions and 117 s at 1.0; 125 expansions and 0.9 s at 1.5).
 
     Outcomes: invalid_query when start or goal breaks the heading limit or
     collides (exact check); failed at once when either is blocked only under
@@ -311,6 +316,8 @@ class HybridAStar(Planner):
         heuristic_weight: factor on the heuristic (default 1.0; 1.05 cuts
             the lab queries' expansions about fivefold for paths <= 1 %
             longer).
+        route_heuristic_weight: a further factor outside version-1
+            corridors (default 1.5; 1.0 keeps the search admissible there).
         holonomic: use the holonomic bound in the heuristic (default true).
         holonomic_hop: edge span in cells of the holonomic bound (default 6).
         path_spacing_wb: spacing of the returned poses along an arc (default
@@ -345,6 +352,7 @@ class HybridAStar(Planner):
         shot_every: int = 5
         shot_near_wb: float = 3.0
         heuristic_weight: float = 1.0
+        route_heuristic_weight: float = 1.5
         holonomic: bool = True
         holonomic_hop: int = 6
         path_spacing_wb: float = 0.01
@@ -384,8 +392,9 @@ class HybridAStar(Planner):
                     return f"{name} must be >= 0 (got {getattr(self, name)})"
             if self.shot_every < 1:
                 return f"shot_every must be >= 1 (got {self.shot_every})"
-            if self.heuristic_weight < 1:
-                return f"heuristic_weight must be >= 1 (got {self.heuristic_weight})"
+            for name in ("heuristic_weight", "route_heuristic_weight"):
+                if getattr(self, name) < 1:
+                    return f"{name} must be >= 1 (got {getattr(self, name)})"
             if self.holonomic_hop < 2:
                 return f"holonomic_hop must be >= 2 (got {self.holonomic_hop})"
             if self.path_spacing_wb > self.step_wb:
@@ -583,6 +592,9 @@ class _HybridSearch:
         self.machine_length = scene.footprint.length
         self.switch_cost = p.switch_penalty_wb * wb
         self.shot_max = p.shot_max_wb * wb if p.shot_max_wb > 0 else math.inf
+        self.weight = p.heuristic_weight * (
+            1.0 if isinstance(area, _CorridorArea) else p.route_heuristic_weight
+        )
         self.rs = steering_curves(self.radius, self.goal, area.extent, motion.reverse)
         self.prims = Primitives.build(
             self.radius, p.steer_levels, self.step, self.spacing, reverse=motion.reverse
@@ -683,7 +695,7 @@ class _HybridSearch:
         d_rs, h0 = self.heuristic(self.start)
         self.nodes = [_Node(self.start, 0.0, -1, 0.0, np.zeros((0, 3)), d_rs)]
         self.best_g = {self.key(self.start, 0.0): 0.0}
-        self.heap = [(p.heuristic_weight * h0, h0, 0, 0)]
+        self.heap = [(self.weight * h0, h0, 0, 0)]
         while self.heap:
             if deadline.expired():
                 return Status.TIMEOUT, None, f"time budget spent after {st.expansions} expansions"
@@ -736,8 +748,6 @@ class _HybridSearch:
             if self.at_goal(end[None, :])[0]:
                 self.st.extra["path_cost"] = g
                 return len(self.nodes) - 1
-            heapq.heappush(
-                self.heap, (g + p.heuristic_weight * h, h, self.seq, len(self.nodes) - 1)
-            )
+            heapq.heappush(self.heap, (g + self.weight * h, h, self.seq, len(self.nodes) - 1))
             self.seq += 1
         return None
