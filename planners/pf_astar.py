@@ -116,10 +116,10 @@ class _LatticePlanner(Planner):
         stats["search_time_s"] = time.perf_counter() - t0
         if outcome.waypoints is None:
             stats["collision_checks"] = checker.checks
-            status = Status.TIMEOUT if outcome.timed_out else Status.FAILED
-            return PlanResult(
-                status, None, stats, "no lattice path" if not outcome.timed_out else ""
-            )
+            if outcome.timed_out:
+                message = f"time budget spent after {outcome.expansions} expansions"
+                return PlanResult(Status.TIMEOUT, None, stats, message)
+            return PlanResult(Status.FAILED, None, stats, "no lattice path")
         t1 = time.perf_counter()
         corners: list[Corner] = []
         if self._smooth():
