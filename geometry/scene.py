@@ -23,7 +23,7 @@ from tunnelbench.geometry.occupancy import OccupancyGrid
 from tunnelbench.geometry.predictor import Predictor
 from tunnelbench.geometry.shapes import Obstacle
 from tunnelbench.geometry.solids import SolidModel
-from tunnelbench.geometry.tunnel import TunnelMap, fillet
+from tunnelbench.geometry.tunnel import CornerError, TunnelMap, fillet
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,14 @@ class Drift:
     bend_radius: float = 0.0
 
     def filleted(self, tolerance: float) -> np.ndarray:
-        return fillet(np.asarray(self.centreline, dtype=float), self.bend_radius, tolerance)
+        try:
+            return fillet(np.asarray(self.centreline, dtype=float), self.bend_radius, tolerance)
+        except CornerError as exc:
+            raise ValueError(
+                f"bend_radius {self.bend_radius:g} does not fit the corner at point "
+                f"{exc.index} of drift {self.name!r} (needs {exc.needs / 2:.3g} m of each "
+                f"adjacent segment, has {exc.beside / 2:.3g})"
+            ) from None
 
 
 @dataclass(frozen=True)

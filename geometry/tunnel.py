@@ -517,16 +517,50 @@ def wall_slabs(region: shapely.Geometry, thickness: float, max_len: float) -> li
     return slabs
 
 
-def fillet(points: np.ndarray, radius: float, tolerance: float) -> np.ndarray:
-    """A polyline with every corner rounded by an arc of radius (chord error <= tolerance).
+class CornerError(ValueError):
+    """A corner that an arc of the radius does not fit: its index, point, turn
+    (rad), the length beside it (the shorter adjacent segment) and the length the
+    arc's two tangents need."""
 
-    Raises ValueError naming the corner when an arc does not fit: its tangent
-    length R tan(turn / 2) must not exceed half of either adjacent segment.
+    def __init__(self, index: int, point: np.ndarray, turn: float, beside: float, needs: float):
+        super().__init__(
+            f"an arc does not fit the corner at point {index}: it needs {needs / 2:.3g} m of "
+            f"each adjacent segment, has {beside / 2:.3g}"
+        )
+        self.index, self.point, self.turn, self.beside, self.needs = (
+            index,
+            point,
+            turn,
+            beside,
+            needs,
+        )
+
+
+def fillet(
+    points: np.ndarray,
+    radius: float,
+    tolerance: float | None = None,
+    *,
+    spacing: float | None = None,
+    min_turn: float = 1e-12,
+) -> np.ndarray:
+    """A polyline with every corner that turns by more than min_turn rounded by an
+    arc of radius, tangent to both segments.
+
+    The arc's points are `spacing` metres apart along it, or close enough for a
+    chord error of at most `tolerance`. Raises CornerError when an arc does not
+    fit: its tangent length R tan(turn / 2) must not exceed half of either
+    adjacent segment.
     """
     p = np.asarray(points, dtype=float)
     if radius <= 0 or len(p) < 3:
         return p
-    step = 2 * math.acos(max(-1.0, 1 - tolerance / radius)) if tolerance < radius else math.pi / 8
+    if spacing is not None:
+        step = spacing / radius
+    elif tolerance is not None and tolerance < radius:
+        step = 2 * math.acos(max(-1.0, 1 - tolerance / radius))
+    else:
+        step = math.pi / 8
     out = [p[0]]
     for i in range(1, len(p) - 1):
         a, b, c = p[i - 1], p[i], p[i + 1]
@@ -534,19 +568,14 @@ def fillet(points: np.ndarray, radius: float, tolerance: float) -> np.ndarray:
         lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
         u, v = u / lu, v / lv
         turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
-        if abs(turn) < 1e-12:
+        if abs(turn) <= min_turn:
             out.append(b)
             continue
         tangent = radius * math.tan(abs(turn) / 2)
-        if tangent > lu / 2 + 1e-9 or tangent > lv / 2 + 1e-9:
-            raise ValueError(
-                f"bend_radius {radius:g} does not fit the corner at point {i} "
-                f"(needs {tangent:.3g} m of each adjacent segment, has "
-                f"{min(lu, lv) / 2:.3g})"
-            )
+        if tangent > min(lu, lv) / 2 + 1e-9:
+            raise CornerError(i, b, turn, min(lu, lv), 2 * tangent)
         start = b - u * tangent
-        normal = np.array([-u[1], u[0]]) * math.copysign(1.0, turn)
-        centre = start + normal * radius
+        centre = start + np.array([-u[1], u[0]]) * math.copysign(radius, turn)
         n = max(2, math.ceil(abs(turn) / step) + 1)
         a0 = math.atan2(*(start - centre)[::-1])
         angles = a0 + np.linspace(0.0, turn, n)

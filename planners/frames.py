@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tunnelbench.geometry import motion_heading, wrap
+from tunnelbench.geometry.tunnel import CornerError, fillet
 
 
 class FrameError(ValueError):
@@ -155,28 +156,12 @@ def round_corners(pts: np.ndarray, radius: float, sharp_turn: float, spacing: fl
 
     Raises FrameError when an arc needs more than half of an adjacent segment.
     """
-    out = [pts[0]]
-    for i in range(1, len(pts) - 1):
-        a, b, c = pts[i - 1], pts[i], pts[i + 1]
-        u, v = b - a, c - b
-        lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
-        u, v = u / lu, v / lv
-        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
-        if abs(turn) <= sharp_turn:
-            out.append(b)
-            continue
-        tangent = radius * math.tan(abs(turn) / 2)
-        if tangent > min(lu, lv) / 2 + 1e-9:
-            raise FrameError(
-                f"the route turns {math.degrees(abs(turn)):.0f} deg at ({b[0]:.1f}, {b[1]:.1f}) "
-                f"with {min(lu, lv):.3g} m of drift beside the turn; rounding it with radius "
-                f"{radius:.3g} m needs {2 * tangent:.3g} m"
-            )
-        start = b - u * tangent
-        centre = start + np.array([-u[1], u[0]]) * math.copysign(radius, turn)
-        n = max(2, math.ceil(abs(turn) * radius / spacing) + 1)
-        a0 = math.atan2(*(start - centre)[::-1])
-        angles = a0 + np.linspace(0.0, turn, n)
-        out.extend(centre + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
-    out.append(pts[-1])
-    return np.array(out)
+    try:
+        return fillet(pts, radius, spacing=spacing, min_turn=sharp_turn)
+    except CornerError as exc:
+        b = exc.point
+        raise FrameError(
+            f"the route turns {math.degrees(abs(exc.turn)):.0f} deg at ({b[0]:.1f}, {b[1]:.1f}) "
+            f"with {exc.beside:.3g} m of drift beside the turn; rounding it with radius "
+            f"{radius:.3g} m needs {exc.needs:.3g} m"
+        ) from None
