@@ -158,6 +158,8 @@ _RAY_TOL = 1e-9  # relative tolerance of "on a shortest start-goal path" (AORRTC
 _LATERAL = 10.0  # default lateral_scale x tan(theta_max)
 _MAX_REPEATS = 1000  # the same motion asked this often in a row is refused (AORRTC's loop)
 _ON_SEGMENT = 1e-9  # relative tolerance of "lies on an accepted motion's segment"
+_FIRST_CHUNK = 64  # first clearance samples of a long motion measured this many at a time
+_COARSE_LIMIT_M = 1.0  # spacing (outline motion, m) of the heading limit's first test
 
 
 # ----- the process-wide OMPL seed ---------------------------------------------
@@ -767,7 +769,9 @@ class EdgeChecks:
         """
         n = max(1, math.ceil(k * length / self.spacing))
         s = np.linspace(0.0, length, n + 1)
-        c = self.clearances(poses_at(s))
+        c = self._first_clearances(poses_at, s)
+        if c is None:
+            return False
         for _ in range(_MAX_ROUNDS):
             if (c < 2 * self.margin).any():
                 return False
@@ -780,6 +784,26 @@ class EdgeChecks:
             s = np.concatenate([s, mid])[order]
             c = np.concatenate([c, cm])[order]
         return False
+
+    def _first_clearances(
+        self, poses_at: Callable[[np.ndarray], np.ndarray], s: np.ndarray
+    ) -> np.ndarray | None:
+        """Clearances at the first samples s of a motion, or None as soon as one is
+        below twice the margin (the motion is then blocked whatever the rest reads).
+
+        A long motion (a real tunnel's chart spans hundreds of metres) is measured
+        in chunks from its start, so that a blocked one stops at its first
+        blocked chunk; a short one in one batched query, as before.
+        """
+        if len(s) <= _FIRST_CHUNK:
+            return self.clearances(poses_at(s))
+        out = []
+        for i in range(0, len(s), _FIRST_CHUNK):
+            c = self.clearances(poses_at(s[i : i + _FIRST_CHUNK]))
+            if (c < 2 * self.margin).any():
+                return None
+            out.append(c)
+        return np.concatenate(out)
 
     def polyline_free(self, poses: np.ndarray) -> bool:
         """Whether the motion along poses (linear interpolation) is free.
@@ -814,43 +838,60 @@ class EdgeChecks:
         self._motions[key] = free
         return free
 
-    def keeps_limit(self, poses: np.ndarray) -> bool:
+    def keeps_limit(self, poses: np.ndarray, coarse: bool = False) -> bool:
         """Whether the motion along poses keeps the heading limit about the local axis
         at every pose of the returned path (the poses densified to dense_step, as
-        _returned_poses does; the validator reads the limit at those poses)."""
+        _returned_poses does; the validator reads the limit at those poses).
+
+        coarse: at the poses and every _COARSE_LIMIT_M along the motion only, a
+        cheap first test before the collision check (the full one follows for
+        the motions that pass it)."""
         offsets = self.offsets
         if offsets is None:
             return True
         if (offsets(poses) > self.theta_max).any():
             return False
-        return not bool(
-            (offsets(densify(poses, self.reach, self.dense_step)) > self.theta_max).any()
-        )
+        step = _COARSE_LIMIT_M if coarse else self.dense_step
+        return not bool((offsets(densify(poses, self.reach, step)) > self.theta_max).any())
 
     def line_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight (linearly interpolated) motion a -> b is free."""
         self.motion_checks += 1
         poses = np.stack([a, b])
-        if not self.keeps_limit(poses):
+        if not self.keeps_limit(poses, coarse=True):
             self.heading_refusals += 1
             return False
-        return self._cached(a, b, lambda: self.polyline_free(poses))
+        return self._limited(a, b, poses)
 
-    def motion_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """The turn-drive-turn poses of a -> b, or None when they break the heading limit."""
+    def motion_poses(self, a: np.ndarray, b: np.ndarray, coarse: bool = False) -> np.ndarray | None:
+        """The turn-drive-turn poses of a -> b, or None when they break the heading
+        limit (coarse: its first test only, see keeps_limit)."""
         if self.offsets is None:
             return turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
         poses = turn_drive_turn_free(a, b, self.reverse, self.still)
-        return poses if poses is not None and self.keeps_limit(poses) else None
+        if poses is None or not self.keeps_limit(poses, coarse=True):
+            return None
+        return poses if coarse or self.keeps_limit(poses) else None
 
     def tracked_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the machine can drive a -> b as turn-drive-turn, free of collision."""
         self.motion_checks += 1
-        poses = self.motion_poses(a, b)
+        poses = self.motion_poses(a, b, coarse=True)
         if poses is None:
             self.heading_refusals += 1
             return False
-        return self._cached(a, b, lambda: self.polyline_free(poses))
+        return self._limited(a, b, poses)
+
+    def _limited(self, a: np.ndarray, b: np.ndarray, poses: np.ndarray) -> bool:
+        """The collision check of the motion along poses (which passed the first
+        test of the heading limit), then in a real tunnel the limit at every pose
+        of the returned path: the dense test runs for free motions only."""
+        if not self._cached(a, b, lambda: self.polyline_free(poses)):
+            return False
+        if self.offsets is not None and not self.keeps_limit(poses):
+            self.heading_refusals += 1
+            return False
+        return True
 
     def curve_free(self, length: float, radius: float, poses_at: Callable) -> bool:
         """Whether a curve of arc length `length` is free and within the heading limit.
