@@ -1,16 +1,24 @@
-"""pf-astar (the paper's improved A*) and weighted-astar (its "before" method).
+"""pf-astar (the paper's improved A*) and weighted-astar (step 1 of the ablation ladder).
 
-Both search the same heading-limited lattice (Sec. 3.3.1, Fig. 8) and reject
-every motion on which the collision predictor exceeds T (Algorithm 2,
+Both search the same heading-limited lattice (Sec. 3.3.1, Fig. 8 right) and
+reject every motion on which the collision predictor exceeds T (Algorithm 2,
 line 12). They differ in what the paper changed:
 
 - pf-astar: f = g + b h + k |theta_c - theta_e|, with b exp(P_U) h in place
   of b h where P_U > P_T (Eq. 13); Bezier smoothing of the corners (Sec. 3.4).
-- weighted-astar: f = g + b h (Eq. 11), no smoothing.
+  Its switches k = 0, exp_risk = false and smooth = false take each of the
+  three away, which gives the ladder's rungs L2 and L3 (bench/report_ladder.py).
+- weighted-astar: f = g + b h (Eq. 11) on the same lattice, no smoothing:
+  the ladder's L1. The paper's own "before" method, weighted A* on the
+  8-connected grid of Fig. 8 (left), is astar-conventional (L0).
 
 The machine's heading is the direction of its motion (reversed when it drives
 backwards), so a lattice path turns in place at its waypoints; a smoothed
 path turns along its curves instead.
+
+b defaults to 2.0 for both (the b sweep of docs/paper-readings.md section 6:
+the fewest expansions whose median lengths stay within 0.5 % of b = 1's), so
+that the ladder's rungs share it and each adds one thing.
 """
 
 from __future__ import annotations
@@ -106,7 +114,7 @@ class _LatticePlanner(Planner):
             return PlanResult(Status.FAILED, None, stats, message)
         try:
             geo = _lattice(problem, p)
-        except _NoLattice as exc:
+        except NoLattice as exc:
             stats["collision_checks"] = checker.checks
             return PlanResult(Status.FAILED, None, stats, str(exc))
         check = self._check_step(problem)
@@ -174,8 +182,9 @@ class _LatticePlanner(Planner):
 
 
 # ----- where the lattice lies: a corridor's straight lattice, or a route frame ------
-class _NoLattice(Exception):
-    """The query has no lattice: its message says why (a failed plan, not an error)."""
+class NoLattice(Exception):
+    """The query has no lattice (or grid): its message says why (a failed plan, not an
+    error)."""
 
 
 @dataclass
@@ -291,6 +300,94 @@ class _StraightLattice:
         return path
 
 
+@dataclass(frozen=True)
+class RouteSetup:
+    """A query's route frame (planners/frames.py) and where its start and goal lie
+    in it: direction is +1 when the machine faces along the route's travel and -1
+    when it faces against it (it reverses), width the route's narrowest drift."""
+
+    frame: RouteFrame
+    direction: float
+    width: float
+    s0: float
+    l0: float
+    sg: float
+    lg: float
+
+
+def route_setup(
+    problem: Problem,
+    corner_radius_frac: float,
+    sharp_turn_deg: float,
+    search: str = "lattice",
+    reverse: bool = True,
+) -> RouteSetup:
+    """The frame along the route from start to goal (TunnelMap.route), its corners
+    sharper than sharp_turn_deg rounded by arcs of corner_radius_frac x the drift
+    width; shared by the lattice planners and astar-conventional's grid.
+
+    Raises NoLattice (its message names the search) when the route leaves the
+    map, a corner cannot be rounded, the goal does not lie ahead along the route,
+    the machine faces against the route and reverse is false, or the goal faces
+    the other way.
+    """
+    scene = problem.scene
+    sth = problem.start[2]
+    goal = problem.goal_pose
+    try:
+        route = scene.map.route(problem.start_pose[:2], goal[:2])
+    except ValueError as exc:
+        raise NoLattice(str(exc)) from None
+    width = min(scene.map.axes[a].width for a in route.axes)
+    line = route.line
+    first = line[min(1, len(line) - 1)] - line[0]
+    toward = float(motion_heading(first)) if np.hypot(*first) > 0 else sth
+    direction = 1.0 if abs(float(wrap(sth - toward))) <= math.pi / 2 else -1.0
+    leaves = "query leaves its drift: " if len(route.axes) > 1 else f"no {search} frame: "
+    try:
+        frame = RouteFrame.build(
+            line,
+            direction,
+            corner_radius_frac * width,
+            math.radians(sharp_turn_deg),
+            width / 2,
+            0.02 * width,
+        )
+    except FrameError as exc:
+        raise NoLattice(leaves + str(exc)) from None
+    turns = round((sth - float(frame.facing_heading(np.array([0.0]))[0])) / math.tau)
+    if turns:
+        frame = dataclasses.replace(frame, psi=frame.psi + turns * math.tau)
+    s0, l0 = frame.coordinates(problem.start_pose[:2], 0.0)
+    sg, lg = frame.coordinates(goal[:2], frame.length)
+    _check_facing(frame, direction, sg - s0, float(goal[2]), sg, search, reverse)
+    return RouteSetup(frame, direction, width, s0, l0, sg, lg)
+
+
+def _check_facing(
+    frame: RouteFrame,
+    direction: float,
+    span: float,
+    goal_heading: float,
+    sg: float,
+    search: str,
+    reverse: bool,
+) -> None:
+    if span <= 1e-9:
+        raise NoLattice("the goal does not lie ahead of the start along the route")
+    if direction < 0 and not reverse:
+        raise NoLattice(
+            "the machine faces against the route and the motion model forbids "
+            f"reversing; the {search} keeps the machine's facing and cannot turn it round"
+        )
+    off = abs(float(frame.relative_heading(goal_heading, sg)))
+    if off > math.pi / 2:
+        raise NoLattice(
+            f"the goal faces the other way along the route; the {search} keeps the "
+            "machine's facing and cannot turn it round"
+        )
+
+
 class _RouteLattice:
     """The lattice along a route frame (planners/frames.py): node (i, j) lies at
     s = s0 + j step, l = l0 + i lateral; every step is a straight chord in world
@@ -302,54 +399,18 @@ class _RouteLattice:
         self.scene, self.theta_max = scene, problem.theta_max
         self.goal = problem.goal_pose
         self.sth = problem.start[2]
-        try:
-            route = scene.map.route(problem.start_pose[:2], self.goal[:2])
-        except ValueError as exc:
-            raise _NoLattice(str(exc)) from None
-        self.width = min(scene.map.axes[a].width for a in route.axes)
+        reverse = problem.motion.reverse
+        setup = route_setup(
+            problem, params.corner_radius_frac, params.sharp_turn_deg, "lattice", reverse
+        )
+        self.frame, self.direction, self.width = setup.frame, setup.direction, setup.width
         self.half = self.width / 2
-        line = route.line
-        first = line[min(1, len(line) - 1)] - line[0]
-        toward = float(motion_heading(first)) if np.hypot(*first) > 0 else self.sth
-        self.direction = 1.0 if abs(float(wrap(self.sth - toward))) <= math.pi / 2 else -1.0
-        leaves = "query leaves its drift: " if len(route.axes) > 1 else "no lattice frame: "
-        try:
-            self.frame = RouteFrame.build(
-                line,
-                self.direction,
-                params.corner_radius_frac * self.width,
-                math.radians(params.sharp_turn_deg),
-                self.half,
-                0.02 * self.width,
-            )
-        except FrameError as exc:
-            raise _NoLattice(leaves + str(exc)) from None
-        turns = round((self.sth - float(self.frame.facing_heading(np.array([0.0]))[0])) / math.tau)
-        if turns:
-            self.frame = dataclasses.replace(self.frame, psi=self.frame.psi + turns * math.tau)
-        self.s0, self.l0 = self.frame.coordinates(problem.start_pose[:2], 0.0)
-        self.sg, self.lg = self.frame.coordinates(self.goal[:2], self.frame.length)
+        self.s0, self.l0, self.sg, self.lg = setup.s0, setup.l0, setup.sg, setup.lg
         self.span = self.sg - self.s0
-        self._check_facing(problem)
         self.start_heading = float(self.frame.relative_heading(self.sth, self.s0))
         self.goal_heading = float(self.frame.relative_heading(self.goal[2], self.sg))
         # Node (0, 0) is the start itself.
         self.xy: dict[tuple[int, int], tuple[float, float]] = {(0, 0): problem.start[:2]}
-
-    def _check_facing(self, problem: Problem) -> None:
-        if self.span <= 1e-9:
-            raise _NoLattice("the goal does not lie ahead of the start along the route")
-        if self.direction < 0 and not problem.motion.reverse:
-            raise _NoLattice(
-                "the machine faces against the route and the motion model forbids "
-                "reversing; the lattice keeps the machine's facing and cannot turn it round"
-            )
-        off = abs(float(self.frame.relative_heading(self.goal[2], self.sg)))
-        if off > math.pi / 2:
-            raise _NoLattice(
-                "the goal faces the other way along the route; the lattice keeps the "
-                "machine's facing and cannot turn it round"
-            )
 
     def setup(self, step: float, lateral: float, n: int, reach: float, check: float) -> None:
         self.step, self.lateral, self.reach, self.check = step, lateral, reach, check
@@ -656,12 +717,13 @@ def _assemble(
 
 @dataclass(frozen=True)
 class LatticeParams:
-    """Hyperparameters of the lattice search shared by pf-astar and weighted-astar."""
+    """Hyperparameters of the lattice search shared by pf-astar and weighted-astar
+    (b: the weight of Eq. 11 and Eq. 13, 2.0 from the b sweep)."""
 
     step_m: float = 0.0
     step_frac: float = 1 / 6
     subdivisions: int = 5
-    b: float = 1.0
+    b: float = 2.0
     collision: str = "predictor"
     check_step_m: float = 0.0
     check_frac: float = 0.05
@@ -723,29 +785,38 @@ class PFAStar(_LatticePlanner):
     breaks the limit or slips. The lattice turns in place at its nodes: a
     motion model without pivots is refused.
 
+    The ladder (bench/report_ladder.py) takes the paper's additions away one
+    at a time: exp_risk = false and smooth = false is ladder-2-posture (L2),
+    smooth = false alone is ladder-3-exp-risk (L3: pf-astar's raw lattice
+    path), pf-astar itself is L4; with k = 0 as well it is weighted-astar
+    (L1). All share b.
+
     Parameters (defaults): step_m (0: step_frac x the route's narrowest
-    drift width), step_frac (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m passage), subdivisions
-    (5), b (1.0), k (0.1), collision ("predictor"; or "exact", "grid"),
-    check_step_m (0: check_frac x W_b; the most any outline point moves
-    between two checked poses), check_frac (0.05: under the predictor's
-    margin at T = 0.9 in both bundled scenarios, so the motions between
-    checked poses are exactly free too), connect_steps (1.5: how far the
-    final connection may reach), end_units (1.0: the first and the final
-    step shift by at most this many lateral units, keeping the turns in
-    place at the start and goal gentle), fit_rows (true: shorten the step so
-    the goal lies on a row), heading_states (false: states are lattice nodes
-    as in Algorithm 2; true: also the entering step, a complete search),
-    corner_radius_frac (0.6: 3.6 m in a 6 m drift, above the lateral
-    half-width so the frame's lines never cross), sharp_turn_deg (10: the
-    finely sampled arcs of bends turn less per vertex and are followed as
-    they are), smooth (true), min_turn_rad (1e-6: smaller direction changes
-    are not corners), corner_reach (0.5: a curve may use this fraction of
-    each leg).
+    drift width), step_frac (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m
+    passage), subdivisions (5), b (2.0: the b sweep, docs/paper-readings.md
+    section 6), k (0.1; 0 drops the posture term), exp_risk (true; false
+    drops the exp(P_U) segment of Eq. 13), collision ("predictor"; or
+    "exact", "grid"), check_step_m (0: check_frac x W_b; the most any
+    outline point moves between two checked poses), check_frac (0.05: under
+    the predictor's margin at T = 0.9 in both bundled scenarios, so the
+    motions between checked poses are exactly free too), connect_steps (1.5:
+    how far the final connection may reach), end_units (1.0: the first and
+    the final step shift by at most this many lateral units, keeping the
+    turns in place at the start and goal gentle), fit_rows (true: shorten
+    the step so the goal lies on a row), heading_states (false: states are
+    lattice nodes as in Algorithm 2; true: also the entering step, a
+    complete search), corner_radius_frac (0.6: 3.6 m in a 6 m drift, above
+    the lateral half-width so the frame's lines never cross), sharp_turn_deg
+    (10: the finely sampled arcs of bends turn less per vertex and are
+    followed as they are), smooth (true), min_turn_rad (1e-6: smaller
+    direction changes are not corners), corner_reach (0.5: a curve may use
+    this fraction of each leg).
     """
 
     @dataclass(frozen=True)
     class Params(LatticeParams):
         k: float = 0.1
+        exp_risk: bool = True
         smooth: bool = True
         min_turn_rad: float = 1e-6
         corner_reach: float = 0.5
@@ -763,7 +834,7 @@ class PFAStar(_LatticePlanner):
     def _settings(self, problem: Problem) -> _Evaluation:
         # P_T is a reading of the paper: it comes from the scenario's [field].
         p = self.params
-        return _Evaluation(b=p.b, k=p.k, risk_heuristic=True, P_T=problem.scene.field.P_T)
+        return _Evaluation(b=p.b, k=p.k, risk_heuristic=p.exp_risk, P_T=problem.scene.field.P_T)
 
     def _smooth(self) -> bool:
         return self.params.smooth
@@ -771,18 +842,22 @@ class PFAStar(_LatticePlanner):
 
 @register("weighted-astar")
 class WeightedAStar(_LatticePlanner):
-    """The paper's "before" method: weighted A* (Eq. 11) on the same lattice, no smoothing.
+    """Step 1 of the ladder: weighted A* (Eq. 11) on pf-astar's heading-limited lattice.
 
-    An ablation of pf-astar: the same heading-limited neighbourhood and the
-    predictor as a hard test (a motion with risk > T is rejected), but
-    f = g + b h, without the heading term, the exp(P_U) heuristic or the
-    smoothing. Why not an 8-connected grid: a 45 degree step breaks the 20
-    degree heading limit, and the T collides at 45 degrees in the 6 m
-    tunnel; the paper's "before" max turns of 0.15-0.18 rad are lattice
-    corners, not 45 degree steps.
+    The paper's first change alone: the heading-limited neighbourhood of Fig.
+    8 (right), with the predictor as the hard test (a motion with risk > T is
+    rejected) and f = g + b h, without the posture term k |theta_c -
+    theta_e|, without the exp(P_U) segment of the heuristic (Eq. 13) and
+    without smoothing. It is pf-astar with k = 0, exp_risk = false and smooth
+    = false, and the same b: their paths, expansions and collision checks are
+    identical. The paper's "before" method is astar-conventional (the same
+    Eq. 11 on the 8-connected grid of Fig. 8, left), L0 of the ladder.
+
+    b is a real weight: 2.0 by default, picked with the bench (the b sweep in
+    docs/paper-readings.md, section 6); b = 1 is plain A*.
 
     Parameters (defaults): step_m (0: step_frac x the route's narrowest
-    drift width), step_frac (1/6), subdivisions (5), b (1.0), collision
+    drift width), step_frac (1/6), subdivisions (5), b (2.0), collision
     ("predictor"; or "exact", "grid"), check_step_m (0: check_frac x W_b),
     check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
     (true), heading_states (false), corner_radius_frac (0.6), sharp_turn_deg

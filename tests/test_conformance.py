@@ -40,6 +40,11 @@ KNOWN_EXCEPTIONS = {
     "the tolerance is 1 cm",
     ("ompl-control-kpiece", "lab"): "lands near the goal, not on it: 0.9-3.5 cm off or short "
     "of the obstacles, the tolerance is 1 mm",
+    # The paper's "before" keeps heading 0 on its 0.1 m grid, anchored at S1 (x = 0.07 +
+    # 0.1 k): at y = 0.45, between obstacles A and B, the predictor blocks all six columns
+    # (measured). S2's grid, 5 cm over, passes; so does a 5 cm step from S1.
+    ("astar-conventional", "lab"): "its 0.1 m grid from S1 has no free node between "
+    "obstacles A and B at heading 0",
 }
 
 

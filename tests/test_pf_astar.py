@@ -1,7 +1,10 @@
-"""pf-astar (the paper's planner) and weighted-astar (its "before"), and the smoothing."""
+"""pf-astar (the paper's planner), weighted-astar (ladder step 1), the ladder's switches, and
+the smoothing."""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 
 import numpy as np
@@ -9,8 +12,9 @@ import pytest
 import shapely
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner
+from tunnelbench.bench.scenario import load_scenario_variants
 from tunnelbench.geometry.metrics import motion_heading
-from tunnelbench.planners.base import PlannerError, Status
+from tunnelbench.planners.base import PlannerError, Status, make
 from tunnelbench.planners.smoothing import bezier, bezier_tangent, plan_corners, sample_corner
 
 FREE_QUERIES = ["D1->O1", "O1->M", "M->O2", "O2->M", "M->O1", "O1->D2"]
@@ -240,3 +244,148 @@ def test_goal_behind_without_reversing_fails_at_once(roadheader, planner):
     forward = build_problem(roadheader, roadheader.query("M->O2"), 5.0, 0)
     result = make_planner(planner, {}).plan(dataclasses.replace(forward, scene=scene))
     assert result.status is Status.SOLVED
+
+
+# ----- version-1 corridors: the paths of before the ladder ---------------------------
+# sha256 over every query of the file (each sweep variant in order): the status, then the
+# path's float64 bytes, planned with b = 1.0, the default until the b sweep set 2.0.
+# Recorded from the code before astar-conventional and the ladder switches landed.
+BEFORE_THE_LADDER = {
+    ("paper-obstacle-free", "pf-astar", False): (
+        "198f42d8711c106292bca00d92d2fd98f0b0708b22ac2136fddf19805c222cdf"
+    ),
+    ("paper-obstacle-free", "weighted-astar", False): (
+        "78e0c01d7684a2ed6490354807abf7c9036cb5fe7a3c9792c716ce453330f304"
+    ),
+    ("paper-obstacle-free", "pf-astar", True): (
+        "d6025a7eee1abfad1e38caadcf6609cda911f7375025b8247b7dff188411260c"
+    ),
+    ("paper-obstacles", "pf-astar", False): (
+        "49f352dd1c6404b95c96e953a385a69dde74ec4bef81800f91a6c3af18a4308a"
+    ),
+    ("paper-obstacles", "weighted-astar", False): (
+        "456dd051071638faa192ed24a697474f8bb700750193917d3780f36fec201d4b"
+    ),
+    ("paper-obstacles", "pf-astar", True): (
+        "bde5ce2b122139d32fe9a1ecd3b867d3c6772731cd0cb17d37c4d6134e9fcee5"
+    ),
+    ("narrowing", "pf-astar", False): (
+        "e8147924e0bed54760ab1b418015923620b6b5165cd7c131e099e7ccaac978ed"
+    ),
+    ("narrowing", "weighted-astar", False): (
+        "16a53a10b942bbf143a928d888d8ce1d7366adeb53bb19dd3814dbd2c4e702ea"
+    ),
+    ("narrowing", "pf-astar", True): (
+        "0b62a9a1c5b301b89153c6d0b0199358412475957705b627a84bc1f88effc612"
+    ),
+}
+
+
+@pytest.mark.parametrize(("scenario", "planner", "raw"), list(BEFORE_THE_LADDER))
+def test_version_1_paths_are_those_of_before_the_ladder(scenario, planner, raw):
+    from helpers import SCENARIOS
+
+    params = {"b": 1.0, **({"smooth": False} if raw else {})}
+    digest = hashlib.sha256()
+    for sc in load_scenario_variants(SCENARIOS / f"{scenario}.toml"):
+        for q in sc.queries:
+            result = make(planner, **params).plan(build_problem(sc, q, 30.0, 0))
+            digest.update(str(result.status).encode())
+            if result.path is not None:
+                digest.update(np.ascontiguousarray(result.path, dtype=float).tobytes())
+    assert digest.hexdigest() == BEFORE_THE_LADDER[(scenario, planner, raw)]
+
+
+# ----- the ladder's switches: each takes away one thing and nothing else -------------
+LADDER_QUERIES = [("roadheader", q) for q in FREE_QUERIES] + [("lab", "S1->G"), ("lab", "S2->G")]
+
+
+def _plan_all(request, params_by_name, scene_change=None):
+    out = {}
+    for fixture, query in LADDER_QUERIES:
+        sc = request.getfixturevalue(fixture)
+        problem = build_problem(sc, sc.query(query), 10.0, 0)
+        if scene_change is not None:
+            problem = dataclasses.replace(problem, scene=scene_change(sc.scene))
+        for name, (planner, params) in params_by_name.items():
+            out[(query, name)] = make(planner, **params).plan(problem)
+    return out
+
+
+def test_ladder_1_is_pf_astar_without_its_three_additions(request):
+    """pf-astar with k = 0, exp_risk = false and smooth = false is weighted-astar: the
+    same paths, expansions and collision checks on every paper query."""
+    runs = _plan_all(
+        request,
+        {
+            "L1": ("weighted-astar", {}),
+            "stripped": ("pf-astar", {"k": 0.0, "exp_risk": False, "smooth": False}),
+        },
+    )
+    for _, query in LADDER_QUERIES:
+        a, b = runs[(query, "L1")], runs[(query, "stripped")]
+        assert np.array_equal(a.path, b.path), query
+        for key in ("expansions", "collision_checks", "waypoints"):
+            assert a.stats[key] == b.stats[key], (query, key)
+
+
+def test_the_posture_and_exp_risk_switches_change_the_search(request):
+    """k and the exp(P_U) segment each change the search somewhere (more expansions
+    on M->O2 and the lab queries here), and exp_risk changes nothing where no queued
+    node's P_U can exceed P_T: with P_T = T every node that passes the hard test has
+    P_U <= T."""
+    runs = _plan_all(
+        request,
+        {
+            "L1": ("weighted-astar", {}),
+            "L2": ("pf-astar", {"exp_risk": False, "smooth": False}),
+            "L3": ("pf-astar", {"smooth": False}),
+        },
+    )
+    for lower, upper in (("L1", "L2"), ("L2", "L3")):
+        changed = [
+            q
+            for _, q in LADDER_QUERIES
+            if runs[(q, upper)].stats["expansions"] != runs[(q, lower)].stats["expansions"]
+        ]
+        assert {"M->O2", "S1->G"} <= set(changed), (lower, upper, changed)
+
+    def no_segment(scene):
+        return dataclasses.replace(scene, field=dataclasses.replace(scene.field, P_T=scene.field.T))
+
+    flat = _plan_all(
+        request,
+        {
+            "L2": ("pf-astar", {"exp_risk": False, "smooth": False}),
+            "L3": ("pf-astar", {"smooth": False}),
+        },
+        no_segment,
+    )
+    for _, query in LADDER_QUERIES:
+        a, b = flat[(query, "L2")], flat[(query, "L3")]
+        assert np.array_equal(a.path, b.path), query
+        assert _untimed(a.stats) == _untimed(b.stats), query
+
+
+def _untimed(stats):
+    return {k: v for k, v in stats.items() if not k.endswith("_time_s")}
+
+
+def test_ladder_3_is_pf_astar_without_smoothing(request):
+    """smooth = false returns pf-astar's raw lattice path: the same search (expansions,
+    waypoints), the path turning in place at exactly its waypoints, and the smoothed
+    path leaves it only at the corners it kept."""
+    runs = _plan_all(request, {"L3": ("pf-astar", {"smooth": False}), "L4": ("pf-astar", {})})
+    kept = 0
+    for _, query in LADDER_QUERIES:
+        raw, smooth = runs[(query, "L3")], runs[(query, "L4")]
+        assert raw.stats["expansions"] == smooth.stats["expansions"], query
+        assert raw.stats["waypoints"] == smooth.stats["waypoints"], query
+        assert raw.stats["corners"] == 0 and raw.stats["smoothing_time_s"] == 0.0
+        places = np.unique(np.round(raw.path[:, :2], 12), axis=0)
+        assert len(places) == raw.stats["waypoints"], query
+        assert np.array_equal(raw.path[[0, -1]], smooth.path[[0, -1]])
+        kept += smooth.stats["corners"]
+        if smooth.stats["corners"] == 0:
+            assert np.array_equal(raw.path, smooth.path), query
+    assert kept > 0
