@@ -27,7 +27,7 @@ from tunnelbench.bench.report_paper import PAPER_HEADERS, PIVOT_NOTE
 
 FREE = SCENARIOS / "paper-obstacle-free.toml"
 QUERIES = ("D1->O1", "O1->M")
-VARIANTS = ("grid-astar", "pf-astar", "weighted-astar")
+VARIANTS = ("grid-astar", "pf-astar", "weighted-astar", "astar-conventional")
 REPEATS = 3
 SWEEP = (5.5, 7.0)
 
@@ -75,14 +75,27 @@ RUNS_CSV_COLUMNS = [
     "collision_checks",
 ]
 
-# Medians by design: pf-astar is shorter and smoother than weighted-astar and
-# slower, so the claims check must say "yes", "yes" and "no".
-LENGTH = {"pf-astar": 1.001, "weighted-astar": 1.004, "grid-astar": 1.05}
-TURN = {"pf-astar": 0.02, "weighted-astar": 0.10, "grid-astar": 0.78}
-TIME = {"pf-astar": 0.04, "weighted-astar": 0.01, "grid-astar": 0.03}
+# Medians by design: pf-astar (the paper's "after") is shorter and smoother than
+# astar-conventional (its "before") and slower, but expands fewer nodes, so the claims
+# check must say "yes", "yes", "no" (by max heading change), "no" and "yes".
+LENGTH = {
+    "pf-astar": 1.001,
+    "weighted-astar": 1.004,
+    "grid-astar": 1.05,
+    "astar-conventional": 1.004,
+}
+TURN = {"pf-astar": 0.02, "weighted-astar": 0.10, "grid-astar": 0.78, "astar-conventional": 0.10}
+TIME = {"pf-astar": 0.04, "weighted-astar": 0.01, "grid-astar": 0.03, "astar-conventional": 0.01}
 # pf-astar's small max turn hides its pivots: by max heading change it is not smoother.
-HEADING = {"pf-astar": 0.08, "weighted-astar": 0.07, "grid-astar": 0.78}
-MOTION = {"pf-astar": "machine", "weighted-astar": "machine", "grid-astar": "holonomic"}
+HEADING = {"pf-astar": 0.08, "weighted-astar": 0.07, "grid-astar": 0.78, "astar-conventional": 0.07}
+MOTION = {
+    "pf-astar": "machine",
+    "weighted-astar": "machine",
+    "grid-astar": "holonomic",
+    "astar-conventional": "machine",
+}
+# Hardware-free costs per run (+ the repeat): pf-astar expands fewer nodes.
+EXPANSIONS = {"pf-astar": 40, "weighted-astar": 30, "grid-astar": 100, "astar-conventional": 90}
 
 
 def _path(start, goal, wiggle: float) -> list[list[float]]:
@@ -151,7 +164,10 @@ def _run(sc, q, variant, repeat, status="solved", scenario=None, sweep=None) -> 
         "max_rss_mb": 120.0 + repeat,
         "cpu_s": TIME[variant],
         "message": "",
-        "stats": {"expansions": 100 + repeat, "collision_checks": 5000 + repeat},
+        "stats": {
+            "expansions": EXPANSIONS[variant] + repeat,
+            "collision_checks": 50 * EXPANSIONS[variant] + repeat,
+        },
         "metrics": _metrics(straight, variant, repeat),
         "path": _path(q.start, q.goal, 0.05 * VARIANTS.index(variant)),
         "worker": "testhost:slot0",
@@ -251,7 +267,7 @@ def test_runs_csv_has_exactly_the_columns_and_one_row_per_run(rendered, records)
     assert crashed[0]["expansions"] == ""
     solved = next(r for r in rows if r["variant"] == "pf-astar" and r["status"] == "solved")
     assert float(solved["length_m"]) > float(solved["straight_m"])
-    assert solved["expansions"] in ("100", "101", "102")  # integers stay integers
+    assert solved["expansions"] in ("40", "41", "42")  # integers stay integers
     assert written["runs.csv"] == out / "runs.csv"
 
 
@@ -339,20 +355,59 @@ def test_claims_are_checked_from_the_data(rendered):
     md = (out / "report.md").read_text()
     section = md.split("## The paper's claims over all scenarios", 1)[1].split("\n## ", 1)[0]
     lines = [x for x in section.splitlines() if x.startswith("- ")]
-    length, turn, heading, timing = lines
-    assert "yes: pf-astar is shorter than weighted-astar in each of the 2 queries" in length
+    length, turn, heading, timing, expansions = lines
+    before = "astar-conventional"
+    assert f"yes: pf-astar is shorter than {before} in each of the 2 queries" in length
     assert "negligible" in length  # 1.001 / 1.004 is 0.3% shorter
-    assert f"{LENGTH['pf-astar'] / LENGTH['weighted-astar']:.4f}" in length
+    assert f"{LENGTH['pf-astar'] / LENGTH[before]:.4f}" in length
     assert "yes: pf-astar is smoother" in turn
     # The paper's max turn misses the pivots; max heading change sees them.
     assert (
         "no: pf-astar is not smoother by max heading change (pivots included) than "
-        "weighted-astar in any of the 2 queries" in heading
+        f"{before} in any of the 2 queries" in heading
     )
-    assert f"{HEADING['pf-astar'] / HEADING['weighted-astar']:.4f}" in heading
+    assert f"{HEADING['pf-astar'] / HEADING[before]:.4f}" in heading
     assert "the paper gives no such figure" in heading
-    assert "no: pf-astar is not faster than weighted-astar in any of the 2 queries" in timing
+    assert f"no: pf-astar is not faster than {before} in any of the 2 queries" in timing
     assert "times as high" in timing
+    assert expansions.startswith("- all scenarios, expansions:")
+    assert "L0 of the ladder, the paper's own baseline" in section
+
+
+def test_paper_vs_ours_shows_costs_that_do_not_depend_on_the_hardware(rendered):
+    out, _ = rendered
+    md = (out / "report.md").read_text()
+    rows = _paper_rows(md, "paper-obstacle-free")
+    col = {h: PAPER_HEADERS.index(h) for h in PAPER_HEADERS}
+    assert col["ours time s"] < col["ours expansions"] < col["paper length m"]
+    for cells in rows:
+        variant = "pf-astar" if cells[1] == "after" else "astar-conventional"
+        assert cells[2].startswith(variant)
+        assert cells[col["paper expansions"]] == "not given"
+    section = md.split("### paper-obstacle-free: paper vs ours", 1)[1].split("\n### ", 1)[0]
+    assert "compares machines" in section and "compare algorithms" in section
+    assert "The paper gives no expansions and no collision checks" in section
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=(AssertionError, ValueError),
+    reason="summary.csv carries no expansions or collision_checks medians until "
+    "bench/tables.SUMMARY_METRICS lists them (report_paper reads <name>_median)",
+)
+def test_paper_vs_ours_costs_are_medians_per_valid_run(rendered):
+    out, _ = rendered
+    md = (out / "report.md").read_text()
+    col = {h: PAPER_HEADERS.index(h) for h in PAPER_HEADERS}
+    for cells in _paper_rows(md, "paper-obstacle-free"):
+        variant = "pf-astar" if cells[1] == "after" else "astar-conventional"
+        valid = [EXPANSIONS[variant] + r for r in range(REPEATS)]
+        assert float(cells[col["ours expansions"]]) in {float(np.median(valid)), *valid}
+        assert float(cells[col["ours collision checks"]]) > float(cells[col["ours expansions"]])
+    section = md.split("## The paper's claims over all scenarios", 1)[1].split("\n## ", 1)[0]
+    assert "yes: pf-astar is cheaper (fewer expansions, hardware-free) than astar-conventional" in (
+        section
+    )
 
 
 def test_report_md_names_machine_commit_seed_and_hashes(rendered):
