@@ -54,12 +54,11 @@ from tunnelbench.planners.base import (
     Problem,
     Status,
     check_start_goal,
-    collision_model_problem,
     register,
     reverse_refusal,
 )
 from tunnelbench.planners.frames import RouteFrame
-from tunnelbench.planners.pf_astar import NoLattice, route_setup
+from tunnelbench.planners.pf_astar import NoLattice, route_setup, search_params_problem
 
 HEADING_MODES = ("fixed", "motion")
 # The 8-connected neighbourhood of Fig. 8 (left), as (di lateral, dj along) units.
@@ -364,24 +363,9 @@ class AStarConventional(Planner):
         sharp_turn_deg: float = 10.0
 
         def check(self) -> str:
-            bad = collision_model_problem(self.collision)
-            if bad:
-                return bad
             if self.heading not in HEADING_MODES:
                 return f"heading must be one of {', '.join(HEADING_MODES)} (got {self.heading!r})"
-            if self.step_m < 0 or self.step_frac <= 0:
-                return "step_m must be >= 0 and step_frac > 0"
-            if self.check_step_m < 0 or self.check_frac <= 0:
-                return "check_step_m must be >= 0 and check_frac > 0"
-            if self.b <= 0:
-                return f"b must be > 0 (got {self.b})"
-            if self.connect_steps < 1:
-                return f"connect_steps must be >= 1 (got {self.connect_steps})"
-            if self.corner_radius_frac < 0.55:
-                return f"corner_radius_frac must be >= 0.55 (got {self.corner_radius_frac})"
-            if not 0 < self.sharp_turn_deg < 90:
-                return f"sharp_turn_deg must be in (0, 90) (got {self.sharp_turn_deg})"
-            return ""
+            return search_params_problem(self)
 
     def motion_class(self) -> str:
         return MACHINE if self.params.heading == "motion" else HOLONOMIC

@@ -735,27 +735,37 @@ class LatticeParams:
     sharp_turn_deg: float = 10.0
 
     def check(self) -> str:
-        bad = collision_model_problem(self.collision)
+        bad = search_params_problem(self)
         if bad:
             return bad
         if self.subdivisions < 1:
             return f"subdivisions must be >= 1 (got {self.subdivisions})"
-        if self.step_m < 0 or self.step_frac <= 0:
-            return "step_m must be >= 0 and step_frac > 0"
-        if self.check_step_m < 0 or self.check_frac <= 0:
-            return "check_step_m must be >= 0 and check_frac > 0"
-        if self.b <= 0:
-            return f"b must be > 0 (got {self.b})"
-        if self.connect_steps < 1:
-            return f"connect_steps must be >= 1 (got {self.connect_steps})"
         if self.end_units <= 0:
             return f"end_units must be > 0 (got {self.end_units})"
-        if self.corner_radius_frac < 0.55:
-            # The frame's lines of constant l cross where the radius is under l.
-            return f"corner_radius_frac must be >= 0.55 (got {self.corner_radius_frac})"
-        if not 0 < self.sharp_turn_deg < 90:
-            return f"sharp_turn_deg must be in (0, 90) (got {self.sharp_turn_deg})"
         return ""
+
+
+def search_params_problem(p: Any) -> str:
+    """'' when the parameters that the lattice planners and astar-conventional share
+    (collision, step_m, step_frac, check_step_m, check_frac, b, connect_steps,
+    corner_radius_frac, sharp_turn_deg) are fine, else the message for Params.check()."""
+    bad = collision_model_problem(p.collision)
+    if bad:
+        return bad
+    if p.step_m < 0 or p.step_frac <= 0:
+        return "step_m must be >= 0 and step_frac > 0"
+    if p.check_step_m < 0 or p.check_frac <= 0:
+        return "check_step_m must be >= 0 and check_frac > 0"
+    if p.b <= 0:
+        return f"b must be > 0 (got {p.b})"
+    if p.connect_steps < 1:
+        return f"connect_steps must be >= 1 (got {p.connect_steps})"
+    if p.corner_radius_frac < 0.55:
+        # The frame's lines of constant l cross where the radius is under l.
+        return f"corner_radius_frac must be >= 0.55 (got {p.corner_radius_frac})"
+    if not 0 < p.sharp_turn_deg < 90:
+        return f"sharp_turn_deg must be in (0, 90) (got {p.sharp_turn_deg})"
+    return ""
 
 
 @register("pf-astar")
