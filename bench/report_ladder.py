@@ -186,6 +186,13 @@ def claim_verdicts(table: dict[tuple[str, str], dict[str, RungStats]]) -> list[s
             verdict += " (" + ", ".join(f"{m} {_show(whole[m], _how(m))}" for m in metrics) + ")"
         made = ", ".join(producers) if producers else "no single rung"
         lines.append(f"- **{claim}** ({meaning}): produced by {made}; {verdict}.")
+    base = [row["L0"].drivable for row in table.values() if "L0" in row and row["L0"].answered]
+    if base and np.mean(base) < 1:
+        lines.append(
+            f"- Against L0 these compare with paths the machine cannot drive: only "
+            f"{np.mean(base):.0%} of L0's answered runs are drivable (a grid A* whose poses "
+            "keep one heading slides sideways, so its heading never changes)."
+        )
     return lines
 
 

@@ -83,6 +83,8 @@ _FLOAT_COLUMNS = tuple(
 # Medians (and quartiles) over valid runs in summary.csv.
 SUMMARY_METRICS = (
     "time_s",
+    "expansions",
+    "collision_checks",
     "length_m",
     "max_turn_rad",
     "max_heading_change_rad",

@@ -389,17 +389,13 @@ def test_paper_vs_ours_shows_costs_that_do_not_depend_on_the_hardware(rendered):
     assert "The paper gives no expansions and no collision checks" in section
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=(AssertionError, ValueError),
-    reason="summary.csv carries no expansions or collision_checks medians until "
-    "bench/tables.SUMMARY_METRICS lists them (report_paper reads <name>_median)",
-)
 def test_paper_vs_ours_costs_are_medians_per_valid_run(rendered):
     out, _ = rendered
     md = (out / "report.md").read_text()
     col = {h: PAPER_HEADERS.index(h) for h in PAPER_HEADERS}
-    for cells in _paper_rows(md, "paper-obstacle-free"):
+    rows = [c for c in _paper_rows(md, "paper-obstacle-free") if "(no runs)" not in c[2]]
+    assert len(rows) >= 4
+    for cells in rows:
         variant = "pf-astar" if cells[1] == "after" else "astar-conventional"
         valid = [EXPANSIONS[variant] + r for r in range(REPEATS)]
         assert float(cells[col["ours expansions"]]) in {float(np.median(valid)), *valid}

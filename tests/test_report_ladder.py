@@ -111,13 +111,15 @@ def test_unanswered_runs_do_not_enter_the_medians():
 
 def test_claims_name_the_rungs_that_produce_them_and_check_l4_against_l0():
     lines = claim_verdicts(ladder_table(full()))
-    faster, shorter, smoother = lines
+    faster, shorter, smoother = lines[:3]
     # Only L1 (the neighbourhood) cuts both time and expansions; L2 cuts expansions only.
     assert "**faster**" in faster and "produced by L1;" in faster
     assert "holds against L0 over 2 queries" in faster
     assert "produced by L1;" in shorter and "holds against L0" in shorter
     # L4 smooths max turn but not max heading change (its pivots stay): L3 does both.
     assert "produced by L1, L3;" in smoother
+    # L0 slides in these records: the comparison says so.
+    assert "cannot drive: only 0% of L0's answered runs are drivable" in lines[3]
 
 
 def test_the_section_renders_every_step_and_the_summary():

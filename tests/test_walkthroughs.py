@@ -66,7 +66,10 @@ def test_add_a_scenario(workdir):
     _, runs = read_runs(workdir / "reports" / "my-scenario")
     assert {r["scenario"] for r in runs} == {"my-scenario"}
     assert {r["planner"] for r in runs} == {"pf-astar", "grid-astar"}
-    assert len(runs) == 2 * 2 * 2  # queries x planners x repeats
+    # pf-astar's ablation rungs ([[variants]] of pf-astar in the copied file) run with it.
+    variants = {r["variant"] for r in runs}
+    assert {"pf-astar", "grid-astar", "ladder-2-posture", "ladder-3-exp-risk"} <= variants
+    assert len(runs) == 2 * len(variants) * 2  # queries x variants x repeats
     assert (workdir / "reports" / "my-scenario" / "report.md").exists()
 
 
