@@ -481,8 +481,8 @@ class RouteChart:
     junction stretch (where the centre-line lies in the junction zone, with
     a ramp of half a width on either side) they widen the chart to the
     whole width and to theta_max plus the route's turn there, because the
-    heading limit is lifted in a junction. lower and upper bound c; the
-    chart's image lies within `reach` of the extended centre-line.
+    heading limit is lifted in a junction. lower and upper bound c (they
+    hold the start's and the goal's coordinates).
     """
 
     frame: RouteFrame
@@ -491,7 +491,6 @@ class RouteChart:
     knots: np.ndarray
     lat_gain: np.ndarray
     head_gain: np.ndarray
-    reach: float
     start: tuple[float, float, float]  # chart coordinates of the start and the goal
     goal: tuple[float, float, float]
 
@@ -505,14 +504,6 @@ class RouteChart:
             np.interp(s, self.knots, self.head_gain)
         )
         return (float(xy[0]), float(xy[1]), theta)
-
-    def worlds(self, c: np.ndarray) -> np.ndarray:
-        """world() of many chart coordinates (N, 3)."""
-        c = np.asarray(c, dtype=float).reshape(-1, 3)
-        s = c[:, 1]
-        xy = self.frame.point(s, c[:, 0] * np.interp(s, self.knots, self.lat_gain))
-        theta = self.frame.facing_heading(s) + c[:, 2] * np.interp(s, self.knots, self.head_gain)
-        return np.column_stack([xy, theta])
 
     def coordinates(self, pose: np.ndarray, near_s: float) -> tuple[float, float, float]:
         """Chart coordinates of a world pose whose foot point lies near arc length near_s."""
@@ -565,7 +556,6 @@ def route_chart(problem: Problem) -> RouteChart:
         knots,
         lat_gain,
         head_gain,
-        half,
         (0.0, 0.0, 0.0),
         (0.0, 0.0, 0.0),
     )
@@ -610,7 +600,8 @@ def _junction_gains(
 def _check_chart_ends(
     chart: RouteChart, c_start: tuple[float, ...], c_goal: tuple[float, ...]
 ) -> None:
-    """ChartError when the start or goal lies off the chart or faces the other way."""
+    """ChartError when the start or goal faces the other way along the route (more
+    than 90 degrees off the chart's facing direction at its place)."""
     for name, c in (("start", c_start), ("goal", c_goal)):
         gain = float(np.interp(c[1], chart.knots, chart.head_gain))
         if abs(c[2]) * gain > _QUARTER:
