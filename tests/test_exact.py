@@ -41,8 +41,11 @@ def test_fcl_matches_shapely_hypothesis(lab, u, v, w):
     d, c = scene.clearance(pose)[0], scene.collides(pose)[0]
     if c_true[0]:
         assert d <= 1e-9
-        # FCL may call an exact touch (which hypothesis finds) free; nothing more.
-        assert c or d > -1e-9
+        # FCL may call an exact touch (which hypothesis finds) free, within its
+        # precision: hypothesis found a "free" pose 1.5e-9 m into an obstacle. The
+        # certifier counts clearance under 1e-7 of the machine's length as contact,
+        # so such poses never pass validation.
+        assert c or d > -1e-7 * scene.footprint.length
     else:
         assert not c
         assert d == pytest.approx(d_true[0], abs=1e-4)

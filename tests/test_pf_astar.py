@@ -248,35 +248,48 @@ def test_goal_behind_without_reversing_fails_at_once(roadheader, planner):
 
 # ----- version-1 corridors: the paths of before the ladder ---------------------------
 # sha256 over every query of the file (each sweep variant in order): the status, then the
-# path's float64 bytes, planned with b = 1.0, the default until the b sweep set 2.0.
-# Recorded from the code before astar-conventional and the ladder switches landed.
+# path, planned with b = 1.0, the default until the b sweep set 2.0. Recorded from the
+# code before astar-conventional and the ladder switches landed, as a pair: the float64
+# bytes on the machine that recorded them, and the bytes of the path rounded to 1e-6
+# (m, rad) on a second one. The smoothed paths' last bits differ between the two CPUs
+# (numpy's vectorised sin/cos and sums), the rounded paths do not; the raw lattice paths
+# are bitwise equal on both.
 BEFORE_THE_LADDER = {
     ("paper-obstacle-free", "pf-astar", False): (
-        "198f42d8711c106292bca00d92d2fd98f0b0708b22ac2136fddf19805c222cdf"
+        "198f42d8711c106292bca00d92d2fd98f0b0708b22ac2136fddf19805c222cdf",
+        "f4c028af328f369c9e3bdda881c7e60f858e391354b78c31e744001d287af3f7",
     ),
     ("paper-obstacle-free", "weighted-astar", False): (
-        "78e0c01d7684a2ed6490354807abf7c9036cb5fe7a3c9792c716ce453330f304"
+        "78e0c01d7684a2ed6490354807abf7c9036cb5fe7a3c9792c716ce453330f304",
+        "23f96655669e43ec4345928ee97165bfd51c4422c38704a2e61bf2ec76559bdc",
     ),
     ("paper-obstacle-free", "pf-astar", True): (
-        "d6025a7eee1abfad1e38caadcf6609cda911f7375025b8247b7dff188411260c"
+        "d6025a7eee1abfad1e38caadcf6609cda911f7375025b8247b7dff188411260c",
+        "b6cc57e880fe47aeb25800501f973c050482f0f4c980faba4db18bd143641e59",
     ),
     ("paper-obstacles", "pf-astar", False): (
-        "49f352dd1c6404b95c96e953a385a69dde74ec4bef81800f91a6c3af18a4308a"
+        "49f352dd1c6404b95c96e953a385a69dde74ec4bef81800f91a6c3af18a4308a",
+        "cda2b628ed753bf557f4c59a0e746b2eb94ad3c9e79c572397168d6b9d2e1483",
     ),
     ("paper-obstacles", "weighted-astar", False): (
-        "456dd051071638faa192ed24a697474f8bb700750193917d3780f36fec201d4b"
+        "456dd051071638faa192ed24a697474f8bb700750193917d3780f36fec201d4b",
+        "ca6a5f8b401b34f4a20fb3c49f71b19703cef23b424a06b74bfccb8ffe7a4583",
     ),
     ("paper-obstacles", "pf-astar", True): (
-        "bde5ce2b122139d32fe9a1ecd3b867d3c6772731cd0cb17d37c4d6134e9fcee5"
+        "bde5ce2b122139d32fe9a1ecd3b867d3c6772731cd0cb17d37c4d6134e9fcee5",
+        "c9f8c00868d812d15e1d5add4740a191691f5a3932e870cc3bdc95a93e3cc792",
     ),
     ("narrowing", "pf-astar", False): (
-        "e8147924e0bed54760ab1b418015923620b6b5165cd7c131e099e7ccaac978ed"
+        "e8147924e0bed54760ab1b418015923620b6b5165cd7c131e099e7ccaac978ed",
+        "d33f691fefac843105b08bf2fee2fbb6ec9ab355603235bd3357edeb7af7ff54",
     ),
     ("narrowing", "weighted-astar", False): (
-        "16a53a10b942bbf143a928d888d8ce1d7366adeb53bb19dd3814dbd2c4e702ea"
+        "16a53a10b942bbf143a928d888d8ce1d7366adeb53bb19dd3814dbd2c4e702ea",
+        "b334cbb0a7cd4af9bcd97e51da9f7543d0e50d9eb1a742b6b19c24060bb960bc",
     ),
     ("narrowing", "pf-astar", True): (
-        "0b62a9a1c5b301b89153c6d0b0199358412475957705b627a84bc1f88effc612"
+        "0b62a9a1c5b301b89153c6d0b0199358412475957705b627a84bc1f88effc612",
+        "f459998a6bf2916eff8d9a2b06af66d026b518d3e4669413cdc1c689c06da36c",
     ),
 }
 
@@ -286,14 +299,18 @@ def test_version_1_paths_are_those_of_before_the_ladder(scenario, planner, raw):
     from helpers import SCENARIOS
 
     params = {"b": 1.0, **({"smooth": False} if raw else {})}
-    digest = hashlib.sha256()
+    bitwise, rounded = hashlib.sha256(), hashlib.sha256()
     for sc in load_scenario_variants(SCENARIOS / f"{scenario}.toml"):
         for q in sc.queries:
             result = make(planner, **params).plan(build_problem(sc, q, 30.0, 0))
-            digest.update(str(result.status).encode())
+            for digest in (bitwise, rounded):
+                digest.update(str(result.status).encode())
             if result.path is not None:
-                digest.update(np.ascontiguousarray(result.path, dtype=float).tobytes())
-    assert digest.hexdigest() == BEFORE_THE_LADDER[(scenario, planner, raw)]
+                path = np.ascontiguousarray(result.path, dtype=float)
+                bitwise.update(path.tobytes())
+                rounded.update((np.round(path, 6) + 0.0).tobytes())  # + 0.0: no -0.0
+    expected = BEFORE_THE_LADDER[(scenario, planner, raw)]
+    assert bitwise.hexdigest() == expected[0] or rounded.hexdigest() == expected[1]
 
 
 # ----- the ladder's switches: each takes away one thing and nothing else -------------
