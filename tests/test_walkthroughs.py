@@ -97,3 +97,20 @@ def test_add_a_planner(workdir):
         [sys.executable, "-m", "tunnelbench.bench.cli", "list"], capture_output=True, text=True
     )
     assert "straight-shot" not in res.stdout
+
+
+def test_add_a_real_tunnel_from_an_outline_file(workdir):
+    files, commands = walkthrough("add a real tunnel from an outline file")
+    assert set(files) == {"panel.wkt", "panel.toml"}
+    out = run_in(workdir, files, commands)
+    check = next(o for c, o in zip(commands, out, strict=True) if "tunnelbench check" in c)
+    assert "panel.toml: ok (2 queries)" in check
+    _, runs = read_runs(workdir / "reports" / "panel")
+    assert {r["scenario"] for r in runs} == {"my-panel"}
+    mine = [r for r in runs if r["variant"] in {"pf-astar", "hybrid-astar", "ompl-rrtconnect"}]
+    assert len(mine) == 6  # two queries, three planners, one repeat
+    # the outline is a real tunnel to every planner: each drives both ways, validly
+    assert all(r["status"] == "solved" and r["valid"] for r in mine), [
+        (r["variant"], r["query"], r["message"]) for r in mine if not r["valid"]
+    ]
+    assert (workdir / "reports" / "panel" / "figures" / "paths_my-panel_through.png").exists()
