@@ -350,6 +350,12 @@ def turn_drive_turn(
     if drive is None:
         return None
     psi = drive[0]
+    return _pivot_drive_pivot(a, b, psi)
+
+
+def _pivot_drive_pivot(a: np.ndarray, b: np.ndarray, psi: float) -> np.ndarray:
+    """a, a turned in place to heading psi, b at psi, b: the pivots that turn by
+    nothing are left out."""
     out = [a]
     if abs(a[2] - psi) > _SAME_HEADING:
         out.append(np.array([a[0], a[1], psi]))
@@ -384,13 +390,7 @@ def turn_drive_turn_free(
     worst, psi = best
     if worst >= math.pi:
         return None
-    out = [a]
-    if abs(a[2] - psi) > _SAME_HEADING:
-        out.append(np.array([a[0], a[1], psi]))
-    if abs(b[2] - psi) > _SAME_HEADING:
-        out.append(np.array([b[0], b[1], psi]))
-    out.append(b)
-    return np.stack(out)
+    return _pivot_drive_pivot(a, b, psi)
 
 
 def tracked_path(

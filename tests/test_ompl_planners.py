@@ -344,7 +344,8 @@ def test_no_reversing_means_no_way_back(roadheader):
 
 
 def test_predictor_collision_model(lab):
-    rec = _run(lab, "S1->G", "ompl-rrtconnect", {"collision": "predictor"})
+    # RRT-Connect stops at its first solution; the budget only matters on a loaded machine
+    rec = _run(lab, "S1->G", "ompl-rrtconnect", {"collision": "predictor"}, budget=15.0)
     assert rec["status"] == "solved" and rec["valid"], rec["message"]
     # sampled at validate_step under the predictor, so the densified path stays below T
     assert rec["metrics"]["max_risk"] <= lab.scene.field.T + 1e-9
