@@ -6,6 +6,7 @@ Every user error becomes one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
+import os
 import json
 import sys
 from collections.abc import Sequence
@@ -169,10 +170,40 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def describe_planner(name: str) -> str:
+    """A planner's documentation, its parameters with their defaults, its budget."""
+    import dataclasses
+    import inspect
+
+    from tunnelbench.planners.base import available, make, planner_class, suggest
+
+    known = available()
+    if name not in known:
+        raise UserError(f"list: unknown planner {name!r}{suggest(name, known)}")
+    cls = planner_class(name)
+    planner = make(name)
+    lines = [f"{name} ({cls.__module__}.{cls.__name__})", ""]
+    lines += [inspect.cleandoc(cls.__doc__ or "(no docstring)"), ""]
+    for base in cls.Params.__mro__[:-1]:  # the written docstrings, not the generated ones
+        params_doc = inspect.cleandoc(base.__doc__ or "")
+        if params_doc and not params_doc.startswith(f"{base.__name__}("):
+            lines += [params_doc, ""]
+    lines.append("Parameters (--set key=value, or [planners.NAME] in a scenario):")
+    for field in dataclasses.fields(cls.Params):
+        lines.append(f"  {field.name} = {getattr(planner.params, field.name)!r}")
+    lines.append(f"default budget: {cls.default_budget_s:g} s")
+    lines.append(f"motion class (default parameters): {planner.motion_class()}")
+    lines.append(f"deterministic: {'yes' if cls.deterministic else 'no (seeded)'}")
+    return "\n".join(lines)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from tunnelbench.bench.scenario import ScenarioError, bundled_scenarios, load_scenario
     from tunnelbench.planners.base import available, planner_class
 
+    if args.planner:
+        print(describe_planner(args.planner))
+        return 0
     print("Planners:")
     for name in available():
         print(f"  {name:<22} {planner_class(name).summary()}")
@@ -306,6 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plan)
 
     ls = sub.add_parser("list", help="registered planners and bundled scenarios")
+    ls.add_argument(
+        "planner", nargs="?", metavar="PLANNER", help="describe one planner: its parameters"
+    )
     ls.set_defaults(func=cmd_list)
 
     r = sub.add_parser("run", help="run the benchmark matrix and record every run")
@@ -379,6 +413,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("tunnelbench: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `tunnelbench list pf-astar | head`: the reader has gone
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -130,3 +130,26 @@ def test_list_finds_an_entry_point_planner_without_code_changes(tmp_path):
         timeout=120,
     )
     assert DEMO_PLANNER not in res.stdout
+
+
+@pytest.mark.parametrize("planner", ["pf-astar", "ompl-rrtconnect", "ompl-control-kpiece"])
+def test_list_describes_one_planner(capsys, planner):
+    """`tunnelbench list PLANNER`: its documentation and every parameter with its default."""
+    import dataclasses
+
+    from tunnelbench.planners.base import make, planner_class
+
+    assert main(["list", planner]) == 0
+    out = capsys.readouterr().out
+    defaults = make(planner).params
+    for field in dataclasses.fields(planner_class(planner).Params):
+        assert f"  {field.name} = {getattr(defaults, field.name)!r}\n" in out
+    assert planner_class(planner).summary() in out
+    if planner.startswith("ompl-rrt"):
+        assert "Parameters common to every OMPL planner" in out  # the shared Params' doc
+
+
+def test_list_of_an_unknown_planner_is_one_line(capsys):
+    assert main(["list", "pf-astr"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["list: unknown planner 'pf-astr'; did you mean 'pf-astar'?"]
