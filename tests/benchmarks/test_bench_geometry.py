@@ -1,7 +1,9 @@
 """Throughput of the collision models, measured with pytest-benchmark.
 
 `pytest --benchmark-only tests/benchmarks -k geometry` runs them; plain pytest
-skips them. The predictor must beat exact FCL by at least 10x per pose.
+skips them. The issue "Real tunnels" asks the predictor to beat exact FCL by 10x per
+pose on the mine scenarios; these benchmarks measure the ratio (reports/pytest-benchmark
+and the closing note give it), they do not assert it.
 """
 
 from __future__ import annotations
@@ -17,9 +19,19 @@ from tunnelbench.bench.study import sample_near_poses
 N_POSES = 100_000
 
 
-@pytest.fixture(scope="module", params=["roadheader", "lab"])
+MINE = ["mine-curve", "mine-parked", "mine-junction", "mine-network"]
+
+
+@pytest.fixture(scope="module", params=["roadheader", "lab", *MINE])
 def near_poses(request):
-    sc = request.getfixturevalue(request.param)
+    if request.param in MINE:
+        from helpers import SCENARIOS
+
+        from tunnelbench.bench.scenario import load_scenario_variants
+
+        sc = load_scenario_variants(SCENARIOS / f"{request.param}.toml")[0]
+    else:
+        sc = request.getfixturevalue(request.param)
     poses = sample_near_poses(sc, N_POSES, band=0.2 * sc.scene.footprint.W_b, seed=0)
     assert len(poses) == N_POSES
     return request.param, sc, poses
