@@ -45,6 +45,7 @@ from tunnelbench.bench.report_sections import (
     all_claims_section,
     claims_section,
     clear,
+    draw_deferred,
     failures_section,
     figures_list_section,
     goal_section,
@@ -143,9 +144,13 @@ def render_report(
     md += sweeps_section(ctx)
     md += instances_section(ctx)
     md += failures_section(ctx)
+    # The predictor study times the predictor and FCL: it runs before the figures are
+    # drawn in parallel, on an otherwise idle machine.
     studied = {n: s for n, s in sources.items() if n not in generated}
     md += predictor_section(out_dir, studied, predictor_poses)
+    figures_drawn = draw_deferred(ctx)
     md += ompl_logs_section(ctx)
+    figures_drawn()
     md += figures_list_section(ctx.written)
     md += [f"_Rendered in {time.perf_counter() - t0:.1f} s._", ""]
     report = out_dir / "report.md"

@@ -9,8 +9,10 @@ tested alone.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +40,7 @@ from tunnelbench.bench.report_paper import (
 )
 from tunnelbench.bench.report_sources import ScenarioSource
 from tunnelbench.bench.report_sweeps import (
+    PICKS_PER_QUERY,
     sweep_groups,
     sweep_markdown,
     sweep_picks,
@@ -71,6 +74,7 @@ class ReportContext:
     sources: dict[str, ScenarioSource]
     colours: dict[str, Any] = field(default_factory=dict)
     written: dict[str, Path] = field(default_factory=dict)
+    deferred: list[tuple[Callable[..., Any], tuple[Any, ...]]] = field(default_factory=list)
 
     @property
     def fig_dir(self) -> Path:
@@ -80,6 +84,58 @@ class ReportContext:
         """Note a file written, keyed by its path relative to out_dir."""
         self.written[str(path.relative_to(self.out_dir))] = path
         return path
+
+    def defer(self, draw: Callable[..., Path], *args: Any) -> None:
+        """A figure to draw later, with the others (draw_deferred): draw(*args)."""
+        self.deferred.append((draw, args))
+
+
+# The deferred figures of the report being drawn: forked workers inherit the list
+# and draw their share by index, so that nothing (scenes with FCL objects) is pickled.
+_DEFERRED: list[tuple[Callable[..., Any], tuple[Any, ...]]] = []
+
+
+def _draw_one(index: int) -> None:
+    draw, args = _DEFERRED[index]
+    draw(*args)
+
+
+def draw_deferred(ctx: ReportContext, processes: int | None = None) -> Callable[[], None]:
+    """Start drawing ctx's deferred figures; returns the function that waits for them.
+
+    The figures are independent, and each path figure takes 1-3 s of
+    matplotlib, so they are drawn by up to `processes` forked workers (default:
+    the cores this process may use, at most 4) while the caller writes the
+    sections that need no figure. Where fork is unavailable, or for a single
+    figure, they are drawn here, at once. A figure that fails raises from the
+    returned function, as it would have from the section.
+    """
+    global _DEFERRED
+    jobs, ctx.deferred = ctx.deferred, []
+    if processes is None:
+        processes = min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    try:
+        forking = multiprocessing.get_context("fork") if processes > 1 and len(jobs) > 1 else None
+    except ValueError:
+        forking = None
+    if forking is None:
+        for draw, args in jobs:
+            draw(*args)
+        return lambda: None
+    _DEFERRED = jobs
+    pool = forking.Pool(min(processes, len(jobs)))
+    pending = pool.map_async(_draw_one, range(len(jobs)), chunksize=1)
+
+    def wait() -> None:
+        global _DEFERRED
+        try:
+            pending.get()
+        finally:
+            pool.close()
+            pool.join()
+            _DEFERRED = []
+
+    return wait
 
 
 # ----- small helpers ------------------------------------------------------------
@@ -217,15 +273,8 @@ def scenario_table_section(ctx: ReportContext, name: str) -> list[str]:
     lines += [grouped_metrics_markdown(ctx.summary[ctx.summary["scenario"] == name]), ""]
     runs_here = ctx.frame[ctx.frame["scenario"] == name]
     lines += goal_section(runs_here, goal_tolerances(ctx))
-    box = ctx.keep(
-        figures.box_figure(
-            runs_here,
-            ctx.colours,
-            ctx.fig_dir / f"box_{slug(name)}.png",
-            name,
-            motion_classes(ctx.frame),
-        )
-    )
+    box = ctx.keep(ctx.fig_dir / f"box_{slug(name)}.png")
+    ctx.defer(figures.box_figure, runs_here, ctx.colours, box, name, motion_classes(ctx.frame))
     lines += [f"![time and clearance per variant, {name}](figures/{box.name})", ""]
     return lines
 
@@ -247,7 +296,8 @@ def goal_section(frame: pd.DataFrame, goal_tol: Mapping[str, float | None]) -> l
 
 
 def draw_paths(ctx: ReportContext, name: str, query: Any, sweep: Mapping[str, Any]) -> Path | None:
-    """The path figure of one scenario x query (None when the scene is unavailable)."""
+    """The path figure of one scenario x query (None when the scene is unavailable),
+    deferred: draw_deferred() draws it."""
     from tunnelbench.bench import figures
 
     src = ctx.sources.get(base_name(name, sweep))
@@ -255,14 +305,8 @@ def draw_paths(ctx: ReportContext, name: str, query: Any, sweep: Mapping[str, An
     if scene is None or query is None:
         return None
     here = ctx.frame[(ctx.frame["scenario"] == name) & (ctx.frame["query"] == query.name)]
-    png = figures.path_figure(
-        scene,
-        query,
-        here,
-        ctx.colours,
-        ctx.fig_dir / f"paths_{slug(name)}_{slug(query.name)}.png",
-        f"{name}: {query.name}",
-    )
+    png = ctx.fig_dir / f"paths_{slug(name)}_{slug(query.name)}.png"
+    ctx.defer(figures.path_figure, scene, query, here, ctx.colours, png, f"{name}: {query.name}")
     return ctx.keep(png)
 
 
@@ -353,30 +397,22 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
     from tunnelbench.bench import figures
 
     sub_runs = ctx.frame[ctx.frame["scenario"].isin(names)]
+    harder = sweep_direction(ctx.sources.get(base))
     lines = [f"### {base}: sweep over {key}", "", sweep_markdown(sub_runs), ""]
     lines += [
-        "Where each variant stops finding a valid path, per query:",
+        f"Where each variant stops finding a valid path, per query ({harder} values "
+        "are harder):",
         "",
-        thresholds_markdown(sub_runs, key),
+        thresholds_markdown(sub_runs, key, harder),
         "",
     ]
     lines += goal_section(sub_runs, goal_tolerances(ctx))
-    png = ctx.keep(
-        figures.sweep_figure(
-            sub_runs, key, ctx.colours, ctx.fig_dir / f"sweep_{slug(base)}_{slug(key)}.png", base
-        )
-    )
+    png = ctx.keep(ctx.fig_dir / f"sweep_{slug(base)}_{slug(key)}.png")
+    ctx.defer(figures.sweep_figure, sub_runs, key, ctx.colours, png, base)
     lines += [f"![success and time against {key}](figures/{png.name})", ""]
     if is_length_sweep(key, sub_runs):
-        png = ctx.keep(
-            figures.scaling_figure(
-                sub_runs,
-                key.split(",")[0],
-                ctx.colours,
-                ctx.fig_dir / f"scaling_{slug(base)}_{slug(key)}.png",
-                base,
-            )
-        )
+        png = ctx.keep(ctx.fig_dir / f"scaling_{slug(base)}_{slug(key)}.png")
+        ctx.defer(figures.scaling_figure, sub_runs, key.split(",")[0], ctx.colours, png, base)
         lines += [
             f"Time against {key}, log-log (a length sweep: {LENGTH_SWEEP_RULE}):",
             "",
@@ -393,11 +429,19 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
             links.append(f"[{name} {qname}](figures/{png.name})")
     if links:
         lines += [
-            "Path figures at the smallest and largest value and wherever the set of "
-            "variants with a valid run changes: " + ", ".join(links),
+            "Path figures at the smallest and largest value and where the set of "
+            "variants with a valid run changes most (at most "
+            f"{PICKS_PER_QUERY} per query): " + ", ".join(links),
             "",
         ]
     return lines
+
+
+def sweep_direction(source: Any) -> str:
+    """The scenario file's [sweep] harder ("smaller" when the file is not found)."""
+    data = getattr(source, "data", None) or {}
+    harder = (data.get("sweep") or {}).get("harder", "smaller")
+    return harder if harder in ("smaller", "larger") else "smaller"
 
 
 LENGTH_SWEEP_RULE = (

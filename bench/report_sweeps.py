@@ -2,8 +2,9 @@
 
 A sweep runs one scenario at several values of a key (say tunnel.width). The
 tables pool the queries of each value; sweep_thresholds() gives, per query and
-variant, the smallest swept value at which the variant still has a valid run
-and the largest at which it has none.
+variant, the hardest swept value at which the variant still has a valid run
+and the easiest at which it has none (the sweep's `harder` says which way is
+harder: smaller values, as for a width, or larger, as for an obstacle).
 """
 
 from __future__ import annotations
@@ -38,24 +39,35 @@ def sweep_groups(frame: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
     return groups
 
 
-def sweep_picks(frame: pd.DataFrame, names: Sequence[str]) -> list[tuple[str, str]]:
+PICKS_PER_QUERY = 4
+
+
+def sweep_picks(
+    frame: pd.DataFrame, names: Sequence[str], most: int = PICKS_PER_QUERY
+) -> list[tuple[str, str]]:
     """(scenario, query) pairs of a sweep worth a path figure.
 
-    Per query: the first and last swept value (in sweep order) and every value
-    where the set of variants with a valid run differs from the previous
-    value's. This bounds the figures (and the time) of long sweeps.
+    Per query: the first and last swept value (in sweep order) and the values
+    where the set of variants with a valid run changes most from the previous
+    value's (the most variants gained or lost), at most `most` values in all,
+    in sweep order. This bounds the figures (and the time) of long sweeps.
     """
     picks = []
     for qname in frame["query"].unique():
-        prev, chosen = None, []
         here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
-        for k, name in enumerate(here):
-            runs = frame[(frame["scenario"] == name) & (frame["query"] == qname)]
-            ok = frozenset(valid_runs(runs)["variant"])
-            if k in (0, len(here) - 1) or ok != prev:
-                chosen.append(name)
-            prev = ok
-        picks += [(name, qname) for name in chosen]
+        valid = [
+            frozenset(valid_runs(frame[(frame["scenario"] == n) & (frame["query"] == qname)])[
+                "variant"
+            ])
+            for n in here
+        ]
+        ends = {0, len(here) - 1}
+        changes = sorted(
+            (k for k in range(1, len(here)) if valid[k] != valid[k - 1] and k not in ends),
+            key=lambda k: (-len(valid[k] ^ valid[k - 1]), k),
+        )
+        chosen = sorted(ends | set(changes[: max(0, most - len(ends))]))
+        picks += [(here[k], qname) for k in chosen]
     return picks
 
 
@@ -115,24 +127,30 @@ THRESHOLD_COLUMNS = (
     "variant",
     "motion_class",
     "values",
-    "smallest_valid",
-    "largest_without_valid",
+    "hardest_valid",
+    "easiest_without_valid",
     "monotone",
-    "smallest_collision_free",
+    "hardest_collision_free",
 )
+HARDER = ("smaller", "larger")  # which way a sweep gets harder (SweepSpec.harder)
 
 
-def sweep_thresholds(frame: pd.DataFrame, key: str) -> pd.DataFrame:
+def sweep_thresholds(frame: pd.DataFrame, key: str, harder: str = "smaller") -> pd.DataFrame:
     """Per query x variant of a one-key sweep: where valid runs start and stop.
 
-    smallest_valid: the smallest swept value with at least one valid run;
-    largest_without_valid: the largest value with none (NaN when there is
-    no such value). monotone is False when a variant has no valid run at some
-    value above one where it has: the sweep does not order it.
-    smallest_collision_free: the smallest value with a collision-free-only
-    run (certified free and at the goal, drivable or not), the figure a
-    holonomic reference reaches. Values that are not numbers are left out.
+    harder says which way the sweep gets harder: "smaller" (a tunnel width, a
+    chamfer) or "larger" (the size of parked equipment). hardest_valid: the
+    hardest swept value with at least one valid run; easiest_without_valid:
+    the easiest value with none (NaN when there is no such value). monotone
+    is False when a variant has no valid run at a value easier than one where
+    it has: the sweep does not order it. hardest_collision_free: the hardest
+    value with a collision-free-only run (certified free and at the goal,
+    drivable or not), the figure a holonomic reference reaches. Values that
+    are not numbers are left out.
     """
+    if harder not in HARDER:
+        raise ValueError(f"harder must be one of {HARDER}, got {harder!r}")
+    hardest, easiest = (min, max) if harder == "smaller" else (max, min)
     classes = motion_classes(frame)
     rows = []
     for (query, variant), g in frame.groupby(["query", "variant"], sort=False):
@@ -148,51 +166,53 @@ def sweep_thresholds(frame: pd.DataFrame, key: str) -> pd.DataFrame:
             continue
         good = [v for v, ok in ok_at.items() if ok]
         bad = [v for v, ok in ok_at.items() if not ok]
-        smallest = min(good) if good else math.nan
-        largest = max(bad) if bad else math.nan
+        limit = hardest(good) if good else math.nan
+        fails = easiest(bad) if bad else math.nan
         rows.append(
             {
                 "query": query,
                 "variant": variant,
                 "motion_class": classes.get(variant, ""),
                 "values": len(ok_at),
-                "smallest_valid": smallest,
-                "largest_without_valid": largest,
-                "monotone": not (good and bad and largest > smallest),
-                "smallest_collision_free": min(free_at) if free_at else math.nan,
+                "hardest_valid": limit,
+                "easiest_without_valid": fails,
+                "monotone": not (good and bad and hardest(limit, fails) == limit),
+                "hardest_collision_free": hardest(free_at) if free_at else math.nan,
             }
         )
     return pd.DataFrame(rows, columns=THRESHOLD_COLUMNS)
 
 
-def thresholds_markdown(frame: pd.DataFrame, key: str) -> str:
+def thresholds_markdown(frame: pd.DataFrame, key: str, harder: str = "smaller") -> str:
     """The thresholds table of one sweep, one table per motion class."""
     if "," in key:
         return f"(No thresholds: the sweep varies several keys together, {key}.)"
-    table = sweep_thresholds(frame, key)
+    table = sweep_thresholds(frame, key, harder)
     if table.empty:
         return f"(No thresholds: the values of {key} are not numbers.)"
+    hard, easy = ("smallest", "largest") if harder == "smaller" else ("largest", "smallest")
+    easier = "larger" if harder == "smaller" else "smaller"
 
     def render(rows: pd.DataFrame) -> str:
         cells = []
         for _, r in rows.iterrows():
-            note = "" if r["monotone"] else "not monotone: no valid run at a larger value"
+            note = "" if r["monotone"] else f"not monotone: no valid run at a {easier} value"
             cells.append(
                 [
                     r["query"],
                     r["variant"],
-                    fmt(r["smallest_valid"], "g"),
-                    fmt(r["largest_without_valid"], "g"),
-                    fmt(r["smallest_collision_free"], "g"),
+                    fmt(r["hardest_valid"], "g"),
+                    fmt(r["easiest_without_valid"], "g"),
+                    fmt(r["hardest_collision_free"], "g"),
                     note,
                 ]
             )
         headers = [
             "query",
             "variant",
-            f"smallest {key} with a valid run",
-            f"largest {key} without one",
-            f"smallest {key} collision-free only",
+            f"{hard} {key} with a valid run",
+            f"{easy} {key} without one",
+            f"{hard} {key} collision-free only",
             "note",
         ]
         return md_table(headers, cells)

@@ -334,12 +334,15 @@ class SweepSpec(_Strict):
     """One scenario variant per value of the key, a dotted path in this file
     (numbers index lists: "obstacles.0.width"). label names the value in the
     variant's name (default: the key's last part); follow lists keys that take
-    their own value for each swept value (parallel lists)."""
+    their own value for each swept value (parallel lists). harder says which
+    way the sweep gets harder, for the report's thresholds: "smaller" (a
+    width, a chamfer; the default) or "larger" (an obstacle's size)."""
 
     key: Annotated[str, Field(min_length=1)]
     values: Annotated[list[float], Field(min_length=1)]
     label: str = ""
     follow: list[FollowSpec] = []
+    harder: Literal["smaller", "larger"] = "smaller"  # which way the sweep gets harder
 
     @model_validator(mode="after")
     def _parallel(self) -> SweepSpec:

@@ -330,6 +330,7 @@ def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
     rows = []
     classes = motion_classes(frame)
     keys = ["scenario", "query", "planner", "variant"]
+    quartiles = _valid_quartiles(frame, keys)
     for (scen, query, planner, variant), g in frame.groupby(keys, sort=False):
         ok = valid_runs(g)
         sweep = g["sweep"].iloc[0]
@@ -354,16 +355,28 @@ def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
         row["n_other"] = int((~g["status"].isin(STATUSES)).sum())
         for col in VERDICT_COLUMNS + FLAG_COLUMNS:
             row[f"n_{col}"] = int(g[col].fillna(False).sum())
-        for m in SUMMARY_METRICS:
-            vals = ok[m].dropna().astype(float)
-            has = len(vals) > 0
-            row[f"{m}_median"] = float(vals.median()) if has else math.nan
-            row[f"{m}_q25"] = float(vals.quantile(0.25)) if has else math.nan
-            row[f"{m}_q75"] = float(vals.quantile(0.75)) if has else math.nan
+        row.update(quartiles.get((scen, query, planner, variant), {}))
         errors = g.loc[has_path(g), "goal_error_m"].dropna()
         row["path_goal_error_m_median"] = float(errors.median()) if len(errors) else math.nan
         rows.append(row)
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _valid_quartiles(frame: pd.DataFrame, keys: list[str]) -> dict[tuple, dict[str, float]]:
+    """{group key: {metric_median, metric_q25, metric_q75}} over each group's valid
+    runs (missing values skipped; a metric with no value is absent, so NaN)."""
+    ok = valid_runs(frame)
+    if ok.empty:
+        return {}
+    values = ok[list(SUMMARY_METRICS)].astype(float)
+    grouped = values.groupby([ok[k] for k in keys], sort=False)
+    parts = {"median": grouped.median(), "q25": grouped.quantile(0.25), "q75": grouped.quantile(0.75)}
+    out: dict[tuple, dict[str, float]] = {}
+    for q, table in parts.items():
+        for key, rec in zip(table.index, table.to_dict("records"), strict=True):
+            row = out.setdefault(tuple(key), {})
+            row.update({f"{m}_{q}": float(v) for m, v in rec.items()})
+    return out
 
 
 SUMMARY_COLUMNS = (

@@ -320,11 +320,12 @@ def test_the_log_log_figure_goes_with_length_sweeps():
 
 
 def test_a_length_sweep_section_draws_the_log_log_figure(tmp_path):
-    from tunnelbench.bench.report_sections import ReportContext, sweeps_section
+    from tunnelbench.bench.report_sections import ReportContext, draw_deferred, sweeps_section
     from tunnelbench.bench.tables import summary_table
 
     frame = scaling_frame()
     ctx = ReportContext(tmp_path, [], [], frame, summary_table(frame), {})
     lines = sweeps_section(ctx)
+    draw_deferred(ctx, processes=2)()  # the figures are drawn by two forked workers
     png = tmp_path / "figures" / "scaling_long_queries.0.length.png"
     assert png.is_file() and f"(figures/{png.name})" in "\n".join(lines)

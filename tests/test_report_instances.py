@@ -23,7 +23,7 @@ from tunnelbench.bench.report_instances import (
     problem_ranks,
     wilson_interval,
 )
-from tunnelbench.bench.report_sections import ReportContext
+from tunnelbench.bench.report_sections import ReportContext, draw_deferred
 from tunnelbench.bench.report_sources import find_scenarios
 from tunnelbench.bench.tables import run_frame, summary_table
 from tunnelbench.planners.status import Status
@@ -210,6 +210,8 @@ def test_instances_section_writes_its_table_and_csv(generated, tmp_path):
     frame = run_frame(runs)
     ctx = ReportContext(tmp_path, [], runs, frame, summary_table(frame), sources)
     lines = instances_section(ctx)
+    assert not list((tmp_path / "figures").glob("paths_*.png"))  # deferred, not yet drawn
+    draw_deferred(ctx)()
     text = "\n".join(lines)
     assert lines[0] == "## Generated instances"
     assert "### tunnelbench generate drift, version 1, seed 7, params" in text

@@ -388,7 +388,7 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
     frame = frame_of(_sweep_records(valid_at, slides_at={4.0, 4.4}))
     table = sweep_thresholds(frame, "tunnel.width")
     got = {
-        (r["query"], r["variant"]): (r["smallest_valid"], r["largest_without_valid"], r["monotone"])
+        (r["query"], r["variant"]): (r["hardest_valid"], r["easiest_without_valid"], r["monotone"])
         for _, r in table.iterrows()
     }
     assert got[("q1", "narrowing")] == (5.0, 4.6, True)
@@ -399,7 +399,7 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
     assert got[("q1", "patchy")] == (4.4, 5.5, False)
     assert all(math.isnan(v[0]) for k, v in got.items() if k[0] == "q2")
     assert set(table["values"]) == {len(WIDTHS)}
-    free = {(r["query"], r["variant"]): r["smallest_collision_free"] for _, r in table.iterrows()}
+    free = {(r["query"], r["variant"]): r["hardest_collision_free"] for _, r in table.iterrows()}
     # Sliding paths at 4.0 and 4.4 are collision-free only: below the valid threshold.
     assert free[("q1", "narrowing")] == 4.0 and free[("q1", "never")] == 4.0
     assert math.isnan(free[("q2", "narrowing")])
@@ -407,6 +407,33 @@ def test_sweep_thresholds_give_the_narrowest_valid_and_widest_failing_value():
     assert "| q1 | narrowing | 5 | 4.6 | 4 |  |" in md
     assert "| q1 | patchy | 4.4 | 5.5 | 4 | not monotone" in md
     assert "smallest tunnel.width with a valid run" in md
+
+
+def test_sweep_thresholds_when_larger_values_are_harder():
+    """An obstacle's size: the threshold is the largest value with a valid run."""
+    valid_at = {
+        "narrowing": {4.0, 4.4, 4.6},  # read as sizes: valid up to 4.6, fails from 5.0
+        "patchy": {4.0, 5.5},  # fails at 4.4-5.0 between two successes
+        "never": set(),
+    }
+    frame = frame_of(_sweep_records(valid_at, slides_at={5.5, 6.0}))
+    table = sweep_thresholds(frame, "tunnel.width", harder="larger")
+    got = {
+        (r["query"], r["variant"]): (r["hardest_valid"], r["easiest_without_valid"], r["monotone"])
+        for _, r in table.iterrows()
+    }
+    assert got[("q1", "narrowing")] == (4.6, 5.0, True)
+    assert got[("q1", "patchy")] == (5.5, 4.4, False)
+    limit, fails, monotone = got[("q1", "never")]
+    assert math.isnan(limit) and fails == 4.0 and monotone
+    free = {(r["query"], r["variant"]): r["hardest_collision_free"] for _, r in table.iterrows()}
+    assert free[("q1", "narrowing")] == 6.0  # the sliding paths at 5.5 and 6.0
+    md = thresholds_markdown(frame, "tunnel.width", harder="larger")
+    assert "largest tunnel.width with a valid run" in md
+    assert "smallest tunnel.width without one" in md
+    assert "| q1 | patchy | 5.5 | 4.4 | 6 | not monotone: no valid run at a smaller value |" in md
+    with pytest.raises(ValueError, match="harder"):
+        sweep_thresholds(frame, "tunnel.width", harder="wider")
 
 
 def test_a_sweep_over_several_keys_has_no_thresholds():
@@ -435,3 +462,48 @@ def test_goal_tolerance_comes_from_the_scenario_file_as_it_is():
     [line, blank] = goal_section(frame, goal_tolerances(ctx))
     assert f"goal_tol = {sc.metrics.goal_tol:g} m" in line and blank == ""
     assert "median goal error 0.3 m" in line
+
+
+def test_sweep_picks_keep_the_ends_and_the_biggest_changes():
+    """At most PICKS_PER_QUERY figures per query: both ends, then the values where the
+    set of variants with a valid run changes most."""
+    from tunnelbench.bench.report_sweeps import sweep_picks
+
+    valid_at = {
+        "a": {5.0, 5.5, 6.0},  # lost at 4.6
+        "b": {5.5, 6.0},  # lost at 5.0
+        "c": {4.4, 5.0, 5.5, 6.0},  # lost at 4.0, back at 4.4, lost at 4.6
+    }
+    frame = frame_of(_sweep_records(valid_at))
+    names = [f"n[width={w:g}]" for w in sorted(WIDTHS, reverse=True)]  # 6.0 first
+    picks = [n for n, q in sweep_picks(frame, names, most=3) if q == "q1"]
+    # 6.0 and 4.0 are the ends; 4.6 loses a and c (two changes), more than any other
+    assert picks == ["n[width=6]", "n[width=4.6]", "n[width=4]"]
+    every = [n for n, q in sweep_picks(frame, names, most=10) if q == "q1"]
+    assert every == ["n[width=6]", "n[width=5]", "n[width=4.6]", "n[width=4.4]", "n[width=4]"]
+    assert len(sweep_picks(frame, names, most=3)) == 5  # and q2 (never valid): its two ends
+
+
+def _fail_to_draw(out: Path) -> None:
+    raise RuntimeError(f"cannot draw {out.name}")
+
+
+def _draw_a_file(out: Path) -> Path:
+    out.write_text("drawn")
+    return out
+
+
+@pytest.mark.parametrize("processes", [1, 2])
+def test_deferred_figures_are_drawn_by_the_waiter_and_their_errors_raise(tmp_path, processes):
+    from tunnelbench.bench.report_sections import ReportContext, draw_deferred
+
+    ctx = ReportContext(tmp_path, [], [], pd.DataFrame(), pd.DataFrame(), {})
+    for k in range(3):
+        ctx.defer(_draw_a_file, tmp_path / f"f{k}.txt")
+    draw_deferred(ctx, processes=processes)()
+    assert sorted(p.name for p in tmp_path.glob("f*.txt")) == ["f0.txt", "f1.txt", "f2.txt"]
+    assert ctx.deferred == []
+    ctx.defer(_draw_a_file, tmp_path / "g.txt")
+    ctx.defer(_fail_to_draw, tmp_path / "h.png")
+    with pytest.raises(RuntimeError, match="cannot draw h.png"):
+        draw_deferred(ctx, processes=processes)()
