@@ -6,8 +6,8 @@ Every user error becomes one line on stderr and exit status 2.
 from __future__ import annotations
 
 import argparse
-import os
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path

@@ -400,8 +400,7 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
     harder = sweep_direction(ctx.sources.get(base))
     lines = [f"### {base}: sweep over {key}", "", sweep_markdown(sub_runs), ""]
     lines += [
-        f"Where each variant stops finding a valid path, per query ({harder} values "
-        "are harder):",
+        f"Where each variant stops finding a valid path, per query ({harder} values are harder):",
         "",
         thresholds_markdown(sub_runs, key, harder),
         "",

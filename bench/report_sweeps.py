@@ -56,9 +56,9 @@ def sweep_picks(
     for qname in frame["query"].unique():
         here = [n for n in names if ((frame["scenario"] == n) & (frame["query"] == qname)).any()]
         valid = [
-            frozenset(valid_runs(frame[(frame["scenario"] == n) & (frame["query"] == qname)])[
-                "variant"
-            ])
+            frozenset(
+                valid_runs(frame[(frame["scenario"] == n) & (frame["query"] == qname)])["variant"]
+            )
             for n in here
         ]
         ends = {0, len(here) - 1}

@@ -370,7 +370,11 @@ def _valid_quartiles(frame: pd.DataFrame, keys: list[str]) -> dict[tuple, dict[s
         return {}
     values = ok[list(SUMMARY_METRICS)].astype(float)
     grouped = values.groupby([ok[k] for k in keys], sort=False)
-    parts = {"median": grouped.median(), "q25": grouped.quantile(0.25), "q75": grouped.quantile(0.75)}
+    parts = {
+        "median": grouped.median(),
+        "q25": grouped.quantile(0.25),
+        "q75": grouped.quantile(0.75),
+    }
     out: dict[tuple, dict[str, float]] = {}
     for q, table in parts.items():
         for key, rec in zip(table.index, table.to_dict("records"), strict=True):

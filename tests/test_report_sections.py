@@ -505,5 +505,5 @@ def test_deferred_figures_are_drawn_by_the_waiter_and_their_errors_raise(tmp_pat
     assert ctx.deferred == []
     ctx.defer(_draw_a_file, tmp_path / "g.txt")
     ctx.defer(_fail_to_draw, tmp_path / "h.png")
-    with pytest.raises(RuntimeError, match="cannot draw h.png"):
+    with pytest.raises(RuntimeError, match=r"cannot draw h\.png"):
         draw_deferred(ctx, processes=processes)()

@@ -31,10 +31,10 @@ def scenarios():
     }
 
 
-# planner -> why it cannot solve the paper queries validly, as measured. The
-# case still runs and records its row: a strict xfail, so the assertion below
-# must fail (and a valid solution would fail the test, to be declared no more).
-KNOWN_EXCEPTIONS = {
+# planner -> what it is known to miss, as measured: its runs may be invalid for missing
+# the goal and for nothing else (the assertion below checks that). It still solves
+# nothing, so its rows show 0 % success.
+GOAL_ONLY = {
     "ompl-control-kpiece": "kinodynamic KPIECE lands near the goal, not on it: 3-34 cm off the "
     "roadheader's goals (goal_tol 1 cm), 0.9-3.5 cm off the lab's or short of its obstacles "
     "(goal_tol 1 mm), over 5 seeds per query",
@@ -43,16 +43,8 @@ KNOWN_EXCEPTIONS = {
 
 def _planners() -> list:
     """Every planner but the test suite's throwaway third-party one (not part of the
-    reference results); a declared exception runs as a strict xfail."""
-    out = []
-    for name in available():
-        if name == DEMO_PLANNER:
-            continue
-        reason = KNOWN_EXCEPTIONS.get(name)
-        xfail = pytest.mark.xfail(strict=True, raises=AssertionError, reason=reason or "")
-        marks = [xfail] if reason else []
-        out.append(pytest.param(name, marks=marks, id=name))
-    return out
+    reference results)."""
+    return [pytest.param(name, id=name) for name in available() if name != DEMO_PLANNER]
 
 
 @pytest.mark.parametrize("planner", _planners())
@@ -90,7 +82,12 @@ def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     # generator continues one stream and a run does not reproduce its seed (AORRTC
     # failed its solution's re-check on S1->G once so). A holonomic reference must at
     # least be collision-free and reach the goal (that it slides is its finding).
-    if p.motion_class() == MACHINE:
+    if planner in GOAL_ONLY and status == "invalid":
+        flags = verdict.flags
+        assert flags["goal_missed"] and not (flags["collides"] or flags["not_drivable"]), (
+            verdict.message
+        )
+    elif p.motion_class() == MACHINE:
         assert status != "invalid", verdict.message
         if planner_class(planner).deterministic or status == "solved":
             assert status == "solved" and valid, verdict.message
