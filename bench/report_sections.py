@@ -46,6 +46,7 @@ from tunnelbench.bench.report_sweeps import (
     sweep_picks,
     thresholds_markdown,
 )
+from tunnelbench.bench.scenario import SweepSpec
 from tunnelbench.bench.tables import (
     SUCCESS_NOTE,
     base_name,
@@ -436,11 +437,12 @@ def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str])
     return lines
 
 
-def sweep_direction(source: Any) -> str:
-    """The scenario file's [sweep] harder ("smaller" when the file is not found)."""
-    data = getattr(source, "data", None) or {}
-    harder = (data.get("sweep") or {}).get("harder", "smaller")
-    return harder if harder in ("smaller", "larger") else "smaller"
+def sweep_direction(source: ScenarioSource | None) -> str:
+    """The scenario file's [sweep] harder, from its checked spec (the schema's
+    default when the file is not found)."""
+    scenario = source.scenario if source is not None else None
+    sweep = scenario.spec.sweep if scenario is not None else None
+    return sweep.harder if sweep is not None else SweepSpec.model_fields["harder"].default
 
 
 LENGTH_SWEEP_RULE = (

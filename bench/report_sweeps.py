@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 
+from tunnelbench.bench.scenario import HARDER
 from tunnelbench.bench.tables import (
     base_name,
     collision_free_only,
@@ -132,7 +133,6 @@ THRESHOLD_COLUMNS = (
     "monotone",
     "hardest_collision_free",
 )
-HARDER = ("smaller", "larger")  # which way a sweep gets harder (SweepSpec.harder)
 
 
 def sweep_thresholds(frame: pd.DataFrame, key: str, harder: str = "smaller") -> pd.DataFrame:

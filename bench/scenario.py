@@ -17,7 +17,7 @@ import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 from pydantic import (
@@ -330,6 +330,10 @@ class FollowSpec(_Strict):
     values: Annotated[list[float], Field(min_length=1)]
 
 
+Harder = Literal["smaller", "larger"]
+HARDER: tuple[str, ...] = get_args(Harder)  # the values of SweepSpec.harder
+
+
 class SweepSpec(_Strict):
     """One scenario variant per value of the key, a dotted path in this file
     (numbers index lists: "obstacles.0.width"). label names the value in the
@@ -342,7 +346,7 @@ class SweepSpec(_Strict):
     values: Annotated[list[float], Field(min_length=1)]
     label: str = ""
     follow: list[FollowSpec] = []
-    harder: Literal["smaller", "larger"] = "smaller"  # which way the sweep gets harder
+    harder: Harder = "smaller"  # which way the sweep gets harder
 
     @model_validator(mode="after")
     def _parallel(self) -> SweepSpec:

@@ -73,3 +73,9 @@ def demo_site() -> Path:
         )
         _DEMO_SITE = site
     return _DEMO_SITE
+
+
+def goal_missed_only(flags) -> bool:
+    """An invalid run's flags (a record or Assessment.flags) say it missed the goal and
+    nothing else: no collision, nothing the motion model forbids."""
+    return bool(flags["goal_missed"]) and not (flags["collides"] or flags["not_drivable"])

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
-from helpers import SCENARIOS
+from helpers import SCENARIOS, goal_missed_only
 
 from tunnelbench.bench.execute import build_problem, run_once
 from tunnelbench.bench.scenario import load_scenario
@@ -135,7 +135,7 @@ def test_solves_validly_or_fails_with_a_message(records, scenes, scene, planner)
         if planner == KPIECE and rec["status"] == "invalid":
             # KPIECE may return an approximate path near the goal: invalid for the
             # goal only, never for a collision or the motion model.
-            assert rec["goal_missed"] and not (rec["collides"] or rec["not_drivable"])
+            assert goal_missed_only(rec), rec["message"]
         else:
             assert rec["status"] != "invalid" or planner == "se2", rec["message"]
 

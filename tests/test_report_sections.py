@@ -507,3 +507,20 @@ def test_deferred_figures_are_drawn_by_the_waiter_and_their_errors_raise(tmp_pat
     ctx.defer(_fail_to_draw, tmp_path / "h.png")
     with pytest.raises(RuntimeError, match=r"cannot draw h\.png"):
         draw_deferred(ctx, processes=processes)()
+
+
+def test_the_sweep_direction_comes_from_the_checked_scenario_file():
+    from helpers import SCENARIOS
+
+    from tunnelbench.bench.report_sections import sweep_direction
+    from tunnelbench.bench.report_sources import ScenarioSource
+    from tunnelbench.bench.scenario import load_scenario
+
+    parked = ScenarioSource("mine-parked", [], [])
+    assert sweep_direction(parked) == "smaller"  # the file was not found: the default
+    parked.scenario = load_scenario(SCENARIOS / "mine-parked.toml")
+    assert sweep_direction(parked) == "larger"
+    narrowing = ScenarioSource(
+        "narrowing", [], [], scenario=load_scenario(SCENARIOS / "narrowing.toml")
+    )
+    assert sweep_direction(narrowing) == "smaller"

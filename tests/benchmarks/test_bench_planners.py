@@ -10,7 +10,7 @@ quality beside time. Seeded OMPL planners share this process's RNG stream
 from __future__ import annotations
 
 import pytest
-from helpers import DEMO_PLANNER, SCENARIOS
+from helpers import DEMO_PLANNER, SCENARIOS, goal_missed_only
 
 from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
 from tunnelbench.bench.scenario import load_scenario
@@ -83,10 +83,7 @@ def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     # failed its solution's re-check on S1->G once so). A holonomic reference must at
     # least be collision-free and reach the goal (that it slides is its finding).
     if planner in GOAL_ONLY and status == "invalid":
-        flags = verdict.flags
-        assert flags["goal_missed"] and not (flags["collides"] or flags["not_drivable"]), (
-            verdict.message
-        )
+        assert goal_missed_only(verdict.flags), verdict.message
     elif p.motion_class() == MACHINE:
         assert status != "invalid", verdict.message
         if planner_class(planner).deterministic or status == "solved":
