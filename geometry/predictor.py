@@ -28,11 +28,13 @@ start and goal poses are always checked exactly.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 import shapely
 
+from tunnelbench.geometry import kernels
 from tunnelbench.geometry.field import (
     FieldParams,
     obstacle_gap_field,
@@ -52,6 +54,27 @@ _MASK = _BLOCK - 1
 _BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
 
 
+@dataclass(frozen=True)
+class _Groups:
+    """Points grouped by tile: group (N,) into the tiles' width (U,), walls and
+    obstacles in CSR form (kernels' layout)."""
+
+    group: np.ndarray
+    width: np.ndarray
+    wall_off: np.ndarray
+    wall_idx: np.ndarray
+    ob_off: np.ndarray
+    ob_idx: np.ndarray
+
+
+def _offsets(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+
+
+def _joined(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
+
+
 class Predictor:
     """P_U of poses in one scene; see the module docstring."""
 
@@ -66,10 +89,12 @@ class Predictor:
         self.tunnel = tunnel
         self.obstacles = obstacles
         self.field = field
-        self._tiles: dict[tuple[int, int], tuple[shapely.Geometry, float]] = {}
+        self._tiles: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
         self._block_values = np.empty((0, _BLOCK, _BLOCK))
         self._tile = max(footprint.W_b, 1e-3)
         self._reach_walls = footprint.reach + tunnel.max_width / 2 + self._tile
+        # Obstacles whose field can reach a footprint, its samples snapped by the grid.
+        self._reach_obstacles = footprint.reach + field.R_de + field.paper_grid + self._tile
 
     # ----- shared pieces -------------------------------------------------------------
     @cached_property
@@ -79,33 +104,6 @@ class Predictor:
         return shapely.STRtree([o.geometry for o in self.obstacles])
 
     @cached_property
-    def _circles(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per obstacle: is it a circle, and its (x, y, r) (zeros for the others)."""
-        is_circle = np.array([isinstance(o, Circle) for o in self.obstacles], dtype=bool)
-        xyr = np.array(
-            [(o.x, o.y, o.r) if isinstance(o, Circle) else (0.0, 0.0, 0.0) for o in self.obstacles]
-        ).reshape(-1, 3)
-        return is_circle, xyr
-
-    @cached_property
-    def _boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per obstacle: is it a box, and its frame (x, y, sin, cos, half length, half width)."""
-        is_box = np.array([isinstance(o, Box) for o in self.obstacles], dtype=bool)
-        frame = np.array(
-            [
-                (o.x, o.y, np.sin(o.angle), np.cos(o.angle), o.length / 2, o.width / 2)
-                if isinstance(o, Box)
-                else (0.0,) * 6
-                for o in self.obstacles
-            ]
-        ).reshape(-1, 6)
-        return is_box, frame
-
-    @cached_property
-    def _shapes(self) -> np.ndarray:
-        return np.array([o.geometry for o in self.obstacles], dtype=object)
-
-    @cached_property
     def _samples(self) -> np.ndarray:
         return self.footprint.sample_outline(self.field.paper_spacing)
 
@@ -113,30 +111,66 @@ class Predictor:
     def _corridor(self) -> bool:
         return self.tunnel.kind == "corridor"
 
-    def _local_walls(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The walls near each point (its tile's MultiLineString) and the local width."""
-        keys = np.floor(xy / self._tile).astype(np.int64)
-        uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        geoms = np.empty(len(uniq), dtype=object)
-        widths = np.empty(len(uniq))
-        for u, (i, j) in enumerate(uniq.tolist()):
-            geoms[u], widths[u] = self._tile_walls(i, j)
-        inverse = inverse.reshape(-1)
-        return geoms[inverse], widths[inverse]
+    @cached_property
+    def _obstacle_arrays(self) -> tuple[np.ndarray, ...]:
+        """The obstacles for the kernels: kind, circles, box frames, closed rings, offsets."""
+        n = len(self.obstacles)
+        kind = np.full(n, kernels.POLYGON, dtype=np.int8)
+        circle, frame = np.zeros((n, 3)), np.zeros((n, 6))
+        rings, off = [], [0]
+        for k, o in enumerate(self.obstacles):
+            ring = np.zeros((0, 2))
+            if isinstance(o, Circle):
+                kind[k], circle[k] = kernels.CIRCLE, (o.x, o.y, o.r)
+            else:
+                ring = np.asarray(o.geometry.exterior.coords, dtype=float)
+            if isinstance(o, Box):
+                kind[k] = kernels.BOX
+                frame[k] = (o.x, o.y, np.sin(o.angle), np.cos(o.angle), o.length / 2, o.width / 2)
+            rings.append(ring)
+            off.append(off[-1] + len(ring))
+        ring_xy = np.ascontiguousarray(np.concatenate(rings)) if rings else np.zeros((0, 2))
+        return kind, circle, frame, ring_xy, np.array(off, dtype=np.int64)
 
-    def _tile_walls(self, i: int, j: int) -> tuple[shapely.Geometry, float]:
-        key = (i, j)
+    def _groups(self, xy: np.ndarray) -> _Groups:
+        """The tile of each point, with its tile's walls, width and obstacles."""
+        keys = np.floor(xy / self._tile).astype(np.int64)
+        flat = (keys[:, 0] << 32) + keys[:, 1]
+        uniq, inverse = np.unique(flat, return_inverse=True)
+        tiles = [self._tile_at(int(k)) for k in uniq.tolist()]
+        walls = [t[0] for t in tiles]
+        obs = [t[2] for t in tiles]
+        return _Groups(
+            group=inverse.reshape(-1).astype(np.int64),
+            width=np.array([t[1] for t in tiles]),
+            wall_off=_offsets(walls),
+            wall_idx=_joined(walls),
+            ob_off=_offsets(obs),
+            ob_idx=_joined(obs),
+        )
+
+    def _tile_at(self, key: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """The wall segments and obstacles near one tile, and its local width."""
         hit = self._tiles.get(key)
         if hit is None:
             if len(self._tiles) >= _TILES:
                 self._tiles.clear()
-            t, r = self._tile, self._reach_walls
+            i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
+            j = key - (i << 32)
+            t = self._tile
             x0, y0 = i * t, j * t
-            idx = self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r))
-            segs = self.tunnel.walls[idx].reshape(-1, 2, 2)
-            geom = shapely.multilinestrings(segs) if len(segs) else shapely.MultiLineString()
-            _, width, _ = self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))
-            hit = (geom, float(width[0]))
+            walls = np.zeros(0, dtype=np.int64)
+            width = self.tunnel.max_width
+            if not self._corridor:
+                r = self._reach_walls
+                walls = np.sort(self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r)))
+                width = float(self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))[1][0])
+            obs = np.zeros(0, dtype=np.int64)
+            if self._obstacle_tree is not None:
+                r = self._reach_obstacles
+                box = shapely.box(x0 - r, y0 - r, x0 + t + r, y0 + t + r)
+                obs = np.sort(self._obstacle_tree.query(box)).astype(np.int64)
+            hit = (walls.astype(np.int64), width, obs)
             self._tiles[key] = hit
         return hit
 
@@ -147,38 +181,31 @@ class Predictor:
             raise ValueError(f"unknown predictor mode {mode!r}")
         out = np.empty(len(poses))
         for start in range(0, len(poses), _CHUNK):
-            block = poses[start : start + _CHUNK]
+            block = np.ascontiguousarray(poses[start : start + _CHUNK], dtype=float)
+            groups = self._groups(block[:, :2])
             if mode == "exact":
-                u = np.maximum(self._walls_exact(block), self._obstacles_exact(block))
+                u = np.maximum(
+                    self._walls_exact(block, groups), self._obstacles_exact(block, groups)
+                )
             else:
-                u = self._paper(block)
+                u = self._paper(block, groups)
             out[start : start + len(block)] = u
         return out / self.field.U_f
 
     # ----- the tunnel field, exact -------------------------------------------------------
-    def _walls_exact(self, poses: np.ndarray) -> np.ndarray:
+    def _walls_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
         if self._corridor:
             return self._corridor_exact(poses)
-        rings = shapely.linearrings(self.footprint.outline(poses))
-        walls, width = self._local_walls(poses[:, :2])
-        gap = shapely.distance(rings, walls)
-        gap = np.where(np.isnan(gap), np.inf, gap)
-        inside = self.tunnel.contains(poses[:, :2])
-        deep = ~inside | (gap <= 0)
-        if deep.any():
-            gap[deep] = -self._penetration(poses[deep], walls[deep])
-        return wall_field(gap, width, self.field, far="centre")
-
-    def _penetration(self, poses: np.ndarray, walls: np.ndarray) -> np.ndarray:
-        """The deepest outline vertex's distance past the walls (0 if none is past)."""
-        verts = self.footprint.outline(poses)  # (N, 9, 2)
-        flat = verts.reshape(-1, 2)
-        outside = ~self.tunnel.contains(flat)
-        depth = np.zeros(len(flat))
-        if outside.any():
-            owner = np.repeat(walls, verts.shape[1])[outside]
-            depth[outside] = shapely.distance(shapely.points(flat[outside]), owner)
-        return depth.reshape(verts.shape[:2]).max(axis=1)
+        gap = kernels.outline_wall_gap(
+            poses,
+            self._body,
+            groups.group,
+            self.tunnel.walls,
+            self.tunnel.wall_corners,
+            groups.wall_off,
+            groups.wall_idx,
+        )
+        return wall_field(gap, groups.width[groups.group], self.field, far="centre")
 
     def _corridor_exact(self, poses: np.ndarray) -> np.ndarray:
         """Eq. 3 of the lateral position: the maximum over the outline in closed form."""
@@ -203,8 +230,10 @@ class Predictor:
         return u
 
     # ----- the tunnel field, Algorithm 1 --------------------------------------------------
-    def _paper(self, poses: np.ndarray) -> np.ndarray:
+    def _paper(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
         """Algorithm 1: the composite field at the snapped outline samples, maximised."""
+        if self.field.paper_grid <= 0:  # the closed form at the samples themselves
+            return self.potential(body_to_world(poses, self._samples)).max(axis=1)
         if self._corridor and not tunnel_field_peaks(self.tunnel.width, self.field):
             # The samples include the key points and snapping is monotone in x,
             # so the sample nearest to a wall is a snapped key point.
@@ -213,16 +242,77 @@ class Predictor:
             lo = self._snap(vx.min(axis=1), 0)
             hi = self._snap(vx.max(axis=1), 0)
             u = wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
-            pts = None
-        else:
+        elif self._corridor:
             pts = self._snapped_samples(poses)
-            if self._corridor:
-                u = tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
-            elif self.field.paper_grid > 0:
-                u = self._grid_lookup(pts).max(axis=1)
-            else:
-                u = self._wall_field_at(pts.reshape(-1, 2)).reshape(pts.shape[:2]).max(axis=1)
-        return np.maximum(u, self._obstacles_paper(poses, pts))
+            u = tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+        else:
+            u = self._grid_max(poses)
+        if self.obstacles:
+            gap = self._samples_obstacle_gap(poses, groups)
+            u = np.maximum(u, obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field))
+        return u
+
+    def _grid_args(self) -> tuple:
+        edges, counts = self._edges
+        x0, y0 = self.tunnel.bounds[:2]
+        return edges, counts, self.field.paper_grid, x0, y0
+
+    def _grid_max(self, poses: np.ndarray) -> np.ndarray:
+        """The grid's largest value at each pose's snapped samples. A block is
+        computed when a pose first needs it; a pose far off the tunnel (beyond
+        the grid's index) reads the closed form at its snapped samples."""
+        index = self._block_index
+        poses = np.ascontiguousarray(poses)
+
+        def lookup(p: np.ndarray) -> np.ndarray:
+            g = self.field.paper_grid
+            order = np.lexsort(np.floor(p[:, 1::-1] / (g * _BLOCK)).T)  # block by block
+            return kernels.grid_max(
+                p, order, *self._grid_args(), self._node_pad, _SHIFT, index, self._block_values
+            )
+
+        u = lookup(poses)
+        missing = np.isnan(u)
+        if missing.any():
+            self._ensure_blocks(poses[missing])
+            u[missing] = lookup(poses[missing])
+            off = np.isnan(u)
+            if off.any():
+                pts = self._snapped_samples(poses[off])
+                field = self._wall_field_at(pts.reshape(-1, 2)).reshape(pts.shape[:2])
+                u[off] = field.max(axis=1)
+        return u
+
+    def _samples_obstacle_gap(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+        """Each pose's smallest gap between snapped samples and obstacles (kernel)."""
+        g = self.field.paper_grid
+        x0, y0 = self.tunnel.bounds[:2]
+        low = np.minimum(poses[:, 0].min() - x0, poses[:, 1].min() - y0) - self.footprint.reach
+        pad = self._node_pad + int(max(0.0, -low) / g) + 1
+        return kernels.samples_obstacle_gap(
+            np.ascontiguousarray(poses),
+            *self._grid_args(),
+            pad,
+            groups.group,
+            groups.ob_off,
+            groups.ob_idx,
+            *self._obstacle_arrays,
+            self.field.R_de,
+        )
+
+    @cached_property
+    def _body(self) -> np.ndarray:
+        return np.ascontiguousarray(self.footprint.key_points, dtype=float)
+
+    @cached_property
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """The outline's edges (E, 4) in the body frame and samples per edge,
+        as footprint.sample_outline places them."""
+        start, end = self.footprint.edges
+        counts = np.maximum(
+            1, np.ceil(np.hypot(*(end - start).T) / self.field.paper_spacing)
+        ).astype(np.int64)
+        return np.ascontiguousarray(np.column_stack([start, end]), dtype=float), counts
 
     def _snapped_samples(self, poses: np.ndarray) -> np.ndarray:
         pts = body_to_world(poses, self._samples)  # (N, M, 2)
@@ -240,49 +330,56 @@ class Predictor:
         """The tunnel field at world points (K, 2), from the closed form."""
         if self._corridor:
             return tunnel_field(xy[:, 0], self.tunnel.width, self.field)
-        walls, width = self._local_walls(xy)
-        pts = shapely.points(xy)
-        d = shapely.distance(pts, walls)
-        d = np.where(np.isnan(d), np.inf, d)
-        d = np.where(self.tunnel.contains(xy), d, -d)
-        return wall_field(d, width, self.field, far="centre")
+        out = np.empty(len(xy))
+        for start in range(0, len(xy), _CHUNK):
+            pts = np.ascontiguousarray(xy[start : start + _CHUNK], dtype=float)
+            groups = self._groups(pts)
+            d = kernels.signed_wall_distance(
+                pts,
+                groups.group,
+                self.tunnel.walls,
+                self.tunnel.wall_corners,
+                groups.wall_off,
+                groups.wall_idx,
+            )
+            far = np.isinf(d)  # no wall within reach: the region decides the side,
+            if far.any():  # and the depth saturates at the reach
+                d[far] = np.where(self.tunnel.contains(pts[far]), 1.0, -1.0) * self._reach_walls
+            width = groups.width[groups.group]
+            out[start : start + len(pts)] = wall_field(d, width, self.field, far="centre")
+        return out
 
-    def _grid_lookup(self, pts: np.ndarray) -> np.ndarray:
-        """The tunnel field at the grid node nearest to each point (..., 2).
-
-        Nodes come in blocks of _BLOCK x _BLOCK, each computed from the closed
-        form when a point first falls in it; a dense index over the tunnel's
-        bounding box (grown by the footprint's reach) finds a point's block
-        without sorting.
-        """
+    def _ensure_blocks(self, poses: np.ndarray) -> None:
+        """Compute every missing grid block that the poses' outline boxes reach
+        (their samples, and so their nodes, lie in those boxes)."""
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        node = np.floor((pts.reshape(-1, 2) - (x0, y0)) / g + 0.5).astype(np.int64)
-        node += self._node_pad
         index = self._block_index
+        verts = self.footprint.outline(poses)
+        blo, bhi = (
+            (np.floor((f(axis=1) - (x0, y0)) / g + 0.5).astype(np.int64) + self._node_pad) >> _SHIFT
+            for f in (verts.min, verts.max)
+        )
         ni, nj = index.shape
-        bi, bj = node[:, 0] >> _SHIFT, node[:, 1] >> _SHIFT
-        inside = (bi >= 0) & (bi < ni) & (bj >= 0) & (bj < nj)
-        if not inside.all():  # far off the tunnel (a bad pose): the closed form at the node
-            out = np.empty(len(node))
-            off = ~inside
-            out[off] = self._wall_field_at((node[off] - self._node_pad) * g + (x0, y0))
-            out[inside] = self._lookup(node[inside], bi[inside], bj[inside])
-            return out.reshape(pts.shape[:-1])
-        return self._lookup(node, bi, bj).reshape(pts.shape[:-1])
-
-    def _lookup(self, node: np.ndarray, bi: np.ndarray, bj: np.ndarray) -> np.ndarray:
-        index = self._block_index
-        slot = index[bi, bj]
-        missing = slot < 0
-        if missing.any():
-            nj = index.shape[1]
-            for k in np.unique(bi[missing] * nj + bj[missing]).tolist():
-                self._add_block(*divmod(k, nj))
-            slot = index[bi, bj]
-        flat = (slot.astype(np.int64) << (2 * _SHIFT)) | ((node[:, 0] & _MASK) << _SHIFT)
-        flat |= node[:, 1] & _MASK
-        return self._block_values.reshape(-1)[flat]
+        blo = np.clip(blo, 0, (ni - 1, nj - 1))
+        bhi = np.clip(bhi, 0, (ni - 1, nj - 1))
+        span = bhi - blo + 1
+        need = []
+        for di in range(int(span[:, 0].max(initial=0))):
+            for dj in range(int(span[:, 1].max(initial=0))):
+                ok = (di < span[:, 0]) & (dj < span[:, 1])
+                cell = blo[ok] + (di, dj)
+                need.append(cell[:, 0] * nj + cell[:, 1])
+        if not need:
+            return
+        cells = np.unique(np.concatenate(need))
+        missing = cells[index.reshape(-1)[cells] < 0]
+        if len(self._block_values) + len(missing) > _BLOCKS:  # bound the memory: start again
+            index[:] = -1
+            self._block_values = np.empty((0, _BLOCK, _BLOCK))
+            missing = cells
+        if len(missing):
+            self._add_blocks(np.column_stack(np.divmod(missing, nj)))
 
     @cached_property
     def _node_pad(self) -> int:
@@ -300,91 +397,36 @@ class Predictor:
         self._block_values = np.empty((0, _BLOCK, _BLOCK))
         return np.full((ni, nj), -1, dtype=np.int32)
 
-    def _add_block(self, bi: int, bj: int) -> None:
+    def _add_blocks(self, cells: np.ndarray) -> None:
+        """Compute the blocks (B, 2) of block indices and give them slots."""
         index = self._block_index
-        if len(self._block_values) >= _BLOCKS:  # bound the memory: start again
-            index[:] = -1
-            self._block_values = np.empty((0, _BLOCK, _BLOCK))
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        i = np.arange(_BLOCK) + bi * _BLOCK - self._node_pad
-        j = np.arange(_BLOCK) + bj * _BLOCK - self._node_pad
-        gx, gy = np.meshgrid(x0 + i * g, y0 + j * g, indexing="ij")
+        step = np.arange(_BLOCK)
+        i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, _BLOCK)
+        j = cells[:, 1, None] * _BLOCK + step[None, :] - self._node_pad
+        gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), _BLOCK, _BLOCK))
+        gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), _BLOCK, _BLOCK))
         values = self._wall_field_at(np.column_stack([gx.ravel(), gy.ravel()]))
-        index[bi, bj] = len(self._block_values)
-        self._block_values = np.concatenate([self._block_values, values.reshape(1, _BLOCK, _BLOCK)])
+        index[cells[:, 0], cells[:, 1]] = len(self._block_values) + np.arange(len(cells))
+        self._block_values = np.concatenate(
+            [self._block_values, values.reshape(-1, _BLOCK, _BLOCK)]
+        )
 
     # ----- the obstacle field ----------------------------------------------------------------
-    def _candidates(self, poses: np.ndarray, snap: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """(pose, obstacle) pairs whose field can reach the footprint (its samples
-        moved up to `snap` by the paper's grid)."""
-        if self._obstacle_tree is None:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        verts = self.footprint.outline(poses)
-        lo, hi = verts.min(axis=1), verts.max(axis=1)
-        m = self.field.R_de + snap
-        boxes = shapely.box(lo[:, 0] - m, lo[:, 1] - m, hi[:, 0] + m, hi[:, 1] + m)
-        pose, ob = self._obstacle_tree.query(boxes)
-        return pose, ob
-
-    def _gap(self, geoms: np.ndarray, ob: np.ndarray) -> np.ndarray:
-        """Distance from geometries to obstacles' rims (<= 0 inside), pairwise."""
-        out = np.empty(len(ob))
-        is_circle, xyr = self._circles
-        circle = is_circle[ob]
-        if circle.any():
-            c = xyr[ob[circle]]
-            out[circle] = shapely.distance(geoms[circle], shapely.points(c[:, :2])) - c[:, 2]
-        if (~circle).any():
-            out[~circle] = shapely.distance(geoms[~circle], self._shapes[ob[~circle]])
-        return out
-
-    def _obstacles_exact(self, poses: np.ndarray) -> np.ndarray:
-        u = np.zeros(len(poses))
-        pose, ob = self._candidates(poses)
-        if len(pose):
-            rings = shapely.linearrings(self.footprint.outline(poses[pose]))
-            val = obstacle_gap_field(self._gap(rings, ob), self.field)
-            np.maximum.at(u, pose, val)
-        return u
-
-    def _obstacles_paper(self, poses: np.ndarray, pts: np.ndarray | None) -> np.ndarray:
-        u = np.zeros(len(poses))
-        g = self.field.paper_grid
-        pose, ob = self._candidates(poses, snap=g * 0.71)
-        if not len(pose):
-            return u
-        pts = self._snapped_samples(poses[pose]) if pts is None else pts[pose]  # (P, M, 2)
-        m = pts.shape[1]
-        flat = pts.reshape(-1, 2)
-        owner = np.repeat(ob, m)
-        gap = self._signed_point_gap(flat, owner).reshape(-1, m).min(axis=1)
-        np.maximum.at(u, pose, obstacle_gap_field(gap, self.field))
-        return u
-
-    def _signed_point_gap(self, xy: np.ndarray, ob: np.ndarray) -> np.ndarray:
-        """Distance of points to obstacles' rims, negative inside, pairwise."""
-        out = np.empty(len(xy))
-        is_circle, xyr = self._circles
-        circle = is_circle[ob]
-        if circle.any():
-            c = xyr[ob[circle]]
-            out[circle] = np.hypot(xy[circle, 0] - c[:, 0], xy[circle, 1] - c[:, 1]) - c[:, 2]
-        box = self._boxes[0][ob]
-        if box.any():
-            frame = self._boxes[1][ob[box]]  # x, y, sin, cos, half length, half width
-            dx, dy = xy[box, 0] - frame[:, 0], xy[box, 1] - frame[:, 1]
-            along = np.abs(-dx * frame[:, 2] + dy * frame[:, 3]) - frame[:, 4]
-            across = np.abs(-dx * frame[:, 3] - dy * frame[:, 2]) - frame[:, 5]
-            outside = np.hypot(np.maximum(along, 0.0), np.maximum(across, 0.0))
-            out[box] = np.where((along <= 0) & (across <= 0), np.maximum(along, across), outside)
-        other = ~circle & ~box
-        if other.any():
-            shapes = self._shapes[ob[other]]
-            pts = shapely.points(xy[other])
-            d = shapely.distance(pts, shapes)
-            out[other] = np.where(shapely.contains(shapes, pts), -d, d)
-        return out
+    def _obstacles_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+        if not self.obstacles:
+            return np.zeros(len(poses))
+        gap = kernels.outline_obstacle_gap(
+            poses,
+            self._body,
+            groups.group,
+            groups.ob_off,
+            groups.ob_idx,
+            *self._obstacle_arrays,
+            self.field.R_de,
+        )
+        return obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field)
 
     # ----- the field itself ----------------------------------------------------------------------
     def potential(self, points: np.ndarray) -> np.ndarray:
@@ -393,8 +435,6 @@ class Predictor:
         flat = points.reshape(-1, 2)
         u = self._wall_field_at(flat)
         if self.obstacles:
-            n = len(self.obstacles)
-            for k in range(n):
-                gap = self._signed_point_gap(flat, np.full(len(flat), k))
-                u = np.maximum(u, obstacle_gap_field(gap, self.field))
+            gap = kernels.points_obstacle_gap(np.ascontiguousarray(flat), *self._obstacle_arrays)
+            u = np.maximum(u, obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field))
         return u.reshape(points.shape[:-1])

@@ -151,6 +151,12 @@ class TunnelMap:
 
     # ----- indexes -------------------------------------------------------------
     @cached_property
+    def wall_corners(self) -> np.ndarray:
+        """(K, 2) int8: the corner at each wall segment's start and end, +1 where
+        the wall turns left (a convex corner of the free region), -1 right, 0 straight."""
+        return _wall_corners(self.walls)
+
+    @cached_property
     def wall_tree(self) -> shapely.STRtree:
         return shapely.STRtree(shapely.linestrings(self.walls.reshape(-1, 2, 2)))
 
@@ -481,6 +487,30 @@ def _wall_segments(region: shapely.Geometry, max_len: float) -> np.ndarray:
     """The region's boundary as segments (K, 4), the region on their left."""
     out = [np.column_stack([r[:-1], r[1:]]) for r in _oriented_rings(region, max_len)]
     return np.concatenate(out) if out else np.zeros((0, 4))
+
+
+def _wall_corners(walls: np.ndarray) -> np.ndarray:
+    """Corner kinds of consecutive wall segments (the rings of _wall_segments: a
+    segment's successor starts where it ends, a ring's last closes on its first)."""
+    corners = np.zeros((len(walls), 2), dtype=np.int8)
+    if not len(walls):
+        return corners
+    start = 0
+    for k in range(len(walls)):
+        ring_ends = k + 1 == len(walls) or not np.array_equal(walls[k, 2:], walls[k + 1, :2])
+        nxt = start if ring_ends else k + 1
+        a, b = walls[k, 2:] - walls[k, :2], walls[nxt, 2:] - walls[nxt, :2]
+        cross = a[0] * b[1] - a[1] * b[0]
+        tol = 1e-12 * math.hypot(*a) * math.hypot(*b)
+        kind = (
+            0
+            if abs(cross) <= tol or not np.array_equal(walls[k, 2:], walls[nxt, :2])
+            else (1 if cross > 0 else -1)
+        )
+        corners[k, 1] = corners[nxt, 0] = kind
+        if ring_ends:
+            start = k + 1
+    return corners
 
 
 def wall_slabs(region: shapely.Geometry, thickness: float, max_len: float) -> list[np.ndarray]:
