@@ -133,7 +133,7 @@ def parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from tunnelbench.bench.execute import planner_settings, run_once
+    from tunnelbench.bench.execute import planner_settings, run_once, warm_up
     from tunnelbench.bench.pathio import write_path_csv
     from tunnelbench.bench.scenario import load_scenario
 
@@ -144,6 +144,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if not args.budget_s > 0:
             raise UserError(f"--budget-s must be > 0 (got {args.budget_s})")
         budget = args.budget_s
+    warm_up(sc)  # the run's time is the planner's, not the first use of the models
     rec = run_once(sc, query, args.planner, params, budget, args.seed)
     if args.out and rec["path"] is not None:
         write_path_csv(args.out, rec["path"])

@@ -121,6 +121,20 @@ def assess(scenario: Scenario, query: Query, result: PlanResult) -> Assessment:
     return Assessment(status, True, report.metrics, result.message, report.flags)
 
 
+def warm_up(scenario: Scenario) -> None:
+    """Build what the scene's models build on first use, at the queries' poses:
+    FCL objects, the predictor's tiles and grid blocks, and the compiled
+    kernels (numba: compiled or loaded from its cache on first call), so that
+    no timed run pays for them."""
+    scene = scenario.scene
+    poses = np.array([p for q in scenario.queries for p in (q.start, q.goal)], dtype=float)
+    scene.collides(poses)
+    scene.clearance(poses)
+    for mode in ("exact", "paper"):
+        scene.risk(poses, mode=mode)
+    scene.potential(poses[:, :2])
+
+
 def run_once(
     scenario: Scenario,
     query: Query,

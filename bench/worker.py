@@ -244,13 +244,10 @@ def warm_up(scenarios: Scenarios, task: dict[str, Any] | None) -> None:
     The warm-up task is always a deterministic built-in planner (the runner
     picks it), so that OMPL's generator stays untouched for forked runs.
     """
-    import numpy as np
+    from tunnelbench.bench.execute import warm_up as warm_scene
 
     for sc in scenarios.all():
-        poses = np.array([p for q in sc.queries for p in (q.start, q.goal)])
-        sc.scene.collides(poses)
-        sc.scene.clearance(poses)
-        sc.scene.risk(poses)
+        warm_scene(sc)
     if task is not None:
         execute_here(scenarios, task)
 

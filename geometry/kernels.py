@@ -4,9 +4,11 @@ The predictor asks, per pose, for the smallest distance between the
 footprint's outline and the walls or obstacles near it, and (Algorithm 1) for
 the largest grid value over a few hundred outline samples. numpy would have
 to build (poses x edges x segments) arrays for the first and cannot stop
-early; a compiled loop over each pose's own few segments can. Every function
-here is exact in floating point (no sampling) and is checked against shapely
-in tests/test_kernels.py.
+early; a compiled loop over each pose's own few segments can. The exact
+clearance uses one of them too: a convex piece's distance to a disc, which
+FCL's GJK can overestimate. Every distance here is exact in floating point
+(no sampling) and is checked against shapely in tests/test_kernels.py and
+tests/test_exact.py.
 
 Data layout, shared by the functions:
 - walls: (K, 4) segments (x0, y0, x1, y1), the free region on their left, and
@@ -248,6 +250,35 @@ def outline_obstacle_gap(
     return out
 
 
+@njit(cache=True)
+def convex_disc_gap(poses, pose, piece, disc, body, body_off, xyr):
+    """Per (pose, piece, disc) triple, the signed distance from a convex piece
+    of the footprint to a disc: the centre's distance to the piece less the
+    radius, the centre's depth inside the piece counting as negative.
+
+    body[body_off[k]:body_off[k + 1]] are piece k's vertices in the body frame
+    (either orientation); xyr (D, 3) the discs."""
+    out = np.empty(len(pose))
+    ring = np.empty((body.shape[0], 2))
+    for t in range(len(pose)):
+        lo, hi = body_off[piece[t]], body_off[piece[t] + 1]
+        k = hi - lo
+        _place(poses[pose[t]], body[lo:hi], ring[:k])
+        cx, cy, r = xyr[disc[t], 0], xyr[disc[t], 1], xyr[disc[t], 2]
+        best = np.inf
+        left = right = 0
+        for v in range(k):
+            w = v + 1 if v + 1 < k else 0
+            ax, ay, bx, by = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+            best = min(best, _point_segment(cx, cy, ax, ay, bx, by)[0])
+            side = _orient(ax, ay, bx, by, cx, cy)
+            left += side > 0.0
+            right += side < 0.0
+        d = math.sqrt(best)
+        out[t] = (-d if left == k or right == k else d) - r
+    return out
+
+
 @njit(cache=True, inline="always")
 def _point_obstacle_gap(px, py, o, kind, circle, frame, ring_xy, ring_off):
     """Distance of a point to an obstacle's rim, negative inside. (math.hypot
@@ -270,26 +301,18 @@ def _point_obstacle_gap(px, py, o, kind, circle, frame, ring_xy, ring_off):
 
 
 @njit(cache=True)
-def points_obstacle_gap(points, kind, circle, frame, ring_xy, ring_off):
-    """Per point (P, 2), the smallest signed gap to any obstacle's rim."""
+def points_obstacle_gap(points, group, off, idx, kind, circle, frame, ring_xy, ring_off):
+    """Per point (P, 2), the smallest signed gap to its group's obstacles' rims
+    (np.inf: none near)."""
     out = np.full(len(points), np.inf)
     for n in range(len(points)):
-        for o in range(len(kind)):
+        u = group[n]
+        for k in range(off[u], off[u + 1]):
             gap = _point_obstacle_gap(
-                points[n, 0], points[n, 1], o, kind, circle, frame, ring_xy, ring_off
+                points[n, 0], points[n, 1], idx[k], kind, circle, frame, ring_xy, ring_off
             )
             out[n] = min(out[n], gap)
     return out
-
-
-@njit(cache=True, inline="always")
-def _node_gap(px, py, lo, hi, idx, kind, circle, frame, ring_xy, ring_off):
-    best = np.inf
-    for k in range(lo, hi):
-        best = min(
-            best, _point_obstacle_gap(px, py, idx[k], kind, circle, frame, ring_xy, ring_off)
-        )
-    return best
 
 
 _FIXED = 32  # fraction bits of the fixed-point node coordinates
@@ -366,107 +389,5 @@ def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values):
                 best = max(best, flat[base + ((i & mask) << shift) + (j & mask)])
             if np.isnan(best):
                 break
-        out[n] = best
-    return out
-
-
-@njit(cache=True)
-def _gaps_into(xs, ys, count, o, kind, circle, frame, ring_xy, ring_off, out):
-    """out[k] = min(out[k], signed gap of point k to obstacle o), k < count.
-
-    One obstacle over many points, each loop free of calls and early exits
-    so that it compiles to straight-line (vectorizable) code; per point and
-    call this is several times cheaper than _point_obstacle_gap.
-    """
-    if kind[o] == CIRCLE:
-        cx, cy, r = circle[o, 0], circle[o, 1], circle[o, 2]
-        for k in range(count):
-            dx, dy = xs[k] - cx, ys[k] - cy
-            out[k] = min(out[k], math.sqrt(dx * dx + dy * dy) - r)
-    elif kind[o] == BOX:
-        x, y, s, c = frame[o, 0], frame[o, 1], frame[o, 2], frame[o, 3]
-        hl, hw = frame[o, 4], frame[o, 5]
-        for k in range(count):
-            dx, dy = xs[k] - x, ys[k] - y
-            along = abs(-dx * s + dy * c) - hl
-            across = abs(-dx * c - dy * s) - hw
-            a, b = max(along, 0.0), max(across, 0.0)
-            outside = math.sqrt(a * a + b * b)
-            inside = max(along, across)
-            out[k] = min(out[k], inside if inside <= 0.0 else outside)
-    else:
-        lo, hi = ring_off[o], ring_off[o + 1]
-        for k in range(count):
-            px, py = xs[k], ys[k]
-            d = _ring_distance(px, py, ring_xy, lo, hi)
-            out[k] = min(out[k], -d if _in_ring(px, py, ring_xy, lo, hi) else d)
-
-
-@njit(cache=True)
-def samples_obstacle_gap(
-    poses, edges, counts, g, x0, y0, pad, group, off, idx, kind, circle, frame, ring_xy,
-    ring_off, cap,
-):  # fmt: skip
-    """Per pose, the smallest signed gap between the nodes nearest to its
-    outline samples (as in grid_max, g > 0; pad must keep every node index
-    non-negative, np.nan otherwise) and its group's obstacles; exact where it
-    is at most cap, above cap otherwise.
-
-    A gap is 1-Lipschitz: a sample at distance l along its edge from the
-    start, of length L, has a gap of at least max(gap(start) - l, gap(end) -
-    (L - l)) less two snaps (g sqrt 2). The gaps at the edges' first samples
-    (the outline's vertices) are computed first; of the other samples, only
-    those whose bound is at most min(their best, cap) are.
-    """
-    n_edge = len(edges)
-    steps = np.empty((n_edge, 4), dtype=np.int64)
-    length = np.empty(n_edge)
-    for e in range(n_edge):
-        dx, dy = edges[e, 2] - edges[e, 0], edges[e, 3] - edges[e, 1]
-        length[e] = math.sqrt(dx * dx + dy * dy)
-    slack = math.sqrt(2.0) * g
-    size = counts.sum()
-    xs, ys, gaps = np.empty(size), np.empty(size), np.empty(size)
-    out = np.full(len(poses), np.inf)
-    for n in range(len(poses)):
-        lo, hi = off[group[n]], off[group[n] + 1]
-        if lo == hi:
-            continue
-        if not _edge_steps(poses[n], edges, counts, g, x0, y0, pad, steps):
-            out[n] = np.nan
-            continue
-        for e in range(n_edge):
-            xs[e] = x0 + ((steps[e, 0] >> _FIXED) - pad) * g
-            ys[e] = y0 + ((steps[e, 1] >> _FIXED) - pad) * g
-            gaps[e] = np.inf
-        for k in range(lo, hi):
-            _gaps_into(xs, ys, n_edge, idx[k], kind, circle, frame, ring_xy, ring_off, gaps)
-        best = gaps[:n_edge].min()
-        limit = min(best, cap)
-        count = 0
-        for e in range(n_edge):
-            f = e + 1 if e + 1 < n_edge else 0
-            m = counts[e]
-            step = length[e] / m
-            # bound(k) <= limit  <=>  k_lo <= k <= k_hi
-            k_lo = max(1, math.ceil((gaps[e] - slack - limit) / step))
-            k_hi = min(m - 1, math.floor((limit + slack + length[e] - gaps[f]) / step))
-            u = steps[e, 0] + k_lo * steps[e, 2]
-            v = steps[e, 1] + k_lo * steps[e, 3]
-            for _ in range(k_lo, k_hi + 1):
-                xs[n_edge + count] = x0 + ((u >> _FIXED) - pad) * g
-                ys[n_edge + count] = y0 + ((v >> _FIXED) - pad) * g
-                count += 1
-                u += steps[e, 2]
-                v += steps[e, 3]
-        if count:
-            rest = gaps[n_edge : n_edge + count]
-            rest[:] = np.inf
-            for k in range(lo, hi):
-                _gaps_into(
-                    xs[n_edge:], ys[n_edge:], count, idx[k], kind, circle, frame, ring_xy,
-                    ring_off, rest,
-                )  # fmt: skip
-            best = min(best, rest.min())
         out[n] = best
     return out

@@ -10,7 +10,14 @@ divided by U_f (Eqs. 6-9). Two modes:
   (shapely) per pose and nearby shape.
 - "paper": Algorithm 1. The outline is sampled every paper_spacing metres
   and the field is read at the nearest node of a grid of spacing paper_grid
-  (0 reads the closed form at the sample itself).
+  (0 reads the closed form at the sample itself). As in the paper, the grid
+  holds the composite field (walls and obstacles) at its nodes; it is built
+  block by block (64 x 64 nodes) where footprints first reach, from the
+  closed form.
+
+The distances come from compiled loops (geometry/kernels.py) over the walls
+and obstacles of each pose's tile (an STRtree query per tile, cached), so the
+cost per pose depends on what lies near it, not on the size of the mine.
 
 The tunnel field. In a version-1 corridor it is Eq. 3 of the lateral
 position, both readings of its left piece included. In any other tunnel it
@@ -182,13 +189,13 @@ class Predictor:
         out = np.empty(len(poses))
         for start in range(0, len(poses), _CHUNK):
             block = np.ascontiguousarray(poses[start : start + _CHUNK], dtype=float)
-            groups = self._groups(block[:, :2])
             if mode == "exact":
+                groups = self._groups(block[:, :2])
                 u = np.maximum(
                     self._walls_exact(block, groups), self._obstacles_exact(block, groups)
                 )
             else:
-                u = self._paper(block, groups)
+                u = self._paper(block)
             out[start : start + len(block)] = u
         return out / self.field.U_f
 
@@ -230,46 +237,43 @@ class Predictor:
         return u
 
     # ----- the tunnel field, Algorithm 1 --------------------------------------------------
-    def _paper(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
-        """Algorithm 1: the composite field at the snapped outline samples, maximised."""
+    def _paper(self, poses: np.ndarray) -> np.ndarray:
+        """Algorithm 1: the composite field at the snapped outline samples, maximised.
+
+        The field is read from a grid of U_complex at the nodes (walls and
+        obstacles, as the paper's precomputed map), except in a corridor
+        without obstacles, where it has a closed form in x.
+        """
         if self.field.paper_grid <= 0:  # the closed form at the samples themselves
             return self.potential(body_to_world(poses, self._samples)).max(axis=1)
-        if self._corridor and not tunnel_field_peaks(self.tunnel.width, self.field):
-            # The samples include the key points and snapping is monotone in x,
-            # so the sample nearest to a wall is a snapped key point.
-            half = self.tunnel.width / 2
-            vx = body_to_world(poses, self.footprint.key_points)[..., 0]
-            lo = self._snap(vx.min(axis=1), 0)
-            hi = self._snap(vx.max(axis=1), 0)
-            u = wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
-        elif self._corridor:
+        if self._corridor and not self.obstacles:
+            if not tunnel_field_peaks(self.tunnel.width, self.field):
+                # The samples include the key points and snapping is monotone in
+                # x, so the sample nearest to a wall is a snapped key point.
+                half = self.tunnel.width / 2
+                vx = body_to_world(poses, self.footprint.key_points)[..., 0]
+                lo = self._snap(vx.min(axis=1), 0)
+                hi = self._snap(vx.max(axis=1), 0)
+                return wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
             pts = self._snapped_samples(poses)
-            u = tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
-        else:
-            u = self._grid_max(poses)
-        if self.obstacles:
-            gap = self._samples_obstacle_gap(poses, groups)
-            u = np.maximum(u, obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field))
-        return u
-
-    def _grid_args(self) -> tuple:
-        edges, counts = self._edges
-        x0, y0 = self.tunnel.bounds[:2]
-        return edges, counts, self.field.paper_grid, x0, y0
+            return tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+        return self._grid_max(poses)
 
     def _grid_max(self, poses: np.ndarray) -> np.ndarray:
         """The grid's largest value at each pose's snapped samples. A block is
         computed when a pose first needs it; a pose far off the tunnel (beyond
         the grid's index) reads the closed form at its snapped samples."""
         index = self._block_index
-        poses = np.ascontiguousarray(poses)
+        edges, counts = self._edges
+        g = self.field.paper_grid
+        x0, y0 = self.tunnel.bounds[:2]
 
         def lookup(p: np.ndarray) -> np.ndarray:
-            g = self.field.paper_grid
             order = np.lexsort(np.floor(p[:, 1::-1] / (g * _BLOCK)).T)  # block by block
             return kernels.grid_max(
-                p, order, *self._grid_args(), self._node_pad, _SHIFT, index, self._block_values
-            )
+                p, order, edges, counts, g, x0, y0, self._node_pad, _SHIFT, index,
+                self._block_values,
+            )  # fmt: skip
 
         u = lookup(poses)
         missing = np.isnan(u)
@@ -278,27 +282,8 @@ class Predictor:
             u[missing] = lookup(poses[missing])
             off = np.isnan(u)
             if off.any():
-                pts = self._snapped_samples(poses[off])
-                field = self._wall_field_at(pts.reshape(-1, 2)).reshape(pts.shape[:2])
-                u[off] = field.max(axis=1)
+                u[off] = self.potential(self._snapped_samples(poses[off])).max(axis=1)
         return u
-
-    def _samples_obstacle_gap(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
-        """Each pose's smallest gap between snapped samples and obstacles (kernel)."""
-        g = self.field.paper_grid
-        x0, y0 = self.tunnel.bounds[:2]
-        low = np.minimum(poses[:, 0].min() - x0, poses[:, 1].min() - y0) - self.footprint.reach
-        pad = self._node_pad + int(max(0.0, -low) / g) + 1
-        return kernels.samples_obstacle_gap(
-            np.ascontiguousarray(poses),
-            *self._grid_args(),
-            pad,
-            groups.group,
-            groups.ob_off,
-            groups.ob_idx,
-            *self._obstacle_arrays,
-            self.field.R_de,
-        )
 
     @cached_property
     def _body(self) -> np.ndarray:
@@ -326,28 +311,22 @@ class Predictor:
         v0 = self.tunnel.bounds[axis]
         return v0 + np.floor((v - v0) / g + 0.5) * g if g > 0 else v
 
-    def _wall_field_at(self, xy: np.ndarray) -> np.ndarray:
-        """The tunnel field at world points (K, 2), from the closed form."""
+    def _wall_field_at(self, xy: np.ndarray, groups: _Groups) -> np.ndarray:
+        """The tunnel field at world points (K, 2) grouped by tile, from the closed form."""
         if self._corridor:
             return tunnel_field(xy[:, 0], self.tunnel.width, self.field)
-        out = np.empty(len(xy))
-        for start in range(0, len(xy), _CHUNK):
-            pts = np.ascontiguousarray(xy[start : start + _CHUNK], dtype=float)
-            groups = self._groups(pts)
-            d = kernels.signed_wall_distance(
-                pts,
-                groups.group,
-                self.tunnel.walls,
-                self.tunnel.wall_corners,
-                groups.wall_off,
-                groups.wall_idx,
-            )
-            far = np.isinf(d)  # no wall within reach: the region decides the side,
-            if far.any():  # and the depth saturates at the reach
-                d[far] = np.where(self.tunnel.contains(pts[far]), 1.0, -1.0) * self._reach_walls
-            width = groups.width[groups.group]
-            out[start : start + len(pts)] = wall_field(d, width, self.field, far="centre")
-        return out
+        d = kernels.signed_wall_distance(
+            xy,
+            groups.group,
+            self.tunnel.walls,
+            self.tunnel.wall_corners,
+            groups.wall_off,
+            groups.wall_idx,
+        )
+        far = np.isinf(d)  # no wall within reach: the region decides the side,
+        if far.any():  # and the depth saturates at the reach
+            d[far] = np.where(self.tunnel.contains(xy[far]), 1.0, -1.0) * self._reach_walls
+        return wall_field(d, groups.width[groups.group], self.field, far="centre")
 
     def _ensure_blocks(self, poses: np.ndarray) -> None:
         """Compute every missing grid block that the poses' outline boxes reach
@@ -407,7 +386,7 @@ class Predictor:
         j = cells[:, 1, None] * _BLOCK + step[None, :] - self._node_pad
         gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), _BLOCK, _BLOCK))
         gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), _BLOCK, _BLOCK))
-        values = self._wall_field_at(np.column_stack([gx.ravel(), gy.ravel()]))
+        values = self.potential(np.column_stack([gx.ravel(), gy.ravel()]))
         index[cells[:, 0], cells[:, 1]] = len(self._block_values) + np.arange(len(cells))
         self._block_values = np.concatenate(
             [self._block_values, values.reshape(-1, _BLOCK, _BLOCK)]
@@ -432,9 +411,19 @@ class Predictor:
     def potential(self, points: np.ndarray) -> np.ndarray:
         """U_complex (Eq. 7) at world points (..., 2)."""
         points = np.asarray(points, dtype=float)
-        flat = points.reshape(-1, 2)
-        u = self._wall_field_at(flat)
-        if self.obstacles:
-            gap = kernels.points_obstacle_gap(np.ascontiguousarray(flat), *self._obstacle_arrays)
-            u = np.maximum(u, obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field))
+        flat = np.ascontiguousarray(points.reshape(-1, 2))
+        u = np.empty(len(flat))
+        for start in range(0, len(flat), _CHUNK):
+            u[start : start + _CHUNK] = self._potential_at(flat[start : start + _CHUNK])
         return u.reshape(points.shape[:-1])
+
+    def _potential_at(self, xy: np.ndarray) -> np.ndarray:
+        """U_complex at points (K, 2): the tunnel's and the nearby obstacles' fields."""
+        groups = self._groups(xy)
+        u = self._wall_field_at(xy, groups)
+        if self.obstacles:
+            gap = kernels.points_obstacle_gap(
+                xy, groups.group, groups.ob_off, groups.ob_idx, *self._obstacle_arrays
+            )
+            u = np.maximum(u, obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field))
+        return u

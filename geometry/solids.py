@@ -20,11 +20,13 @@ pairs that the boxes cannot.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import fcl
 import numpy as np
 import shapely
 
+from tunnelbench.geometry import kernels
 from tunnelbench.geometry.footprint import Footprint, as_poses, body_to_world
 from tunnelbench.geometry.shapes import Box, Circle, Obstacle, convex_pieces
 from tunnelbench.geometry.tunnel import MAX_WALL_SEGMENT, TunnelMap, wall_slabs
@@ -197,10 +199,12 @@ class SolidModel:
         """Signed distance (m) from the footprint to the nearest solid, capped at `cap`.
 
         Positive when free, <= 0 on contact. Into an obstacle, minus FCL's
-        penetration depth; into the rock (the slabs are thin, so FCL's depth
-        would be the slab's), minus the depth of the footprint's deepest vertex
-        past the walls. Pairs are measured nearest box first; a pair whose box
-        gap exceeds the best distance so far cannot be nearer.
+        penetration depth (a circle is measured exactly in the plane: FCL's
+        GJK distance to a cylinder can come out too large); into the rock (the
+        slabs are thin, so FCL's depth would be the slab's), minus the depth of
+        the footprint's deepest vertex past the walls. Pairs are measured
+        nearest box first; a pair whose box gap exceeds the best distance so
+        far cannot be nearer.
         """
         poses = as_poses(poses)
         out = np.full(len(poses), self.cap)
@@ -210,15 +214,25 @@ class SolidModel:
         pose, piece, solid, gap = pose[order], piece[order], solid[order], gap[order]
         starts = np.searchsorted(pose, np.arange(len(poses)))
         ends = np.searchsorted(pose, np.arange(len(poses)), side="right")
+        # FCL's GJK distance to a cylinder can come out too large (1.2 mm at 4.2 mm
+        # from a 5 cm prop, found by hypothesis), which is unsafe for the
+        # certificate: the circles are measured exactly in the plane, all at once.
+        disc = self._discs[0][solid]
+        disc_best = np.full(len(poses), np.inf)
+        if disc.any():
+            d = self._disc_gaps(poses, pose[disc], piece[disc], solid[disc])
+            np.minimum.at(disc_best, pose[disc], d)
         for i in np.flatnonzero(starts < ends).tolist():
             self._place(poses[i])
-            best = self.cap
+            best = min(self.cap, disc_best[i])
             for t in range(starts[i], ends[i]):
                 # No pair left can be nearer; pairs whose boxes overlap are all
                 # measured, since any of them may be the deepest contact.
                 if gap[t] > 0 and gap[t] >= best - 1e-9:
                     break
                 s = self._solids[int(solid[t])]
+                if s.kind == "cylinder":
+                    continue
                 d = fcl.distance(
                     self._pieces[int(piece[t])],
                     s.obj,
@@ -235,6 +249,33 @@ class SolidModel:
                 out[wall_contact], -self._wall_depth(poses[wall_contact])
             )
         return out
+
+    @cached_property
+    def _discs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per solid: is it a circle, and its (x, y, r) (zeros for the others)."""
+        is_disc = np.array([sd.kind == "cylinder" for sd in self._solids], dtype=bool)
+        xyr = np.zeros((len(self._solids), 3))
+        for k in np.flatnonzero(is_disc):
+            c = self._solids[k].data
+            xyr[k] = (c.x, c.y, c.r)
+        return is_disc, xyr
+
+    def _disc_gaps(
+        self, poses: np.ndarray, pose: np.ndarray, piece: np.ndarray, solid: np.ndarray
+    ) -> np.ndarray:
+        """Signed distance of each (pose, piece, circle) pair (kernels.convex_disc_gap)."""
+        pieces = self.footprint.convex_pieces
+        body = np.ascontiguousarray(np.concatenate(pieces), dtype=float)
+        body_off = np.cumsum([0, *(len(p) for p in pieces)]).astype(np.int64)
+        return kernels.convex_disc_gap(
+            np.ascontiguousarray(poses, dtype=float),
+            pose.astype(np.int64),
+            piece.astype(np.int64),
+            solid.astype(np.int64),
+            body,
+            body_off,
+            self._discs[1],
+        )
 
     def _wall_depth(self, poses: np.ndarray) -> np.ndarray:
         """How far the deepest footprint vertex lies past the walls (>= 1e-12)."""

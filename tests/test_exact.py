@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from helpers import oracle, random_poses
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 
@@ -19,7 +19,9 @@ def test_fcl_matches_shapely_on_random_poses(which, request):
     assert c_true.any() and (~c_true).any()  # both outcomes are exercised
     assert (c == c_true).all()
     free = ~c_true
-    assert np.abs(d[free] - d_true[free]).max() < 1e-4
+    # Convex pieces against slabs and boxes: FCL's GJK, within 1e-6 here; circles
+    # are measured exactly in the plane (FCL's cylinder distance was 1.2 mm off).
+    assert np.abs(d[free] - d_true[free]).max() < 1e-5
     assert (d[c_true] <= 1e-9).all()
 
 
@@ -31,6 +33,7 @@ def test_fcl_matches_shapely_on_random_poses(which, request):
     v=st.floats(0, 1),
     w=st.floats(-1, 1),
 )
+@example(u=0.0, v=0.8146533816138974, w=0.81640625)  # FCL's cylinder distance: 1.2 mm too far
 def test_fcl_matches_shapely_hypothesis(lab, u, v, w):
     scene = lab.scene
     y0, y1 = scene.tunnel.y_range
@@ -48,7 +51,7 @@ def test_fcl_matches_shapely_hypothesis(lab, u, v, w):
         assert c or d > -1e-7 * scene.footprint.length
     else:
         assert not c
-        assert d == pytest.approx(d_true[0], abs=1e-4)
+        assert d == pytest.approx(d_true[0], abs=1e-5)
 
 
 def test_penetration_depth_is_negative(roadheader):

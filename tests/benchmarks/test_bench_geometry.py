@@ -4,6 +4,10 @@
 skips them. The issue "Real tunnels" asks the predictor to beat exact FCL by 10x per
 pose on the mine scenarios; these benchmarks measure the ratio (reports/pytest-benchmark
 and the closing note give it), they do not assert it.
+
+Every model builds something on first use: the predictor its tiles (and, in
+paper mode, the blocks of its grid), FCL its objects near the poses. A warm-up
+round on the same poses builds them outside the timing, for all three alike.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ def _info(benchmark, which, model, n):
 def test_geometry_predictor_exact(benchmark, near_poses):
     which, sc, poses = near_poses
     _info(benchmark, which, "predictor-exact", len(poses))
-    risk = benchmark.pedantic(sc.scene.risk, args=(poses,), rounds=5, iterations=1)
+    risk = benchmark.pedantic(sc.scene.risk, args=(poses,), rounds=5, iterations=1, warmup_rounds=1)
     assert risk.shape == (len(poses),)
 
 
@@ -52,15 +56,18 @@ def test_geometry_predictor_paper(benchmark, near_poses):
     which, sc, poses = near_poses
     _info(benchmark, which, "predictor-paper", len(poses))
     risk = benchmark.pedantic(
-        sc.scene.risk, args=(poses,), kwargs={"mode": "paper"}, rounds=1, iterations=1
-    )
+        sc.scene.risk, args=(poses,), kwargs={"mode": "paper"}, rounds=5, iterations=1,
+        warmup_rounds=1,
+    )  # fmt: skip
     assert risk.shape == (len(poses),)
 
 
 def test_geometry_fcl_collides(benchmark, near_poses):
     which, sc, poses = near_poses
     _info(benchmark, which, "fcl-collides", len(poses))
-    hit = benchmark.pedantic(sc.scene.collides, args=(poses,), rounds=2, iterations=1)
+    hit = benchmark.pedantic(
+        sc.scene.collides, args=(poses,), rounds=2, iterations=1, warmup_rounds=1
+    )
     assert hit.any() and not hit.all()
 
 
@@ -69,6 +76,41 @@ def test_geometry_fcl_clearance(benchmark, near_poses):
     _info(benchmark, which, "fcl-clearance", len(poses))
     d = benchmark.pedantic(sc.scene.clearance, args=(poses[:20_000],), rounds=1, iterations=1)
     assert np.isfinite(d).all()
+
+
+@pytest.mark.parametrize("which", MINE)
+def test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines(benchmark, which):
+    """The issue's target: both predictor modes at least 10x faster per pose
+    than exact FCL collides() on the mine scenarios, on the same 100 000 poses
+    within 0.2 W_b of contact (best of 3 rounds each, after a warm-up round)."""
+    from helpers import SCENARIOS
+
+    from tunnelbench.bench.scenario import load_scenario_variants
+
+    sc = load_scenario_variants(SCENARIOS / f"{which}.toml")[0]
+    scene = sc.scene
+    poses = sample_near_poses(sc, N_POSES, 0.2 * scene.footprint.W_b, 0)
+    models = {
+        "exact": lambda: scene.risk(poses, mode="exact"),
+        "paper": lambda: scene.risk(poses, mode="paper"),
+        "fcl": lambda: scene.collides(poses),
+    }
+    best = dict.fromkeys(models, float("inf"))
+
+    def one_round():
+        for name, fn in models.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+
+    benchmark.pedantic(one_round, rounds=3, iterations=1, warmup_rounds=1)
+    us = {name: best[name] / N_POSES * 1e6 for name in models}
+    speedup = {mode: us["fcl"] / us[mode] for mode in ("exact", "paper")}
+    benchmark.extra_info.update(
+        {"scenario": which, "poses": N_POSES, **{f"{k}_us_per_pose": v for k, v in us.items()}}
+        | {f"{k}_vs_fcl": v for k, v in speedup.items()}
+    )
+    assert min(speedup.values()) >= 10.0, (which, us, speedup)
 
 
 def _min_time(fn, rounds: int) -> float:

@@ -12,7 +12,13 @@ from __future__ import annotations
 import pytest
 from helpers import DEMO_PLANNER, SCENARIOS, goal_missed_only
 
-from tunnelbench.bench.execute import assess, build_problem, make_planner, planner_settings
+from tunnelbench.bench.execute import (
+    assess,
+    build_problem,
+    make_planner,
+    planner_settings,
+    warm_up,
+)
 from tunnelbench.bench.scenario import load_scenario
 from tunnelbench.planners.base import MACHINE, available, planner_class
 
@@ -25,10 +31,13 @@ CASES = [
 
 @pytest.fixture(scope="module")
 def scenarios():
-    return {
+    loaded = {
         s: load_scenario(SCENARIOS / f"{s}.toml")
         for s in ("paper-obstacle-free", "paper-obstacles")
     }
+    for sc in loaded.values():
+        warm_up(sc)  # as the runner's workers do: no round pays for the models' first use
+    return loaded
 
 
 # planner -> what it is known to miss, as measured: its runs may be invalid for missing
