@@ -1,6 +1,7 @@
 """Benchmark session: collect one row per planner benchmark and, at the end, write
 reports/pytest-benchmark/report.md and report.csv with the same report code as
-`tunnelbench run`."""
+`tunnelbench run`; and one row per geometry benchmark, written to
+reports/pytest-benchmark/geometry.md (the collision models' time per pose)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 _ROWS: list[dict] = []
+_GEOMETRY: list[dict] = []
 OUT = Path(__file__).resolve().parents[2] / "reports" / "pytest-benchmark"
 
 
@@ -17,9 +19,38 @@ def bench_rows():
     return _ROWS
 
 
+@pytest.fixture(scope="session")
+def geometry_rows():
+    return _GEOMETRY
+
+
 def pytest_sessionfinish(session, exitstatus):
+    if _GEOMETRY:
+        _write_geometry(_GEOMETRY, OUT / "geometry.md")
     if not _ROWS:
         return
     from tunnelbench.bench.report import render_benchmark_report
 
     render_benchmark_report(_ROWS, OUT)
+
+
+def _write_geometry(rows: list[dict], path: Path) -> None:
+    import pandas as pd
+
+    table = pd.DataFrame(rows).pivot_table(
+        index="scenario", columns="model", values="us_per_pose", aggfunc="min", sort=False
+    )
+    for mode in ("exact", "paper"):
+        if {f"predictor-{mode}", "fcl-collides"} <= set(table.columns):
+            table[f"{mode} vs FCL collides"] = table["fcl-collides"] / table[f"predictor-{mode}"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        "# Collision models: time per pose (us, best round)\n\n"
+        "`pytest --benchmark-only tests/benchmarks -k geometry`: 100 000 poses within "
+        "0.2 W_b of contact per scene (fcl-clearance: 20 000), after a warm-up round. "
+        "The last two columns are speed-ups over exact FCL collides(); the issue 'Real "
+        "tunnels' asks for at least 10x on the mine scenarios, which "
+        "test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines asserts.\n\n"
+        + table.to_markdown(floatfmt=".2f")
+        + "\n"
+    )

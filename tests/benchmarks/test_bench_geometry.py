@@ -45,14 +45,22 @@ def _info(benchmark, which, model, n):
     benchmark.extra_info.update({"scenario": which, "model": model, "poses": n})
 
 
-def test_geometry_predictor_exact(benchmark, near_poses):
+def _record(benchmark, rows, which, model, n):
+    """One row of reports/pytest-benchmark/geometry.md: the best round per pose."""
+    rows.append(
+        {"scenario": which, "model": model, "us_per_pose": benchmark.stats.stats.min / n * 1e6}
+    )
+
+
+def test_geometry_predictor_exact(benchmark, near_poses, geometry_rows):
     which, sc, poses = near_poses
     _info(benchmark, which, "predictor-exact", len(poses))
     risk = benchmark.pedantic(sc.scene.risk, args=(poses,), rounds=5, iterations=1, warmup_rounds=1)
     assert risk.shape == (len(poses),)
+    _record(benchmark, geometry_rows, which, "predictor-exact", len(poses))
 
 
-def test_geometry_predictor_paper(benchmark, near_poses):
+def test_geometry_predictor_paper(benchmark, near_poses, geometry_rows):
     which, sc, poses = near_poses
     _info(benchmark, which, "predictor-paper", len(poses))
     risk = benchmark.pedantic(
@@ -60,22 +68,25 @@ def test_geometry_predictor_paper(benchmark, near_poses):
         warmup_rounds=1,
     )  # fmt: skip
     assert risk.shape == (len(poses),)
+    _record(benchmark, geometry_rows, which, "predictor-paper", len(poses))
 
 
-def test_geometry_fcl_collides(benchmark, near_poses):
+def test_geometry_fcl_collides(benchmark, near_poses, geometry_rows):
     which, sc, poses = near_poses
     _info(benchmark, which, "fcl-collides", len(poses))
     hit = benchmark.pedantic(
         sc.scene.collides, args=(poses,), rounds=2, iterations=1, warmup_rounds=1
     )
     assert hit.any() and not hit.all()
+    _record(benchmark, geometry_rows, which, "fcl-collides", len(poses))
 
 
-def test_geometry_fcl_clearance(benchmark, near_poses):
+def test_geometry_fcl_clearance(benchmark, near_poses, geometry_rows):
     which, sc, poses = near_poses
     _info(benchmark, which, "fcl-clearance", len(poses))
     d = benchmark.pedantic(sc.scene.clearance, args=(poses[:20_000],), rounds=1, iterations=1)
     assert np.isfinite(d).all()
+    _record(benchmark, geometry_rows, which, "fcl-clearance", 20_000)
 
 
 @pytest.mark.parametrize("which", MINE)
