@@ -57,7 +57,6 @@ _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
 _TILES = 4096  # cached local wall sets (LRU-free: bounded by clearing)
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
-_MASK = _BLOCK - 1
 _BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
 
 
