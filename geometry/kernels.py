@@ -72,24 +72,30 @@ def _signed_wall_distance(px, py, walls, corner, idx, lo, hi):
     The sign comes from the nearest segment: the side of its line when the
     foot is inside it, the kind of corner when the foot is an end (points
     nearest a convex corner lie in the rock, nearest a reflex one in the free
-    region)."""
+    region). Segments as near as the nearest (to 1e-9) that disagree
+    are the two sides of a zero-width crack of rock: the point is free."""
     best = np.inf  # squared
     sign = 1.0
     for k in range(lo, hi):
         s = idx[k]
         ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
         d, t = _point_segment(px, py, ax, ay, bx, by)
-        if d < best:
-            best = d
-            kind = 0
-            if t <= 0.0:
-                kind = corner[s, 0]
-            elif t >= 1.0:
-                kind = corner[s, 1]
-            if kind == 0:
-                sign = 1.0 if _orient(ax, ay, bx, by, px, py) > 0.0 else -1.0
-            else:
-                sign = -1.0 if kind > 0 else 1.0
+        if d > best * (1.0 + 1e-9):
+            continue
+        kind = 0
+        if t <= 0.0:
+            kind = corner[s, 0]
+        elif t >= 1.0:
+            kind = corner[s, 1]
+        if kind == 0:
+            side = 1.0 if _orient(ax, ay, bx, by, px, py) > 0.0 else -1.0
+        else:
+            side = -1.0 if kind > 0 else 1.0
+        if d < best * (1.0 - 1e-9):
+            sign = side
+        else:  # as near as the best: only a crack of rock, free on both sides, disagrees
+            sign = max(sign, side)
+        best = min(best, d)
     return sign * math.sqrt(best)
 
 

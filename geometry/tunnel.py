@@ -153,7 +153,8 @@ class TunnelMap:
     @cached_property
     def wall_corners(self) -> np.ndarray:
         """(K, 2) int8: the corner at each wall segment's start and end, +1 where
-        the wall turns left (a convex corner of the free region), -1 right, 0 straight."""
+        the wall turns left (a convex corner of the free region), -1 right or back
+        along itself (the tip of a zero-width crack of rock), 0 straight."""
         return _wall_corners(self.walls)
 
     @cached_property
@@ -502,11 +503,12 @@ def _wall_corners(walls: np.ndarray) -> np.ndarray:
         a, b = walls[k, 2:] - walls[k, :2], walls[nxt, 2:] - walls[nxt, :2]
         cross = a[0] * b[1] - a[1] * b[0]
         tol = 1e-12 * math.hypot(*a) * math.hypot(*b)
-        kind = (
-            0
-            if abs(cross) <= tol or not np.array_equal(walls[k, 2:], walls[nxt, :2])
-            else (1 if cross > 0 else -1)
-        )
+        if not np.array_equal(walls[k, 2:], walls[nxt, :2]):
+            kind = 0
+        elif abs(cross) > tol:
+            kind = 1 if cross > 0 else -1
+        else:  # straight on, or back along itself: a crack of rock, free on both sides
+            kind = -1 if a @ b < 0 else 0
         corners[k, 1] = corners[nxt, 0] = kind
         if ring_ends:
             start = k + 1

@@ -145,3 +145,30 @@ def test_paper_risk_is_algorithm_1_with_shapely_distances(which, request):
     )
     literal = u.reshape(pts.shape[:2]).max(axis=1) / f.U_f
     assert scene.risk(poses, mode="paper") == pytest.approx(literal, rel=1e-9, abs=1e-12)
+
+
+def test_signed_wall_distance_agrees_with_shapely_in_generated_networks(tmp_path, capsys):
+    """Generated networks have zero-width cracks of rock where a cross-cut's wall
+    meets a drift's: free on both sides, with corners that turn back along
+    themselves. The sign must still be shapely's (it was wrong beside them, and
+    the planners refused free goals in 21 of 100 generated network problems)."""
+    from tunnelbench.bench.cli import main
+    from tunnelbench.geometry import kernels
+
+    assert main(["generate", "network", "--count", "6", "--seed", "1", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    cracks = 0
+    for path in sorted(tmp_path.glob("*.toml")):
+        scene = load_scenario(path).scene
+        m = scene.map
+        cracks += int((m.wall_corners < 0).any())
+        rng = np.random.default_rng(0)
+        x0, y0, x1, y1 = m.region.bounds
+        pts = rng.uniform((x0 - 2, y0 - 2), (x1 + 2, y1 + 2), (20000, 2))
+        pts = np.ascontiguousarray(pts[shapely.distance(shapely.points(pts), m.region) < 1.5])
+        groups = scene._predictor._groups(pts)
+        d = kernels.signed_wall_distance(
+            pts, groups.group, m.walls, m.wall_corners, groups.wall_off, groups.wall_idx
+        )
+        assert d == pytest.approx(wall_oracle(scene, pts), abs=1e-9), path.name
+    assert cracks
