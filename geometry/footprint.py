@@ -159,18 +159,23 @@ class Footprint:
         """World coordinates of K1..K9 at every pose, (N, 9, 2); for plotting too."""
         return body_to_world(poses, self.key_points)
 
+    def sample_counts(self, spacing: float) -> np.ndarray:
+        """Samples per edge of sample_outline: ceil(length / spacing), at least 1."""
+        if spacing <= 0:
+            raise ValueError("spacing must be > 0")
+        start, end = self.edges
+        lengths = np.hypot(*(end - start).T)
+        return np.maximum(1, np.ceil(lengths / spacing)).astype(np.int64)
+
     def sample_outline(self, spacing: float) -> np.ndarray:
         """Body-frame points along the outline by linear interpolation (Alg. 1).
 
         Each edge gets ceil(length / spacing) evenly spaced points starting at
         its first key point, so every key point is included.
         """
-        if spacing <= 0:
-            raise ValueError("spacing must be > 0")
         start, end = self.edges
         pts = []
-        for p0, p1 in zip(start, end, strict=True):
-            n = max(1, math.ceil(np.hypot(*(p1 - p0)) / spacing))
+        for p0, p1, n in zip(start, end, self.sample_counts(spacing).tolist(), strict=True):
             t = np.arange(n)[:, None] / n
             pts.append(p0 + t * (p1 - p0))
         return np.concatenate(pts)

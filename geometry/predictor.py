@@ -293,9 +293,7 @@ class Predictor:
         """The outline's edges (E, 4) in the body frame and samples per edge,
         as footprint.sample_outline places them."""
         start, end = self.footprint.edges
-        counts = np.maximum(
-            1, np.ceil(np.hypot(*(end - start).T) / self.field.paper_spacing)
-        ).astype(np.int64)
+        counts = self.footprint.sample_counts(self.field.paper_spacing)
         return np.ascontiguousarray(np.column_stack([start, end]), dtype=float), counts
 
     def _snapped_samples(self, poses: np.ndarray) -> np.ndarray:

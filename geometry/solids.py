@@ -251,6 +251,13 @@ class SolidModel:
         return out
 
     @cached_property
+    def _piece_rings(self) -> tuple[np.ndarray, np.ndarray]:
+        """The footprint's convex pieces in the body frame, joined, and their offsets."""
+        pieces = self.footprint.convex_pieces
+        body = np.ascontiguousarray(np.concatenate(pieces), dtype=float)
+        return body, np.cumsum([0, *(len(p) for p in pieces)]).astype(np.int64)
+
+    @cached_property
     def _discs(self) -> tuple[np.ndarray, np.ndarray]:
         """Per solid: is it a circle, and its (x, y, r) (zeros for the others)."""
         is_disc = np.array([sd.kind == "cylinder" for sd in self._solids], dtype=bool)
@@ -264,9 +271,7 @@ class SolidModel:
         self, poses: np.ndarray, pose: np.ndarray, piece: np.ndarray, solid: np.ndarray
     ) -> np.ndarray:
         """Signed distance of each (pose, piece, circle) pair (kernels.convex_disc_gap)."""
-        pieces = self.footprint.convex_pieces
-        body = np.ascontiguousarray(np.concatenate(pieces), dtype=float)
-        body_off = np.cumsum([0, *(len(p) for p in pieces)]).astype(np.int64)
+        body, body_off = self._piece_rings
         return kernels.convex_disc_gap(
             np.ascontiguousarray(poses, dtype=float),
             pose.astype(np.int64),

@@ -8,6 +8,8 @@ pile and a prop, and at the convex and reflex corners of a chamfered junction.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import shapely
@@ -92,10 +94,7 @@ def test_exact_risk_agrees_with_shapely_in_a_bend_with_obstacles(bend):
 
 
 def test_exact_risk_agrees_with_shapely_at_junction_corners(junction):
-    class Sc:  # sample_near_poses takes a scenario; it reads .scene only
-        scene = junction
-
-    poses = near_poses(Sc, 3000, 3)
+    poses = near_poses(SimpleNamespace(scene=junction), 3000, 3)  # it reads .scene only
     _exact_agrees(junction, poses)
 
 
@@ -119,17 +118,13 @@ def _exact_agrees(scene, poses):
 def test_paper_risk_is_algorithm_1_with_shapely_distances(which, request):
     """Algorithm 1 written out: sample the outline, snap each sample to the
     nearest grid node, read the composite field there (shapely distances),
-    take the maximum. The kernel steps samples in fixed point and skips
-    obstacle samples by a Lipschitz bound; neither may change the answer."""
+    take the maximum. The kernel steps samples in fixed point and reads a
+    stored grid of the composite field; neither may change the answer."""
     scene = request.getfixturevalue(which)
     f = scene.field
-
-    class Sc:  # sample_near_poses reads .scene only
-        pass
-
-    Sc.scene = scene
-    # Half of them around the obstacles, where the kernel skips samples.
-    poses = np.concatenate([poses_along(scene, 300, seed=21, spread=1.6), near_poses(Sc, 1500, 5)])
+    # Half of them around the obstacles (sample_near_poses reads .scene only).
+    near = near_poses(SimpleNamespace(scene=scene), 1500, 5)
+    poses = np.concatenate([poses_along(scene, 300, seed=21, spread=1.6), near])
     pts = body_to_world(poses, scene.footprint.sample_outline(f.paper_spacing))
     x0, y0 = scene.map.bounds[:2]
     g = f.paper_grid
