@@ -97,17 +97,21 @@ def certify(
     machine_length: float,
     first_spacing: float,
     tolerance: float,
+    margin: float = 0.0,
 ) -> Certificate:
     """Certify the continuous motion along path (linear interpolation) as free, or not.
 
     clearance / collides: the scene's exact batched queries. first_spacing:
     the u-spacing of the first samples (a cost choice, not a verdict);
     tolerance: how close the sampled minimum clearance must come to the
-    proven bound (m).
+    proven bound (m). margin: free means every pose keeps a clearance above
+    margin as well as the contact threshold (a planner that wants its motions
+    to pass the validator wherever their poses are later placed asks for one;
+    the validator asks for none).
     """
     path = as_poses(path)
     param = _Parametrized(path, reach)
-    eps = _EPS_FRACTION * machine_length
+    eps = _EPS_FRACTION * machine_length + max(margin, 0.0)
     total = param.total
     n = max(1, math.ceil(total / first_spacing)) if total > 0 else 0
     s = np.linspace(0.0, total, n + 1) if n else np.zeros(1)

@@ -23,6 +23,7 @@ from tunnelbench.geometry.occupancy import OccupancyGrid
 from tunnelbench.geometry.predictor import Predictor
 from tunnelbench.geometry.shapes import Obstacle
 from tunnelbench.geometry.solids import SolidModel
+from tunnelbench.geometry.space import PlanningSettings
 from tunnelbench.geometry.tunnel import CornerError, TunnelMap, fillet
 
 
@@ -117,6 +118,7 @@ class Scene:
     field: FieldParams
     obstacles: tuple[Obstacle, ...] = field(default_factory=tuple)
     motion: MotionModel = field(default_factory=MotionModel)
+    planning: PlanningSettings = field(default_factory=PlanningSettings)
 
     # ----- derived, built once -------------------------------------------------
     @cached_property

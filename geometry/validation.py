@@ -25,7 +25,7 @@ from tunnelbench.geometry.footprint import as_poses
 from tunnelbench.geometry.metrics import (
     MetricSettings,
     curvature_metrics,
-    densify,
+    densify_segments,
     heading_metrics,
     path_length,
     turning_metrics,
@@ -38,6 +38,7 @@ if TYPE_CHECKING:
 # First spacing of the certificate's samples, as a share of the body width:
 # a cost choice (stretches are halved as needed), not part of the verdict.
 _FIRST_SPACING_WB = 0.25
+_HEADING_EPS = 1e-9  # rad of slack on the heading limit (geometry.motion's)
 
 
 @dataclass(frozen=True)
@@ -105,6 +106,9 @@ def validate_path(
     motion = motion_problems(
         path, scene.motion, scene.heading_offset(path), fp.theta_max, fp.length
     )
+    dense, owner = _dense(path, fp.reach, settings.validate_step)
+    if not motion:  # the heading rule holds over the whole motion, not only at the poses
+        motion = _heading_between(scene.heading_offset(dense), owner, fp.theta_max)
     problems += motion
     goal_reached, goal_metrics, goal_problems = _endpoints(path, settings, start, goal)
     problems += goal_problems
@@ -118,7 +122,6 @@ def validate_path(
     metrics |= turning_metrics(path, settings.step, fp.length)
     metrics |= curvature_metrics(path, settings.step, settings.chord, fp.length)
     metrics |= heading_metrics(path, fp.length)
-    dense = densify(path, fp.reach, settings.validate_step)
     metrics |= {
         "collision_free": cert.collision_free,
         "certified": cert.certified,
@@ -138,6 +141,30 @@ def validate_path(
         problems=tuple(problems),
         metrics=metrics,
     )
+
+
+def _dense(path: np.ndarray, reach: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The path densified as the certificate's and the metrics' poses, and the segment
+    each dense pose lies on (the last pose: the last segment)."""
+    if len(path) < 2:
+        return path.copy(), np.zeros(len(path), dtype=np.int64)
+    poses, owner = densify_segments(path[:-1], np.diff(path, axis=0), reach, step)
+    return np.vstack([poses, path[-1:]]), np.append(owner, len(path) - 2)
+
+
+def _heading_between(offset: np.ndarray, owner: np.ndarray, theta_max: float) -> list[str]:
+    """The heading rule between the poses: the first dense pose that breaks it."""
+    over = np.flatnonzero(offset > theta_max + _HEADING_EPS)
+    if not len(over):
+        return []
+    k = int(over[0])
+    seg = int(owner[k])
+    more = len(np.unique(owner[over])) - 1
+    tail = f" (and {more} more segments)" if more else ""
+    return [
+        f"heading {math.degrees(offset[k]):.2f} deg off the drift axis > "
+        f"{math.degrees(theta_max):g} between poses {seg} and {seg + 1}{tail}"
+    ]
 
 
 def _endpoints(

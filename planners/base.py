@@ -14,12 +14,14 @@ import math
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar, Literal, NamedTuple, get_args
 
 import numpy as np
 import shapely
 
 from tunnelbench.geometry import MotionModel, Scene, densify, densify_polylines
+from tunnelbench.geometry.space import PlanningSpace
 from tunnelbench.planners.status import Status
 
 CollisionModel = Literal["predictor", "exact", "grid"]
@@ -56,6 +58,11 @@ class Problem:
     def motion(self) -> MotionModel:
         """The machine's motion model (the scene's)."""
         return self.scene.motion
+
+    @cached_property
+    def space(self) -> PlanningSpace:
+        """The one planning space of this query (geometry.space), built on first use."""
+        return PlanningSpace.build(self.scene, self.start_pose, self.goal_pose, self.theta_max)
 
     @property
     def start_pose(self) -> np.ndarray:

@@ -28,6 +28,7 @@ import numpy as np
 import shapely
 
 from tunnelbench.geometry import Scene, count_cusps, driving_directions, wrap
+from tunnelbench.geometry.distance import DistanceField, inradius
 from tunnelbench.geometry.motion import motion_problems
 from tunnelbench.planners.base import (
     CollisionChecker,
@@ -42,9 +43,8 @@ from tunnelbench.planners.base import (
     register,
     reverse_refusal,
 )
-from tunnelbench.planners.holonomic import HolonomicBound, inradius
 
-__all__ = ["HolonomicBound", "HybridAStar", "Primitives", "inradius"]
+__all__ = ["DistanceField", "HybridAStar", "Primitives", "inradius"]
 
 
 # ----- motion primitives ------------------------------------------------------
@@ -448,8 +448,10 @@ class _CorridorArea:
         self.x0, self.y0 = -scene.tunnel.width / 2, y_lo
         self.extent = 2 * max(abs(y_lo), abs(y_hi), scene.tunnel.width) + 1.0
 
-    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> HolonomicBound:
-        return HolonomicBound.build(scene, goal, self.y_lo, self.y_hi, cell, hop)
+    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> DistanceField:
+        half = scene.tunnel.width / 2
+        area = shapely.box(-half, self.y_lo, half, self.y_hi)
+        return DistanceField.build(scene, area, goal, cell, hop)
 
     def axis(self, pose: np.ndarray) -> tuple[float, float]:
         """(axis heading, limit) that the primitives from pose saturate against."""
@@ -488,10 +490,8 @@ class _RouteArea:
         self.x0, self.y0 = math.floor(x0 / cell) * cell, math.floor(y0 / cell) * cell
         self.extent = 2 * max(abs(x0), abs(y0), abs(x1), abs(y1)) + 1.0
 
-    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> HolonomicBound:
-        return HolonomicBound.over_area(
-            scene, goal, self.polygon, self.route.line, self.reach, cell, hop
-        )
+    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> DistanceField:
+        return DistanceField.build(scene, self.polygon, goal, cell, hop)
 
     def axis(self, pose: np.ndarray) -> tuple[float, float]:
         xy = pose[None, :2]
@@ -571,7 +571,7 @@ class _HybridSearch:
         problem: Problem,
         checker: CollisionChecker,
         st: _Stats,
-        holo: HolonomicBound | None,
+        holo: DistanceField | None,
         area: _CorridorArea | _RouteArea,
     ) -> None:
         p = self.p = params

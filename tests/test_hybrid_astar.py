@@ -7,6 +7,7 @@ import math
 import time
 
 import numpy as np
+import shapely
 import pytest
 
 from tunnelbench.bench.execute import build_problem, run_once
@@ -21,7 +22,7 @@ from tunnelbench.planners.base import (
 )
 from tunnelbench.planners.hybrid_astar import (
     Dubins,
-    HolonomicBound,
+    DistanceField,
     HybridAStar,
     Primitives,
     ReedsShepp,
@@ -167,7 +168,8 @@ def test_holonomic_bound_is_a_lower_bound(which, request):
     goal = sc.queries[0].goal_pose
     lo, hi = scene.tunnel.y_range
     wb = scene.footprint.W_b
-    bound = HolonomicBound.build(scene, goal, lo, hi, 0.1 * wb, hop=6)
+    half = scene.tunnel.width / 2
+    bound = DistanceField.build(scene, shapely.box(-half, lo, half, hi), goal, 0.1 * wb, hop=6)
     rng = np.random.default_rng(3)
     half = scene.tunnel.width / 2
     pts = np.column_stack([rng.uniform(-half, half, 4000), rng.uniform(lo, hi, 4000)])
@@ -203,8 +205,13 @@ def test_heuristic_is_admissible_along_a_found_path(lab, lab_s2):
     lo, hi = lab.scene.tunnel.y_range
     rest = remaining_length(path)
     rs = ReedsShepp(problem.motion.min_turn_radius, problem.goal_pose, extent=10.0)
-    bound = HolonomicBound.build(
-        lab.scene, problem.goal_pose, lo, hi, p.cell_size_wb * wb, p.holonomic_hop
+    half = lab.scene.tunnel.width / 2
+    bound = DistanceField.build(
+        lab.scene,
+        shapely.box(-half, lo, half, hi),
+        problem.goal_pose,
+        p.cell_size_wb * wb,
+        p.holonomic_hop,
     )
     idx = np.arange(0, len(path), 7)
     h_rs = np.array([rs.distance(path[i]) for i in idx])

@@ -1,21 +1,26 @@
-"""The holonomic lower bound of hybrid-astar: shortest chains of cells to the goal.
+"""A lower bound on path length to the goal: shortest chains of cells (a 2-D Dijkstra).
 
-Cells of size `cell` cover the planning area only: in a version-1 corridor
-its width and the planning rows, elsewhere the corridor around the route
-from start to goal (TunnelMap.route), so nothing is sized by the network.
-Cells are kept sparse (the area's cells only) and the chains are solved by
+Cells of size `cell` cover a region only (the planning space's, near the
+query's candidate routes), so nothing is sized by the mine. Cells are kept
+sparse (the region's cells only) and the chains are solved by
 delta-stepping in vectorized buckets, so the cost is linear in the area.
+Used as a heuristic by the search planners and as the lower bound and
+infeasibility proof of the ground truth.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
 
-from tunnelbench.geometry import Circle, Scene
+from tunnelbench.geometry.shapes import Circle
+
+if TYPE_CHECKING:
+    from tunnelbench.geometry.scene import Scene
 
 
 def inradius(scene: Scene) -> float:
@@ -30,11 +35,13 @@ def inradius(scene: Scene) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class HolonomicBound:
+class DistanceField:
     """Lower bound, in metres, on the length of any collision-free path to the goal.
 
     A cell is blocked when its whole square lies within the footprint's
     inradius of rock or of an obstacle: no free pose has its origin there.
+    The cells are those that may meet a region (the planning space's), so
+    the field is the 2-D Dijkstra of the free region eroded by the inradius.
 
     Why it is admissible: follow a free path of the origin from its point p
     in cell a until it first leaves the block of cells within `hop`
@@ -45,16 +52,15 @@ class HolonomicBound:
     inside the block of its cell, at least the distance from that square
     to the goal point. So every free path yields a chain of edges whose
     weights sum to at most its length, and the shortest chain (computed
-    here) is a lower bound, for every path whose origin stays in the area's
-    cells (the search keeps its origins there). It is exact on straight runs
-    along the axes, within hypot(hop, hop - 1) / (hop sqrt 2) on diagonals, it
-    sees detours around obstacles thicker than hop cells, and it is inf, a
-    proof that no free path exists, where no chain reaches the goal. Unlike
-    the cell counts of PythonRobotics' grid heuristic, it is in metres.
+    here) is a lower bound, for every path whose origin stays in the
+    region's cells. It is exact on straight runs along the grid's axes,
+    within hypot(hop, hop - 1) / (hop sqrt 2) on diagonals, it sees detours
+    around obstacles thicker than hop cells, and it is inf, a proof that no
+    free path within the region exists, where no chain reaches the goal.
 
     values: the finite bounds by cell (i, j), cell (i, j) covering
     [x0 + i cell, x0 + (i + 1) cell) x [y0 + j cell, ...); cells: how many
-    cells the area has (blocked ones included).
+    cells the region has (blocked ones included).
     """
 
     cell: float
@@ -65,45 +71,18 @@ class HolonomicBound:
 
     @classmethod
     def build(
-        cls, scene: Scene, goal: np.ndarray, y_lo: float, y_hi: float, cell: float, hop: int
-    ) -> HolonomicBound:
-        """The bound over a version-1 corridor's width and the rows y_lo..y_hi."""
-        half_w = scene.tunnel.width / 2
-        nx = max(1, math.ceil(2 * half_w / cell))
-        ny = math.floor((y_hi - y_lo) / cell) + 1
-        x0, y0 = -half_w, y_lo
-        ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-        ii, jj = ii.ravel(), jj.ravel()
-        cx = x0 + (ii + 0.5) * cell
-        cy = y0 + (jj + 0.5) * cell
-        h = cell / 2
-        rho = inradius(scene)
-        blocked = (cx + h < -half_w + rho) | (cx - h > half_w - rho)
-        blocked |= _blocked_by_obstacles(scene, cx, cy, h, rho)
-        # The goal's cell, clipped into the rows and columns.
-        gi = min(max(int((goal[0] - x0) // cell), 0), nx - 1)
-        gj = min(max(int((goal[1] - y0) // cell), 0), ny - 1)
-        init = _goal_start(ii, jj, cx, cy, (gi, gj), goal, h, hop)
-        dist = _chains(ii, jj, ~blocked, init, cell, hop)
-        return cls(cell, x0, y0, _finite(ii, jj, dist), len(ii))
-
-    @classmethod
-    def over_area(
         cls,
         scene: Scene,
+        region: shapely.Geometry,
         goal: np.ndarray,
-        area: shapely.Geometry,
-        line: np.ndarray,
-        reach: float,
         cell: float,
         hop: int,
-    ) -> HolonomicBound:
-        """The bound over the cells that meet area, a corridor of the given reach
-        (no point of it farther) around the route line."""
-        x0 = math.floor(area.bounds[0] / cell) * cell
-        y0 = math.floor(area.bounds[1] / cell) * cell
+    ) -> DistanceField:
+        """The field from goal (x, y) over the cells that may meet region."""
+        x0 = math.floor(region.bounds[0] / cell) * cell
+        y0 = math.floor(region.bounds[1] / cell) * cell
         h = cell / 2
-        ii, jj = _area_cells(area, line, reach, cell, x0, y0)
+        ii, jj = region_cells(region, cell, x0, y0)
         cx = x0 + (ii + 0.5) * cell
         cy = y0 + (jj + 0.5) * cell
         rho = inradius(scene)
@@ -133,6 +112,14 @@ class HolonomicBound:
         i = int((x - self.x0) // self.cell)
         j = int((y - self.y0) // self.cell)
         return self.values.get((i, j), math.inf)
+
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        """The bound at points (N, 2); inf outside the reached cells."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        i = np.floor((xy[:, 0] - self.x0) / self.cell).astype(np.int64)
+        j = np.floor((xy[:, 1] - self.y0) / self.cell).astype(np.int64)
+        get = self.values.get
+        return np.array([get(k, math.inf) for k in zip(i.tolist(), j.tolist(), strict=True)])
 
 
 def _blocked_by_obstacles(
@@ -268,33 +255,41 @@ def _finite(ii: np.ndarray, jj: np.ndarray, dist: np.ndarray) -> dict[tuple[int,
     )
 
 
-def _area_cells(
-    area: shapely.Geometry, line: np.ndarray, reach: float, cell: float, x0: float, y0: float
+def region_cells(
+    region: shapely.Geometry, cell: float, x0: float, y0: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Indices (i, j) of the cells whose squares may meet area (their centres lie
-    within half a diagonal of it), found chunk by chunk along the route line so
-    that the work is linear in its length."""
+    """Indices (i, j) of the cells whose squares may meet region (their centres lie
+    within half a diagonal of it).
+
+    The region's bounding box is cut into tiles of _TILE_M; only the tiles
+    that meet the region are enumerated, so the work is linear in the
+    region's area, not its bounding box's.
+    """
     h = cell / 2
-    grown = area.buffer(h * math.sqrt(2) * (1 + 1e-9))
+    grown = region.buffer(h * math.sqrt(2) * (1 + 1e-9))
     shapely.prepare(grown)
-    reach = reach + cell
-    pts = np.asarray(line, dtype=float).reshape(-1, 2)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-    cut = np.floor(s / _CHUNK_M).astype(np.int64)
+    bx0, by0, bx1, by1 = grown.bounds
+    tx = np.arange(math.floor(bx0 / _TILE_M), math.floor(bx1 / _TILE_M) + 1)
+    ty = np.arange(math.floor(by0 / _TILE_M), math.floor(by1 / _TILE_M) + 1)
+    gx, gy = np.meshgrid(tx, ty, indexing="ij")
+    tiles = shapely.box(gx * _TILE_M, gy * _TILE_M, (gx + 1) * _TILE_M, (gy + 1) * _TILE_M)
+    hit = shapely.intersects(grown, tiles.ravel())
     keys = []
-    for k in np.unique(cut):
-        mine = np.flatnonzero(cut == k)
-        chunk = pts[max(mine[0] - 1, 0) : mine[-1] + 2]
-        lo, hi = chunk.min(axis=0) - reach, chunk.max(axis=0) + reach
-        i = np.arange(math.floor((lo[0] - x0) / cell), math.ceil((hi[0] - x0) / cell) + 1)
-        j = np.arange(math.floor((lo[1] - y0) / cell), math.ceil((hi[1] - y0) / cell) + 1)
-        gi, gj = np.meshgrid(i, j, indexing="ij")
-        gi, gj = gi.ravel(), gj.ravel()
-        keep = shapely.contains_xy(grown, x0 + (gi + 0.5) * cell, y0 + (gj + 0.5) * cell)
-        keys.append(np.column_stack([gi[keep], gj[keep]]))
+    for ti, tj in zip(gx.ravel()[hit].tolist(), gy.ravel()[hit].tolist(), strict=True):
+        lo_x, lo_y = ti * _TILE_M, tj * _TILE_M
+        i = np.arange(math.floor((lo_x - x0) / cell), math.ceil((lo_x + _TILE_M - x0) / cell))
+        j = np.arange(math.floor((lo_y - y0) / cell), math.ceil((lo_y + _TILE_M - y0) / cell))
+        ci, cj = np.meshgrid(i, j, indexing="ij")
+        ci, cj = ci.ravel(), cj.ravel()
+        cx, cy = x0 + (ci + 0.5) * cell, y0 + (cj + 0.5) * cell
+        mine = (cx >= lo_x) & (cx < lo_x + _TILE_M) & (cy >= lo_y) & (cy < lo_y + _TILE_M)
+        keep = mine & shapely.contains_xy(grown, cx, cy)
+        keys.append(np.column_stack([ci[keep], cj[keep]]))
+    if not keys:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     cells = np.unique(np.concatenate(keys), axis=0)
     return cells[:, 0], cells[:, 1]
 
 
-# The route line is cut into pieces of this length (m) to find the area's cells.
-_CHUNK_M = 20.0
+# The region's bounding box is cut into square tiles of this side (m) to find its cells.
+_TILE_M = 20.0
