@@ -10,12 +10,14 @@ infeasibility proof of the ground truth.
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
+import shapely.geometry
 
 from tunnelbench.geometry.shapes import Circle
 
@@ -293,3 +295,106 @@ def region_cells(
 
 # The region's bounding box is cut into square tiles of this side (m) to find its cells.
 _TILE_M = 20.0
+
+
+# ----- the Euclidean geodesic: a lower bound on length for the ground truth --------------
+def eroded_free_region(scene: Scene, clip: shapely.Geometry | None = None) -> shapely.Geometry:
+    """Where a free pose's origin may lie: the tunnel's free region (within clip),
+    without the obstacles, eroded by the footprint's inradius.
+
+    Every free pose has its origin at least the inradius from rock and from
+    every obstacle (the footprint holds that disc about its origin). The
+    shapes are polygons whose arcs are inscribed in the true circles, so the
+    region computed here contains the true one: bounds derived from it stay
+    lower bounds.
+    """
+    region = scene.map.region if clip is None else shapely.intersection(scene.map.region, clip)
+    if scene.obstacles:
+        region = shapely.difference(
+            region, shapely.union_all([o.geometry for o in scene.obstacles])
+        )
+    return shapely.make_valid(region.buffer(-inradius(scene), quad_segs=4))
+
+
+def _reflex_vertices(region: shapely.Geometry) -> np.ndarray:
+    """The vertices (K, 2) where the region's boundary turns away from the region
+    (its interior angle exceeds 180 degrees): the only points where a shortest
+    path inside it can bend."""
+    out = []
+    for poly in shapely.get_parts(region):
+        if not isinstance(poly, shapely.Polygon) or poly.is_empty:
+            continue
+        poly = shapely.geometry.polygon.orient(poly, sign=1.0)
+        for ring in (poly.exterior, *poly.interiors):
+            p = np.asarray(ring.coords)[:-1]
+            if len(p) < 3:
+                continue
+            a, b = p - np.roll(p, 1, axis=0), np.roll(p, -1, axis=0) - p
+            turn = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            out.append(p[turn < 0])  # the region lies left of the ring: a right turn
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def geodesic_length(
+    region: shapely.Geometry, a: np.ndarray, b: np.ndarray, upper: float = math.inf
+) -> float:
+    """The length of the shortest path from point a to point b inside region (closed);
+    inf when none exists, or when every path is longer than upper.
+
+    A shortest path in a polygon is straight between reflex vertices, so it is
+    found by A* over the visibility graph of those vertices, expanding lazily
+    (a vertex's sight lines are tested, in one batched shapely call, only when
+    it is popped). Sight lines are tested against the region grown by 1e-6 m,
+    so a rounding error can only shorten the result: it stays a lower bound on
+    the length of any path inside region.
+    """
+    a, b = np.asarray(a, dtype=float)[:2], np.asarray(b, dtype=float)[:2]
+    grown = region.buffer(_SIGHT_SLACK_M)
+    shapely.prepare(grown)
+    if not (shapely.covers(grown, shapely.Point(a)) and shapely.covers(grown, shapely.Point(b))):
+        return math.inf
+    if shapely.covers(grown, shapely.LineString([a, b])):
+        return float(np.hypot(*(b - a)))
+    verts = _reflex_vertices(region)
+    keep = np.hypot(*(verts - a).T) + np.hypot(*(verts - b).T) <= upper
+    nodes = np.vstack([verts[keep], b[None, :]])
+    target = len(nodes) - 1
+    h = np.hypot(*(nodes - b).T)
+    g = np.full(len(nodes), math.inf)
+    done = np.zeros(len(nodes), dtype=bool)
+    heap: list[tuple[float, int]] = []
+
+    def relax(origin: np.ndarray, g0: float) -> None:
+        todo = np.flatnonzero(~done)
+        if not len(todo):
+            return
+        d = np.hypot(*(nodes[todo] - origin).T)
+        better = g0 + d < g[todo]
+        todo, d = todo[better], d[better]
+        if not len(todo):
+            return
+        lines = shapely.linestrings(
+            np.stack([np.repeat(origin[None, :], len(todo), axis=0), nodes[todo]], axis=1)
+        )
+        seen = shapely.covers(grown, lines)
+        for k, dk in zip(todo[seen].tolist(), d[seen].tolist(), strict=True):
+            if g0 + dk < g[k]:
+                g[k] = g0 + dk
+                heapq.heappush(heap, (g[k] + h[k], k))
+
+    relax(a, 0.0)
+    while heap:
+        f, k = heapq.heappop(heap)
+        if done[k] or f > g[k] + h[k] + 1e-12:
+            continue
+        if f > upper:
+            return math.inf
+        if k == target:
+            return float(g[k])
+        done[k] = True
+        relax(nodes[k], float(g[k]))
+    return math.inf
+
+
+# Sight lines are tested against the region grown by this much (m).
+_SIGHT_SLACK_M = 1e-6
