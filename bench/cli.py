@@ -48,8 +48,17 @@ def cmd_check(args: argparse.Namespace) -> int:
                 print(line, file=sys.stderr)
             status = 2
         else:
-            print(f"{Path(name).name}: ok ({len(sc.queries)} queries)")
+            print(f"{Path(name).name}: ok ({len(sc.queries)} queries){_certificate_note(sc)}")
     return status
+
+
+def _certificate_note(sc: object) -> str:
+    """'; certificate stale (N entries)' when the file's NAME.ref/ certificate was made
+    for another version of it (tunnelbench certify makes it again)."""
+    from tunnelbench.bench.certify import stale_entries
+
+    stale = stale_entries(sc.path, sc.sha256)
+    return f"; certificate stale ({stale} entries: run tunnelbench certify)" if stale else ""
 
 
 # ----- evaluate ---------------------------------------------------------------
@@ -310,6 +319,26 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+# ----- certify -----------------------------------------------------------------
+def cmd_certify(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.certify import CertifyOptions, certify, summary_lines
+
+    opts = CertifyOptions(
+        files=list(args.files),
+        budget_s=args.budget_s,
+        out=Path(args.out) if args.out else None,
+        jobs=args.jobs,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        planner=args.planner,
+        params=parse_set(args.set),
+        force=args.force,
+    )
+    for line in summary_lines(certify(opts)):
+        print(line)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="tunnelbench", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -390,6 +419,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="a distribution parameter (docs/generator.md)",
     )
     g.set_defaults(func=cmd_generate)
+
+    ce = sub.add_parser(
+        "certify", help="a verdict, a witness and a lower bound for every query of FILE..."
+    )
+    ce.add_argument("files", nargs="*", metavar="FILE", help="default: all bundled")
+    ce.add_argument(
+        "--budget-s", type=float, default=60.0, help="the reference's time per query (default 60)"
+    )
+    ce.add_argument("--out", metavar="DIR", help="where NAME.ref/ goes (default: beside FILE)")
+    ce.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ce.add_argument("--executor", choices=["local", "dask"], default="local")
+    ce.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
+    ce.add_argument("--planner", default="lattice-tracked", help="the reference planner")
+    ce.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ce.add_argument("--force", action="store_true", help="certify fresh entries again too")
+    ce.set_defaults(func=cmd_certify)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)

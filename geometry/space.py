@@ -485,7 +485,7 @@ def _planning_region(
     else:
         direct = float(np.hypot(*(goal - start)))
         limit = settings.detour * direct + settings.slack_m + 2 * around
-        near = shapely.union_all([_ellipse(start, goal, limit), *discs])
+        near = shapely.union_all([ellipse(start, goal, limit), *discs])
     region = shapely.intersection(tmap.region, near)
     planning_range = getattr(scene.tunnel, "y_range", None)
     if planning_range is not None:  # a version-1 corridor's range
@@ -498,7 +498,7 @@ def _planning_region(
     return polygonal, route, float(limit)
 
 
-def _ellipse(a: np.ndarray, b: np.ndarray, total: float) -> shapely.Geometry:
+def ellipse(a: np.ndarray, b: np.ndarray, total: float) -> shapely.Geometry:
     """Points whose distances to a and b sum to at most total."""
     c = (a + b) / 2
     d = float(np.hypot(*(b - a)))

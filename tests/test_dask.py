@@ -124,3 +124,31 @@ def test_dask_needs_a_scheduler(tmp_path):
     opts = runner.RunOptions(executor="dask", out=tmp_path, progress=False, report=False)
     with pytest.raises(runner.UserError, match="--scheduler"):
         runner.run(opts)
+
+
+def test_certify_on_dask_gives_the_local_verdicts(tmp_path, cluster):
+    """tunnelbench certify --executor dask: the same verdicts and witnesses as local."""
+    from tunnelbench.bench.certify import CertifyOptions, certify, read_certificate, sidecar
+
+    path = one_query(tmp_path)
+    entries = {}
+    for executor in ("local", "dask"):
+        out = tmp_path / executor
+        opts = CertifyOptions(
+            files=[str(path)],
+            out=out,
+            planner="weighted-astar",
+            budget_s=30.0,
+            jobs=1,
+            executor=executor,
+            scheduler=cluster.scheduler_address if executor == "dask" else None,
+            progress=False,
+        )
+        summary = certify(opts)
+        assert summary.counts["feasible"] == 1
+        cert = read_certificate(sidecar(path, out))
+        entries[executor] = {
+            k: {f: e[f] for f in ("verdict", "best_known_m", "lower_bound_m", "witness")}
+            for k, e in cert["entries"].items()
+        }
+    assert entries["local"] == entries["dask"]

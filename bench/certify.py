@@ -1,0 +1,380 @@
+"""`tunnelbench certify`: a verdict, a witness and bounds for every query.
+
+A benchmark's success rate means something only against problems known to be
+solvable. certify gives every query of every file (every swept value) one
+verdict:
+
+- **feasible**: a witness path that the validator passes (valid, certified,
+  drivable, at the goal), found by the reference planner (lattice-tracked by
+  default) and stored beside the file as NAME.ref/QUERY.csv (NAME.ref/
+  LABEL=VALUE/QUERY.csv for a sweep); its length is the best-known cost;
+- **infeasible**: only with a proof that certify checks itself: the start or
+  goal pose collides (exact) or breaks the heading rule, or the free region
+  eroded by the footprint's inradius does not connect start and goal (every
+  free pose has its origin in that region, so no path exists);
+- **unknown**: no proof, and the reference found no path within its budget;
+  the reason says which lattice and how long.
+
+Every query also gets a lower bound on its length: the Euclidean geodesic of
+a point from start to goal in the eroded free region (geometry.distance), and
+the ratio of the best-known cost to it. Where the best-known cost U is known,
+the geodesic is taken inside the ellipse of points whose distances to start
+and goal sum to at most U (no shorter path leaves it), so the bound stays
+local to the query.
+
+Verdicts live in NAME.ref/certificate.json, keyed by the scenario's name (its
+sweep value included) and the query's, each with the file's sha256: a changed
+file makes its entries stale (`tunnelbench check` says so) and certify
+computes them again. The reference runs on the executors of `tunnelbench run`
+(local worker processes, or a Dask cluster), and certify resumes: an entry
+that is fresh for the same reference settings is kept. The certificate is
+rewritten after every finished query, so an interrupted certify loses only
+the queries in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tunnelbench.bench.errors import UserError
+
+FORMAT = 1
+REFERENCE = "lattice-tracked"
+DEFAULT_BUDGET_S = 60.0
+CERTIFICATE = "certificate.json"
+VERDICTS = ("feasible", "infeasible", "unknown")
+_SAFE = re.compile(r"[^A-Za-z0-9._=+-]+")
+
+
+# ----- where certificates live -----------------------------------------------------
+def sidecar(path: Path, out: Path | None = None) -> Path:
+    """The directory NAME.ref beside the scenario file (or under out)."""
+    return (Path(out) if out is not None else Path(path).parent) / f"{Path(path).stem}.ref"
+
+
+def slug(text: str) -> str:
+    """A file name for a query or a sweep value (anything but [A-Za-z0-9._=+-] -> _)."""
+    return _SAFE.sub("_", text).strip("_") or "_"
+
+
+def entry_key(scenario: str, query: str) -> str:
+    return f"{scenario}::{query}"
+
+
+def read_certificate(directory: Path) -> dict[str, Any]:
+    """The certificate in directory ({} when there is none or it is unreadable)."""
+    file = Path(directory) / CERTIFICATE
+    try:
+        data = json.loads(file.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) and data.get("format") == FORMAT else {}
+
+
+def write_certificate(directory: Path, data: dict[str, Any]) -> None:
+    """Write the certificate atomically (a temporary file renamed over it)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    tmp = directory / f".{CERTIFICATE}.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    tmp.replace(directory / CERTIFICATE)
+
+
+def ground_truth(path: Path, sha256: str, out: Path | None = None) -> dict[tuple[str, str], dict]:
+    """The fresh entries of a scenario file's certificate by (scenario name, query)."""
+    cert = read_certificate(sidecar(path, out))
+    fresh = {}
+    for entry in cert.get("entries", {}).values():
+        if entry.get("scenario_sha256") == sha256:
+            fresh[(entry["scenario"], entry["query"])] = entry
+    return fresh
+
+
+def stale_entries(path: Path, sha256: str, out: Path | None = None) -> int:
+    """How many entries of the file's certificate were made for another version of it."""
+    cert = read_certificate(sidecar(path, out))
+    return sum(1 for e in cert.get("entries", {}).values() if e.get("scenario_sha256") != sha256)
+
+
+# ----- proofs and bounds -----------------------------------------------------------
+def infeasibility_proof(scene: Any, start: np.ndarray, goal: np.ndarray, theta_max: float) -> str:
+    """A proof that no valid path joins start and goal, or '' when none is found.
+
+    Each proof is checked here: the exact collision of the end poses, the
+    heading rule at them, and the connectivity of the eroded free region
+    (geometry.distance: every free pose has its origin in it).
+    """
+    from tunnelbench.geometry.distance import eroded_free_region, geodesic_length, inradius
+
+    poses = np.array([start, goal], dtype=float)
+    clearance = scene.clearance(poses)
+    hit = scene.collides(poses)
+    lines = [
+        f"the {name} pose collides (exact clearance {c:.4f} m)"
+        for name, c, h in zip(("start", "goal"), clearance, hit, strict=True)
+        if h or c <= 0
+    ]
+    offset = scene.heading_offset(poses)
+    lines += [
+        f"the {name} pose breaks the heading rule ({math.degrees(o):.2f} deg off the drift "
+        f"axis > {math.degrees(theta_max):g})"
+        for name, o in zip(("start", "goal"), offset, strict=True)
+        if o > theta_max + 1e-9
+    ]
+    if lines:
+        return "; ".join(lines)
+    region = eroded_free_region(scene)
+    if math.isinf(geodesic_length(region, start, goal)):
+        return (
+            f"the free region eroded by the footprint's inradius ({inradius(scene):.4g} m) "
+            "does not connect start and goal"
+        )
+    return ""
+
+
+def lower_bound(scene: Any, start: np.ndarray, goal: np.ndarray, best_known: float | None) -> float:
+    """The geodesic of a point from start to goal in the eroded free region (m); with a
+    best-known cost U, inside the ellipse of paths no longer than U, and at most U."""
+    from tunnelbench.geometry.distance import eroded_free_region, geodesic_length
+    from tunnelbench.geometry.space import ellipse
+
+    if best_known is not None and math.isfinite(best_known):
+        clip = ellipse(np.asarray(start)[:2], np.asarray(goal)[:2], best_known * (1 + 1e-9))
+        region = eroded_free_region(scene, clip)
+        return min(best_known, geodesic_length(region, start, goal, best_known * (1 + 1e-9)))
+    return geodesic_length(eroded_free_region(scene), start, goal)
+
+
+# ----- the command -----------------------------------------------------------------
+@dataclass
+class CertifyOptions:
+    files: list[str] = field(default_factory=list)
+    budget_s: float = DEFAULT_BUDGET_S
+    out: Path | None = None
+    jobs: int = 2
+    executor: str = "local"
+    scheduler: str | None = None
+    planner: str = REFERENCE
+    params: dict[str, Any] = field(default_factory=dict)
+    force: bool = False
+    memory_mb: float = 4096.0
+    progress: bool = True
+
+
+@dataclass
+class CertifySummary:
+    counts: dict[str, int]
+    skipped: int
+    written: list[Path]
+    wall_s: float
+
+
+@dataclass
+class _Job:
+    """One query to certify: where its entry goes and what is known before any search."""
+
+    path: Path
+    directory: Path
+    scenario: Any
+    query: Any
+    key: str
+    entry: dict[str, Any]
+
+
+def _check(opts: CertifyOptions) -> None:
+    if not opts.budget_s > 0:
+        raise UserError(f"--budget-s must be > 0 (got {opts.budget_s})")
+    if opts.jobs < 1:
+        raise UserError(f"--jobs must be at least 1 (got {opts.jobs})")
+    if opts.executor not in ("local", "dask"):
+        raise UserError(f"--executor must be local or dask (got {opts.executor!r})")
+    if opts.executor == "dask" and not opts.scheduler:
+        raise UserError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+
+
+def _reference(opts: CertifyOptions) -> dict[str, Any]:
+    return {"planner": opts.planner, "params": dict(opts.params), "budget_s": float(opts.budget_s)}
+
+
+def _base_entry(sc: Any, q: Any, reference: dict[str, Any]) -> dict[str, Any]:
+    return {
+        "scenario": sc.name,
+        "query": q.name,
+        "sweep": dict(sc.sweep),
+        "scenario_sha256": sc.sha256,
+        "reference": reference,
+        "verdict": "unknown",
+        "reason": "",
+        "witness": None,
+        "best_known_m": None,
+        "lower_bound_m": None,
+        "best_to_bound": None,
+        "time_s": None,
+    }
+
+
+def _witness_file(job: _Job) -> Path:
+    sc = job.scenario
+    sub = ",".join(f"{sc.sweep_label or k}={v:g}" for k, v in sc.sweep.items())
+    folder = job.directory / slug(sub) if sub else job.directory
+    return folder / f"{slug(job.query.name)}.csv"
+
+
+def _finish(job: _Job, result: dict[str, Any] | None) -> dict[str, Any]:
+    """The entry of a job from the reference's outcome (None: proven infeasible)."""
+    from tunnelbench.bench.pathio import write_path_csv
+
+    entry = job.entry
+    sc, q = job.scenario, job.query
+    if result is not None:
+        entry["time_s"] = result.get("time_s")
+        if result.get("valid") and result.get("path") is not None:
+            path = np.asarray(result["path"], dtype=float)
+            file = _witness_file(job)
+            file.parent.mkdir(parents=True, exist_ok=True)
+            write_path_csv(file, path)
+            length = float(result["metrics"]["length_m"])
+            entry.update(
+                verdict="feasible",
+                reason=f"{job.entry['reference']['planner']} found a valid path",
+                witness=file.relative_to(job.directory).as_posix(),
+                best_known_m=length,
+            )
+        else:
+            status, message = result.get("status"), result.get("message") or ""
+            entry["reason"] = (
+                f"{entry['reference']['planner']} ({status}) within "
+                f"{entry['reference']['budget_s']:g} s: {message}"
+            ).rstrip(": ")
+    if entry["verdict"] != "infeasible":
+        bound = lower_bound(sc.scene, q.start_pose, q.goal_pose, entry["best_known_m"])
+        entry["lower_bound_m"] = bound if math.isfinite(bound) else None
+        if entry["best_known_m"] is not None and bound > 0:
+            entry["best_to_bound"] = entry["best_known_m"] / bound
+    entry["certified"] = _now()
+    return entry
+
+
+def _now() -> str:
+    from tunnelbench.bench.records import now
+
+    return now()
+
+
+def certify(opts: CertifyOptions) -> CertifySummary:
+    """Certify every query of opts.files (every swept value); see the module docstring."""
+    from tunnelbench.bench import runner
+    from tunnelbench.bench.scenario import load_scenario_variants
+    from tunnelbench.planners.base import PlannerError, planner_class
+
+    _check(opts)
+    try:
+        cls = planner_class(opts.planner)
+    except PlannerError as exc:
+        raise UserError(f"--planner: {exc}") from None
+    files = runner.scenario_files(opts.files)
+    reference = _reference(opts)
+    certificates: dict[Path, dict[str, Any]] = {}
+    jobs: list[_Job] = []
+    skipped = 0
+    counts = dict.fromkeys(VERDICTS, 0)
+    for path in files:
+        directory = sidecar(path, opts.out)
+        cert = read_certificate(directory) or {"format": FORMAT, "entries": {}}
+        cert["file"] = path.name
+        certificates[directory] = cert
+        for sc in load_scenario_variants(path):
+            for q in sc.queries:
+                key = entry_key(sc.name, q.name)
+                old = cert["entries"].get(key)
+                fresh = old is not None and old.get("scenario_sha256") == sc.sha256
+                if fresh and not opts.force and old.get("reference") == reference:
+                    skipped += 1
+                    counts[old["verdict"]] += 1
+                    continue
+                jobs.append(_Job(path, directory, sc, q, key, _base_entry(sc, q, reference)))
+    t0 = time.perf_counter()
+    written: set[Path] = set()
+
+    def record(job: _Job, entry: dict[str, Any]) -> None:
+        cert = certificates[job.directory]
+        cert["entries"][job.key] = entry
+        cert["updated"] = _now()
+        write_certificate(job.directory, cert)
+        written.add(job.directory / CERTIFICATE)
+        counts[entry["verdict"]] += 1
+
+    searches: list[_Job] = []
+    theta = {}
+    for job in jobs:
+        sc, q = job.scenario, job.query
+        theta[job.key] = sc.scene.footprint.theta_max
+        proof = infeasibility_proof(sc.scene, q.start_pose, q.goal_pose, theta[job.key])
+        if proof:
+            job.entry.update(verdict="infeasible", reason=proof)
+            record(job, _finish(job, None))
+        else:
+            searches.append(job)
+    if searches:
+        tasks = []
+        for k, job in enumerate(searches):
+            key = [job.scenario.name, job.query.name, f"certify:{opts.planner}", 0]
+            tasks.append(
+                {
+                    "key": key,
+                    "scenario": job.scenario.name,
+                    "scenario_file": str(job.path),
+                    "scenario_sha256": job.scenario.sha256,
+                    "sweep": dict(job.scenario.sweep),
+                    "query": job.query.name,
+                    "planner": opts.planner,
+                    "variant": f"certify:{opts.planner}",
+                    "params": dict(opts.params),
+                    "budget_s": float(opts.budget_s),
+                    "repeat": 0,
+                    "seed": runner.run_seed(0, key),
+                    "fresh": not cls.deterministic,
+                    "index": k,
+                }
+            )
+        matrix = runner.Matrix(tasks, list(files), {}, None, [], float(opts.memory_mb))
+        by_index = {t["index"]: job for t, job in zip(tasks, searches, strict=True)}
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(tasks), file=sys.stderr, unit="query", disable=not opts.progress)
+
+        def on_result(task: dict[str, Any], result: dict[str, Any], worker: str) -> None:
+            job = by_index[task["index"]]
+            record(job, _finish(job, result))
+            bar.update(1)
+
+        import tempfile
+
+        log_dir = Path(opts.out) / "certify-logs" if opts.out else Path(tempfile.mkdtemp())
+        try:
+            if opts.executor == "dask":
+                assert opts.scheduler is not None
+                runner.run_dask(tasks, matrix, opts.scheduler, log_dir, on_result)
+            else:
+                runner.run_local(tasks, matrix, opts.jobs, log_dir, on_result)
+        finally:
+            bar.close()
+    return CertifySummary(counts, skipped, sorted(written), time.perf_counter() - t0)
+
+
+def summary_lines(summary: CertifySummary) -> list[str]:
+    c = summary.counts
+    return [
+        f"certify: {c['feasible']} feasible, {c['infeasible']} infeasible, {c['unknown']} unknown "
+        f"({summary.skipped} kept from fresh certificates) in {summary.wall_s:.1f} s",
+        *(str(p) for p in summary.written),
+    ]
