@@ -1,4 +1,4 @@
-"""The scenario generator: `tunnelbench generate {drift,network}` (generator version 1).
+"""The scenario generator: `tunnelbench generate {drift,network}` (generator version 2).
 
 Writes N schema-2 scenario files, each with its queries, that pass `check`,
 so that statistics do not hang on a few hand-made queries. Instance k of seed
@@ -28,9 +28,14 @@ defaults are in PARAMETERS and docs/generator.md):
   U[crosscut_angle_min_deg, crosscut_angle_max_deg], with length ~
   U[crosscut_length_min, crosscut_length_max] and width ~ U[width_min, main
   width]; a cross-cut that comes within 5 m (wall to wall) of another drift
-  is redrawn. Each of the two rock corners of a junction gets a chamfer with
-  legs ~ U[chamfer_legs_min, chamfer_legs_max] (none below 0.05 m);
-  junction_margin is written as tunnel.junction_margin.
+  is redrawn. A cross-cut starts on a vertex of the main drift's centre-line
+  (the junction point, written identically into both centre-lines; it goes
+  straight on, so it survives filleting): the two axes meet exactly. Each of
+  the two rock corners of a junction gets a chamfer with
+  legs ~ U[chamfer_legs_min, chamfer_legs_max] (none below 0.05 m); a
+  network whose chamfers cannot all be cut (geometry.tunnel.cut_chamfers) is
+  drawn again, so every chamfer written applies; junction_margin is written
+  as tunnel.junction_margin.
 - obstacles, per drift: parked equipment (boxes against a wall) ~
   Poisson(equipment_per_100m x length / 100), rock piles (polygons against a
   wall) ~ Poisson(piles_per_100m x length / 100), in the order: all
@@ -63,7 +68,7 @@ defaults are in PARAMETERS and docs/generator.md):
   is redrawn whole, at most `attempts` times, then skipped (no file).
 
 Every file records its generator, version, seed, instance and a digest of
-the parameters in metadata.source ("tunnelbench generate drift, version 1,
+the parameters in metadata.source ("tunnelbench generate drift, version 2,
 seed 7, params 1a2b3c4d5e6f, instance 3"); the report groups instances by
 that text without the instance. The comment block at its top lists every
 parameter and what was drawn.
@@ -87,7 +92,9 @@ import shapely.ops
 
 from tunnelbench.bench.errors import UserError, suggest
 
-GENERATOR_VERSION = 1
+# Version 2: cross-cuts start on a vertex of the main centre-line (the axes meet
+# exactly), chamfers are exact cuts and all of them apply (docs/generator.md).
+GENERATOR_VERSION = 2
 SOURCE_PREFIX = "tunnelbench generate"
 KINDS = ("drift", "network")
 # Coordinates and lengths are rounded to this many decimals (0.1 mm) before
@@ -522,7 +529,35 @@ def _network_tunnel(
             if legs >= 0.05:
                 chamfers.append({"corner": [_r(corner[0]), _r(corner[1])], "legs": legs})
                 cc.notes[-1] += f", chamfer {legs:g} m"
+    main.points = _with_junctions(main.points, [d.points[0] for d in drifts[1:]])
     return drifts, chamfers
+
+
+def _with_junctions(points: list[list[float]], junctions: list[list[float]]) -> list[list[float]]:
+    """The centre-line with each junction point inserted as a vertex of the
+    segment it lies on, so that a cross-cut starting there shares it exactly.
+
+    Rounded to 0.1 mm, a junction point lies up to 7e-5 m off its segment: the
+    centre-line turns there by far less than STRAIGHT_TURN, so the fillet keeps
+    it as it is (geometry.scene.Drift). Raises _Redraw when it would not.
+    """
+    from tunnelbench.geometry.tunnel import STRAIGHT_TURN
+
+    line = shapely.LineString(points)
+    ends = np.r_[0.0, np.cumsum(np.hypot(*np.diff(np.asarray(points), axis=0).T))]
+    out = [list(q) for q in points]
+    at = sorted((float(line.project(shapely.Point(j))), j) for j in junctions)
+    for s, j in reversed(at):  # from the far end, so earlier indices stay put
+        k = int(np.searchsorted(ends, s))  # the segment (k - 1, k) holds the point
+        if not 0 < k < len(ends) or min(s - ends[k - 1], ends[k] - s) < 1.0:
+            raise _Redraw("a junction point lies at a vertex of the main drift")
+        a, b = np.asarray(out[k - 1]), np.asarray(out[k])
+        u, v = np.asarray(j) - a, b - np.asarray(j)
+        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+        if abs(turn) > STRAIGHT_TURN / 10:
+            raise _Redraw(f"a junction point turns the main drift by {turn:.2g} rad")
+        out.insert(k, list(j))
+    return out
 
 
 def _draw_crosscut(
@@ -858,6 +893,8 @@ def _scene(data: Mapping[str, Any]) -> Any:
 def draw_instance(kind: str, params: Mapping[str, float], seed: int, k: int) -> Instance:
     """Instance k of a generator run; its data is empty (and skipped says why)
     when it cannot be drawn in `attempts` tries."""
+    from pydantic import ValidationError
+
     from tunnelbench.bench.scenario import ScenarioSpec, semantic_problems
 
     rng = instance_rng(seed, k)
@@ -902,7 +939,14 @@ def draw_instance(kind: str, params: Mapping[str, float], seed: int, k: int) -> 
             "metrics": dict(METRICS),
             "run": {"repeats": 1},
         }
-        obstacles = _obstacles(rng, params, _scene(data), notes, skipped)
+        try:  # a chamfer that cannot be cut, a bend that no longer fits: draw again
+            bare = _scene(data)
+        except ValidationError:  # the schema rejects the data: a generator bug
+            raise
+        except ValueError as exc:
+            why.append(str(exc))
+            continue
+        obstacles = _obstacles(rng, params, bare, notes, skipped)
         for o in obstacles:
             o.pop("_side")
         data["obstacles"] = obstacles

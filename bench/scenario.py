@@ -50,6 +50,7 @@ from tunnelbench.geometry.field import validate_field
 from tunnelbench.geometry.footprint import DIMENSIONS
 from tunnelbench.geometry.scene import TunnelSpec as TunnelSpec_
 from tunnelbench.geometry.shapes import Obstacle, polygon_problems
+from tunnelbench.geometry.tunnel import ChamferError
 
 SCHEMA_VERSION = 2  # version 1 files (straight corridors, circles) still load
 
@@ -671,6 +672,8 @@ def _build(
         scene = build_scene(spec, path.parent)
     except OutlineError as exc:
         raise ScenarioError([f"{label}: tunnel.outline: {exc}"]) from None
+    except ChamferError as exc:
+        raise ScenarioError([f"{label}: tunnel.chamfers[{exc.index}]: {exc.reason}"]) from None
     except ValueError as exc:
         raise ScenarioError([f"{label}: tunnel: {exc}"]) from None
     problems = semantic_problems(label, spec, scene, check_queries=not sweep)

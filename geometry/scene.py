@@ -23,7 +23,7 @@ from tunnelbench.geometry.occupancy import OccupancyGrid
 from tunnelbench.geometry.predictor import Predictor
 from tunnelbench.geometry.shapes import Obstacle
 from tunnelbench.geometry.solids import SolidModel
-from tunnelbench.geometry.tunnel import CornerError, TunnelMap, fillet
+from tunnelbench.geometry.tunnel import STRAIGHT_TURN, CornerError, TunnelMap, fillet
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,9 @@ class Tunnel:
 @dataclass(frozen=True)
 class Drift:
     """One drift: a centre-line (M, 2) as given, its width, and the radius
-    (0: none) that fillets its corners."""
+    (0: none) that fillets its corners. A vertex that turns by at most
+    STRAIGHT_TURN is no corner: it stays on the filleted centre-line exactly,
+    so that a drift starting there meets this one in a shared point."""
 
     name: str
     centreline: tuple[tuple[float, float], ...]
@@ -54,7 +56,13 @@ class Drift:
 
     def filleted(self, tolerance: float) -> np.ndarray:
         try:
-            return fillet(np.asarray(self.centreline, dtype=float), self.bend_radius, tolerance)
+            return fillet(
+                np.asarray(self.centreline, dtype=float),
+                self.bend_radius,
+                tolerance,
+                min_turn=STRAIGHT_TURN,
+                straight_through=True,
+            )
         except CornerError as exc:
             raise ValueError(
                 f"bend_radius {self.bend_radius:g} does not fit the corner at point "

@@ -45,6 +45,11 @@ CORRIDOR_MARGIN = 100.0
 _QUAD_SEGS = 16
 # Mitred slab corners stay within this many slab thicknesses of the wall corner.
 MITRE_LIMIT = 10.0
+# A drift's centre-line vertex that turns by at most this (rad) goes straight on:
+# it is kept as it is, not filleted (its arc would lie within 1.25e-9 x the
+# radius of it). A cross-cut can start on such a vertex of another drift's
+# centre-line, and the two axes then share that point exactly.
+STRAIGHT_TURN = 1e-4
 
 
 @dataclass(frozen=True)
@@ -408,48 +413,88 @@ def drift_polygon(centreline: np.ndarray, width: float) -> shapely.Polygon:
     )
 
 
+class ChamferError(ValueError):
+    """A chamfer that cannot be cut: `index` is its place in the list of chamfers."""
+
+    def __init__(self, index: int, reason: str):
+        super().__init__(f"chamfers[{index}]: {reason}")
+        self.index, self.reason = index, reason
+
+
 def cut_chamfers(
     region: shapely.Geometry, chamfers: list[tuple[np.ndarray, float]]
 ) -> shapely.Geometry:
     """The region with the rock corner nearest to each `corner` cut by a triangle
     whose legs run `legs` metres along the two walls that meet there.
 
-    Raises ValueError when the nearest boundary vertex is not a rock corner
-    (the walls turn away from the free space there) or a leg is longer than
-    its wall.
+    The cut is exact: the corner's vertex is replaced in its ring by the two
+    ends of the legs, which lie on the walls. A union with the triangle would
+    leave the legs as zero-width spikes of rock (the triangle's legs and the
+    walls are not quite the same lines in floating point) or, where the two
+    touch at the corner only, a triangle apart from the region. Raises
+    ChamferError when the nearest boundary vertex is not a rock corner (the
+    walls turn away from the free space there), a leg is longer than its
+    wall, or the triangle reaches into free space or another wall.
     """
     for k, (corner, legs) in enumerate(chamfers):
-        if legs <= 0:
-            continue
-        ring, i = _nearest_vertex(region, np.asarray(corner, dtype=float))
-        p = ring[i]
-        prev, nxt = ring[i - 1], ring[(i + 1) % len(ring)]
-        a, b = prev - p, nxt - p
-        la, lb = float(np.hypot(*a)), float(np.hypot(*b))
-        # The region lies left of the ring: a rock corner turns right.
-        turn = a[0] * b[1] - a[1] * b[0]
-        if turn <= 0:
-            raise ValueError(f"chamfers[{k}]: the boundary at {tuple(p)} is not a rock corner")
-        if legs > min(la, lb) + 1e-9:
-            raise ValueError(
-                f"chamfers[{k}]: legs {legs:g} m exceed the wall beside the corner "
-                f"({min(la, lb):.3g} m)"
-            )
-        cut = shapely.Polygon([p, p + a / la * legs, p + b / lb * legs])
-        region = shapely.union(region, cut)
+        if legs > 0:
+            region = _cut_chamfer(region, np.asarray(corner, dtype=float), float(legs), k)
     return region
 
 
-def _nearest_vertex(region: shapely.Geometry, point: np.ndarray) -> tuple[np.ndarray, int]:
-    """The boundary ring (open, the region on its left) and index of the vertex nearest point."""
-    best = (np.inf, None, -1)
-    for ring in _oriented_rings(region, np.inf):
-        pts = ring[:-1]
-        d = np.hypot(*(pts - point).T)
-        i = int(np.argmin(d))
-        if d[i] < best[0]:
-            best = (float(d[i]), pts, i)
-    return best[1], best[2]
+def _cut_chamfer(
+    region: shapely.Geometry, corner: np.ndarray, legs: float, k: int
+) -> shapely.Geometry:
+    """One chamfer of cut_chamfers (k: its index, for the errors)."""
+    polys = [
+        shapely.geometry.polygon.orient(g, sign=1.0)  # exterior CCW, holes CW: region on the left
+        for g in shapely.get_parts(region)
+        if isinstance(g, shapely.Polygon) and not g.is_empty
+    ]
+    rings = [[_open_ring(r) for r in (g.exterior, *g.interiors)] for g in polys]
+    best = (np.inf, -1, -1, -1)
+    for gi, poly_rings in enumerate(rings):
+        for ri, ring in enumerate(poly_rings):
+            d = np.hypot(*(ring - corner).T)
+            i = int(np.argmin(d))
+            if d[i] < best[0]:
+                best = (float(d[i]), gi, ri, i)
+    _, gi, ri, i = best
+    if gi < 0:
+        raise ChamferError(k, "the tunnel has no walls to cut")
+    ring = rings[gi][ri]
+    p = ring[i]
+    prev, nxt = ring[i - 1], ring[(i + 1) % len(ring)]
+    a, b = prev - p, nxt - p
+    la, lb = float(np.hypot(*a)), float(np.hypot(*b))
+    # The region lies left of the ring: a rock corner turns right.
+    if a[0] * b[1] - a[1] * b[0] <= 0:
+        raise ChamferError(k, f"the boundary at ({p[0]:.6g}, {p[1]:.6g}) is not a rock corner")
+    if legs > min(la, lb) + 1e-9:
+        raise ChamferError(
+            k, f"legs {legs:g} m exceed the wall beside the corner ({min(la, lb):.3g} m)"
+        )
+    # A leg as long as its wall ends on the wall's other vertex (no sliver of wall).
+    q1 = prev if legs >= la - 1e-9 else p + a / la * legs
+    q2 = nxt if legs >= lb - 1e-9 else p + b / lb * legs
+    ends = [q for q, v in ((q1, prev), (q2, nxt)) if q is not v]
+    rings[gi][ri] = np.vstack([ring[:i], *([q] for q in ends), ring[i + 1 :]])
+    polys[gi] = shapely.Polygon(rings[gi][0], rings[gi][1:])
+    out = polys[0] if len(polys) == 1 else shapely.MultiPolygon(polys)
+    if not out.is_valid:  # the new wall crosses another, or the triangle meets another part
+        raise ChamferError(
+            k,
+            f"the cut at ({p[0]:.6g}, {p[1]:.6g}) with legs {legs:g} m reaches into "
+            "free space or across another wall",
+        )
+    return out
+
+
+def _open_ring(ring: shapely.LinearRing) -> np.ndarray:
+    """A ring's vertices (M, 2) without the closing one and without repeated points."""
+    pts = np.asarray(ring.coords)[:-1]
+    keep = np.hypot(*(pts - np.roll(pts, 1, axis=0)).T) > 0
+    return pts[keep]
 
 
 def _junctions(bands: list, region: shapely.Geometry, margin: float) -> shapely.Geometry:
@@ -516,12 +561,17 @@ def _wall_corners(walls: np.ndarray) -> np.ndarray:
 
 
 def wall_slabs(region: shapely.Geometry, thickness: float, max_len: float) -> list[np.ndarray]:
-    """One convex quadrilateral (4, 2) of rock behind each wall segment.
+    """Convex polygons (K, 2) of rock behind the walls: one quadrilateral per wall
+    segment, or the triangles of what is left of it in the rock.
 
-    Its inner edge is the segment; its outer corners lie on the bisectors of
-    the rock's corners, `thickness` from both adjacent walls (mitred, at most
-    MITRE_LIMIT x thickness from the corner), so neighbouring slabs meet
-    without a gap and never reach into the free region.
+    A slab's inner edge is its segment; its outer corners lie on the bisectors
+    of the rock's corners, `thickness` from both adjacent walls (mitred, at
+    most MITRE_LIMIT x thickness from the corner), so neighbouring slabs meet
+    without a gap. Where the rock is thinner than that (a sharp rock corner, a
+    zero-width crack of rock, two walls closer than `thickness`), or a
+    quadrilateral would not be convex, the slab is cut to the rock (the
+    region is taken out) and split into triangles: no slab reaches into the
+    free region, so the exact collision check agrees with the region.
     """
     slabs = []
     for ring in _oriented_rings(region, max_len):
@@ -543,10 +593,39 @@ def wall_slabs(region: shapely.Geometry, thickness: float, max_len: float) -> li
             offset[too_far] = limit * unit[too_far]
         outer = p + offset
         nxt = np.roll(np.arange(len(p)), -1)
-        for i in range(len(p)):
-            j = nxt[i]
-            slabs.append(np.array([p[i], outer[i], outer[j], p[j]]))
-    return slabs
+        slabs.append(np.stack([p, outer, outer[nxt], p[nxt]], axis=1))
+    if not slabs:
+        return []
+    quads = np.concatenate(slabs)
+    bad = ~_convex(quads)
+    polys = shapely.polygons(quads)
+    # Shrunk a little, a slab that lies in the rock does not meet the region
+    # (its inner edge is the wall, up to rounding); one that reaches into it does.
+    shrunk = shapely.buffer(polys, -1e-9 * max(1.0, thickness), join_style="mitre")
+    shapely.prepare(region)
+    bad |= shapely.intersects(region, shrunk)
+    out: list[np.ndarray] = []
+    for k in range(len(quads)):
+        if not bad[k]:
+            out.append(quads[k])
+            continue
+        piece = shapely.difference(shapely.make_valid(polys[k]), region)
+        polygonal = [g for g in shapely.get_parts(piece) if isinstance(g, shapely.Polygon)]
+        for g in polygonal:
+            for tri in shapely.get_parts(shapely.constrained_delaunay_triangles(g)):
+                if tri.area > 1e-12 * thickness**2:
+                    out.append(np.asarray(tri.exterior.coords)[:3])
+    return out
+
+
+def _convex(quads: np.ndarray) -> np.ndarray:
+    """Whether each quadrilateral (N, 4, 2) of wall_slabs is convex: its corners
+    (the wall's start, behind it, behind its end, its end) turn left at each."""
+    e = np.roll(quads, -1, axis=1) - quads
+    f = np.roll(e, -1, axis=1)
+    cross = e[..., 0] * f[..., 1] - e[..., 1] * f[..., 0]
+    scale = np.hypot(e[..., 0], e[..., 1]) * np.hypot(f[..., 0], f[..., 1])
+    return (cross > -1e-9 * scale).all(axis=1)
 
 
 class CornerError(ValueError):
@@ -575,14 +654,18 @@ def fillet(
     *,
     spacing: float | None = None,
     min_turn: float = 1e-12,
+    straight_through: bool = False,
 ) -> np.ndarray:
     """A polyline with every corner that turns by more than min_turn rounded by an
-    arc of radius, tangent to both segments.
+    arc of radius, tangent to both segments; the other vertices are kept as they are.
 
     The arc's points are `spacing` metres apart along it, or close enough for a
     chord error of at most `tolerance`. Raises CornerError when an arc does not
     fit: its tangent length R tan(turn / 2) must not exceed half of either
-    adjacent segment.
+    adjacent segment. With straight_through, a vertex that is kept does not end
+    a segment for that rule: an arc may take half the way to the next corner
+    (or end), but must not reach past a kept vertex, so that a point where
+    another drift starts stays on the centre-line exactly.
     """
     p = np.asarray(points, dtype=float)
     if radius <= 0 or len(p) < 3:
@@ -593,19 +676,30 @@ def fillet(
         step = 2 * math.acos(max(-1.0, 1 - tolerance / radius))
     else:
         step = math.pi / 8
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    turns = [0.0]
+    for i in range(1, len(p) - 1):
+        u, v = (p[i] - p[i - 1]) / seg[i - 1], (p[i + 1] - p[i]) / seg[i]
+        turns.append(math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v)))
+    turns.append(0.0)
+    corner = np.abs(turns) > min_turn
+    corner[[0, -1]] = True  # the ends bound the way beside the first and last arc
     out = [p[0]]
     for i in range(1, len(p) - 1):
-        a, b, c = p[i - 1], p[i], p[i + 1]
-        u, v = b - a, c - b
-        lu, lv = float(np.hypot(*u)), float(np.hypot(*v))
-        u, v = u / lu, v / lv
-        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
-        if abs(turn) <= min_turn:
+        b, turn = p[i], turns[i]
+        if not corner[i]:
             out.append(b)
             continue
+        lu, lv = float(seg[i - 1]), float(seg[i])
+        beside = min(lu, lv)
+        if straight_through:
+            back = seg[_previous(corner, i) : i].sum()
+            ahead = seg[i : _next(corner, i)].sum()
+            beside = min(2 * lu, back, 2 * lv, ahead)
         tangent = radius * math.tan(abs(turn) / 2)
-        if tangent > min(lu, lv) / 2 + 1e-9:
-            raise CornerError(i, b, turn, min(lu, lv), 2 * tangent)
+        if tangent > beside / 2 + 1e-9:
+            raise CornerError(i, b, turn, beside, 2 * tangent)
+        u = (b - p[i - 1]) / lu
         start = b - u * tangent
         centre = start + np.array([-u[1], u[0]]) * math.copysign(radius, turn)
         n = max(2, math.ceil(abs(turn) / step) + 1)
@@ -616,6 +710,16 @@ def fillet(
     arr = np.array(out)
     keep = np.concatenate([[True], np.hypot(*np.diff(arr, axis=0).T) > 1e-12])
     return arr[keep]
+
+
+def _previous(flags: np.ndarray, i: int) -> int:
+    """The last index before i where flags is true."""
+    return int(np.flatnonzero(flags[:i])[-1])
+
+
+def _next(flags: np.ndarray, i: int) -> int:
+    """The first index after i where flags is true."""
+    return i + 1 + int(np.flatnonzero(flags[i + 1 :])[0])
 
 
 def medial_axis(region: shapely.Geometry, spacing: float | None = None) -> list[np.ndarray]:

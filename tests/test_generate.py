@@ -69,7 +69,7 @@ def test_each_file_records_generator_version_seed_instance_and_parameters(drifts
         digest = gen.parameters_digest("drift", gen.resolve_parameters("drift", {}))
         assert (
             source
-            == f"tunnelbench generate drift, version 1, seed 7, params {digest}, instance {k}"
+            == f"tunnelbench generate drift, version 2, seed 7, params {digest}, instance {k}"
         )
         assert gen.parse_source(source) == (source.rsplit(", instance", 1)[0], k)
         for name in gen.parameter_names("drift"):

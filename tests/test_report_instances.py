@@ -214,7 +214,7 @@ def test_instances_section_writes_its_table_and_csv(generated, tmp_path):
     draw_deferred(ctx)()
     text = "\n".join(lines)
     assert lines[0] == "## Generated instances"
-    assert "### tunnelbench generate drift, version 1, seed 7, params" in text
+    assert "### tunnelbench generate drift, version 2, seed 7, params" in text
     assert "2 generated files, 4 problems; solved by no variant: 1 (25%)." in text
     assert "| C | 4 | 25% (1/4) [5%, 70%] | 25% (1) | 2.25 | 0.5 |" in text
     csv = pd.read_csv(tmp_path / "instances.csv")
