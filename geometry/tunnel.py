@@ -127,7 +127,7 @@ class TunnelMap:
         Each axis's width is twice the median distance from its points to the
         outline's boundary.
         """
-        region = cut_chamfers(shapely.make_valid(region), chamfers)
+        region = cut_chamfers(_polygonal(shapely.make_valid(region)), chamfers)
         lines = [np.asarray(p, dtype=float) for _, p in axes] if axes else medial_axis(region)
         names = [n for n, _ in axes] if axes else [f"axis-{i}" for i in range(len(lines))]
         boundary = region.boundary
@@ -495,6 +495,17 @@ def _open_ring(ring: shapely.LinearRing) -> np.ndarray:
     pts = np.asarray(ring.coords)[:-1]
     keep = np.hypot(*(pts - np.roll(pts, 1, axis=0)).T) > 0
     return pts[keep]
+
+
+def _polygonal(geom: shapely.Geometry) -> shapely.Geometry:
+    """The areas of a geometry: make_valid turns a zero-width crack or spike of an
+    outline into a line beside the polygon, which reads as free like any crack."""
+    if isinstance(geom, (shapely.Polygon, shapely.MultiPolygon)):
+        return geom
+    parts = [
+        g for g in shapely.get_parts(geom) if isinstance(g, (shapely.Polygon, shapely.MultiPolygon))
+    ]
+    return shapely.union_all(parts) if parts else shapely.Polygon()
 
 
 def _junctions(bands: list, region: shapely.Geometry, margin: float) -> shapely.Geometry:

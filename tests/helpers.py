@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,93 @@ def random_poses(scene, n, seed, spread=1.0):
             rng.uniform(-th, th, n),
         ]
     )
+
+
+# ----- clean tunnel geometry: shapely oracles ----------------------------------------
+def turn_backs(region) -> np.ndarray:
+    """Ring vertices (K, 2) where the boundary turns back on itself: the tip of a
+    zero-width spike or crack (of rock or of free space)."""
+    out = []
+    for poly in shapely.get_parts(region):
+        for ring in (poly.exterior, *poly.interiors):
+            p = np.asarray(ring.coords)[:-1]
+            a = p - np.roll(p, 1, axis=0)
+            b = np.roll(p, -1, axis=0) - p
+            cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+            scale = np.hypot(*a.T) * np.hypot(*b.T)
+            back = (np.einsum("ij,ij->i", a, b) < 0) & (np.abs(cross) <= 1e-6 * scale)
+            out.append(p[back])
+    return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def region_problems(region) -> list[str]:
+    """Why a tunnel's free region is not one clean polygon: not a valid Polygon,
+    spikes or cracks (turn-backs, or area that an opening of 1 micron changes)."""
+    problems = []
+    if not isinstance(region, shapely.Polygon) or not region.is_valid:
+        kind = region.geom_type + ("" if region.is_valid else " (invalid)")
+        problems.append(f"a {kind}, not one valid Polygon")
+    tips = turn_backs(region)
+    if len(tips):
+        problems.append(f"{len(tips)} turn-backs, e.g. at {tips[0].round(4).tolist()}")
+    # A zero-width crack of rock does not survive shrinking and growing the free
+    # region (nor a zero-width spike of free space): the boundary changes length.
+    opened = region.buffer(-1e-6, join_style="mitre").buffer(1e-6, join_style="mitre")
+    if abs(opened.area - region.area) > 1e-6 * max(1.0, region.length):
+        problems.append(f"opening changes the area by {opened.area - region.area:.3g}")
+    if abs(opened.length - region.length) > 1e-3:
+        problems.append(f"opening changes the boundary by {opened.length - region.length:.3g} m")
+    return problems
+
+
+def poses_near_walls(scene, n, rng, spread=0.35):
+    """n poses (N, 3) whose origins lie within the footprint's reach of a wall,
+    half of them near a corner of the walls; headings along the local axis,
+    off it by U[-spread, spread] (rad)."""
+    region = scene.map.region
+    reach = scene.footprint.reach
+    corners = []
+    for poly in shapely.get_parts(region):
+        for ring in (poly.exterior, *poly.interiors):
+            p = np.asarray(ring.coords)[:-1]
+            a = p - np.roll(p, 1, axis=0)
+            b = np.roll(p, -1, axis=0) - p
+            turn = np.abs(np.arctan2(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0], (a * b).sum(1)))
+            corners.append(p[turn > math.radians(10)])
+    corners = np.concatenate(corners)
+    out = []
+    while len(out) < n:
+        if len(corners) and rng.random() < 0.5:
+            base = corners[rng.integers(len(corners))]
+        else:
+            base = np.asarray(
+                region.boundary.interpolate(rng.uniform(0, region.boundary.length)).coords[0]
+            )
+        r, phi = reach * math.sqrt(rng.random()), rng.uniform(0, 2 * math.pi)
+        xy = base + r * np.array([math.cos(phi), math.sin(phi)])
+        if not scene.map.contains(xy)[0]:
+            continue
+        heading = float(scene.map.axis_at(xy[None])[0][0])
+        if rng.random() < 0.5:
+            heading += math.pi
+        out.append([xy[0], xy[1], heading + rng.uniform(-spread, spread)])
+    return np.array(out)
+
+
+def shapely_collides(scene, poses, eps=1e-6):
+    """(collides, decided) of each pose by shapely: the footprint polygon meets
+    the rock (outside the free region) or an obstacle. decided is False where
+    the footprint is within eps of touching, where the two may differ."""
+    region = scene.map.region
+    box = shapely.box(*region.buffer(2 * scene.footprint.reach).bounds)
+    solid = shapely.union_all([box.difference(region), *(o.geometry for o in scene.obstacles)])
+    shapely.prepare(solid)
+    feet = shapely.polygons(scene.footprint.outline(poses))
+    hit = shapely.intersects(solid, feet)
+    deep = shapely.area(shapely.intersection(feet, solid)) > eps**2
+    gap = shapely.distance(feet, solid)
+    decided = np.where(hit, deep, gap > eps)
+    return hit, decided
 
 
 # ----- a throwaway third-party distribution ---------------------------------------

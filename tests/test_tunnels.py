@@ -10,12 +10,23 @@ import tracemalloc
 import numpy as np
 import pytest
 import shapely
-from helpers import SCENARIOS
+from helpers import SCENARIOS, poses_near_walls, region_problems, shapely_collides, turn_backs
 
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.scenario import ScenarioError, load_scenario, load_scenario_variants
-from tunnelbench.geometry import Box, Circle, PolygonObstacle, TunnelMap
-from tunnelbench.geometry.tunnel import fillet, medial_axis
+from tunnelbench.geometry import (
+    PRESETS,
+    Box,
+    Circle,
+    Drift,
+    FieldParams,
+    Footprint,
+    Outline,
+    PolygonObstacle,
+    Scene,
+    TunnelMap,
+)
+from tunnelbench.geometry.tunnel import ChamferError, fillet, medial_axis, wall_slabs
 
 HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_ON = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
@@ -77,6 +88,27 @@ def test_fillet_puts_an_arc_of_the_radius_at_each_corner():
         fillet(np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]]), 30.0, 0.001)
 
 
+def test_a_vertex_that_goes_straight_on_survives_filleting():
+    # A junction point 25 m past a 60 degree bend (its arc takes 17.3 m), 0.05 mm
+    # off the straight as the generator's rounding leaves it: kept exactly.
+    d = np.array([-math.sin(math.radians(60)), math.cos(math.radians(60))])
+    junction = np.array([0.0, 100.0]) + 25 * d + [5e-5, 0.0]
+    pts = np.array([[0.0, 0.0], [0.0, 100.0], junction, [0.0, 100.0] + 100 * d])
+    drift = Drift("main", tuple(map(tuple, pts)), 6.0, 30.0)
+    out = drift.filleted(0.01)
+    assert (out == junction).all(axis=1).sum() == 1
+    plain = fillet(np.delete(pts, 2, axis=0), 30.0, 0.01)
+    assert len(out) == len(plain) + 1 and np.abs(np.delete(out, -2, axis=0) - plain).max() < 1e-3
+    # Without straight_through the junction ends a segment that the arc does not fit.
+    with pytest.raises(ValueError, match="does not fit the corner at point 1"):
+        fillet(pts, 30.0, 0.01)
+    # A junction on the arc cannot stay on the centre-line.
+    on_arc = pts.copy()
+    on_arc[2] = [0.0, 100.0] + 10 * d
+    with pytest.raises(ValueError, match="does not fit the corner at point 1 of drift 'main'"):
+        Drift("main", tuple(map(tuple, on_arc)), 6.0, 30.0).filleted(0.01)
+
+
 def test_heading_limit_follows_the_bend_and_is_lifted_in_a_junction():
     pts = fillet(np.array([[0.0, 0.0], [0.0, 100.0], [-86.6025, 150.0]]), 30.0, 0.001)
     bend = TunnelMap.from_drifts([("main", pts, 6.0)])
@@ -110,6 +142,125 @@ def test_a_chamfer_cuts_the_rock_corner_of_a_junction():
     )
     with pytest.raises(ValueError, match="not a rock corner"):
         TunnelMap.from_drifts(tee, chamfers=[(np.array([-3.0, 0.5]), 2.0)])  # a drift end
+
+
+def skewed_tee(rotation: float, angle: float, legs: float = 2.0):
+    """A 6 m main drift at `rotation` (rad from +y), a 5.5 m cross-cut leaving its
+    axis at `angle` to the left, and chamfers of `legs` at its two rock corners."""
+    d = np.array([-math.sin(rotation), math.cos(rotation)])
+    e = np.array([-math.sin(rotation + angle), math.cos(rotation + angle)])
+    main, cross = np.array([[0.0, 0.0], 100 * d]), np.array([50 * d, 50 * d + 40 * e])
+    wall = shapely.LineString(main).offset_curve(3.0)
+    corners = [
+        shapely.get_coordinates(
+            shapely.intersection(shapely.LineString(cross).offset_curve(k * 2.75), wall)
+        )[0]
+        for k in (-1.0, 1.0)
+    ]
+    return [("main", main, 6.0), ("cross", cross, 5.5)], [(c, legs) for c in corners]
+
+
+def test_chamfers_of_skewed_junctions_are_exact_cuts():
+    # A union with the triangle left its legs as zero-width spikes of rock, or the
+    # triangle apart from the region, in 39 of these 40 junctions.
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        rotation, angle = rng.uniform(0, math.pi), rng.uniform(0.9, 2.3)
+        drifts, chamfers = skewed_tee(rotation, angle)
+        plain = TunnelMap.from_drifts(drifts)
+        cut = TunnelMap.from_drifts(drifts, chamfers=chamfers)
+        assert region_problems(cut.region) == [], (rotation, angle)
+        # Each corner is cut by a triangle with 2 m legs: sin(angle) x 2 for both.
+        added = 2 * 0.5 * 2.0**2 * math.sin(angle)
+        assert cut.region.area - plain.region.area == pytest.approx(added, rel=1e-9)
+        assert len(turn_backs(cut.region)) == 0
+
+
+def test_a_chamfer_that_cannot_be_cut_is_an_error_naming_it(tmp_path, capsys):
+    tee = [
+        ("main", np.array([[0.0, 0.0], [0.0, 100.0]]), 6.0),
+        ("cross", np.array([[0.0, 50.0], [60.0, 50.0]]), 6.0),
+        ("niche", np.array([[5.5, 44.0], [6.5, 44.0]]), 1.0),  # a room in the rock
+    ]
+    with pytest.raises(ChamferError, match=r"chamfers\[1\]: the cut at \(3, 47\)") as exc:
+        TunnelMap.from_drifts(tee, chamfers=[(np.array([3.0, 53.0]), 2.0), ([3.0, 47.0], 10.0)])
+    assert exc.value.index == 1
+    # Cut into the niche, the region would be one polygon overlapping another.
+    drifts = "".join(
+        f'[[tunnel.drifts]]\nname = "{n}"\ncentreline = {p.tolist()}\nwidth = {w}\n'
+        for n, p, w in tee
+    )
+    chamfers = "[[tunnel.chamfers]]\ncorner = [3.0, 53.0]\nlegs = 2.0\n"
+    chamfers += "[[tunnel.chamfers]]\ncorner = [3.0, 47.0]\nlegs = 10.0\n"
+    query = BEND_QUERY
+    code, err = check_lines(capsys, write(tmp_path, v2("[tunnel]\n" + drifts + chamfers, query)))
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("s.toml: tunnel.chamfers[1]: the cut at (3, 47) with legs 10 m"), err
+    chamfers = chamfers.replace("legs = 10.0", "legs = 70.0")
+    code, err = check_lines(capsys, write(tmp_path, v2("[tunnel]\n" + drifts + chamfers, query)))
+    assert code == 2 and err == [
+        "s.toml: tunnel.chamfers[1]: legs 70 m exceed the wall beside the corner (47 m)"
+    ]
+
+
+def crack_and_wedge() -> shapely.Polygon:
+    """A 40 m x 20 m room with a crack of rock 1 nm wide reaching 8 m into it
+    from the floor, and a sharp wedge of rock (5 degrees) 16 m from its right wall."""
+    t = math.tan(math.radians(5))
+    return shapely.Polygon(
+        [
+            (0, 0), (16, 0), (16, 8), (16 + 1e-9, 0), (40, 0), (40, 10), (24, 10 + 8 * t),
+            (40, 10 + 16 * t), (40, 20), (0, 20),
+        ]
+    )  # fmt: skip
+
+
+def test_wall_slabs_stay_in_the_rock_at_a_crack_and_a_sharp_rock_corner():
+    region = crack_and_wedge()
+    assert region.is_valid and len(turn_backs(region)) == 1
+    slabs = [shapely.Polygon(s) for s in wall_slabs(region, 0.07, 12.0)]
+    assert all(shapely.area(shapely.intersection(region, g)) < 1e-12 for g in slabs)
+    assert all(g.area > 0 and g.equals(shapely.convex_hull(g)) for g in slabs)
+    # The wedge's rock is covered up to its tip and the walls are the slabs' edges.
+    rock = shapely.union_all(slabs)
+    t = math.tan(math.radians(5))
+    assert rock.contains(shapely.Point(24.5, 10 + 8 * t))
+    assert rock.buffer(1e-9).covers(region.boundary)
+
+
+def test_fcl_agrees_with_shapely_at_a_crack_and_a_sharp_rock_corner():
+    # Slabs mitred at the crack's tip and the wedge's reached into the free region.
+    fp = Footprint.from_params(PRESETS["roadheader-table2"])
+    room = Outline(crack_and_wedge(), (("a", ((4.0, 4.0), (36.0, 16.0))),))
+    scene = Scene(tunnel=room, footprint=fp, field=FieldParams())
+    poses = poses_near_walls(scene, 600, np.random.default_rng(3), spread=math.pi)
+    hit, decided = shapely_collides(scene, poses)
+    assert hit.sum() > 100 and (~hit).sum() > 100 and decided.mean() > 0.99
+    assert (scene.collides(poses)[decided] == hit[decided]).all()
+    # Beside the crack on either side, and along either wall of the wedge past its
+    # tip, 3 cm off: free.
+    t = math.tan(math.radians(5))
+    tip = np.array([24.0, 10 + 8 * t])
+    beside = [[16 - 0.03 - fp.W_b / 2, 2.0, 0.0], [16 + 0.03 + fp.W_b / 2, 2.0, 0.0]]
+    for end, side in (((40.0, 10.0), -1.0), ((40.0, 10 + 16 * t), 1.0)):
+        along = (np.asarray(end) - tip) / math.hypot(*(np.asarray(end) - tip))
+        normal = side * np.array([-along[1], along[0]])  # away from the wedge
+        origin = tip + (fp.W_b / 2 + 0.03) * normal + 1.0 * along
+        beside.append([*origin, math.atan2(along[0], -along[1])])  # facing the tip
+    beside = np.array(beside)
+    feet = shapely.polygons(scene.outline(beside))
+    rock = shapely.box(-10, -10, 50, 30).difference(scene.map.region)
+    assert np.allclose(shapely.distance(feet, rock), 0.03)
+    assert not scene.collides(beside).any()
+
+
+def test_an_outline_with_a_zero_width_crack_is_one_polygon():
+    # make_valid keeps the crack as a line beside the polygon; the region drops it.
+    cracked = shapely.Polygon([(0, 0), (16, 0), (16, 8), (16, 0), (40, 0), (40, 20), (0, 20)])
+    assert not cracked.is_valid
+    tm = TunnelMap.from_outline(cracked, [("a", np.array([[4.0, 4.0], [36.0, 16.0]]))])
+    assert isinstance(tm.region, shapely.Polygon) and region_problems(tm.region) == []
+    assert tm.region.area == pytest.approx(800.0)
 
 
 def test_medial_axis_of_an_l_shaped_outline():
