@@ -134,6 +134,69 @@ def shapely_collides(scene, poses, eps=1e-6):
     return hit, decided
 
 
+def chamfer_triangles(scene) -> list:
+    """The triangle of each chamfer of a drift network, found on the union of its
+    drift bands: at the band corner nearest to `corner`, legs along its walls."""
+    from tunnelbench.geometry.tunnel import drift_polygon
+
+    bands = shapely.union_all([drift_polygon(a.points, a.width) for a in scene.map.axes])
+    rings = [
+        np.asarray(r.coords)[:-1]
+        for g in shapely.get_parts(bands)
+        for r in (g.exterior, *g.interiors)
+    ]
+    out = []
+    for corner, legs in scene.tunnel.chamfers:
+        d, ring, i = min(
+            (float(np.hypot(*(r - corner).T).min()), r, int(np.hypot(*(r - corner).T).argmin()))
+            for r in rings
+        )
+        p, a, b = ring[i], ring[i - 1] - ring[i], ring[(i + 1) % len(ring)] - ring[i]
+        tri = [p, p + a / np.hypot(*a) * legs, p + b / np.hypot(*b) * legs]
+        out.append((shapely.Polygon(tri), d))
+    return out, bands
+
+
+def generated_tunnel_problems(sc, rng, n_poses=24) -> list[str]:
+    """What is wrong with a generated scenario's geometry (generator version 2):
+    the free region is not one clean polygon; a cross-cut does not start on a
+    vertex of the main drift's axis, or the axis graph links two axes by a gap;
+    a chamfer is not cut; exact collision (FCL) and shapely disagree at poses
+    near the walls and corners."""
+    scene, name = sc.scene, sc.path.name
+    tm = scene.map
+    out = [f"{name}: region: {p}" for p in region_problems(tm.region)]
+    main = tm.axes[0]
+    for ax in tm.axes[1:]:
+        if not (main.points == ax.points[0]).all(axis=1).any():
+            out.append(f"{name}: {ax.name} does not start on a vertex of {main.name}")
+    nodes, edges = tm._axis_graph
+    gaps = [w for u, e in edges.items() for v, w in e if nodes[u][0] != nodes[v][0] and w != 0]
+    if gaps:
+        out.append(f"{name}: the axis graph links axes by gaps of {min(gaps):.2g} m and more")
+    if getattr(scene.tunnel, "chamfers", ()):
+        triangles, bands = chamfer_triangles(scene)
+        for k, (tri, d) in enumerate(triangles):
+            if d > 1e-3 or shapely.difference(tri, tm.region).area > 1e-9 * tri.area:
+                out.append(f"{name}: tunnel.chamfers[{k}] is not cut")
+        added = tm.region.area - bands.area
+        expected = sum(t.area for t, _ in triangles)
+        if abs(added - expected) > 1e-6 * max(1.0, expected):
+            out.append(f"{name}: the chamfers add {added:.6g} m2, their triangles {expected:.6g}")
+    poses = poses_near_walls(scene, n_poses, rng)
+    hit, decided = shapely_collides(scene, poses)
+    fcl = scene.collides(poses)
+    word = {True: "collides", False: "free"}
+    for i in np.flatnonzero(decided & (fcl != hit)):
+        out.append(
+            f"{name}: pose {poses[i].round(4).tolist()}: FCL {word[bool(fcl[i])]}, "
+            f"shapely {word[bool(hit[i])]}"
+        )
+    if decided.mean() < 0.95:
+        out.append(f"{name}: shapely cannot decide {(~decided).sum()} of {len(poses)} poses")
+    return out
+
+
 # ----- a throwaway third-party distribution ---------------------------------------
 # A dist-info with entry_points.txt on a temporary path, as `pip install` of a
 # user's planner package would leave it. It is put on sys.path before collection,

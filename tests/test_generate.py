@@ -9,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 import shapely
-from helpers import SCENARIOS
+from helpers import SCENARIOS, generated_tunnel_problems
 
 from tunnelbench.bench import generate as gen
 from tunnelbench.bench.cli import main
@@ -117,6 +117,40 @@ def test_query_poses_are_exactly_valid_by_an_independent_oracle(drifts, networks
         outside = ~scene.map.in_junction(poses[:, :2])
         assert (scene.heading_offset(poses[outside]) < 1e-3).all()
     assert turns > 0  # the network files turn into cross-cuts
+
+
+def test_generated_tunnels_are_clean_and_fcl_agrees_with_shapely(drifts, networks):
+    # One valid polygon without zero-width rock, cross-cuts that start on the main
+    # drift's axis, every chamfer cut, FCL = shapely near the walls (200 files:
+    # tests/test_generated_geometry.py).
+    problems = []
+    for k, path in enumerate(drifts + networks):
+        problems += generated_tunnel_problems(load_scenario(path), np.random.default_rng(k))
+    assert problems == []
+
+
+def test_cross_cuts_start_on_a_vertex_written_into_the_main_centre_line(networks):
+    for path in networks:
+        main, *cross_cuts = tomllib.loads(path.read_text())["tunnel"]["drifts"]
+        assert all(cc["centreline"][0] in main["centreline"] for cc in cross_cuts)
+
+
+def test_a_network_whose_chamfer_cannot_be_cut_is_drawn_again(tmp_path, monkeypatch):
+    drawn = gen._network_tunnel
+    calls = []
+
+    def first_with_a_chamfer_too_long(rng, p):
+        drifts, chamfers = drawn(rng, p)
+        if not calls:
+            chamfers[0] = {**chamfers[0], "legs": 500.0}
+        calls.append(len(chamfers))
+        return drifts, chamfers
+
+    monkeypatch.setattr(gen, "_network_tunnel", first_with_a_chamfer_too_long)
+    code, files = run_generate(tmp_path, "network", 1, 11)
+    assert code == 0 and len(files) == 1 and len(calls) == 2
+    chamfers = tomllib.loads(files[0].read_text())["tunnel"]["chamfers"]
+    assert all(c["legs"] <= 3.0 for c in chamfers)
 
 
 def test_obstacles_stand_against_a_wall_and_keep_the_passage(drifts, networks):
