@@ -3,7 +3,9 @@
 The scene's solids, extruded into prisms:
 
 - the rock along the walls: one thin slab (fcl Convex) behind each wall
-  segment, wholly in the rock, so the slabs' inner edges are the walls;
+  segment, wholly in the rock (cut to it and split into triangles where the
+  rock is thinner than the slab: tunnel.wall_slabs), so the slabs' inner
+  edges are the walls and no slab reaches into the free region;
 - the obstacles: circles as fcl Cylinders, boxes as fcl Boxes, polygons as
   their convex pieces (fcl Convex);
 - the footprint: its two convex pieces (fcl Convex), shorter than the rest,
