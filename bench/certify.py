@@ -292,7 +292,11 @@ def certify(opts: CertifyOptions) -> CertifySummary:
         cert = read_certificate(directory) or {"format": FORMAT, "entries": {}}
         cert["file"] = path.name
         certificates[directory] = cert
-        for sc in load_scenario_variants(path):
+        variants = load_scenario_variants(path)
+        current = {entry_key(sc.name, q.name) for sc in variants for q in sc.queries}
+        for gone in set(cert["entries"]) - current:  # a query no longer in the file
+            del cert["entries"][gone]
+        for sc in variants:
             for q in sc.queries:
                 key = entry_key(sc.name, q.name)
                 old = cert["entries"].get(key)

@@ -298,13 +298,43 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from tunnelbench.bench.generate import generate
 
     t0 = time.perf_counter()
-    summary = generate(args.kind, args.count, args.seed, Path(args.out), parse_set(args.set))
+    certify_with = None
+    if args.certify or args.feasible_only:
+        from tunnelbench.bench.certify import CertifyOptions
+
+        certify_with = CertifyOptions(
+            budget_s=args.budget_s,
+            jobs=args.jobs,
+            executor=args.executor,
+            scheduler=args.scheduler,
+            planner=args.planner,
+        )
+    summary = generate(
+        args.kind,
+        args.count,
+        args.seed,
+        Path(args.out),
+        parse_set(args.set),
+        certify_with=certify_with,
+        feasible_only=args.feasible_only,
+        tries=args.tries,
+    )
     for line in summary.skipped:
         print(f"generate: {line}", file=sys.stderr)
     print(
         f"wrote {len(summary.files)} of {args.count} {args.kind} scenario files "
         f"({summary.queries} queries) to {args.out} in {time.perf_counter() - t0:.1f} s"
     )
+    if summary.verdicts:
+        counts = ", ".join(f"{n} {v}" for v, n in sorted(summary.verdicts.items()))
+        print(f"certified: {counts}")
+    if args.feasible_only:
+        print(
+            f"--feasible-only: {summary.redrawn} queries drawn again, "
+            f"{len(summary.dropped)} dropped after {args.tries} tries"
+        )
+        for line in summary.dropped:
+            print(f"generate: dropped {line}", file=sys.stderr)
     return 0
 
 
@@ -418,6 +448,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="a distribution parameter (docs/generator.md)",
     )
+    g.add_argument("--certify", action="store_true", help="certify every query (DIR/NAME.ref/)")
+    g.add_argument(
+        "--feasible-only",
+        action="store_true",
+        help="draw a query again until it is certified feasible (implies --certify)",
+    )
+    g.add_argument("--tries", type=int, default=3, help="redraws per query (--feasible-only)")
+    g.add_argument("--budget-s", type=float, default=60.0, help="the reference's time per query")
+    g.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    g.add_argument("--executor", choices=["local", "dask"], default="local")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
+    g.add_argument("--planner", default="lattice-tracked", help="the reference planner")
     g.set_defaults(func=cmd_generate)
 
     ce = sub.add_parser(

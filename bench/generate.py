@@ -994,11 +994,22 @@ def render_file(kind: str, params: Mapping[str, float], seed: int, k: int, inst:
 
 @dataclass
 class GenerateSummary:
-    """What a generator run wrote; skipped: what it had to skip, and notices."""
+    """What a generator run wrote; skipped: what it had to skip, and notices.
+
+    verdicts: counts of the certified queries by verdict (empty without
+    --certify); dropped: queries dropped by --feasible-only after their tries;
+    redrawn: queries drawn again by --feasible-only.
+    """
 
     files: list[Path]
     skipped: list[str]
     queries: int
+    verdicts: dict[str, int] = field(default_factory=dict)
+    dropped: list[str] = field(default_factory=list)
+    redrawn: int = 0
+
+
+FEASIBLE_TRIES = 3  # draws of a query after its first, under --feasible-only
 
 
 def generate(
@@ -1007,9 +1018,20 @@ def generate(
     seed: int,
     out: Path,
     overrides: Mapping[str, Any] | None = None,
+    certify_with: Any | None = None,
+    feasible_only: bool = False,
+    tries: int = FEASIBLE_TRIES,
 ) -> GenerateSummary:
     """Write instances 0 .. count-1 of a generator run into out; each is checked
-    with the loader that `tunnelbench check` uses before the run goes on."""
+    with the loader that `tunnelbench check` uses before the run goes on.
+
+    certify_with (bench.certify.CertifyOptions, its files ignored): certify every
+    query of the written files, their verdicts beside them (DIR/NAME.ref/). With
+    feasible_only, a query that is not certified feasible is drawn again, from
+    its own random stream (instance, query, try), up to `tries` times, and then
+    dropped (a file left without queries is removed); the summary says how
+    many were redrawn and dropped.
+    """
     from tunnelbench.bench.scenario import ScenarioError, load_scenario
 
     params = resolve_parameters(kind, overrides or {})
@@ -1044,4 +1066,123 @@ def generate(
             f"{out} also holds {len(others)} other .toml file(s) (e.g. {others[0].name}) "
             "that `tunnelbench run DIR/*.toml` would run too"
         )
-    return GenerateSummary(files, skipped, n_queries)
+    summary = GenerateSummary(files, skipped, n_queries)
+    if certify_with is not None:
+        _certify_generated(summary, kind, params, seed, certify_with, feasible_only, tries)
+    return summary
+
+
+def _query_rng(seed: int, k: int, query: int, attempt: int) -> np.random.Generator:
+    """The stream of a redrawn query: its own spawn key, so instance k's first draw
+    (and every other file) stays as without --feasible-only."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k, 1, query, attempt)))
+
+
+def _certify_generated(
+    summary: GenerateSummary,
+    kind: str,
+    params: Mapping[str, float],
+    seed: int,
+    opts: Any,
+    feasible_only: bool,
+    tries: int,
+) -> None:
+    """Certify the written files; under feasible_only redraw and drop (see generate)."""
+    import dataclasses
+
+    from tunnelbench.bench.certify import certify, ground_truth
+    from tunnelbench.bench.scenario import load_scenario
+
+    def verdicts() -> dict[Path, dict[str, dict]]:
+        out = {}
+        for path in summary.files:
+            sc = load_scenario(path)
+            truth = ground_truth(path, sc.sha256, opts.out)
+            out[path] = {q.name: truth.get((sc.name, q.name), {}) for q in sc.queries}
+        return out
+
+    run = dataclasses.replace(opts, files=[str(p) for p in summary.files])
+    certify(run)
+    attempt = 0
+    while feasible_only and attempt < tries:
+        attempt += 1
+        bad = {
+            p: [q for q, e in v.items() if e.get("verdict") != "feasible"]
+            for p, v in verdicts().items()
+        }
+        bad = {p: qs for p, qs in bad.items() if qs}
+        if not bad:
+            break
+        for path, names in bad.items():
+            summary.redrawn += _redraw(path, names, kind, params, seed, attempt)
+        certify(dataclasses.replace(opts, files=[str(p) for p in bad]))
+    final = verdicts()
+    if feasible_only:
+        for path, v in final.items():
+            bad = [q for q, e in v.items() if e.get("verdict") != "feasible"]
+            if bad:
+                summary.dropped += [f"{path.stem}: {q} ({v[q].get('verdict')})" for q in bad]
+                if len(bad) == len(v):
+                    path.unlink()
+                    summary.files.remove(path)
+                else:
+                    _drop_queries(path, bad)
+        final = verdicts()
+        if summary.dropped:
+            certify(dataclasses.replace(opts, files=[str(p) for p in summary.files]))
+            final = verdicts()
+    counts: dict[str, int] = {}
+    for v in final.values():
+        for e in v.values():
+            counts[e.get("verdict", "unknown")] = counts.get(e.get("verdict", "unknown"), 0) + 1
+    summary.verdicts = counts
+    summary.queries = sum(len(v) for v in final.values())
+
+
+def _instance_of(path: Path) -> tuple[dict[str, Any], int]:
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    parsed = parse_source(data["metadata"]["source"])
+    if parsed is None:
+        raise RuntimeError(f"{path.name}: not a generated file (metadata.source)")
+    return data, parsed[1]
+
+
+def _rewrite(path: Path, data: dict[str, Any], note: str) -> None:
+    """Write data back under the file's comment block, with one more note."""
+    text = path.read_text(encoding="utf-8")
+    head, _, _ = text.partition("\nschema_version")
+    lines = head.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("# Robot:"))
+    lines.insert(at, f"#   {note}")
+    body = toml_dumps(data)
+    path.write_text("\n".join(lines) + "\n" + body, encoding="utf-8", newline="\n")
+
+
+def _redraw(
+    path: Path, names: list[str], kind: str, params: Mapping[str, float], seed: int, attempt: int
+) -> int:
+    """Draw the named queries of a generated file again; how many were replaced."""
+    data, k = _instance_of(path)
+    scene = _scene(data)
+    one = {**params, "queries": 1}
+    done = 0
+    for i, q in enumerate(data["queries"]):
+        if q["name"] not in names:
+            continue
+        rng = _query_rng(seed, k, i, attempt)
+        drawn = _queries(rng, one, scene, kind, [], [])
+        if not drawn:
+            continue
+        new = drawn[0]
+        new["name"] = q["name"]
+        data["queries"][i] = new
+        done += 1
+        note = f"--feasible-only: {q['name']} drawn again (try {attempt}): {new['note']}"
+        _rewrite(path, data, note)
+    return done
+
+
+def _drop_queries(path: Path, names: list[str]) -> None:
+    data, _ = _instance_of(path)
+    data["queries"] = [q for q in data["queries"] if q["name"] not in names]
+    _rewrite(path, data, f"--feasible-only: dropped {', '.join(names)} (not certified feasible)")

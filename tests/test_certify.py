@@ -149,3 +149,25 @@ def test_unknown_says_what_the_reference_did(tmp_path):
     for e in unknown:
         assert e["reason"].startswith(f"{REFERENCE} (")
         assert e["lower_bound_m"] is not None and math.isfinite(e["lower_bound_m"])
+
+
+def test_generate_feasible_only_redraws_and_drops(tmp_path):
+    """generate --feasible-only: every query left is certified feasible; the files'
+    first draws are those of a plain generate where they were feasible."""
+    from tunnelbench.bench.generate import generate
+
+    plain = generate("drift", 3, 7, tmp_path / "plain")
+    opts = CertifyOptions(planner="weighted-astar", budget_s=30.0, jobs=1, progress=False)
+    summary = generate("drift", 3, 7, tmp_path / "checked", certify_with=opts, feasible_only=True)
+    assert summary.verdicts.get("feasible", 0) == summary.queries > 0
+    assert set(summary.verdicts) == {"feasible"}
+    for path in summary.files:
+        sc = load_scenario(path)
+        truth = ground_truth(path, sc.sha256)
+        assert all(truth[(sc.name, q.name)]["verdict"] == "feasible" for q in sc.queries)
+        first = load_scenario(tmp_path / "plain" / path.name)
+        redrawn = "--feasible-only" in path.read_text()
+        if not redrawn:
+            assert [q.start for q in sc.queries] == [q.start for q in first.queries]
+    assert len(plain.files) >= len(summary.files)
+    assert summary.redrawn >= len(summary.dropped)
