@@ -1,11 +1,19 @@
-"""grid-astar: the classical grid-occupancy A* that the paper calls "traditional".
+"""grid-astar: grid-occupancy A* for a tracked machine, driven pivot, straight, pivot.
 
-The footprint is rasterized once at a fixed heading of 0 (world frame: the
-idealized configuration-space grid), the occupancy grid and the
-configuration-space map are built lazily, tile by tile, where the search
-goes, and A* searches the 8-connected cells. The machine never turns: every
-diagonal or lateral move is a sideways slide, which is exactly what the
-benchmark contrasts with heading-aware planners.
+The classical grid planner of tracked machines: A* over the 8-connected cells
+of an occupancy grid of the planning space's region (geometry.space), where
+the machine faces the way it moves. Its states are a cell and a grid heading;
+from a state the machine drives one cell forwards along its heading (or
+backwards, where reversing is allowed) or pivots in place to the next grid
+heading. The footprint at each heading is rasterized once
+(geometry.OccupancyGrid), and configuration-space tiles per heading are built
+where the search goes, in the region only. The start and the goal join the
+grid by straight drives checked exactly through the space; the path found is
+checked again exactly, whole.
+
+The holonomic reference (heading = "fixed"; the bundled variant
+grid-astar-holonomic) is the same search with one heading, the start's: every
+move keeps it, so diagonal and lateral moves slide sideways.
 """
 
 from __future__ import annotations
@@ -13,28 +21,33 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
 
-from tunnelbench.geometry import OccupancyGrid, Scene, densify
+from tunnelbench.geometry import OccupancyGrid, body_to_world, motion_heading, wrap
+from tunnelbench.geometry.space import PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
     HOLONOMIC,
-    CollisionChecker,
+    MACHINE,
     Deadline,
     Planner,
     PlanResult,
     Problem,
     Status,
     check_start_goal,
-    collision_model_problem,
     register,
+    reverse_refusal,
 )
 
-_SQRT2 = math.sqrt(2.0)
 _DEADLINE_EVERY = 256  # expansions between two looks at the clock
+_HEADING_EPS = 1e-9  # rad of slack on the heading limit, the validator's
+_SWEEP_STEP = math.radians(0.5)  # angle between the sampled footprints of a pivot's sweep
+_REPAIRS = 8  # searches again after the exact check refuses a grid motion
+_SAME = 1e-12  # rad or m: smaller differences are none
+_START, _GRID, _GOAL = 0, 1, 2  # kinds of heap entries
 
 
 def configuration_space(occupied: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -72,166 +85,319 @@ def _reach(offsets: np.ndarray) -> tuple[int, int]:
     return int(np.abs(offsets[:, 0]).max(initial=0)), int(np.abs(offsets[:, 1]).max(initial=0))
 
 
+def keeps_rule(
+    theta: np.ndarray,
+    axis: np.ndarray,
+    two_way: np.ndarray,
+    junction: np.ndarray,
+    theta_max: float,
+) -> np.ndarray:
+    """The heading rule (PlanningSpace.heading_ok) from the local axis
+    (PlanningSpace.local_axis): within theta_max of the axis, either way along
+    a two-way axis, anything in a junction. Lets one axis lookup serve many
+    headings."""
+    off = np.abs(wrap(theta - axis))
+    back = np.abs(wrap(theta - axis - math.pi))
+    off = np.where(two_way, np.minimum(off, back), off)
+    return junction | (off <= theta_max + _HEADING_EPS)
+
+
+def grid_steps(connectivity: int) -> np.ndarray:
+    """The cell steps (K, 2) of the grid's moves, in order of their heading."""
+    reach = 1 if connectivity == 8 else 2
+    steps = [
+        (a, b)
+        for a in range(-reach, reach + 1)
+        for b in range(-reach, reach + 1)
+        if max(abs(a), abs(b)) >= 1 and math.gcd(a, b) == 1
+    ]
+    steps.sort(key=lambda s: float(motion_heading(np.array(s, float))) % (2 * math.pi))
+    return np.array(steps, dtype=np.int64)
+
+
+def sweep_offsets(scene: Any, resolution: float, a: float, b: float) -> np.ndarray:
+    """The cells (K, 2), relative to the pose's cell, that the footprint touches while
+    it turns in place from heading a to heading b the short way.
+
+    The footprint is placed at headings at most _SWEEP_STEP apart and their
+    union is widened by reach x step / 2, the farthest any point of the outline
+    lies from its nearest sampled place, so the shape covers the whole sweep."""
+    fp = scene.footprint
+    turn = float(wrap(b - a))
+    n = max(1, math.ceil(abs(turn) / _SWEEP_STEP))
+    poses = np.zeros((n + 1, 3))
+    poses[:, 2] = a + np.linspace(0.0, turn, n + 1)
+    shapes = shapely.polygons(body_to_world(poses, fp.key_points))
+    shape = shapely.union_all(shapes).buffer(fp.reach * abs(turn) / n / 2)
+    k = math.ceil(fp.reach / resolution) + 2
+    gi, gj = (g.ravel() for g in np.mgrid[-k : k + 1, -k : k + 1])
+    x, y, h = gi * resolution, gj * resolution, resolution / 2
+    touched = shapely.intersects(shape, shapely.box(x - h, y - h, x + h, y + h))
+    return np.column_stack([gi[touched], gj[touched]])
+
+
 class GridTooLarge(Exception):
-    """The search has reached more cells than max_cells."""
+    """The search has reached more configuration-space cells than max_cells."""
 
 
 class CSpace:
-    """The configuration-space map, built tile by tile when the search first reaches
-    a tile (the occupancy tiles it needs too, the footprint's reach around it).
+    """The grid's states, free or not, built tile by tile where the search goes.
 
-    A cell is blocked when the footprint at heading 0 placed there touches an
-    occupied cell, or when its centre lies outside the planning area: a
-    version-1 corridor's range (more than half a cell outside y_range), or
-    elsewhere the corridor around the route from start to goal. Tiles hold
-    flat bytes (i-major) for the search's inner loop.
+    A state is a cell and one of the facings (headings). It is free when the
+    cell's centre lies in the planning region, the facing keeps the heading
+    rule there (the local axis is looked up once per tile) and the footprint
+    at that facing, placed at the centre, touches no occupied cell of the
+    grid (so it is free in truth). A pivot between facings p and p + 1 is
+    free at a cell when both states and the heading between them keep the
+    rule and the footprint's sweep touches no occupied cell. Tiles hold flat
+    bytes (i-major) for the search's inner loop; the occupancy tiles
+    (OccupancyGrid, heading-free) are shared by every facing.
     """
 
     def __init__(
         self,
         grid: OccupancyGrid,
-        inside: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        space: PlanningSpace,
+        facings: np.ndarray,
         max_cells: int,
     ) -> None:
-        self.grid, self.inside, self.max_cells = grid, inside, max_cells
+        self.grid, self.space, self.max_cells = grid, space, max_cells
+        self.facings = np.asarray(facings, dtype=float).reshape(-1)
         self.tile = grid.tile
-        self.pi, self.pj = _reach(grid.offsets)
-        self.blocked: dict[tuple[int, int], bytes] = {}
+        self.free_tiles: dict[tuple[int, int, int], bytes] = {}
+        self.pivot_tiles: dict[tuple[int, int, int], bytes] = {}
+        self.cells = 0  # configuration-space cells built (one footprint test each)
         self.free_cells = 0
+        self._axes: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+        self._offsets: dict[tuple[str, int], np.ndarray] = {}
 
-    @property
-    def cells(self) -> int:
-        return len(self.blocked) * self.tile * self.tile
+    # ----- footprints ----------------------------------------------------------------
+    def offsets(self, f: int) -> np.ndarray:
+        """The footprint's cells at facing f (OccupancyGrid's rasterization)."""
+        key = ("facing", f)
+        if key not in self._offsets:
+            scene, res = self.space.scene, self.grid.resolution
+            self._offsets[key] = OccupancyGrid.build(scene, res, self.facings[f]).offsets
+        return self._offsets[key]
 
-    def build(self, key: tuple[int, int]) -> bytes:
-        """The blocked flags of tile key, flat (i-major), computing it on first use."""
-        if key in self.blocked:
-            return self.blocked[key]
+    def pivot_offsets(self, p: int) -> np.ndarray:
+        """The cells of the footprint's sweep from facing p to facing p + 1."""
+        key = ("pivot", p)
+        if key not in self._offsets:
+            a, b = self.facings[p], self.facings[(p + 1) % len(self.facings)]
+            self._offsets[key] = sweep_offsets(self.space.scene, self.grid.resolution, a, b)
+        return self._offsets[key]
+
+    # ----- tiles ------------------------------------------------------------------------
+    def _axis(self, ti: int, tj: int) -> tuple[np.ndarray, ...]:
+        """Inside-the-region flags and the local axis of tile (ti, tj)'s cell centres."""
+        key = (ti, tj)
+        if key not in self._axes:
+            n = self.tile
+            ii, jj = np.meshgrid(
+                np.arange(ti * n, ti * n + n), np.arange(tj * n, tj * n + n), indexing="ij"
+            )
+            centres = self.grid.centre_of(np.column_stack([ii.ravel(), jj.ravel()]))
+            inside = self.space.inside(centres)
+            axis = np.zeros(n * n)
+            two_way = np.zeros(n * n, dtype=bool)
+            junction = np.zeros(n * n, dtype=bool)
+            if inside.any():
+                axis[inside], two_way[inside], junction[inside] = self.space.local_axis(
+                    centres[inside]
+                )
+            self._axes[key] = (inside, axis, two_way, junction)
+        return self._axes[key]
+
+    def rule_ok(self, ti: int, tj: int, theta: float) -> np.ndarray:
+        """Cells (flat) of tile (ti, tj) inside the region where heading theta keeps the rule."""
+        inside, axis, two_way, junction = self._axis(ti, tj)
+        theta_max = self.space.theta_max
+        return inside & keeps_rule(np.full(axis.shape, theta), axis, two_way, junction, theta_max)
+
+    def _blocked(self, ti: int, tj: int, offsets: np.ndarray) -> np.ndarray:
+        """Footprint-blocked cells (flat) of tile (ti, tj) for offsets."""
         if self.cells + self.tile**2 > self.max_cells:
             raise GridTooLarge
-        n, (ti, tj) = self.tile, key
+        self.cells += self.tile**2
+        n, (pi, pj) = self.tile, _reach(offsets)
         i0, j0 = ti * n, tj * n
-        block = self.grid.occupied_block(
-            i0 - self.pi, j0 - self.pj, i0 + n + self.pi, j0 + n + self.pj
-        )
-        blocked = configuration_space(block, self.grid.offsets)
-        ii, jj = np.meshgrid(np.arange(i0, i0 + n), np.arange(j0, j0 + n), indexing="ij")
-        centres = self.grid.centre_of(np.column_stack([ii.ravel(), jj.ravel()]))
-        blocked |= ~self.inside(centres[:, 0], centres[:, 1]).reshape(n, n)
-        self.free_cells += int((~blocked).sum())
-        self.blocked[key] = blocked.astype(np.uint8).tobytes()
-        return self.blocked[key]
+        block = self.grid.occupied_block(i0 - pi, j0 - pj, i0 + n + pi, j0 + n + pj)
+        return configuration_space(block, offsets).ravel()
 
-    def heuristic(self, key: tuple[int, int], goal: tuple[int, int]) -> list[float]:
-        """The Euclidean distance in cells from each cell of tile key to goal, flat."""
-        n, (ti, tj) = self.tile, key
-        ii, jj = np.meshgrid(
-            np.arange(ti * n, ti * n + n), np.arange(tj * n, tj * n + n), indexing="ij"
-        )
-        return np.hypot(ii - goal[0], jj - goal[1]).ravel().tolist()
+    def free_tile(self, key: tuple[int, int, int]) -> bytes:
+        """The free flags of the states of tile (ti, tj) at facing f, flat (i-major)."""
+        tile = self.free_tiles.get(key)
+        if tile is None:
+            ti, tj, f = key
+            ok = self.rule_ok(ti, tj, self.facings[f])
+            if ok.any():
+                ok &= ~self._blocked(ti, tj, self.offsets(f))
+            self.free_cells += int(ok.sum())
+            tile = self.free_tiles[key] = ok.astype(np.uint8).tobytes()
+        return tile
 
-    def blocked_cells(self, cells: np.ndarray) -> np.ndarray:
-        """Whether each cell (N, 2) is blocked."""
+    def pivot_tile(self, key: tuple[int, int, int]) -> bytes:
+        """Where the pivot between facings p and p + 1 is free in tile (ti, tj), flat."""
+        tile = self.pivot_tiles.get(key)
+        if tile is None:
+            ti, tj, p = key
+            a, b = self.facings[p], self.facings[(p + 1) % len(self.facings)]
+            ok = self.rule_ok(ti, tj, a) & self.rule_ok(ti, tj, b)
+            ok &= self.rule_ok(ti, tj, a + float(wrap(b - a)) / 2)
+            if ok.any():
+                ok &= ~self._blocked(ti, tj, self.pivot_offsets(p))
+            tile = self.pivot_tiles[key] = ok.astype(np.uint8).tobytes()
+        return tile
+
+    def free_states(self, cells: np.ndarray, f: int) -> np.ndarray:
+        """Whether the states (cell, f) are free, for cells (N, 2)."""
         n = self.tile
-        out = np.empty(len(cells), dtype=bool)
-        for k, (i, j) in enumerate(np.asarray(cells, dtype=np.int64).tolist()):
-            ti, li = divmod(i, n)
-            tj, lj = divmod(j, n)
-            out[k] = bool(self.build((ti, tj))[li * n + lj])
+        cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        out = np.zeros(len(cells), dtype=bool)
+        keys = cells // n
+        local = (cells[:, 0] % n) * n + cells[:, 1] % n
+        for key in {tuple(k) for k in keys.tolist()}:
+            mine = np.flatnonzero((keys[:, 0] == key[0]) & (keys[:, 1] == key[1]))
+            tile = np.frombuffer(self.free_tile((key[0], key[1], f)), dtype=np.uint8)
+            out[mine] = tile[local[mine]] != 0
         return out
+
+
+@dataclass(frozen=True)
+class _Join:
+    """A straight drive between a pose and a grid state: pivot at the pose onto the
+    drive heading psi, drive, pivot onto the other end's heading."""
+
+    cost: float
+    cell: tuple[int, int]
+    facing: int
+    psi: float
 
 
 @register("grid-astar")
 class GridAStar(Planner):
-    """Classical 8-connected grid A* at a fixed heading of 0 (the "traditional" baseline).
+    """Grid-occupancy A* that faces the way it moves: 8-connected cells, pivot-drive-pivot.
 
-    The footprint is rasterized once at theta = 0 into the scene's occupancy
-    grid (tunnelbench.geometry.OccupancyGrid: cells touching rock or any
-    obstacle), a configuration-space map says which cells the footprint may
-    occupy (in a version-1 corridor, cells whose centre lies more than half a
-    cell outside the planning range are excluded; in other tunnels, cells
-    whose centre lies outside the corridor around the route from start to
-    goal, scene.map.route), both computed by tiles when the search first
-    reaches them (the occupancy tiles within the footprint's reach of a
-    configuration-space tile), so nothing is sized by the tunnel, and A*
-    searches the cells with 8-connected moves of cost 1 or sqrt(2) times the
-    resolution and the Euclidean distance to the goal cell as its admissible
-    (and consistent) heuristic. A diagonal move needs both cells beside it to
-    be free (no corner cutting), so every densified pose of a move rounds to
-    a free cell. The start joins its nearest free cell centre and the last
-    cell joins the exact goal by straight segments, each checked under the
-    grid model (densified at problem.validate_step).
+    The search: states are a cell of the occupancy grid of the planning
+    space's region (problem.space.region) and a grid heading (the 8
+    directions of the moves; 16 with connectivity 16). From a state the
+    machine drives one cell along its heading, forwards, or backwards where
+    the motion model allows reversing, keeping the heading; or, where pivots
+    are allowed, it turns in place to the next grid heading. A state is
+    allowed when its cell's centre lies in the region, its heading keeps the
+    heading rule there (space.heading_ok: within theta_max of the local drift
+    axis, either way along a two-way one, anything in a junction) and the
+    footprint at that heading touches no occupied cell (cells that touch rock
+    or an obstacle, geometry.OccupancyGrid, rasterized once per heading). A
+    move needs every state over the cells of its bounding box free at its
+    heading, and a pivot the sweep of the footprint between the two headings
+    (sampled every 0.5 deg, widened to cover the arcs between): so whatever
+    the grid accepts is collision-free in truth. Configuration-space tiles are
+    built per heading where the search goes, in the region only, so the cost
+    follows the region and never the mine. Costs are metres driven plus
+    pivot_cost x reach per radian pivoted; the heuristic is the straight
+    distance to the goal (admissible and consistent).
 
-    Every pose of the path except the start and the goal has theta = 0: the
-    machine never turns, and each diagonal or lateral move is a sideways slide
-    (max_slip_deg of 45 or 90 degrees). That is the point of the baseline and
-    is not smoothed away. A start or goal heading other than 0 is kept and
-    joined to theta = 0 by the end segments, which the heading-blind grid
-    cannot judge; exact validation does.
+    Within a drift whose axis lies along a grid heading, only the moves
+    along it keep a heading limit below 22.5 deg; the start and the goal
+    therefore join the grid by straight drives (pivot at the pose onto the
+    drive's heading, drive, pivot onto the state's heading; backwards too
+    where reversing is allowed) to any free state up to join_length machine
+    lengths away, and, when the goal lies that close, the start joins the
+    goal directly. Joins are candidate edges whose heading rule is tested
+    when they are made and whose motion is checked exactly through the space
+    (space.motion_ok, python-fcl, at problem.validate_step) when the search
+    first takes them. Where the drift's axis is 20-25 deg off every grid
+    heading (a bend), no move keeps the rule, and the failure says so;
+    connectivity 16 has no such gap at 20 deg.
 
-    The grid is an approximation: a pose at a free cell centre is free in
-    truth, but between centres it is not guaranteed, and the cell path is
-    optimal on the grid only (lengths carry the octile bias of 8-connected
-    moves). Deterministic: the seed is not used.
+    The path: the start's join, the grid's straight runs, with a pivot at
+    each corner (at most 45 deg per pose), and the goal's join, ending with
+    the pivot onto the goal's heading. It is checked exactly, whole, through
+    the space; a grid motion the exact check refuses (the region or the rule
+    between two cell centres) is taken out and the search runs again, up to
+    8 times, then the planner fails naming the motion. shortcut replaces runs
+    of the path by single turn-drive-turn motions checked the same way.
 
-    Stats: expansions; collision_checks (one footprint test per cell of the
-    configuration-space tiles built, plus the grid poses checked for the
-    query and the path's pieces); search_time_s (the whole plan: tiles and
-    search); smoothing_time_s (always 0.0, nothing is smoothed); grid_cells
-    (cells of the occupancy tiles built), occupancy_tiles, cspace_tiles,
-    free_cells (of the tiles built), resolution_m, and cell_path_cells /
-    cell_path_length_m of the unthinned cell path.
+    heading = "fixed" is the holonomic reference: one heading, the start's,
+    every move of the 8-connected grid keeps it (diagonal and lateral moves
+    slide), no pivots, and the joins slide too; only the goal's final pivot
+    turns. Motion class HOLONOMIC.
+
+    Deterministic: the seed is not used. Stats: expansions (states closed);
+    collision_checks (one footprint test per configuration-space cell built,
+    plus the exact checker's poses); search_time_s (the whole plan);
+    smoothing_time_s (the shortcut pass, else 0.0); grid_cells (cells of the
+    occupancy tiles built), occupancy_tiles, cspace_tiles, free_cells (free
+    states of the tiles built), resolution_m, join_checks (joins checked
+    exactly), joins_refused, repairs, cell_path_cells and
+    cell_path_length_m (the states between the joins and the length driven
+    on the grid).
 
     Parameters:
+        heading: "motion" (default: the machine faces the way it moves) or
+            "fixed" (the start's heading throughout: the sliding reference).
+        connectivity: 8 (default) or 16 (adds the knight's moves, headings
+            26.6 deg apart at most).
         resolution: cell size in metres; 0.0 (default) means
             resolution_frac * W_b, scaled to the machine.
         resolution_frac: cell size as a fraction of the body width W_b when
-            resolution is 0 (default 0.05, the suite's grid-model default:
-            17.5 cm for the 3.5 m roadheader, 1 cm for the 0.2 m lab robot,
-            whose fixed-heading gaps between the obstacles are a few cm).
-        collision: collision model, "grid" only (default "grid"): this is
-            the grid planner, so its search and its checks are the
-            occupancy grid's, which the benchmark compares with the others.
-        thin: drop the cells inside straight runs and keep every turning
-            cell (default true); the path's geometry is unchanged.
-        max_cells: fail (status failed) once the search would build more
-            configuration-space cells than this (default 4000000): too much
-            memory and time.
-        corridor_margin_wb: outside a version-1 corridor, how far beyond the
-            route's drifts (in body widths W_b) cell centres may lie
-            (default 1.0: the drifts beside a junction and its chamfers).
+            resolution is 0 (default 0.05: 17.5 cm for the roadheader, 1 cm
+            for the 0.2 m lab robot).
+        join_length: how far the start and the goal may join the grid, in
+            machine lengths (default 1.0).
+        pivot_cost: the cost of a pivot per radian, in multiples of the
+            footprint's reach (default 0.1): the path prefers fewer turns.
+        thin: keep only the poses where the motion changes (default true);
+            the path's geometry is unchanged.
+        shortcut: replace runs of the path by single turn-drive-turn motions
+            (slides for heading "fixed"), each checked exactly (default false).
+        max_cells: fail once the search would build more configuration-space
+            cells than this (default 4000000).
+        max_expansions: fail once this many states are closed (0, the
+            default: no limit); a work budget that does not depend on speed.
     """
 
     default_budget_s = 10.0
 
-    def motion_class(self) -> str:
-        """A holonomic reference: the machine never turns, it slides."""
-        return HOLONOMIC
-
     @dataclass(frozen=True)
     class Params:
+        heading: str = "motion"
+        connectivity: int = 8
         resolution: float = 0.0
         resolution_frac: float = 0.05
-        collision: str = "grid"
+        join_length: float = 1.0
+        pivot_cost: float = 0.1
         thin: bool = True
+        shortcut: bool = False
         max_cells: int = 4_000_000
-        corridor_margin_wb: float = 1.0
+        max_expansions: int = 0
 
         def check(self) -> str:
+            if self.heading not in ("motion", "fixed"):
+                return f"heading must be 'motion' or 'fixed' (got {self.heading!r})"
+            if self.connectivity not in (8, 16):
+                return f"connectivity must be 8 or 16 (got {self.connectivity})"
             if self.resolution < 0:
                 return f"resolution must be >= 0 (0 = auto), got {self.resolution}"
             if not self.resolution_frac > 0:
                 return f"resolution_frac must be > 0, got {self.resolution_frac}"
-            bad = collision_model_problem(self.collision, allowed=("grid",))
-            if bad:
-                return bad
+            if not self.join_length > 0:
+                return f"join_length must be > 0, got {self.join_length}"
+            if self.pivot_cost < 0:
+                return f"pivot_cost must be >= 0, got {self.pivot_cost}"
             if self.max_cells < 1:
                 return f"max_cells must be >= 1, got {self.max_cells}"
-            if self.corridor_margin_wb < 0:
-                return f"corridor_margin_wb must be >= 0, got {self.corridor_margin_wb}"
+            if self.max_expansions < 0:
+                return f"max_expansions must be >= 0 (0 = no limit), got {self.max_expansions}"
             return ""
 
-    def resolution_for(self, scene: Scene) -> float:
+    def motion_class(self) -> str:
+        """MACHINE: it faces the way it moves; HOLONOMIC for the fixed heading (slides)."""
+        return MACHINE if self.params.heading == "motion" else HOLONOMIC
+
+    def resolution_for(self, scene: Any) -> float:
         """The cell size used on scene, in metres."""
         p = self.params
         return p.resolution if p.resolution > 0 else p.resolution_frac * scene.footprint.W_b
@@ -239,238 +405,532 @@ class GridAStar(Planner):
     def plan(self, problem: Problem) -> PlanResult:
         t0 = time.perf_counter()
         deadline = Deadline(problem.time_budget_s)
-        scene = problem.scene
-        res = self.resolution_for(scene)
-        stats: dict[str, float | int] = {
+        space = problem.space
+        run = _Run(self.params, problem, space, self.resolution_for(problem.scene), deadline)
+        refused = check_start_goal(problem, run.exact)
+        if refused is None and self.params.heading == "motion":
+            refused = reverse_refusal(problem)
+        if refused:
+            return run.result(refused.status, None, refused.message, t0)
+        if deadline.expired():
+            return run.result(Status.TIMEOUT, None, "time budget spent before the search", t0)
+        try:
+            status, path, message = run.solve()
+        except GridTooLarge:
+            status, path = Status.FAILED, None
+            message = (
+                f"the search reached {run.cspace.cells} configuration-space cells at "
+                f"{run.res:g} m (max_cells {self.params.max_cells}); raise resolution"
+            )
+        return run.result(status, path, message, t0)
+
+
+class _Run:
+    """One plan(): the grid, its states, the joins, the search and the path."""
+
+    def __init__(
+        self,
+        params: GridAStar.Params,
+        problem: Problem,
+        space: PlanningSpace,
+        res: float,
+        deadline: Deadline,
+    ) -> None:
+        self.p, self.problem, self.space, self.res = params, problem, space, res
+        self.deadline = deadline
+        self.scene = problem.scene
+        self.motion = problem.scene.motion
+        self.exact: SpaceChecker = space.checker("exact")
+        self.step = problem.validate_step
+        self.start, self.goal = problem.start_pose, problem.goal_pose
+        self.fixed = params.heading == "fixed"
+        steps = grid_steps(8 if self.fixed else params.connectivity)
+        if self.fixed:
+            facings = np.array([self.start[2]])
+        else:
+            facings = np.array([float(motion_heading(s.astype(float))) for s in steps])
+        self.steps, self.facings = steps, wrap(facings)
+        self.grid = OccupancyGrid.build(problem.scene, res)
+        self.cspace = CSpace(self.grid, space, self.facings, params.max_cells)
+        self.pivot_m = params.pivot_cost * problem.scene.footprint.reach
+        self.stats: dict[str, Any] = {
             "expansions": 0,
             "collision_checks": 0,
             "search_time_s": 0.0,
             "smoothing_time_s": 0.0,
             "grid_cells": 0,
             "resolution_m": res,
+            "join_checks": 0,
+            "joins_refused": 0,
+            "repairs": 0,
         }
-        checker = CollisionChecker(scene, "grid", res)
-        cspace: CSpace | None = None
+        self._verdicts: dict[Any, bool] = {}
 
-        def done(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
-            stats["search_time_s"] = time.perf_counter() - t0
-            stats["grid_cells"] = checker.grid.cells_built
-            stats["occupancy_tiles"] = checker.grid.tiles_built
-            # One footprint test per cell of the configuration-space tiles.
-            built = cspace.cells if cspace is not None else 0
-            stats["cspace_tiles"] = len(cspace.blocked) if cspace is not None else 0
-            stats["free_cells"] = cspace.free_cells if cspace is not None else 0
-            stats["collision_checks"] = checker.checks + built
-            return PlanResult(status, path, dict(stats), message)
+    def result(
+        self, status: Status, path: np.ndarray | None, message: str, t0: float
+    ) -> PlanResult:
+        stats = self.stats
+        stats["search_time_s"] = time.perf_counter() - t0 - stats["smoothing_time_s"]
+        stats["grid_cells"] = self.grid.cells_built
+        stats["occupancy_tiles"] = self.grid.tiles_built
+        stats["cspace_tiles"] = len(self.cspace.free_tiles) + len(self.cspace.pivot_tiles)
+        stats["free_cells"] = self.cspace.free_cells
+        stats["collision_checks"] = self.cspace.cells + self.exact.checks
+        return PlanResult(status, path, dict(stats), message)
 
-        refused = check_start_goal(problem, checker)
-        if refused:
-            return done(refused.status, None, refused.message)
-        try:
-            inside = _planning_area(problem, self.params.corridor_margin_wb, res)
-        except ValueError as exc:
-            return done(Status.FAILED, None, str(exc))
-        cspace = CSpace(checker.grid, inside, self.params.max_cells)
-        if deadline.expired():
-            return done(Status.TIMEOUT, None, "time budget spent before the search")
-        try:
-            return done(*self._search(problem, checker, cspace, deadline, stats))
-        except GridTooLarge:
-            message = (
-                f"the search reached {cspace.cells} cells of the grid at {res:g} m "
-                f"(max_cells {self.params.max_cells}); raise resolution"
+    # ----- motions -----------------------------------------------------------------------
+    def state_pose(self, state: tuple[int, int, int]) -> np.ndarray:
+        i, j, f = state
+        return np.array([*self.grid.centre_of(np.array([i, j])), self.facings[f]])
+
+    def turn(self, pose: np.ndarray, theta: float) -> np.ndarray:
+        """The poses after pose of a pivot onto theta (none when already there)."""
+        turn = float(wrap(theta - pose[2]))
+        if abs(turn) <= _SAME:
+            return np.zeros((0, 3))
+        return self.space.pivot(pose, turn)[1:]
+
+    def drive(self, a: np.ndarray, b: np.ndarray, psi: float) -> np.ndarray:
+        """a, pivot onto psi, straight to b's point, pivot onto b's heading."""
+        out = [a[None]]
+        if math.hypot(b[0] - a[0], b[1] - a[1]) > self.space.still:
+            out.append(self.turn(a, psi))
+            mid = np.array([b[0], b[1], psi])
+            out.append(mid[None])
+            out.append(self.turn(mid, b[2]))
+        else:
+            out.append(self.turn(a, b[2]))
+        path = np.vstack(out)
+        path[-1] = b
+        return path
+
+    def join_motion(self, join: _Join, leaving: bool) -> np.ndarray:
+        """The poses of a join, from the start to its state or from its state to the goal."""
+        state = self.state_pose((*join.cell, join.facing))
+        if leaving:
+            return self.drive(self.start, state, join.psi)
+        return self.drive(state, self.goal, join.psi)
+
+    def verified(self, key: Any, poses: np.ndarray) -> bool:
+        """Whether the machine may make the motion, checked exactly once per key."""
+        if key not in self._verdicts:
+            self._verdicts[key] = self.space.motion_ok(poses, self.exact, step=self.step)
+        return self._verdicts[key]
+
+    # ----- joins -------------------------------------------------------------------------------
+    def joins(self, pose: np.ndarray, leaving: bool) -> list[_Join]:
+        """The candidate joins of pose with the grid's free states within join_length,
+        whose poses keep the heading rule (tested on the local axis of the pose and of
+        each cell, looked up once)."""
+        space, grid = self.space, self.grid
+        radius = self.p.join_length * self.scene.footprint.length
+        lo = grid.cell_of(pose[:2] - radius)[0]
+        hi = grid.cell_of(pose[:2] + radius)[0]
+        ii, jj = np.meshgrid(
+            np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij"
+        )
+        cells = np.column_stack([ii.ravel(), jj.ravel()])
+        centres = grid.centre_of(cells)
+        d = centres - pose[:2] if leaving else pose[:2] - centres
+        dist = np.hypot(d[:, 0], d[:, 1])
+        keep = (dist <= radius) & space.inside(centres)
+        cells, centres, d, dist = cells[keep], centres[keep], d[keep], dist[keep]
+        if not len(cells):
+            return []
+        axis, two_way, junction = space.local_axis(centres)
+        p_axis, p_two, p_junction = space.local_axis(pose[None, :2])
+        theta_max = space.theta_max
+
+        def rule(theta: np.ndarray, at_pose: bool) -> np.ndarray:
+            if at_pose:
+                return keeps_rule(theta, p_axis, p_two, p_junction, theta_max)
+            return keeps_rule(theta, axis, two_way, junction, theta_max)
+
+        still = dist <= space.still
+        if self.fixed:
+            options = [np.full(len(cells), self.facings[0])]
+        else:
+            options = [motion_heading(d)]
+            if self.motion.reverse:
+                options.append(wrap(options[0] + math.pi))
+        out: list[_Join] = []
+        for f, h_f in enumerate(self.facings):
+            for psi in options:
+                psi = np.where(still, h_f, psi)
+                turn_pose = np.abs(wrap(psi - pose[2]))
+                turn_cell = np.abs(wrap(h_f - psi))
+                ok = rule(psi, True) & rule(psi, False) & rule(np.full(len(psi), h_f), False)
+                ok &= rule(pose[2] + wrap(psi - pose[2]) / 2, True)
+                ok &= rule(psi + wrap(h_f - psi) / 2, False)
+                if not self.motion.pivot:
+                    ok &= (turn_pose <= _SAME) & (turn_cell <= _SAME)
+                if not ok.any():
+                    continue
+                idx = np.flatnonzero(ok)
+                idx = idx[self.cspace.free_states(cells[idx], f)]
+                cost = dist[idx] + self.pivot_m * (turn_pose[idx] + turn_cell[idx])
+                out.extend(
+                    _Join(float(c), (int(cells[k, 0]), int(cells[k, 1])), f, float(psi[k]))
+                    for c, k in zip(cost.tolist(), idx.tolist(), strict=True)
+                )
+        out.sort(key=lambda j: (j.cost, j.cell, j.facing, j.psi))
+        return out
+
+    def direct(self) -> np.ndarray | None:
+        """The start's direct drive to the goal, when it lies within join_length."""
+        radius = self.p.join_length * self.scene.footprint.length
+        d = self.goal[:2] - self.start[:2]
+        if math.hypot(*d) > radius:
+            return None
+        if self.fixed:
+            return self.drive(self.start, self.goal, self.facings[0])
+        options = [float(motion_heading(d))]
+        if self.motion.reverse:
+            options.append(float(wrap(options[0] + math.pi)))
+        best = min(
+            options, key=lambda psi: abs(wrap(psi - self.start[2])) + abs(wrap(self.goal[2] - psi))
+        )
+        return self.drive(self.start, self.goal, best)
+
+    # ----- the search ----------------------------------------------------------------------------
+    def solve(self) -> tuple[Status, np.ndarray | None, str]:
+        """Search, check the path exactly, and search again without what it refuses."""
+        starts = self.joins(self.start, leaving=True)
+        ends = self.joins(self.goal, leaving=False)
+        direct = self.direct()
+        if not starts and direct is None:
+            return Status.FAILED, None, self._no_join("start")
+        if not ends and direct is None:
+            return Status.FAILED, None, self._no_join("goal")
+        forbidden: set[Any] = set()  # refused start joins (by index) and grid transitions
+        repairs = 0
+        while True:
+            found = self.search(starts, ends, direct, forbidden)
+            if isinstance(found[0], Status):
+                return found
+            path, pieces, start_ref = found
+            if start_ref >= 0:
+                motion = self.join_motion(starts[start_ref], leaving=True)
+                if not self._check_join(("start", start_ref), motion):
+                    forbidden.add(start_ref)
+                    continue
+            bad = self.refused_piece(path, pieces)
+            if bad is None:
+                return Status.SOLVED, self.finish(path), ""
+            if repairs == _REPAIRS:
+                where = ", ".join(f"{v:.3f}" for v in bad[0])
+                message = f"the exact check refused a grid motion at ({where}) after "
+                return Status.FAILED, None, message + f"{_REPAIRS} repairs"
+            forbidden.update(bad[1])
+            repairs += 1
+            self.stats["repairs"] = repairs
+
+    def _no_join(self, which: str) -> str:
+        radius = self.p.join_length * self.scene.footprint.length
+        return (
+            f"no free grid state joins the {which} within {radius:.3g} m (join_length "
+            f"{self.p.join_length:g}): every candidate breaks the heading rule or is blocked "
+            "on the grid"
+        )
+
+    def search(
+        self, starts: list[_Join], ends: list[_Join], direct: np.ndarray | None, forbidden: set
+    ) -> Any:
+        """A* from the start's joins to the goal's: (path, pieces, start join) or
+        (status, None, message).
+
+        Joins are taken lazily: a goal join is checked exactly when its entry
+        is popped (dropped if refused), a start join once a path through it
+        is found (solve() searches again without it if refused). forbidden
+        holds refused start joins and grid transitions."""
+        cs, grid, deadline = self.cspace, self.grid, self.deadline
+        n, res = cs.tile, self.res
+        ox, oy = grid.origin
+        gx, gy = float(self.goal[0]), float(self.goal[1])
+        free_tiles, pivot_tiles = cs.free_tiles, cs.pivot_tiles
+        free_tile, pivot_tile = cs.free_tile, cs.pivot_tile
+        moves = self._moves()
+        pivots = self._pivots()
+        goal_of: dict[tuple[int, int, int], list[int]] = {}
+        for k, join in enumerate(ends):
+            goal_of.setdefault((*join.cell, join.facing), []).append(k)
+
+        def free(i: int, j: int, f: int) -> int:
+            ti, li = divmod(i, n)
+            tj, lj = divmod(j, n)
+            tile = free_tiles.get((ti, tj, f))
+            if tile is None:
+                tile = free_tile((ti, tj, f))
+            return tile[li * n + lj]
+
+        def pivot_free(i: int, j: int, p: int) -> int:
+            ti, li = divmod(i, n)
+            tj, lj = divmod(j, n)
+            tile = pivot_tiles.get((ti, tj, p))
+            if tile is None:
+                tile = pivot_tile((ti, tj, p))
+            return tile[li * n + lj]
+
+        def h(i: int, j: int) -> float:
+            return math.hypot(ox + i * res - gx, oy + j * res - gy)
+
+        heap: list[tuple] = []
+        count = 0
+        for k, join in enumerate(starts):
+            if k in forbidden:
+                continue
+            hv = h(*join.cell)
+            heap.append(
+                (join.cost + hv, hv, count, join.cost, (*join.cell, join.facing), None, _START, k)
             )
-            return done(Status.FAILED, None, message)
-
-    def _search(
-        self,
-        problem: Problem,
-        checker: CollisionChecker,
-        cspace: CSpace,
-        deadline: Deadline,
-        stats: dict[str, float | int],
-    ) -> tuple[Status, np.ndarray | None, str]:
-        """Join start and goal to free cells, search the cells, and build the path."""
-        grid, step = checker.grid, problem.validate_step
-        start, goal = problem.start_pose, problem.goal_pose
-        first = _join_cell(checker, cspace, start, step, leaving=True)
-        last = _join_cell(checker, cspace, goal, step, leaving=False)
-        if first is None or last is None:
-            which = "start" if first is None else "goal"
-            return Status.FAILED, None, f"no free cell joins the {which}"
-        cells_path, expansions, timed_out = _astar(cspace, first, last, deadline)
-        stats["expansions"] = expansions
-        if timed_out:
-            return Status.TIMEOUT, None, f"time budget spent after {expansions} expansions"
-        if cells_path is None:
-            return Status.FAILED, None, "no cell path: the open list ran empty"
-        stats["cell_path_cells"] = len(cells_path)
-        stats["cell_path_length_m"] = grid.resolution * _cell_length(cells_path)
-        if self.params.thin:
-            cells_path = _corners(cells_path)
-        centres = grid.centre_of(cells_path)
-        middle = np.column_stack([centres, np.zeros(len(centres))])
-        path = np.vstack([start, middle, goal])
-        keep = np.concatenate([[True], np.any(np.diff(path, axis=0) != 0, axis=1)])
-        path = path[keep]
-        if len(path) == 1:  # start == goal
-            path = np.vstack([path, goal])
-        # Every straight piece must be free under the grid model.
-        if not _grid_free(checker, densify(path, problem.scene.footprint.reach, step)):
-            return Status.FAILED, None, "a straight piece of the path is blocked (grid)"
-        return Status.SOLVED, path, ""
-
-
-def _planning_area(
-    problem: Problem, margin_wb: float, res: float
-) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Where cell centres may lie: a version-1 corridor's range (half a cell of
-    slack), elsewhere the corridor around the route from start to goal, margin_wb
-    body widths beyond its drifts. Raises ValueError when no route joins them."""
-    scene = problem.scene
-    if scene.map.kind == "corridor":
-        lo, hi = scene.tunnel.y_range
-        lo, hi = lo - res / 2, hi + res / 2
-
-        def in_range(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-            return (y >= lo) & (y <= hi)
-
-        return in_range
-    route = scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
-    area = route.corridor(margin_wb * scene.footprint.W_b)
-    shapely.prepare(area)
-
-    def in_corridor(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return shapely.contains_xy(area, x, y)
-
-    return in_corridor
-
-
-def _grid_free(checker: CollisionChecker, poses: np.ndarray) -> bool:
-    """Whether every pose is free under the grid model.
-
-    The grid judges a pose by the cell it rounds to, so each distinct cell is
-    tested once (at its centre) instead of every densified pose.
-    """
-    grid = checker.grid
-    cells = np.unique(grid.cell_of(poses[:, :2]), axis=0)
-    centres = np.column_stack([grid.centre_of(cells), np.zeros(len(cells))])
-    return not bool(checker.blocked(centres).any())
-
-
-def _join_cell(
-    checker: CollisionChecker,
-    cspace: CSpace,
-    pose: np.ndarray,
-    step: float,
-    leaving: bool,
-) -> tuple[int, int] | None:
-    """The nearest free cell whose centre joins pose by a segment free under the grid.
-
-    The pose's own cell (the one grid.cell_of rounds it to, whose verdict
-    check_start_goal used) comes first; then the free cells within two
-    cells of it, nearest first, ties by index, so the choice is deterministic.
-    The segment runs pose -> centre when leaving, centre -> pose otherwise.
-    """
-    grid = checker.grid
-    base = grid.cell_of(pose[:2])[0]
-    d = np.arange(-2, 3)
-    ci, cj = np.meshgrid(base[0] + d, base[1] + d, indexing="ij")
-    cand = np.column_stack([ci.ravel(), cj.ravel()])
-    cand = cand[~cspace.blocked_cells(cand)]
-    if not len(cand):
-        return None
-    dist = np.hypot(*(grid.centre_of(cand) - pose[:2]).T)
-    other = np.any(cand != base, axis=1)  # the pose's own cell (the grid's verdict) first
-    order = np.lexsort((cand[:, 1], cand[:, 0], dist, other))
-    reach = checker.scene.footprint.reach
-    for k in order:
-        centre = np.array([*grid.centre_of(cand[k]), 0.0])
-        seg = np.array([pose, centre] if leaving else [centre, pose])
-        if _grid_free(checker, densify(seg, reach, step)):
-            return int(cand[k, 0]), int(cand[k, 1])
-    return None
-
-
-# (di, dj, cost, diagonal): a diagonal move needs both orthogonal cells beside it free
-_MOVES = [(1, 0, 1.0, False), (-1, 0, 1.0, False), (0, 1, 1.0, False), (0, -1, 1.0, False)]
-_MOVES += [(a, b, _SQRT2, True) for a in (1, -1) for b in (1, -1)]
-
-
-def _astar(
-    cspace: CSpace,
-    start: tuple[int, int],
-    goal: tuple[int, int],
-    deadline: Deadline,
-) -> tuple[np.ndarray | None, int, bool]:
-    """A* over free cells: (cell path (M, 2) or None, expansions, timed out).
-
-    The map is the lazily built configuration space: a tile is computed when
-    the search first looks at one of its cells. Costs are in cells; the
-    heuristic is the Euclidean distance to the goal cell. Ties in f go to the
-    smaller h, then to the earlier push.
-    """
-    n = cspace.tile
-    tiles: dict[tuple[int, int], tuple[bytes, list[float]]] = {}
-
-    def cell(i: int, j: int) -> tuple[int, float]:
-        """(blocked, heuristic) of cell (i, j)."""
-        ti, li = divmod(i, n)
-        tj, lj = divmod(j, n)
-        tile = tiles.get((ti, tj))
-        if tile is None:
-            tile = tiles[(ti, tj)] = (cspace.build((ti, tj)), cspace.heuristic((ti, tj), goal))
-        k = li * n + lj
-        return tile[0][k], tile[1][k]
-
-    h0 = cell(*start)[1]
-    g: dict[tuple[int, int], float] = {start: 0.0}
-    parent: dict[tuple[int, int], tuple[int, int]] = {}
-    closed: set[tuple[int, int]] = set()
-    heap = [(h0, h0, 0, start)]
-    pushes, expansions = 1, 0
-    while heap:
-        _, _, _, u = heapq.heappop(heap)
-        if u in closed:
-            continue
-        closed.add(u)
-        expansions += 1
-        if u == goal:
-            chain = [u]
-            while chain[-1] != start:
-                chain.append(parent[chain[-1]])
-            return np.array(chain[::-1], dtype=np.int64), expansions, False
-        if expansions % _DEADLINE_EVERY == 0 and deadline.expired():
-            return None, expansions, True
-        i, j = u
-        gu = g[u]
-        for di, dj, cost, diagonal in _MOVES:
-            v = (i + di, j + dj)
-            wall, hv = cell(*v)
-            if wall or v in closed:
+            count += 1
+        if direct is not None:
+            length = float(np.hypot(*np.diff(direct[:, :2], axis=0).T).sum())
+            turned = float(np.abs(wrap(np.diff(direct[:, 2]))).sum())
+            cost = length + self.pivot_m * turned
+            heap.append((cost, 0.0, count, cost, None, None, _GOAL, -1))
+            count += 1
+        heapq.heapify(heap)
+        best: dict[tuple[int, int, int], float] = {}
+        parent: dict[tuple[int, int, int], tuple[Any, int]] = {}
+        closed: set[tuple[int, int, int]] = set()
+        expansions = self.stats["expansions"]
+        limit = self.p.max_expansions
+        nearest = (math.inf, None)
+        while heap:
+            _, hv, _, g, state, pred, kind, ref = heapq.heappop(heap)
+            if kind == _GOAL:
+                if ref < 0:
+                    motion = direct
+                else:
+                    motion = self.join_motion(ends[ref], leaving=False)
+                if not self._check_join(("goal", ref), motion):
+                    if deadline.expired():
+                        self.stats["expansions"] = expansions
+                        return (
+                            Status.TIMEOUT,
+                            None,
+                            f"time budget spent after {expansions} expansions",
+                        )
+                    continue
+                self.stats["expansions"] = expansions
+                return self._path(pred, parent, starts, motion)
+            if state in closed:
                 continue
-            if diagonal and (cell(i + di, j)[0] or cell(i, j + dj)[0]):
+            if kind == _GRID and g > best.get(state, math.inf):
                 continue
-            gv = gu + cost
-            if gv < g.get(v, math.inf):
-                g[v] = gv
-                parent[v] = u
-                heapq.heappush(heap, (gv + hv, hv, pushes, v))
-                pushes += 1
-    return None, expansions, False
+            closed.add(state)
+            parent[state] = (pred, ref if kind == _START else -1)
+            expansions += 1
+            if hv < nearest[0]:
+                nearest = (hv, state)
+            if limit and expansions >= limit:
+                self.stats["expansions"] = expansions
+                return Status.FAILED, None, f"expansion budget spent (max_expansions {limit})"
+            if expansions % _DEADLINE_EVERY == 0 and deadline.expired():
+                self.stats["expansions"] = expansions
+                return Status.TIMEOUT, None, f"time budget spent after {expansions} expansions"
+            i, j, f = state
+            for k in goal_of.get(state, ()):
+                gv = g + ends[k].cost
+                heapq.heappush(heap, (gv, 0.0, count, gv, None, state, _GOAL, k))
+                count += 1
+            for di, dj, cost, sides in moves[f]:
+                v = (i + di, j + dj, f)
+                if v in closed or not free(v[0], v[1], f):
+                    continue
+                if sides and not all(free(i + a, j + b, f) for a, b in sides):
+                    continue
+                if forbidden and (state, v) in forbidden:
+                    continue
+                gv = g + cost
+                if gv < best.get(v, math.inf):
+                    best[v] = gv
+                    hn = h(v[0], v[1])
+                    heapq.heappush(heap, (gv + hn, hn, count, gv, v, state, _GRID, -1))
+                    count += 1
+            for f2, p, cost in pivots[f]:
+                v = (i, j, f2)
+                if v in closed or not free(i, j, f2) or not pivot_free(i, j, p):
+                    continue
+                if forbidden and (state, v) in forbidden:
+                    continue
+                gv = g + cost
+                if gv < best.get(v, math.inf):
+                    best[v] = gv
+                    heapq.heappush(heap, (gv + hv, hv, count, gv, v, state, _GRID, -1))
+                    count += 1
+        self.stats["expansions"] = expansions
+        return Status.FAILED, None, self._exhausted(expansions, nearest)
+
+    def _check_join(self, key: Any, motion: np.ndarray) -> bool:
+        fresh = key not in self._verdicts
+        ok = self.verified(key, motion)
+        if fresh:
+            self.stats["join_checks"] += 1
+            self.stats["joins_refused"] += int(not ok)
+        return ok
+
+    def _moves(self) -> list[list[tuple[int, int, float, tuple]]]:
+        """Per facing: (di, dj, cost in m, the other cells of the move's box)."""
+        res = self.res
+        out = []
+        for f in range(len(self.facings)):
+            if self.fixed:
+                steps = list(self.steps)
+            else:
+                steps = [self.steps[f]] + ([-self.steps[f]] if self.motion.reverse else [])
+            mine = []
+            for di, dj in (tuple(int(v) for v in s) for s in steps):
+                box = [
+                    (a, b)
+                    for a in range(min(0, di), max(0, di) + 1)
+                    for b in range(min(0, dj), max(0, dj) + 1)
+                    if (a, b) not in ((0, 0), (di, dj))
+                ]
+                mine.append((di, dj, res * math.hypot(di, dj), tuple(box)))
+            out.append(mine)
+        return out
+
+    def _pivots(self) -> list[list[tuple[int, int, float]]]:
+        """Per facing: (next facing, pivot index, cost) of the pivots to its neighbours."""
+        k = len(self.facings)
+        if self.fixed or not self.motion.pivot or k < 2:
+            return [[] for _ in range(k)]
+        out = []
+        for f in range(k):
+            up, down = (f + 1) % k, (f - 1) % k
+            mine = []
+            for f2, p in ((up, f), (down, down)):
+                turned = abs(float(wrap(self.facings[f2] - self.facings[f])))
+                mine.append((f2, p, self.pivot_m * turned))
+            out.append(mine)
+        return out
+
+    def _exhausted(self, expansions: int, nearest: tuple[float, Any]) -> str:
+        message = f"no grid path: the open list ran empty after {expansions} expansions"
+        if nearest[1] is not None:
+            x, y, _ = self.state_pose(nearest[1])
+            message += f", {nearest[0]:.3g} m from the goal at best ({x:.2f}, {y:.2f})"
+        if self.stats["joins_refused"]:
+            message += f"; the exact check refused {self.stats['joins_refused']} joins"
+        gap = self._heading_gap()
+        return message + (f"; {gap}" if gap else "")
+
+    def _heading_gap(self) -> str:
+        """Where along the shortest route no grid heading keeps the rule, if anywhere."""
+        route = self.space.route
+        if route is None or len(route.line) < 2:
+            return ""
+        line = shapely.LineString(route.line)
+        s = np.arange(0.0, line.length, 0.5)
+        pts = shapely.get_coordinates(shapely.line_interpolate_point(line, s))
+        axis, two_way, junction = self.space.local_axis(pts)
+        ok = np.zeros(len(pts), dtype=bool)
+        for h_f in self.facings:
+            ok |= keeps_rule(np.full(len(pts), h_f), axis, two_way, junction, self.space.theta_max)
+        if ok.all():
+            return ""
+        k = int(np.flatnonzero(~ok)[0])
+        off = np.abs(wrap(self.facings[:, None] - axis[k])).min()
+        what = (
+            "the fixed heading"
+            if self.fixed
+            else f"every one of the {len(self.facings)} grid headings"
+        )
+        return (
+            f"at ({pts[k, 0]:.1f}, {pts[k, 1]:.1f}) on the shortest route the drift axis runs at "
+            f"{math.degrees(float(wrap(axis[k]))):.1f} deg and {what} lies more than theta_max "
+            f"({math.degrees(self.space.theta_max):g} deg) off it (nearest {math.degrees(off):.1f} "
+            "deg): no move keeps the heading rule there"
+        )
+
+    # ----- the path -------------------------------------------------------------------------------
+    def _path(self, last: Any, parent: dict, starts: list[_Join], goal_motion: np.ndarray) -> tuple:
+        """The poses from the start to the goal, the grid's pieces among them (first
+        pose index, last pose index, the states' transition) and the start join."""
+        if last is None:  # the direct drive
+            self.stats["cell_path_cells"] = 0
+            self.stats["cell_path_length_m"] = 0.0
+            return goal_motion, [], -1
+        chain = [last]
+        while parent[chain[-1]][0] is not None:
+            chain.append(parent[chain[-1]][0])
+        chain.reverse()
+        start_ref = parent[chain[0]][1]
+        first = self.join_motion(starts[start_ref], leaving=True)
+        states = np.array([self.state_pose(s) for s in chain])
+        self.stats["cell_path_cells"] = len(chain)
+        self.stats["cell_path_length_m"] = float(np.hypot(*np.diff(states[:, :2], axis=0).T).sum())
+        k0 = len(first) - 1
+        path = np.vstack([first[:-1], states, goal_motion[1:]])
+        pieces = [(k0 + m, k0 + m + 1, (chain[m], chain[m + 1])) for m in range(len(chain) - 1)]
+        return path, pieces, start_ref
+
+    def refused_piece(self, path: np.ndarray, pieces: list) -> tuple | None:
+        """None when the exact check accepts the whole path; else where it refuses a grid
+        piece and the transitions to take out (joins were checked on their own)."""
+        if self.space.motion_ok(path, self.exact, step=self.step):
+            return None
+        lo, hi = 0, len(pieces)
+        if not pieces:
+            raise AssertionError("the exact check refused motions it had accepted")
+        # Bisect the grid's transitions for the first refused one.
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            a, b = pieces[lo][0], pieces[mid - 1][1]
+            if self.space.motion_ok(path[a : b + 1], self.exact, step=self.step):
+                lo = mid
+            else:
+                hi = mid
+        a, b, transition = pieces[lo]
+        return tuple(path[a]), {transition}
+
+    def finish(self, path: np.ndarray) -> np.ndarray:
+        """Thinned and, with shortcut, shortened; the problem's exact start and goal."""
+        if self.p.thin:
+            path = thin(path)
+        if self.p.shortcut:
+            t = time.perf_counter()
+            path = self.shortcut(path)
+            self.stats["smoothing_time_s"] = time.perf_counter() - t
+        return path
+
+    def connect(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The one motion a -> b of the mode: turn-drive-turn, or a slide for "fixed"."""
+        if self.fixed:
+            return np.stack([a, b])
+        return self.space.turn_drive_turn(a, b)
+
+    def shortcut(self, path: np.ndarray) -> np.ndarray:
+        """Greedy shortcuts: from each kept pose, the farthest later pose that one
+        motion reaches, checked exactly."""
+        out = [path[0]]
+        k = 0
+        while k < len(path) - 1:
+            for m in range(len(path) - 1, k, -1):
+                if m == k + 1:
+                    out.extend(path[k + 1 : m + 1])
+                    break
+                motion = self.connect(path[k], path[m])
+                if motion is not None and self.space.motion_ok(motion, self.exact, step=self.step):
+                    out.extend(motion[1:])
+                    break
+            k = m
+        return np.array(out)
 
 
-def _cell_length(cells: np.ndarray) -> float:
-    """Length of a cell path in cells (1 per lateral or axial move, sqrt(2) per diagonal)."""
-    d = np.abs(np.diff(cells, axis=0))
-    return float(np.hypot(d[:, 0], d[:, 1]).sum())
-
-
-def _corners(cells: np.ndarray) -> np.ndarray:
-    """The cell path's first and last cells and every cell where the move changes."""
-    if len(cells) < 3:
-        return cells
-    d = np.diff(cells, axis=0)
-    turn = np.any(d[1:] != d[:-1], axis=1)
-    keep = np.concatenate([[True], turn, [True]])
-    return cells[keep]
+def thin(path: np.ndarray) -> np.ndarray:
+    """The path without the poses inside straight runs (same heading, same direction)
+    and without repeated poses; its geometry is unchanged."""
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(path, axis=0)) > _SAME, axis=1)])
+    path = path[keep]
+    if len(path) < 3:
+        return path if len(path) > 1 else np.vstack([path, path])
+    d1, d2 = path[1:-1] - path[:-2], path[2:] - path[1:-1]
+    turn = (np.abs(d1[:, 2]) > _SAME) | (np.abs(d2[:, 2]) > _SAME)
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    dot = d1[:, 0] * d2[:, 0] + d1[:, 1] * d2[:, 1]
+    scale = np.hypot(d1[:, 0], d1[:, 1]) * np.hypot(d2[:, 0], d2[:, 1])
+    bend = (np.abs(cross) > 1e-9 * scale) | (dot <= 0)
+    return path[np.concatenate([[True], turn | bend, [True]])]
