@@ -47,6 +47,7 @@ _HEADING_EPS = 1e-9  # rad of slack on the heading limit, the validator's
 _SWEEP_STEP = math.radians(0.5)  # angle between the sampled footprints of a pivot's sweep
 _REPAIRS = 8  # searches again after the exact check refuses a grid motion
 _SAME = 1e-12  # rad or m: smaller differences are none
+_BISECT_RAD = math.radians(0.1)  # how closely the largest free pivot at an end is found
 _START, _GRID, _GOAL = 0, 1, 2  # kinds of heap entries
 
 
@@ -267,12 +268,14 @@ class CSpace:
 @dataclass(frozen=True)
 class _Join:
     """A straight drive between a pose and a grid state: pivot at the pose onto the
-    drive heading psi, drive, pivot onto the other end's heading."""
+    drive heading psi, drive, pivot onto the other end's heading. swing: psi less
+    the pose's heading (rad), the turn that the pivot at the pose sweeps."""
 
     cost: float
     cell: tuple[int, int]
     facing: int
     psi: float
+    swing: float
 
 
 @register("grid-astar")
@@ -303,9 +306,9 @@ class GridAStar(Planner):
     along it keep a heading limit below 22.5 deg; the start and the goal
     therefore join the grid by straight drives (pivot at the pose onto the
     drive's heading, drive, pivot onto the state's heading; backwards too
-    where reversing is allowed) to any free state up to join_length machine
-    lengths away, and, when the goal lies that close, the start joins the
-    goal directly. Joins are candidate edges whose heading rule is tested
+    where reversing is allowed) to any free state up to a machine length
+    away (join_length), and, when the goal lies that close, the start joins
+    the goal directly. Joins are candidate edges whose heading rule is tested
     when they are made and whose motion is checked exactly through the space
     (space.motion_ok, python-fcl, at problem.validate_step) when the search
     first takes them. Where the drift's axis is 20-25 deg off every grid
@@ -322,8 +325,9 @@ class GridAStar(Planner):
 
     heading = "fixed" is the holonomic reference: one heading, the start's,
     every move of the 8-connected grid keeps it (diagonal and lateral moves
-    slide), no pivots, and the joins slide too; only the goal's final pivot
-    turns. Motion class HOLONOMIC.
+    slide), no pivots, and the start and the goal join the free cells within
+    two of theirs by slides; only the goal's final pivot turns. Motion class
+    HOLONOMIC.
 
     Deterministic: the seed is not used. Stats: expansions (states closed);
     collision_checks (one footprint test per configuration-space cell built,
@@ -346,7 +350,9 @@ class GridAStar(Planner):
             resolution is 0 (default 0.05: 17.5 cm for the roadheader, 1 cm
             for the 0.2 m lab robot).
         join_length: how far the start and the goal may join the grid, in
-            machine lengths (default 1.0).
+            machine lengths; 0.0 (default) means one machine length for
+            heading "motion" and the cells within two of the pose's cell for
+            "fixed" (a slide may go any way).
         pivot_cost: the cost of a pivot per radian, in multiples of the
             footprint's reach (default 0.1): the path prefers fewer turns.
         thin: keep only the poses where the motion changes (default true);
@@ -367,7 +373,7 @@ class GridAStar(Planner):
         connectivity: int = 8
         resolution: float = 0.0
         resolution_frac: float = 0.05
-        join_length: float = 1.0
+        join_length: float = 0.0
         pivot_cost: float = 0.1
         thin: bool = True
         shortcut: bool = False
@@ -383,8 +389,8 @@ class GridAStar(Planner):
                 return f"resolution must be >= 0 (0 = auto), got {self.resolution}"
             if not self.resolution_frac > 0:
                 return f"resolution_frac must be > 0, got {self.resolution_frac}"
-            if not self.join_length > 0:
-                return f"join_length must be > 0, got {self.join_length}"
+            if self.join_length < 0:
+                return f"join_length must be >= 0 (0 = auto), got {self.join_length}"
             if self.pivot_cost < 0:
                 return f"pivot_cost must be >= 0, got {self.pivot_cost}"
             if self.max_cells < 1:
@@ -453,6 +459,12 @@ class _Run:
         self.grid = OccupancyGrid.build(problem.scene, res)
         self.cspace = CSpace(self.grid, space, self.facings, params.max_cells)
         self.pivot_m = params.pivot_cost * problem.scene.footprint.reach
+        if params.join_length > 0:
+            self.join_radius = params.join_length * problem.scene.footprint.length
+        elif self.fixed:  # the nearest cells: a slide may go any way
+            self.join_radius = 2 * math.sqrt(2) * res
+        else:  # room for a drive within the heading rule
+            self.join_radius = problem.scene.footprint.length
         self.stats: dict[str, Any] = {
             "expansions": 0,
             "collision_checks": 0,
@@ -465,6 +477,8 @@ class _Run:
             "repairs": 0,
         }
         self._verdicts: dict[Any, bool] = {}
+        # The largest pivot at the start / the goal, each way (True: left), found exact.
+        self._swing_limit = {end: {True: math.inf, False: math.inf} for end in ("start", "goal")}
 
     def result(
         self, status: Status, path: np.ndarray | None, message: str, t0: float
@@ -523,7 +537,7 @@ class _Run:
         whose poses keep the heading rule (tested on the local axis of the pose and of
         each cell, looked up once)."""
         space, grid = self.space, self.grid
-        radius = self.p.join_length * self.scene.footprint.length
+        radius = self.join_radius
         lo = grid.cell_of(pose[:2] - radius)[0]
         hi = grid.cell_of(pose[:2] + radius)[0]
         ii, jj = np.meshgrid(
@@ -557,7 +571,8 @@ class _Run:
         for f, h_f in enumerate(self.facings):
             for psi in options:
                 psi = np.where(still, h_f, psi)
-                turn_pose = np.abs(wrap(psi - pose[2]))
+                swing = wrap(psi - pose[2])
+                turn_pose = np.abs(swing)
                 turn_cell = np.abs(wrap(h_f - psi))
                 ok = rule(psi, True) & rule(psi, False) & rule(np.full(len(psi), h_f), False)
                 ok &= rule(pose[2] + wrap(psi - pose[2]) / 2, True)
@@ -570,7 +585,9 @@ class _Run:
                 idx = idx[self.cspace.free_states(cells[idx], f)]
                 cost = dist[idx] + self.pivot_m * (turn_pose[idx] + turn_cell[idx])
                 out.extend(
-                    _Join(float(c), (int(cells[k, 0]), int(cells[k, 1])), f, float(psi[k]))
+                    _Join(
+                        c, (int(cells[k, 0]), int(cells[k, 1])), f, float(psi[k]), float(swing[k])
+                    )
                     for c, k in zip(cost.tolist(), idx.tolist(), strict=True)
                 )
         out.sort(key=lambda j: (j.cost, j.cell, j.facing, j.psi))
@@ -578,7 +595,7 @@ class _Run:
 
     def direct(self) -> np.ndarray | None:
         """The start's direct drive to the goal, when it lies within join_length."""
-        radius = self.p.join_length * self.scene.footprint.length
+        radius = self.join_radius
         d = self.goal[:2] - self.start[:2]
         if math.hypot(*d) > radius:
             return None
@@ -613,6 +630,7 @@ class _Run:
                 motion = self.join_motion(starts[start_ref], leaving=True)
                 if not self._check_join(("start", start_ref), motion):
                     forbidden.add(start_ref)
+                    self._learn("start", starts[start_ref])
                     continue
             bad = self.refused_piece(path, pieces)
             if bad is None:
@@ -626,11 +644,12 @@ class _Run:
             self.stats["repairs"] = repairs
 
     def _no_join(self, which: str) -> str:
-        radius = self.p.join_length * self.scene.footprint.length
+        at = ""
+        if self.fixed:
+            at = f" at the fixed heading ({math.degrees(self.facings[0]):.1f} deg, the start's)"
         return (
-            f"no free grid state joins the {which} within {radius:.3g} m (join_length "
-            f"{self.p.join_length:g}): every candidate breaks the heading rule or is blocked "
-            "on the grid"
+            f"no free grid state joins the {which} within {self.join_radius:.3g} m{at}: every "
+            "candidate breaks the heading rule or is blocked on the grid"
         )
 
     def search(
@@ -677,7 +696,7 @@ class _Run:
         heap: list[tuple] = []
         count = 0
         for k, join in enumerate(starts):
-            if k in forbidden:
+            if k in forbidden or not self._swing_ok("start", join):
                 continue
             hv = h(*join.cell)
             heap.append(
@@ -702,9 +721,13 @@ class _Run:
             if kind == _GOAL:
                 if ref < 0:
                     motion = direct
-                else:
+                elif self._swing_ok("goal", ends[ref]) and self._ends_free(ends[ref], False):
                     motion = self.join_motion(ends[ref], leaving=False)
+                else:
+                    continue
                 if not self._check_join(("goal", ref), motion):
+                    if ref >= 0:
+                        self._learn("goal", ends[ref])
                     if deadline.expired():
                         self.stats["expansions"] = expansions
                         return (
@@ -718,6 +741,8 @@ class _Run:
             if state in closed:
                 continue
             if kind == _GRID and g > best.get(state, math.inf):
+                continue
+            if kind == _START and not self._ends_free(starts[ref], leaving=True):
                 continue
             closed.add(state)
             parent[state] = (pred, ref if kind == _START else -1)
@@ -770,6 +795,42 @@ class _Run:
             self.stats["join_checks"] += 1
             self.stats["joins_refused"] += int(not ok)
         return ok
+
+    def _ends_free(self, join: _Join, leaving: bool) -> bool:
+        """A join's quick exact test, before its whole motion is checked: the machine
+        at both ends of its drive is free."""
+        state = self.state_pose((*join.cell, join.facing))
+        pose = self.start if leaving else self.goal
+        ends = np.array([[*pose[:2], join.psi], [*state[:2], join.psi]])
+        self.exact.checks += 2
+        return not bool(self.space.collides(ends).any())
+
+    def _swing_ok(self, which: str, join: _Join) -> bool:
+        """Whether the join's pivot at its pose stays within what the exact check allows."""
+        return abs(join.swing) <= self._swing_limit[which][join.swing > 0]
+
+    def _learn(self, which: str, join: _Join) -> None:
+        """After a refused join: when the pivot at its pose alone is refused, bisect for
+        the largest pivot that way the exact check accepts; joins that pivot farther
+        there are refused without a check (a smaller pivot is part of a larger one)."""
+        angle = abs(join.swing)
+        if angle <= _SAME:
+            return
+        pose = self.start if which == "start" else self.goal
+        side = math.copysign(1.0, join.swing)
+
+        def ok(turn: float) -> bool:
+            motion = self.space.pivot(pose, side * turn)
+            return self.space.motion_ok(motion, self.exact, step=self.step)
+
+        if ok(angle):
+            return
+        lo, hi = 0.0, angle
+        while hi - lo > _BISECT_RAD:
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        limits = self._swing_limit[which]
+        limits[join.swing > 0] = min(limits[join.swing > 0], lo)
 
     def _moves(self) -> list[list[tuple[int, int, float, tuple]]]:
         """Per facing: (di, dj, cost in m, the other cells of the move's box)."""
