@@ -455,7 +455,7 @@ class _Run:
             facings = np.array([self.start[2]])
         else:
             facings = np.array([float(motion_heading(s.astype(float))) for s in steps])
-        self.steps, self.facings = steps, wrap(facings)
+        self.steps, self.facings = steps, facings
         self.grid = OccupancyGrid.build(problem.scene, res)
         self.cspace = CSpace(self.grid, space, self.facings, params.max_cells)
         self.pivot_m = params.pivot_cost * problem.scene.footprint.reach
