@@ -1,9 +1,8 @@
 """The four search planners in real tunnels: a bend, a T junction, parked equipment, an outline.
 
 Each planner either solves with a path that the validator accepts, or fails
-with a message; never a 'solved' path that is invalid (grid-astar's slides
-aside: it is the holonomic reference, and its finding is that it is not
-drivable). Then what makes each planner local: pf-astar's lattice keeps the
+with a message; never a 'solved' path that is invalid. Then what makes each
+planner local: pf-astar's lattice keeps the
 heading limit about the local axis, grid-astar builds only the tiles it
 reaches, and hybrid-astar's holonomic bound covers only the route corridor.
 """
@@ -137,13 +136,9 @@ def test_solves_validly_or_fails_with_a_message(records, scene, planner):
     rec = records[(scene, planner)]
     if rec["status"] in ("solved", "invalid"):
         m = rec["metrics"]
-        # A returned path is certified collision-free and reaches the goal...
+        # A returned path is certified collision-free, reaches the goal and is drivable.
         assert m["collision_free"] and m["certified"] and m["goal_reached"], rec["message"]
-        # ... and drivable, except for the sliding grid baseline.
-        if planner != "grid-astar":
-            assert rec["status"] == "solved" and rec["valid"], rec["message"]
-        elif not m["drivable"]:
-            assert rec["status"] == "invalid" and "slip" in rec["message"]
+        assert rec["status"] == "solved" and rec["valid"], rec["message"]
     else:
         assert rec["status"] in ("failed", "timeout"), rec
         assert rec["message"], rec
@@ -156,15 +151,18 @@ def test_the_lattice_planners_solve_every_real_tunnel(records, scene):
         assert rec["status"] == "solved" and rec["valid"], (planner, rec["message"])
 
 
-def test_grid_astar_says_why_it_cannot_turn(records):
-    """Its footprint is fixed at heading 0: the goals facing along the bend's second
-    leg and the cross-cut are blocked under its own model."""
-    for scene in ("bend", "tee"):
-        rec = records[(scene, "grid-astar")]
-        assert rec["status"] == "failed"
-        assert "goal blocked under the grid model" in rec["message"]
-        assert "fixed at heading 0" in rec["message"]
-    assert records[("parked", "grid-astar")]["metrics"]["collision_free"]
+def test_grid_astar_says_why_it_cannot_turn(scenes):
+    """It faces the way it moves on 8 headings: in the bend the axis passes 20-25
+    degrees, more than theta_max from every grid heading, and the failure says so. Its
+    fixed-heading reference cannot face along the cross-cut of the tee at all."""
+    sc = scenes["bend"]
+    rec = run_once(sc, sc.queries[0], "grid-astar", {}, 60.0, seed=0)
+    assert rec["status"] == "failed"
+    assert "no move keeps the heading rule" in rec["message"]
+    sc = scenes["tee"]
+    rec = run_once(sc, sc.queries[0], "grid-astar", {"heading": "fixed"}, 60.0, seed=0)
+    assert rec["status"] == "failed"
+    assert "at the fixed heading (0.0 deg, the start's)" in rec["message"]
 
 
 # ----- pf-astar: the lattice follows the route ------------------------------------------
