@@ -22,7 +22,7 @@ import heapq
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import shapely
@@ -265,6 +265,15 @@ class CSpace:
         return out
 
 
+class _Found(NamedTuple):
+    """A path the search found: poses, the grid's transitions among them as (first
+    pose, last pose, (state, next state)), and the start join's index (-1: direct)."""
+
+    path: np.ndarray
+    pieces: list[tuple[int, int, tuple[tuple[int, int, int], tuple[int, int, int]]]]
+    start_join: int
+
+
 @dataclass(frozen=True)
 class _Join:
     """A straight drive between a pose and a grid state: pivot at the pose onto the
@@ -454,7 +463,7 @@ class _Run:
         if self.fixed:
             facings = np.array([self.start[2]])
         else:
-            facings = np.array([float(motion_heading(s.astype(float))) for s in steps])
+            facings = motion_heading(steps.astype(float))
         self.steps, self.facings = steps, facings
         self.grid = OccupancyGrid.build(problem.scene, res)
         self.cspace = CSpace(self.grid, space, self.facings, params.max_cells)
@@ -619,29 +628,29 @@ class _Run:
             return Status.FAILED, None, self._no_join("start")
         if not ends and direct is None:
             return Status.FAILED, None, self._no_join("goal")
-        forbidden: set[Any] = set()  # refused start joins (by index) and grid transitions
-        repairs = 0
+        refused: set[int] = set()  # start joins the exact check refused
+        forbidden: set[tuple[tuple[int, int, int], tuple[int, int, int]]] = set()
         while True:
-            found = self.search(starts, ends, direct, forbidden)
-            if isinstance(found[0], Status):
+            found = self.search(starts, ends, direct, refused, forbidden)
+            if not isinstance(found, _Found):
                 return found
-            path, pieces, start_ref = found
-            if start_ref >= 0:
-                motion = self.join_motion(starts[start_ref], leaving=True)
-                if not self._check_join(("start", start_ref), motion):
-                    forbidden.add(start_ref)
-                    self._learn("start", starts[start_ref])
-                    continue
-            bad = self.refused_piece(path, pieces)
+            k = found.start_join
+            if k >= 0 and not self._check_join(("start", k), self.join_motion(starts[k], True)):
+                refused.add(k)
+                self._learn("start", starts[k])
+                continue
+            bad = self.refused_piece(found.path, found.pieces)
             if bad is None:
-                return Status.SOLVED, self.finish(path), ""
-            if repairs == _REPAIRS:
-                where = ", ".join(f"{v:.3f}" for v in bad[0])
-                message = f"the exact check refused a grid motion at ({where}) after "
+                return Status.SOLVED, self.finish(found.path), ""
+            where, transition = bad
+            at = ", ".join(f"{v:.3f}" for v in where)
+            if transition is None:
+                return Status.FAILED, None, f"the exact check refused the path at ({at})"
+            if self.stats["repairs"] == _REPAIRS:
+                message = f"the exact check refused a grid motion at ({at}) after "
                 return Status.FAILED, None, message + f"{_REPAIRS} repairs"
-            forbidden.update(bad[1])
-            repairs += 1
-            self.stats["repairs"] = repairs
+            forbidden.add(transition)
+            self.stats["repairs"] += 1
 
     def _no_join(self, which: str) -> str:
         at = ""
@@ -653,15 +662,19 @@ class _Run:
         )
 
     def search(
-        self, starts: list[_Join], ends: list[_Join], direct: np.ndarray | None, forbidden: set
-    ) -> Any:
-        """A* from the start's joins to the goal's: (path, pieces, start join) or
-        (status, None, message).
+        self,
+        starts: list[_Join],
+        ends: list[_Join],
+        direct: np.ndarray | None,
+        refused: set[int],
+        forbidden: set[tuple[tuple[int, int, int], tuple[int, int, int]]],
+    ) -> _Found | tuple[Status, None, str]:
+        """A* from the start's joins to the goal's, without the refused start joins and
+        the forbidden grid transitions: the path found, or (status, None, message).
 
         Joins are taken lazily: a goal join is checked exactly when its entry
         is popped (dropped if refused), a start join once a path through it
-        is found (solve() searches again without it if refused). forbidden
-        holds refused start joins and grid transitions."""
+        is found (solve() searches again without it if refused)."""
         cs, grid, deadline = self.cspace, self.grid, self.deadline
         n, res = cs.tile, self.res
         ox, oy = grid.origin
@@ -696,7 +709,7 @@ class _Run:
         heap: list[tuple] = []
         count = 0
         for k, join in enumerate(starts):
-            if k in forbidden or not self._swing_ok("start", join):
+            if k in refused or not self._swing_ok("start", join):
                 continue
             hv = h(*join.cell)
             heap.append(
@@ -721,7 +734,7 @@ class _Run:
             if kind == _GOAL:
                 if ref < 0:
                     motion = direct
-                elif self._swing_ok("goal", ends[ref]) and self._ends_free(ends[ref], False):
+                elif self._swing_ok("goal", ends[ref]) and self._ends_free(ends, ref, False):
                     motion = self.join_motion(ends[ref], leaving=False)
                 else:
                     continue
@@ -742,7 +755,7 @@ class _Run:
                 continue
             if kind == _GRID and g > best.get(state, math.inf):
                 continue
-            if kind == _START and not self._ends_free(starts[ref], leaving=True):
+            if kind == _START and not self._ends_free(starts, ref, True):
                 continue
             closed.add(state)
             parent[state] = (pred, ref if kind == _START else -1)
@@ -796,14 +809,18 @@ class _Run:
             self.stats["joins_refused"] += int(not ok)
         return ok
 
-    def _ends_free(self, join: _Join, leaving: bool) -> bool:
-        """A join's quick exact test, before its whole motion is checked: the machine
+    def _ends_free(self, joins: list[_Join], k: int, leaving: bool) -> bool:
+        """Join k's quick exact test, before its whole motion is checked: the machine
         at both ends of its drive is free."""
-        state = self.state_pose((*join.cell, join.facing))
-        pose = self.start if leaving else self.goal
-        ends = np.array([[*pose[:2], join.psi], [*state[:2], join.psi]])
-        self.exact.checks += 2
-        return not bool(self.space.collides(ends).any())
+        key = ("ends", leaving, k)
+        if key not in self._verdicts:
+            join = joins[k]
+            state = self.state_pose((*join.cell, join.facing))
+            pose = self.start if leaving else self.goal
+            ends = np.array([[*pose[:2], join.psi], [*state[:2], join.psi]])
+            self.exact.checks += 2
+            self._verdicts[key] = not bool(self.space.collides(ends).any())
+        return self._verdicts[key]
 
     def _swing_ok(self, which: str, join: _Join) -> bool:
         """Whether the join's pivot at its pose stays within what the exact check allows."""
@@ -907,13 +924,15 @@ class _Run:
         )
 
     # ----- the path -------------------------------------------------------------------------------
-    def _path(self, last: Any, parent: dict, starts: list[_Join], goal_motion: np.ndarray) -> tuple:
-        """The poses from the start to the goal, the grid's pieces among them (first
-        pose index, last pose index, the states' transition) and the start join."""
+    def _path(
+        self, last: Any, parent: dict, starts: list[_Join], goal_motion: np.ndarray
+    ) -> _Found:
+        """The path found: its poses from the start to the goal, the grid's pieces among
+        them and the start join (-1 for the direct drive)."""
         if last is None:  # the direct drive
             self.stats["cell_path_cells"] = 0
             self.stats["cell_path_length_m"] = 0.0
-            return goal_motion, [], -1
+            return _Found(goal_motion, [], -1)
         chain = [last]
         while parent[chain[-1]][0] is not None:
             chain.append(parent[chain[-1]][0])
@@ -926,26 +945,27 @@ class _Run:
         k0 = len(first) - 1
         path = np.vstack([first[:-1], states, goal_motion[1:]])
         pieces = [(k0 + m, k0 + m + 1, (chain[m], chain[m + 1])) for m in range(len(chain) - 1)]
-        return path, pieces, start_ref
+        return _Found(path, pieces, start_ref)
 
     def refused_piece(self, path: np.ndarray, pieces: list) -> tuple | None:
-        """None when the exact check accepts the whole path; else where it refuses a grid
-        piece and the transitions to take out (joins were checked on their own)."""
+        """None when the exact check accepts the whole path; else the first pose of the
+        refused grid transition and the transition (None when no grid transition is
+        refused on its own: the joins were checked on their own too)."""
         if self.space.motion_ok(path, self.exact, step=self.step):
             return None
+
+        def ok(lo: int, hi: int) -> bool:  # pieces lo .. hi - 1
+            return self.space.motion_ok(
+                path[pieces[lo][0] : pieces[hi - 1][1] + 1], self.exact, step=self.step
+            )
+
         lo, hi = 0, len(pieces)
-        if not pieces:
-            raise AssertionError("the exact check refused motions it had accepted")
-        # Bisect the grid's transitions for the first refused one.
-        while hi - lo > 1:
+        while hi - lo > 1:  # a refused piece in lo .. hi - 1, if any
             mid = (lo + hi) // 2
-            a, b = pieces[lo][0], pieces[mid - 1][1]
-            if self.space.motion_ok(path[a : b + 1], self.exact, step=self.step):
-                lo = mid
-            else:
-                hi = mid
-        a, b, transition = pieces[lo]
-        return tuple(path[a]), {transition}
+            lo, hi = (mid, hi) if ok(lo, mid) else (lo, mid)
+        if not pieces or ok(lo, lo + 1):
+            return tuple(path[0]), None
+        return tuple(path[pieces[lo][0]]), pieces[lo][2]
 
     def finish(self, path: np.ndarray) -> np.ndarray:
         """Thinned and, with shortcut, shortened; the problem's exact start and goal."""

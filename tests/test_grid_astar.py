@@ -325,6 +325,22 @@ def test_the_path_stays_in_the_planning_region() -> None:
     assert _valid(sc, problem, result.path).valid
 
 
+def test_the_exact_check_names_the_refused_grid_transition(lab: Scenario) -> None:
+    """What the whole path's exact check refuses is bisected down to one transition,
+    which the search then leaves out (solve's repair)."""
+    from tunnelbench.planners.base import Deadline
+    from tunnelbench.planners.grid_astar import GridAStar, _Run
+
+    problem = _problem(lab, "S1->G")
+    run = _Run(GridAStar.Params(), problem, problem.space, 0.01, Deadline(60.0))
+    path = np.array([[0.02, 0.2, 0.0], [0.02, 0.25, 0.0], [0.02, 0.3, 0.0], [0.3, 0.3, 0.0]])
+    pieces = [(k, k + 1, (("s", k), ("s", k + 1))) for k in range(3)]
+    where, transition = run.refused_piece(path, pieces)
+    assert transition == (("s", 2), ("s", 3))
+    assert where == tuple(path[2])
+    assert run.refused_piece(path[:3], pieces[:2]) is None
+
+
 # ----- where the 8 headings stop ---------------------------------------------------------------
 def test_a_bend_between_grid_headings_fails_and_16_connected_drives_it() -> None:
     """The network's 30 degree bend: its axis passes 20-25 degrees, more than theta_max
