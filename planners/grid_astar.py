@@ -21,6 +21,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -250,6 +251,24 @@ class CSpace:
                 ok &= ~self._blocked(ti, tj, self.pivot_offsets(p))
             tile = self.pivot_tiles[key] = ok.astype(np.uint8).tobytes()
         return tile
+
+    def reader(self, pivots: bool) -> Callable[[int, int, int], int]:
+        """The search's lookup (i, j, k) -> 1 where free, 0 where not: of the states at
+        facing k, or (pivots) of the pivots k (between facings k and k + 1)."""
+        n = self.tile
+        tiles, build = (
+            (self.pivot_tiles, self.pivot_tile) if pivots else (self.free_tiles, self.free_tile)
+        )
+
+        def read(i: int, j: int, k: int) -> int:
+            ti, li = divmod(i, n)
+            tj, lj = divmod(j, n)
+            tile = tiles.get((ti, tj, k))
+            if tile is None:
+                tile = build((ti, tj, k))
+            return tile[li * n + lj]
+
+        return read
 
     def free_states(self, cells: np.ndarray, f: int) -> np.ndarray:
         """Whether the states (cell, f) are free, for cells (N, 2)."""
@@ -676,32 +695,16 @@ class _Run:
         is popped (dropped if refused), a start join once a path through it
         is found (solve() searches again without it if refused)."""
         cs, grid, deadline = self.cspace, self.grid, self.deadline
-        n, res = cs.tile, self.res
+        res = self.res
         ox, oy = grid.origin
         gx, gy = float(self.goal[0]), float(self.goal[1])
-        free_tiles, pivot_tiles = cs.free_tiles, cs.pivot_tiles
-        free_tile, pivot_tile = cs.free_tile, cs.pivot_tile
         moves = self._moves()
         pivots = self._pivots()
         goal_of: dict[tuple[int, int, int], list[int]] = {}
         for k, join in enumerate(ends):
             goal_of.setdefault((*join.cell, join.facing), []).append(k)
 
-        def free(i: int, j: int, f: int) -> int:
-            ti, li = divmod(i, n)
-            tj, lj = divmod(j, n)
-            tile = free_tiles.get((ti, tj, f))
-            if tile is None:
-                tile = free_tile((ti, tj, f))
-            return tile[li * n + lj]
-
-        def pivot_free(i: int, j: int, p: int) -> int:
-            ti, li = divmod(i, n)
-            tj, lj = divmod(j, n)
-            tile = pivot_tiles.get((ti, tj, p))
-            if tile is None:
-                tile = pivot_tile((ti, tj, p))
-            return tile[li * n + lj]
+        free, pivot_free = cs.reader(pivots=False), cs.reader(pivots=True)
 
         def h(i: int, j: int) -> float:
             return math.hypot(ox + i * res - gx, oy + j * res - gy)
@@ -773,30 +776,24 @@ class _Run:
                 gv = g + ends[k].cost
                 heapq.heappush(heap, (gv, 0.0, count, gv, None, state, _GOAL, k))
                 count += 1
-            for di, dj, cost, sides in moves[f]:
-                v = (i + di, j + dj, f)
-                if v in closed or not free(v[0], v[1], f):
-                    continue
-                if sides and not all(free(i + a, j + b, f) for a, b in sides):
-                    continue
-                if forbidden and (state, v) in forbidden:
+            succ = [
+                ((i + di, j + dj, f), cost)
+                for di, dj, cost, sides in moves[f]
+                if free(i + di, j + dj, f) and all(free(i + a, j + b, f) for a, b in sides)
+            ]
+            succ += [
+                ((i, j, f2), cost)
+                for f2, p, cost in pivots[f]
+                if free(i, j, f2) and pivot_free(i, j, p)
+            ]
+            for v, cost in succ:
+                if v in closed or (forbidden and (state, v) in forbidden):
                     continue
                 gv = g + cost
                 if gv < best.get(v, math.inf):
                     best[v] = gv
-                    hn = h(v[0], v[1])
+                    hn = hv if v[2] != f else h(v[0], v[1])
                     heapq.heappush(heap, (gv + hn, hn, count, gv, v, state, _GRID, -1))
-                    count += 1
-            for f2, p, cost in pivots[f]:
-                v = (i, j, f2)
-                if v in closed or not free(i, j, f2) or not pivot_free(i, j, p):
-                    continue
-                if forbidden and (state, v) in forbidden:
-                    continue
-                gv = g + cost
-                if gv < best.get(v, math.inf):
-                    best[v] = gv
-                    heapq.heappush(heap, (gv + hv, hv, count, gv, v, state, _GRID, -1))
                     count += 1
         self.stats["expansions"] = expansions
         return Status.FAILED, None, self._exhausted(expansions, nearest)
