@@ -331,17 +331,24 @@ class GridAStar(Planner):
     distance to the goal (admissible and consistent).
 
     Within a drift whose axis lies along a grid heading, only the moves
-    along it keep a heading limit below 22.5 deg; the start and the goal
-    therefore join the grid by straight drives (pivot at the pose onto the
-    drive's heading, drive, pivot onto the state's heading; backwards too
-    where reversing is allowed) to any free state up to a machine length
-    away (join_length), and, when the goal lies that close, the start joins
-    the goal directly. Joins are candidate edges whose heading rule is tested
-    when they are made and whose motion is checked exactly through the space
-    (space.motion_ok, python-fcl, at problem.validate_step) when the search
-    first takes them. Where the drift's axis is 20-25 deg off every grid
-    heading (a bend), no move keeps the rule, and the failure says so;
-    connectivity 16 has no such gap at 20 deg.
+    along it keep a heading limit below 22.5 deg: no diagonal or lateral
+    move does, and outside junctions no pivot between two grid headings
+    does, so the machine changes columns only in junctions. The start and
+    the goal therefore join the grid by straight drives (pivot at the pose
+    onto the drive's heading, drive, pivot onto the state's heading;
+    backwards too where reversing is allowed) to any free state up to a
+    machine length away (join_length), and, when the goal lies that close,
+    the start joins the goal directly. Joins are candidate edges whose
+    heading rule is tested when they are made; the machine at both ends of
+    the drive is tested exactly when the search first takes one, and the
+    whole motion is checked exactly through the space (space.motion_ok,
+    python-fcl, at problem.validate_step) lazily: a goal's join when its
+    entry is popped, a start's once a path through it is found (the search
+    runs again without it if it is refused). A refused pivot at the start or
+    the goal bounds, by bisection, the pivots tried there. Where the drift's
+    axis is more than theta_max off every grid heading (20-25 deg in a
+    bend), no move keeps the rule, and the failure says where; connectivity
+    16 has no such gap at 20 deg.
 
     The path: the start's join, the grid's straight runs, with a pivot at
     each corner (at most 45 deg per pose), and the goal's join, ending with
