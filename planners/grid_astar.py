@@ -130,7 +130,9 @@ def sweep_offsets(scene: Any, resolution: float, a: float, b: float) -> np.ndarr
     poses = np.zeros((n + 1, 3))
     poses[:, 2] = a + np.linspace(0.0, turn, n + 1)
     shapes = shapely.polygons(body_to_world(poses, fp.key_points))
-    shape = shapely.union_all(shapes).buffer(fp.reach * abs(turn) / n / 2)
+    pad = fp.reach * abs(turn) / n / 2  # a mitre (limit >= 1) holds the round buffer
+    shape = shapely.union_all(shapes).buffer(pad, join_style="mitre", mitre_limit=2.0)
+    shapely.prepare(shape)
     k = math.ceil(fp.reach / resolution) + 2
     gi, gj = (g.ravel() for g in np.mgrid[-k : k + 1, -k : k + 1])
     x, y, h = gi * resolution, gj * resolution, resolution / 2
