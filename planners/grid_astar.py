@@ -479,7 +479,7 @@ class _Run:
         res: float,
         deadline: Deadline,
     ) -> None:
-        self.p, self.problem, self.space, self.res = params, problem, space, res
+        self.p, self.space, self.res = params, space, res
         self.deadline = deadline
         self.scene = problem.scene
         self.motion = problem.scene.motion
