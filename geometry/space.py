@@ -53,6 +53,7 @@ from tunnelbench.geometry.distance import DistanceField, inradius
 from tunnelbench.geometry.footprint import as_poses
 from tunnelbench.geometry.metrics import densify
 from tunnelbench.geometry.motion import motion_heading, wrap
+from tunnelbench.geometry.tunnel import axis_offset
 
 if TYPE_CHECKING:
     from tunnelbench.geometry.scene import Scene
@@ -210,6 +211,13 @@ class PlanningSpace:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         heading, _, two_way = self.scene.map.axis_at(xy)
         return heading, two_way, self.scene.map.in_junction(xy)
+
+    def rule_at(
+        self, theta: np.ndarray, axis: np.ndarray, two_way: np.ndarray, junction: np.ndarray
+    ) -> np.ndarray:
+        """The heading rule for headings theta about axes already looked up with
+        local_axis() (broadcast: one lookup serves many headings)."""
+        return axis_offset(theta, axis, two_way, junction) <= self.theta_max + _HEADING_EPS
 
     def allowed_headings(self, xy: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The heading nearest to theta that keeps the rule at each point (N,):

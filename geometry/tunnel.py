@@ -248,10 +248,7 @@ class TunnelMap:
         """How far each pose's heading is from its local axis (rad), 0 in a junction."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         heading, _, two_way = self.axis_at(poses[:, :2])
-        off = np.abs(wrap(poses[:, 2] - heading))
-        back = np.abs(wrap(poses[:, 2] - heading - math.pi))
-        off = np.where(two_way, np.minimum(off, back), off)
-        return np.where(self.in_junction(poses[:, :2]), 0.0, off)
+        return axis_offset(poses[:, 2], heading, two_way, self.in_junction(poses[:, :2]))
 
     # ----- routes --------------------------------------------------------------------
     def route(self, start: np.ndarray, goal: np.ndarray) -> Route:
@@ -347,6 +344,18 @@ class TunnelMap:
                 edges[k0].append((k1, p1 - p0))
                 edges[k1].append((k0, p1 - p0))
         return nodes, edges
+
+
+def axis_offset(
+    theta: np.ndarray, axis: np.ndarray, two_way: np.ndarray, junction: np.ndarray
+) -> np.ndarray:
+    """The heading rule's one formula: how far headings theta lie from their local
+    axis's heading (rad), either way along a two-way axis, 0 in a junction
+    (broadcast; one axis lookup can serve many headings)."""
+    off = np.abs(wrap(theta - axis))
+    back = np.abs(wrap(theta - axis - math.pi))
+    off = np.where(two_way, np.minimum(off, back), off)
+    return np.where(junction, 0.0, off)
 
 
 @dataclass(frozen=True, eq=False)

@@ -87,23 +87,6 @@ def _reach(offsets: np.ndarray) -> tuple[int, int]:
     return int(np.abs(offsets[:, 0]).max(initial=0)), int(np.abs(offsets[:, 1]).max(initial=0))
 
 
-def keeps_rule(
-    theta: np.ndarray,
-    axis: np.ndarray,
-    two_way: np.ndarray,
-    junction: np.ndarray,
-    theta_max: float,
-) -> np.ndarray:
-    """The heading rule (PlanningSpace.heading_ok) from the local axis
-    (PlanningSpace.local_axis): within theta_max of the axis, either way along
-    a two-way axis, anything in a junction. Lets one axis lookup serve many
-    headings."""
-    off = np.abs(wrap(theta - axis))
-    back = np.abs(wrap(theta - axis - math.pi))
-    off = np.where(two_way, np.minimum(off, back), off)
-    return junction | (off <= theta_max + _HEADING_EPS)
-
-
 def grid_steps(connectivity: int) -> np.ndarray:
     """The cell steps (K, 2) of the grid's moves, in order of their heading."""
     reach = 1 if connectivity == 8 else 2
@@ -216,8 +199,7 @@ class CSpace:
     def rule_ok(self, ti: int, tj: int, theta: float) -> np.ndarray:
         """Cells (flat) of tile (ti, tj) inside the region where heading theta keeps the rule."""
         inside, axis, two_way, junction = self._axis(ti, tj)
-        theta_max = self.space.theta_max
-        return inside & keeps_rule(np.full(axis.shape, theta), axis, two_way, junction, theta_max)
+        return inside & self.space.rule_at(np.full(axis.shape, theta), axis, two_way, junction)
 
     def _blocked(self, ti: int, tj: int, offsets: np.ndarray) -> np.ndarray:
         """Footprint-blocked cells (flat) of tile (ti, tj) for offsets."""
@@ -590,12 +572,11 @@ class _Run:
             return []
         axis, two_way, junction = space.local_axis(centres)
         p_axis, p_two, p_junction = space.local_axis(pose[None, :2])
-        theta_max = space.theta_max
 
         def rule(theta: np.ndarray, at_pose: bool) -> np.ndarray:
             if at_pose:
-                return keeps_rule(theta, p_axis, p_two, p_junction, theta_max)
-            return keeps_rule(theta, axis, two_way, junction, theta_max)
+                return space.rule_at(theta, p_axis, p_two, p_junction)
+            return space.rule_at(theta, axis, two_way, junction)
 
         still = dist <= space.still
         if self.fixed:
@@ -912,7 +893,7 @@ class _Run:
         axis, two_way, junction = self.space.local_axis(pts)
         ok = np.zeros(len(pts), dtype=bool)
         for h_f in self.facings:
-            ok |= keeps_rule(np.full(len(pts), h_f), axis, two_way, junction, self.space.theta_max)
+            ok |= self.space.rule_at(np.full(len(pts), h_f), axis, two_way, junction)
         if ok.all():
             return ""
         k = int(np.flatnonzero(~ok)[0])

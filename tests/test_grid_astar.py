@@ -20,7 +20,6 @@ from tunnelbench.planners.grid_astar import (
     CSpace,
     configuration_space,
     grid_steps,
-    keeps_rule,
     sweep_offsets,
 )
 
@@ -177,7 +176,7 @@ def test_pivot_sweep_covers_the_footprint_on_the_way(free: Scenario) -> None:
         assert {tuple(c) for c in cells.tolist()} <= sweep
 
 
-def test_keeps_rule_is_the_space_heading_rule() -> None:
+def test_rule_at_is_the_space_heading_rule() -> None:
     """One axis lookup, many headings: the same verdict as the validator's rule, in a
     junction, along two drifts and past it."""
     sc = _scenario("mine-junction")
@@ -185,7 +184,7 @@ def test_keeps_rule_is_the_space_heading_rule() -> None:
     poses = space.sample(2000, np.random.default_rng(3))
     poses[:, 2] = np.random.default_rng(4).uniform(-math.pi, math.pi, len(poses))
     axis, two_way, junction = space.local_axis(poses[:, :2])
-    got = keeps_rule(poses[:, 2], axis, two_way, junction, space.theta_max)
+    got = space.rule_at(poses[:, 2], axis, two_way, junction)
     np.testing.assert_array_equal(got, space.heading_ok(poses))
     assert got.any() and (~got).any() and junction.any()
 
