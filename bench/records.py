@@ -26,9 +26,10 @@ import sys
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
 FORMAT = 1
 RUNS_FILE = "runs.jsonl"
@@ -36,19 +37,23 @@ RUNS_FILE = "runs.jsonl"
 # Identity of a run; --resume skips a run whose key is already recorded.
 KEY_FIELDS = ("scenario", "query", "variant", "repeat")
 
-RUN_KEYS = (
-    "type",
+# The fields of a run record, defined here once. A task (runner.Task) carries
+# TASK_FIELDS (what to run); an outcome (execute.run_once, worker.outcome) carries
+# OUTCOME_FIELDS (what happened); the record is both, between its type and the worker.
+TASK_FIELDS = (
     "scenario",  # scenario name (sweep variants: name[key=value])
-    "scenario_file",
+    "scenario_file",  # relative to the working directory, or the file's name (see portable_path)
     "scenario_sha256",
     "sweep",  # {dotted key: value} or {}
     "query",
     "planner",  # registered planner name
     "variant",  # label: the planner name, or a declared variant's label
     "params",  # the hyperparameters actually passed
-    "budget_s",
+    "budget_s",  # the time budget actually given to the run
     "repeat",
     "seed",
+)
+OUTCOME_FIELDS = (
     "status",  # solved | failed | timeout | invalid_query | invalid | crashed
     "valid",  # collision-free (certified), drivable and at the goal
     "motion_class",  # machine (drives like the motion model) | holonomic (a reference)
@@ -62,9 +67,8 @@ RUN_KEYS = (
     "stats",
     "metrics",
     "path",
-    "worker",
-    "finished",
 )
+RUN_KEYS = ("type", *TASK_FIELDS, *OUTCOME_FIELDS, "worker", "finished")
 
 
 def run_key(record: dict[str, Any]) -> tuple:
@@ -212,6 +216,8 @@ def load_runs(directory: str | Path) -> pd.DataFrame:
     prefixed by nothing when they do not clash with a metric (expansions,
     collision_checks, ...) and by "stat_" when they do. The path stays a list.
     """
+    import pandas as pd
+
     _, runs = read_runs(Path(directory))
     rows = []
     for rec in runs:

@@ -68,35 +68,6 @@ STARTUP_TIMEOUT_S = 180.0  # import, scenario loading and warm-up of one worker
 BACKSTOP_S = 10.0  # extra time the driver gives a worker that polices a forked run
 WARMUP_BUDGET_S = 1.0
 DASK_CONNECT_TIMEOUT_S = 20
-TASK_FIELDS = (
-    "scenario",
-    "scenario_file",
-    "scenario_sha256",
-    "sweep",
-    "query",
-    "planner",
-    "variant",
-    "params",
-    "budget_s",
-    "repeat",
-    "seed",
-)
-OUTCOME_KEYS = (
-    "status",
-    "valid",
-    "motion_class",
-    "collides",
-    "not_drivable",
-    "goal_missed",
-    "max_rss_mb",
-    "time_s",
-    "cpu_s",
-    "message",
-    "stats",
-    "metrics",
-    "path",
-)
-
 Task = dict[str, Any]
 Outcome = dict[str, Any]
 OnResult = Callable[[Task, Outcome, str], None]
@@ -318,14 +289,13 @@ def task_key(task: Task) -> tuple:
 
 def make_record(task: Task, result: Outcome, worker: str) -> dict[str, Any]:
     """The run record of a task and its outcome, in the order of records.RUN_KEYS."""
-    rec = {
+    return {
         "type": "run",
-        **{k: task[k] for k in TASK_FIELDS},
-        **{k: result.get(k) for k in OUTCOME_KEYS},
+        **{k: task[k] for k in records.TASK_FIELDS},
+        **{k: result.get(k) for k in records.OUTCOME_FIELDS},
         "worker": worker,
         "finished": records.now(),
     }
-    return {k: rec.get(k) for k in records.RUN_KEYS}
 
 
 # ----- one worker process -----------------------------------------------------
@@ -773,15 +743,9 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
 
 
 def _render_report(out: Path) -> str:
-    """Render DIR's report if bench/report.py exists; a one-line note either way."""
-    try:
-        from tunnelbench.bench.report import render_report
-    except ModuleNotFoundError as exc:
-        if exc.name != "tunnelbench.bench.report":
-            raise
-        return "report: skipped (tunnelbench.bench.report is not installed yet)"
-    except ImportError as exc:
-        return f"report: skipped ({one_line(exc)})"
+    """Render DIR's report: the running half's one call into the publishing half."""
+    from tunnelbench.bench.report import render_report
+
     render_report(out)
     return f"report: {out / 'report.md'}"
 
@@ -863,10 +827,10 @@ def task_from_record(record: dict[str, Any]) -> Task:
         fresh = not planner_class(record["planner"]).deterministic
     except PlannerError as exc:
         raise UserError(str(exc)) from None
-    missing = [k for k in TASK_FIELDS if k not in record]
+    missing = [k for k in records.TASK_FIELDS if k not in record]
     if missing:
         raise UserError(f"the run record lacks {', '.join(missing)}")
-    task = {k: record[k] for k in TASK_FIELDS}
+    task = {k: record[k] for k in records.TASK_FIELDS}
     task["key"] = list(records.run_key(record))
     task["fresh"] = fresh
     return task

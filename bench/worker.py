@@ -40,6 +40,7 @@ from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from typing import Any
 
+from tunnelbench.bench.records import OUTCOME_FIELDS
 from tunnelbench.planners.status import Status
 
 BLAS_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -53,22 +54,20 @@ def hard_deadline_s(budget_s: float) -> float:
 
 
 def outcome(status: str, message: str, time_s: float | None = None) -> dict[str, Any]:
-    """An outcome without a plan: a crash or a kill."""
-    return {
+    """An outcome without a plan: a crash or a kill (every field of records.OUTCOME_FIELDS)."""
+    result: dict[str, Any] = dict.fromkeys(OUTCOME_FIELDS)
+    result |= {
         "status": str(status),
         "valid": False,
-        "motion_class": None,
         "collides": False,
         "not_drivable": False,
         "goal_missed": False,
-        "max_rss_mb": None,
         "time_s": time_s,
-        "cpu_s": None,
         "message": message,
         "stats": {},
         "metrics": {},
-        "path": None,
     }
+    return result
 
 
 def one_line(exc: BaseException) -> str:

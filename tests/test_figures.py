@@ -18,10 +18,10 @@ import pytest
 import shapely
 from helpers import SCENARIOS
 
-from tunnelbench.bench import figures
-from tunnelbench.bench.report_sections import is_length_sweep
+from tunnelbench.bench.report import figures
+from tunnelbench.bench.report.sections import is_length_sweep
+from tunnelbench.bench.report.tables import run_frame
 from tunnelbench.bench.scenario import load_scenario
-from tunnelbench.bench.tables import run_frame
 from tunnelbench.geometry import Drift, DriftNetwork, Outline
 
 HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
@@ -320,8 +320,8 @@ def test_the_log_log_figure_goes_with_length_sweeps():
 
 
 def test_a_length_sweep_section_draws_the_log_log_figure(tmp_path):
-    from tunnelbench.bench.report_sections import ReportContext, draw_deferred, sweeps_section
-    from tunnelbench.bench.tables import summary_table
+    from tunnelbench.bench.report.sections import ReportContext, draw_deferred, sweeps_section
+    from tunnelbench.bench.report.tables import summary_table
 
     frame = scaling_frame()
     ctx = ReportContext(tmp_path, [], [], frame, summary_table(frame), {})

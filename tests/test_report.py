@@ -23,7 +23,7 @@ from tunnelbench.bench import load_runs, load_scenario
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.records import RecordWriter, git_info, machine_info
 from tunnelbench.bench.report import BELOW_BOUND, render_benchmark_report, render_report
-from tunnelbench.bench.report_paper import PAPER_HEADERS, PIVOT_NOTE
+from tunnelbench.bench.report.paper import PAPER_HEADERS, PIVOT_NOTE
 
 FREE = SCENARIOS / "paper-obstacle-free.toml"
 QUERIES = ("D1->O1", "O1->M")

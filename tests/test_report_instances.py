@@ -15,7 +15,7 @@ import pytest
 
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.report import render_report
-from tunnelbench.bench.report_instances import (
+from tunnelbench.bench.report.instances import (
     generator_runs,
     instance_summary,
     instance_table,
@@ -23,9 +23,9 @@ from tunnelbench.bench.report_instances import (
     problem_ranks,
     wilson_interval,
 )
-from tunnelbench.bench.report_sections import ReportContext, draw_deferred
-from tunnelbench.bench.report_sources import find_scenarios
-from tunnelbench.bench.tables import run_frame, summary_table
+from tunnelbench.bench.report.sections import ReportContext, draw_deferred
+from tunnelbench.bench.report.sources import find_scenarios
+from tunnelbench.bench.report.tables import run_frame, summary_table
 from tunnelbench.planners.status import Status
 
 

@@ -6,14 +6,14 @@ import math
 
 import pytest
 
-from tunnelbench.bench.report_ladder import (
+from tunnelbench.bench.report.ladder import (
     claim_verdicts,
     ladder_section,
     ladder_table,
     rung_variants,
     step_changes,
 )
-from tunnelbench.bench.tables import run_frame
+from tunnelbench.bench.report.tables import run_frame
 
 # Per rung: expansions, time, length, max turn, max heading change, drivable.
 FIGURES = {

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from tunnelbench.bench.ompl_log import write_log
+from tunnelbench.bench.report.ompl_log import write_log
 
 
 def _statistics() -> list[str]:

@@ -1,4 +1,4 @@
-"""report_paper: the paper's roles, the hardware-free cost columns and the claims, on a
+"""bench.report.paper: the paper's roles, the hardware-free cost columns and the claims, on a
 hand-made summary that carries the cost medians."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import pytest
 from helpers import SCENARIOS
 
 from tunnelbench.bench import load_scenario
-from tunnelbench.bench.report_ladder import RUNGS
-from tunnelbench.bench.report_paper import (
+from tunnelbench.bench.report.ladder import RUNGS
+from tunnelbench.bench.report.paper import (
     PAPER_GIVES_NO_COSTS,
     PAPER_HEADERS,
     ROLES,

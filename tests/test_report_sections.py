@@ -18,22 +18,22 @@ import pytest
 from helpers import SCENARIOS
 
 from tunnelbench.bench import load_scenario
-from tunnelbench.bench.report_failures import (
+from tunnelbench.bench.report.failures import (
     FAILURE_COLUMNS,
     failure_reason,
     failures_table,
     never_reached_lines,
     reason_counts,
 )
-from tunnelbench.bench.report_sections import (
+from tunnelbench.bench.report.sections import (
     ReportContext,
     failures_section,
     goal_section,
     goal_tolerances,
 )
-from tunnelbench.bench.report_sources import find_scenarios
-from tunnelbench.bench.report_sweeps import sweep_markdown, sweep_thresholds, thresholds_markdown
-from tunnelbench.bench.tables import (
+from tunnelbench.bench.report.sources import find_scenarios
+from tunnelbench.bench.report.sweeps import sweep_markdown, sweep_thresholds, thresholds_markdown
+from tunnelbench.bench.report.tables import (
     CLASS_LABELS,
     grouped_metrics_markdown,
     motion_classes,
@@ -467,7 +467,7 @@ def test_goal_tolerance_comes_from_the_scenario_file_as_it_is():
 def test_sweep_picks_keep_the_ends_and_the_biggest_changes():
     """At most PICKS_PER_QUERY figures per query: both ends, then the values where the
     set of variants with a valid run changes most."""
-    from tunnelbench.bench.report_sweeps import sweep_picks
+    from tunnelbench.bench.report.sweeps import sweep_picks
 
     valid_at = {
         "a": {5.0, 5.5, 6.0},  # lost at 4.6
@@ -495,7 +495,7 @@ def _draw_a_file(out: Path) -> Path:
 
 @pytest.mark.parametrize("processes", [1, 2])
 def test_deferred_figures_are_drawn_by_the_waiter_and_their_errors_raise(tmp_path, processes):
-    from tunnelbench.bench.report_sections import ReportContext, draw_deferred
+    from tunnelbench.bench.report.sections import ReportContext, draw_deferred
 
     ctx = ReportContext(tmp_path, [], [], pd.DataFrame(), pd.DataFrame(), {})
     for k in range(3):
@@ -512,8 +512,8 @@ def test_deferred_figures_are_drawn_by_the_waiter_and_their_errors_raise(tmp_pat
 def test_the_sweep_direction_comes_from_the_checked_scenario_file():
     from helpers import SCENARIOS
 
-    from tunnelbench.bench.report_sections import sweep_direction
-    from tunnelbench.bench.report_sources import ScenarioSource
+    from tunnelbench.bench.report.sections import sweep_direction
+    from tunnelbench.bench.report.sources import ScenarioSource
     from tunnelbench.bench.scenario import load_scenario
 
     parked = ScenarioSource("mine-parked", [], [])

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from tunnelbench.bench.tables import base_name, sweep_of
+from tunnelbench.bench.report.tables import base_name, sweep_of
 
 
 @dataclass

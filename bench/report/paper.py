@@ -8,7 +8,7 @@ expansions and collision checks per run next to time: time compares machines,
 they compare algorithms. role_ratios() and claims_markdown() check whether
 the "after" method is shorter, smoother, faster and cheaper than the "before"
 one, per query and over all queries. Which of the paper's four changes buys
-what is the ladder's business (bench/report_ladder.py).
+what is the ladder's business (bench/report/ladder.py).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from tunnelbench.bench.tables import SPEC, fmt, md_table, missing
+from tunnelbench.bench.report.tables import SPEC, fmt, md_table, missing
 
 # The paper's two methods and the variants that play them here: its "before" as
 # printed (L0 of the ladder) and its improved A* (L4).
@@ -137,7 +137,7 @@ COST_NOTE = (
     "hardware. The paper gives no expansions and no collision checks, so they have no "
     "ours/paper ratio."
 )
-# report_sections prints PIVOT_NOTE under the paper-vs-ours table: both notes.
+# sections prints PIVOT_NOTE under the paper-vs-ours table: both notes.
 PIVOT_NOTE = f"{TURN_NOTE} {COST_NOTE}"
 
 

@@ -2,7 +2,7 @@
 
 Each section function returns its Markdown lines; a section that writes
 files (figures, OMPL logs) writes them through a ReportContext, which keeps
-the list of files written. render_report() in bench/report.py only puts the
+the list of files written. render_report() in bench/report/render.py only puts the
 sections in order, so that a new section lands as one function and can be
 tested alone.
 """
@@ -19,14 +19,14 @@ from typing import Any
 
 import pandas as pd
 
-from tunnelbench.bench import ompl_log
 from tunnelbench.bench.records import RUNS_FILE
-from tunnelbench.bench.report_failures import (
+from tunnelbench.bench.report import ompl_log
+from tunnelbench.bench.report.failures import (
     failures_table,
     never_reached_lines,
     reason_counts_markdown,
 )
-from tunnelbench.bench.report_paper import (
+from tunnelbench.bench.report.paper import (
     BELOW_BOUND,
     PAPER_HEADERS,
     PIVOT_NOTE,
@@ -38,16 +38,15 @@ from tunnelbench.bench.report_paper import (
     ratio_table,
     role_ratios,
 )
-from tunnelbench.bench.report_sources import ScenarioSource
-from tunnelbench.bench.report_sweeps import (
+from tunnelbench.bench.report.sources import ScenarioSource
+from tunnelbench.bench.report.sweeps import (
     PICKS_PER_QUERY,
     sweep_groups,
     sweep_markdown,
     sweep_picks,
     thresholds_markdown,
 )
-from tunnelbench.bench.scenario import SweepSpec
-from tunnelbench.bench.tables import (
+from tunnelbench.bench.report.tables import (
     SUCCESS_NOTE,
     base_name,
     grouped_metrics_markdown,
@@ -57,6 +56,7 @@ from tunnelbench.bench.tables import (
     scenario_order,
     write_csv,
 )
+from tunnelbench.bench.scenario import SweepSpec
 from tunnelbench.planners.status import STATUSES
 
 PREDICTOR_POSES = 2000
@@ -263,7 +263,7 @@ def outcomes_section(frame: pd.DataFrame) -> list[str]:
 # ----- one scenario -----------------------------------------------------------------
 def scenario_table_section(ctx: ReportContext, name: str) -> list[str]:
     """The scenario's heading, its file check, its metrics table and its box figure."""
-    from tunnelbench.bench import figures
+    from tunnelbench.bench.report import figures
 
     src = ctx.sources.get(name)
     lines = [f"## Scenario {name}", ""]
@@ -299,7 +299,7 @@ def goal_section(frame: pd.DataFrame, goal_tol: Mapping[str, float | None]) -> l
 def draw_paths(ctx: ReportContext, name: str, query: Any, sweep: Mapping[str, Any]) -> Path | None:
     """The path figure of one scenario x query (None when the scene is unavailable),
     deferred: draw_deferred() draws it."""
-    from tunnelbench.bench import figures
+    from tunnelbench.bench.report import figures
 
     src = ctx.sources.get(base_name(name, sweep))
     scene = src.scene(sweep) if src is not None else None
@@ -395,7 +395,7 @@ def all_claims_section(ratios: Sequence[RoleRatios], summary: pd.DataFrame) -> l
 # ----- sweeps -------------------------------------------------------------------------
 def sweep_section(ctx: ReportContext, base: str, key: str, names: Sequence[str]) -> list[str]:
     """### one sweep: its table, its sweep figure and links to chosen path figures."""
-    from tunnelbench.bench import figures
+    from tunnelbench.bench.report import figures
 
     sub_runs = ctx.frame[ctx.frame["scenario"].isin(names)]
     harder = sweep_direction(ctx.sources.get(base))

@@ -2,7 +2,7 @@
 and the instances each variant solves alone.
 
 Which scenarios are generated: those whose scenario file (found again by
-report_sources) has a metadata.source written by `tunnelbench generate`
+report.sources) has a metadata.source written by `tunnelbench generate`
 (bench.generate.parse_source: "tunnelbench generate drift, version 1, seed 7,
 params ..., instance 3"); a scenario whose file is not found counts when its
 name has the generator's form, gen-{kind}-s{seed}[-{digest}]-{instance}.
@@ -37,7 +37,7 @@ from typing import Any
 import pandas as pd
 
 from tunnelbench.bench.generate import parse_source
-from tunnelbench.bench.tables import fmt, grouped, md_table, motion_classes, valid_runs
+from tunnelbench.bench.report.tables import fmt, grouped, md_table, motion_classes, valid_runs
 
 # The 0.975 quantile of the standard normal distribution: a 95 % two-sided interval.
 Z95 = 1.959963984540054
@@ -251,8 +251,8 @@ def instances_section(ctx: Any) -> list[str]:
     """## Generated instances: per generator run, success with its Wilson interval,
     solved alone and mean rank per variant; instances.csv; a few path figures.
     [] when the run holds no generated instance."""
-    from tunnelbench.bench.report_sections import draw_paths
-    from tunnelbench.bench.tables import write_csv
+    from tunnelbench.bench.report.sections import draw_paths
+    from tunnelbench.bench.report.tables import write_csv
 
     groups = generator_runs(ctx.frame, ctx.sources)
     if not groups:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from tunnelbench.bench.tables import collision_free_only, md_table
+from tunnelbench.bench.report.tables import collision_free_only, md_table
 
 RUNGS: tuple[tuple[str, tuple[str, ...], str], ...] = (
     ("L0", ("astar-conventional",), "the paper's before: weighted A* on Fig. 8 (left)"),

@@ -38,7 +38,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
-from tunnelbench.bench.tables import class_rank
+from tunnelbench.bench.report.tables import class_rank
 from tunnelbench.planners.base import HOLONOMIC
 from tunnelbench.planners.status import Status
 

@@ -15,8 +15,7 @@ from typing import Any
 
 import pandas as pd
 
-from tunnelbench.bench.scenario import HARDER
-from tunnelbench.bench.tables import (
+from tunnelbench.bench.report.tables import (
     base_name,
     collision_free_only,
     fmt,
@@ -28,6 +27,7 @@ from tunnelbench.bench.tables import (
     share,
     valid_runs,
 )
+from tunnelbench.bench.scenario import HARDER
 from tunnelbench.planners.status import STATUSES, Status
 
 

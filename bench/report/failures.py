@@ -16,7 +16,7 @@ from typing import Any
 
 import pandas as pd
 
-from tunnelbench.bench.tables import (
+from tunnelbench.bench.report.tables import (
     FLAG_COLUMNS,
     FLAG_TEXT,
     class_rank,

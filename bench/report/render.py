@@ -1,4 +1,4 @@
-"""Reports: tables, the paper comparison, figures and OMPL logs, from runs.jsonl only.
+"""Rendering a run directory: tables, paper comparison, figures, OMPL logs, from runs.jsonl.
 
 `tunnelbench report DIR` calls render_report(DIR): it reads DIR/runs.jsonl
 and writes runs.csv, summary.csv, failures.csv, report.md, figures/ and ompl/
@@ -12,13 +12,14 @@ Every statistic is computed here. Failures are counted, never dropped: the
 success rate is valid solved runs over all runs, and a variant without a
 valid run keeps its row with "-" for the medians.
 
-The parts live in flat modules: tables (runs.csv, summary.csv, their
-Markdown, the grouping by motion class), report_sources (scenario files found
-again), report_paper (the paper comparison and its claims), report_failures
-(failures.csv, counts by reason, goals never reached), report_sweeps (sweep
-tables and thresholds), report_instances (generated instances: success with
-Wilson intervals, ranks, solved alone), report_sections (one function per
-section of report.md). This module puts the sections in order.
+The parts are the modules of this package: tables (runs.csv, summary.csv,
+their Markdown, the grouping by motion class), sources (scenario files found
+again), paper (the paper comparison and its claims), ladder (what each of the
+paper's contributions buys), failures (failures.csv, counts by reason, goals
+never reached), sweeps (sweep tables and thresholds), instances (generated
+instances: success with Wilson intervals, ranks, solved alone), figures,
+ompl_log (OMPL benchmark logs) and sections (one function per section of
+report.md). This module puts the sections in order.
 
 Generated instances (scenario files written by `tunnelbench generate`) get
 no scenario section and no predictor study each: the "Generated instances"
@@ -35,11 +36,11 @@ import pandas as pd
 
 from tunnelbench.bench.errors import UserError
 from tunnelbench.bench.records import RUNS_FILE, read_runs
-from tunnelbench.bench.report_failures import failures_table, reason_counts_markdown
-from tunnelbench.bench.report_instances import generated_scenarios, instances_section
-from tunnelbench.bench.report_ladder import ladder_section
-from tunnelbench.bench.report_paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
-from tunnelbench.bench.report_sections import (
+from tunnelbench.bench.report.failures import failures_table, reason_counts_markdown
+from tunnelbench.bench.report.instances import generated_scenarios, instances_section
+from tunnelbench.bench.report.ladder import ladder_section
+from tunnelbench.bench.report.paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
+from tunnelbench.bench.report.sections import (
     PREDICTOR_POSES,
     ReportContext,
     all_claims_section,
@@ -60,8 +61,8 @@ from tunnelbench.bench.report_sections import (
     scenario_section,
     sweeps_section,
 )
-from tunnelbench.bench.report_sources import ScenarioSource, find_scenarios
-from tunnelbench.bench.tables import (
+from tunnelbench.bench.report.sources import ScenarioSource, find_scenarios
+from tunnelbench.bench.report.tables import (
     RUN_COLUMNS,
     SUCCESS_NOTE,
     base_name,
@@ -110,7 +111,7 @@ def render_report(
     Returns the files written, keyed by their path relative to out_dir.
     Raises UserError when DIR holds no runs.jsonl or no run record.
     """
-    from tunnelbench.bench import figures
+    from tunnelbench.bench.report import figures
 
     t0 = time.perf_counter()
     out_dir = Path(out_dir)

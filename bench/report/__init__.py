@@ -1,0 +1,31 @@
+"""tunnelbench.bench.report: publishing. Everything here is a function of run records.
+
+`tunnelbench report DIR` and the end of `tunnelbench run` call render_report(DIR);
+the pytest-benchmark session calls render_benchmark_report. Nothing in this package
+plans, and nothing in the running half (scenario, runner, worker, execute, records,
+generate) imports it, except the runner's one call that renders a run's report.
+"""
+
+from tunnelbench.bench.report.render import (
+    BELOW_BOUND,
+    PREDICTOR_POSES,
+    ROLES,
+    find_scenarios,
+    render_benchmark_report,
+    render_report,
+    run_frame,
+    runs_table,
+    summary_table,
+)
+
+__all__ = [
+    "BELOW_BOUND",
+    "PREDICTOR_POSES",
+    "ROLES",
+    "find_scenarios",
+    "render_benchmark_report",
+    "render_report",
+    "run_frame",
+    "runs_table",
+    "summary_table",
+]
