@@ -11,8 +11,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import shapely
 from shapely.geometry import shape
+
+from tunnelbench.bench.limits import MAX_COORD_M
 
 
 class OutlineError(ValueError):
@@ -45,6 +48,13 @@ def read_outline(path: Path) -> shapely.Geometry:
 def _checked(geom: shapely.Geometry, name: str) -> shapely.Geometry:
     if not isinstance(geom, shapely.Polygon | shapely.MultiPolygon) or geom.is_empty:
         raise OutlineError(f"{name}: holds a {geom.geom_type}, not a polygon")
+    coords = shapely.get_coordinates(geom)
+    bad = np.flatnonzero(~(np.abs(coords) <= MAX_COORD_M).all(axis=1))  # NaN is bad too
+    if len(bad):
+        k = int(bad[0])
+        axis = "x" if not abs(coords[k, 0]) <= MAX_COORD_M else "y"
+        value = coords[k, 0 if axis == "x" else 1]
+        raise OutlineError(f"{name}: vertex {k}: |{axis}| must be <= 1e6 m (got {value:g})")
     if not geom.is_valid:
         reason = shapely.is_valid_reason(geom)
         raise OutlineError(f"{name}: the outline is not a simple polygon ({reason})")

@@ -20,16 +20,29 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
+import shapely
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from tunnelbench.bench.errors import UserError, suggest
+from tunnelbench.bench.limits import (
+    MAX_ANGLE_DEG,
+    MAX_CHAMFER_WORK,
+    MAX_COORD_M,
+    MAX_LENGTH_M,
+    MAX_MEDIAL_SAMPLES,
+    MAX_WALL_PIECES,
+    MAX_WIDTH_M,
+    MIN_STEP_M,
+)
 from tunnelbench.bench.outline import OutlineError, read_outline
 from tunnelbench.geometry import (
     PRESETS,
@@ -50,12 +63,65 @@ from tunnelbench.geometry.field import validate_field
 from tunnelbench.geometry.footprint import DIMENSIONS
 from tunnelbench.geometry.scene import TunnelSpec as TunnelSpec_
 from tunnelbench.geometry.shapes import Obstacle, polygon_problems
+from tunnelbench.geometry.tunnel import CORRIDOR_MARGIN, MAX_WALL_SEGMENT
 
 SCHEMA_VERSION = 2  # version 1 files (straight corridors, circles) still load
+
+
+def _at_most(limit: float, text: str) -> Any:
+    def check(value: float) -> float:
+        if not value <= limit:
+            raise ValueError(f"must be <= {text} (got {value:g})")
+        return value
+
+    return AfterValidator(check)
+
+
+def _resolution(zero_ok: bool) -> Any:
+    def check(value: float) -> float:
+        if 0 < value < MIN_STEP_M:
+            raise ValueError(f"must be {'0 or ' if zero_ok else ''}>= 1e-4 m (got {value:g})")
+        return value
+
+    return AfterValidator(check)
+
+
+def _angle(value: float) -> float:
+    if not abs(value) <= MAX_ANGLE_DEG:
+        raise ValueError(f"must be within +-360 deg (got {value:g})")
+    return value
+
+
+def _coordinate(value: float, info: ValidationInfo) -> float:
+    if not abs(value) <= MAX_COORD_M:
+        raise ValueError(f"|{info.field_name}| must be <= 1e6 m (got {value:g})")
+    return value
+
+
+def _point(value: list[float]) -> list[float]:
+    for axis, v in zip("xy", value, strict=False):
+        if not abs(v) <= MAX_COORD_M:
+            raise ValueError(f"|{axis}| must be <= 1e6 m (got {v:g})")
+    return value
+
+
+def _pose(value: list[float]) -> list[float]:
+    _point(value[:2])
+    if not abs(value[2]) <= MAX_ANGLE_DEG:
+        raise ValueError(f"theta must be within +-360 deg (got {value[2]:g})")
+    return value
+
 
 PositiveFloat = Annotated[float, Field(gt=0)]
 NonNegFloat = Annotated[float, Field(ge=0)]
 Fraction = Annotated[float, Field(gt=0)]
+Length = Annotated[float, Field(gt=0), _at_most(MAX_LENGTH_M, "1e6 m")]
+NonNegLength = Annotated[float, Field(ge=0), _at_most(MAX_LENGTH_M, "1e6 m")]
+Width = Annotated[float, Field(gt=0), _at_most(MAX_WIDTH_M, "100 m")]
+Resolution = Annotated[float, Field(gt=0), _resolution(False), _at_most(MAX_LENGTH_M, "1e6 m")]
+NonNegResolution = Annotated[float, Field(ge=0), _resolution(True), _at_most(MAX_LENGTH_M, "1e6 m")]
+Coordinate = Annotated[float, AfterValidator(_coordinate)]
+Angle = Annotated[float, AfterValidator(_angle)]
 
 
 class _Strict(BaseModel):
@@ -68,7 +134,7 @@ class MetadataSpec(_Strict):
     source: str = ""
 
 
-Point = Annotated[list[float], Field(min_length=2, max_length=2)]
+Point = Annotated[list[float], Field(min_length=2, max_length=2), AfterValidator(_point)]
 
 
 class DriftSpec(_Strict):
@@ -76,8 +142,8 @@ class DriftSpec(_Strict):
 
     name: Annotated[str, Field(min_length=1)]
     centreline: Annotated[list[Point], Field(min_length=2)]
-    width: PositiveFloat
-    bend_radius: NonNegFloat = 0.0
+    width: Width
+    bend_radius: NonNegLength = 0.0
 
     @model_validator(mode="after")
     def _radius_fits_the_width(self) -> DriftSpec:
@@ -101,22 +167,22 @@ class ChamferSpec(_Strict):
     `legs` metres along the two walls that meet there (0: no cut)."""
 
     corner: Point
-    legs: NonNegFloat
+    legs: NonNegLength
 
 
 class TunnelSpec(_Strict):
     """One of: a straight corridor (width, length, range: schema 1 and 2), a
     network of drifts, or an outline file with optional axes (schema 2)."""
 
-    width: PositiveFloat | None = None
-    length: PositiveFloat | None = None
+    width: Width | None = None
+    length: Length | None = None
     range: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
     drifts: Annotated[list[DriftSpec], Field(min_length=1)] | None = None
     outline: Annotated[str, Field(min_length=1)] | None = None
     axes: list[AxisSpec] = []
     chamfers: list[ChamferSpec] = []
-    junction_margin: NonNegFloat = 0.0
-    arc_tolerance: PositiveFloat = 0.01
+    junction_margin: NonNegLength = 0.0
+    arc_tolerance: Resolution = 0.01
 
     @property
     def form(self) -> str:
@@ -171,18 +237,18 @@ class RobotSpec(_Strict):
     tracked machine that may pivot and reverse, with 2 degrees of slip."""
 
     preset: Literal["roadheader-table2", "lab-robot-table5"] | None = None
-    W_b: PositiveFloat | None = None
-    L_c: NonNegFloat | None = None
-    L_a: PositiveFloat | None = None
-    L_b1: PositiveFloat | None = None
-    L_b2: PositiveFloat | None = None
-    W_bc: PositiveFloat | None = None
+    W_b: Width | None = None
+    L_c: NonNegLength | None = None
+    L_a: Length | None = None
+    L_b1: Length | None = None
+    L_b2: Length | None = None
+    W_bc: Width | None = None
     theta_max_deg: Annotated[float, Field(gt=0, lt=90)] | None = None
     motion: Literal["tracked", "holonomic"] | None = None
     max_slip_deg: Annotated[float, Field(ge=0, lt=90)] | None = None
     pivot: bool | None = None
     reverse: bool | None = None
-    min_turn_radius: PositiveFloat | None = None
+    min_turn_radius: Length | None = None
 
     @model_validator(mode="after")
     def _preset_or_explicit(self) -> RobotSpec:
@@ -217,9 +283,9 @@ def motion_model(params: dict[str, Any]) -> MotionModel:
 class CircleSpec(_Strict):
     kind: Literal["circle"]
     name: str = ""
-    x: float
-    y: float
-    r: PositiveFloat
+    x: Coordinate
+    y: Coordinate
+    r: Length
 
 
 class BoxSpec(_Strict):
@@ -228,11 +294,11 @@ class BoxSpec(_Strict):
 
     kind: Literal["box"]
     name: str = ""
-    x: float
-    y: float
-    length: PositiveFloat
-    width: PositiveFloat
-    angle_deg: float = 0.0
+    x: Coordinate
+    y: Coordinate
+    length: Length
+    width: Width
+    angle_deg: Angle = 0.0
 
 
 class PolygonSpec(_Strict):
@@ -260,27 +326,27 @@ class FieldSpec(_Strict):
     eta_road1: PositiveFloat
     eta_road2: PositiveFloat
     psi: float
-    t: PositiveFloat
+    t: Length
     rate: PositiveFloat
     left_piece: Literal["symmetric", "as-printed"]
     beyond_wall: Literal["extend", "clamp"]
     U_f: PositiveFloat
     U_in: PositiveFloat
     s: NonNegFloat
-    R_de: PositiveFloat
+    R_de: Length
     T: Fraction
     P_T: NonNegFloat
     predictor: Literal["exact", "paper"]
-    paper_spacing: PositiveFloat
-    paper_grid: NonNegFloat
+    paper_spacing: Resolution
+    paper_grid: NonNegResolution
 
 
 class MetricsSpec(_Strict):
-    step: PositiveFloat
-    validate_step: PositiveFloat
-    goal_tol: PositiveFloat
+    step: Resolution
+    validate_step: Resolution
+    goal_tol: Length
     goal_heading_tol_deg: PositiveFloat = 1.0
-    curvature_chord_m: NonNegFloat = 0.0
+    curvature_chord_m: NonNegLength = 0.0
 
 
 class PaperValues(_Strict):
@@ -297,7 +363,7 @@ class PaperSpec(_Strict):
     note: str = ""
 
 
-Pose = Annotated[list[float], Field(min_length=3, max_length=3)]
+Pose = Annotated[list[float], Field(min_length=3, max_length=3), AfterValidator(_pose)]
 
 
 class QuerySpec(_Strict):
@@ -548,8 +614,98 @@ def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
         raise ScenarioError([f"{label}: TOML syntax error: {exc}"]) from None
 
 
-def build_tunnel(spec: TunnelSpec, base: Path | None) -> TunnelSpec_:
-    """The scene's tunnel spec; outline files are read relative to base."""
+class ExtentError(ValueError):
+    """A tunnel too large to build quickly: (key, message) per problem."""
+
+    def __init__(self, problems: list[tuple[str, str]]) -> None:
+        super().__init__("; ".join(f"{k}: {m}" for k, m in problems))
+        self.problems = problems
+
+
+def _arc_points(radius: float, tolerance: float) -> int:
+    """The most points a fillet of this radius puts on one corner (geometry.tunnel.fillet)."""
+    if tolerance < radius:
+        step = 2 * math.acos(max(-1.0, 1 - tolerance / radius))
+    else:
+        step = math.pi / 8
+    return math.ceil(math.pi / step) + 1 if step > 0 else MAX_WALL_PIECES + 1
+
+
+def extent_problems(
+    spec: TunnelSpec, footprint: Footprint, polygon: shapely.Geometry | None = None
+) -> list[tuple[str, str]]:
+    """Why this tunnel is too large to build within seconds, before anything is built.
+
+    Bounds the work that grows with the tunnel's extent: the wall pieces of exact
+    collision (MAX_WALL_PIECES) and the boundary samples of an outline's medial
+    axis (MAX_MEDIAL_SAMPLES). polygon: the outline's, already read.
+    """
+    piece_m = min(MAX_WALL_SEGMENT, 2 * footprint.reach)
+    vertices = 0
+    if spec.form == "corridor":
+        key, wall_m = "tunnel.length", 4 * (spec.length + 2 * CORRIDOR_MARGIN)
+    elif spec.form == "drifts":
+        key, wall_m = "tunnel.drifts", 0.0
+        for d in spec.drifts:
+            pts = np.asarray(d.centreline, dtype=float)
+            wall_m += 2 * float(np.hypot(*np.diff(pts, axis=0).T).sum()) + 2 * d.width
+            vertices += 2 * len(pts)
+            if d.bend_radius > 0 and len(pts) > 2:
+                arc = _arc_points(d.bend_radius, spec.arc_tolerance)
+                vertices += 2 * (len(pts) - 2) * arc
+    else:
+        key, wall_m = "tunnel.outline", float(polygon.boundary.length)
+        vertices = len(shapely.get_coordinates(polygon))
+    problems = []
+    pieces = wall_m / piece_m + vertices
+    if pieces > MAX_WALL_PIECES:
+        problems.append(
+            (
+                key,
+                f"too large to build quickly: about {wall_m:.3g} m of wall"
+                + (f" and {vertices} vertices" if vertices else "")
+                + f" make {pieces:.3g} pieces for exact collision (<= {piece_m:.3g} m each for"
+                f" this machine); at most {MAX_WALL_PIECES} (about"
+                f" {MAX_WALL_PIECES * piece_m:.3g} m of straight wall)",
+            )
+        )
+    cuts = sum(c.legs > 0 for c in spec.chamfers)
+    if cuts * pieces > MAX_CHAMFER_WORK:
+        problems.append(
+            (
+                "tunnel.chamfers",
+                f"too many for a tunnel this large: each of the {cuts} cuts walks every wall "
+                f"piece ({pieces:.3g}); {cuts} x {pieces:.3g} must be <= {MAX_CHAMFER_WORK:g}",
+            )
+        )
+    if spec.form == "outline" and not spec.axes:
+        perimeter, area = wall_m, float(polygon.area)
+        samples = 4 * perimeter**2 / area if area > 0 else math.inf
+        if samples > MAX_MEDIAL_SAMPLES:
+            problems.append(
+                (
+                    "tunnel.axes",
+                    f"needed: the medial axis of this outline takes about {samples:.3g} "
+                    f"boundary samples (4 x perimeter^2 / area); at most {MAX_MEDIAL_SAMPLES} "
+                    "without [[tunnel.axes]]",
+                )
+            )
+    return problems
+
+
+def outline_path(spec: TunnelSpec, base: Path | None) -> Path:
+    """The outline file of an outline tunnel, relative to base (the scenario's folder)."""
+    path = Path(spec.outline)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    return path
+
+
+def build_tunnel(
+    spec: TunnelSpec, base: Path | None, polygon: shapely.Geometry | None = None
+) -> TunnelSpec_:
+    """The scene's tunnel spec; outline files are read relative to base unless
+    polygon (the outline already read) is given."""
     chamfers = tuple((tuple(c.corner), float(c.legs)) for c in spec.chamfers)
     if spec.form == "corridor":
         return Tunnel(spec.width, spec.length, tuple(spec.range))
@@ -559,10 +715,9 @@ def build_tunnel(spec: TunnelSpec, base: Path | None) -> TunnelSpec_:
             for d in spec.drifts
         )
         return DriftNetwork(drifts, spec.junction_margin, spec.arc_tolerance, chamfers)
-    path = Path(spec.outline)
-    if not path.is_absolute() and base is not None:
-        path = base / path
-    polygon = read_outline(path)
+    path = outline_path(spec, base)
+    if polygon is None:
+        polygon = read_outline(path)
     axes = tuple((a.name, tuple(map(tuple, a.centreline))) for a in spec.axes)
     return Outline(polygon, axes, spec.junction_margin, chamfers, str(path))
 
@@ -578,14 +733,22 @@ def build_obstacle(o: Any) -> Obstacle:
 def build_scene(spec: ScenarioSpec, base: Path | None = None) -> Scene:
     """The scene of a validated spec; base: the scenario file's folder (for outlines).
 
-    Raises OutlineError for an unreadable outline and ValueError for geometry
-    that cannot be built (a fillet or chamfer that does not fit).
+    Raises OutlineError for an unreadable outline, ExtentError for a tunnel too
+    large to build quickly (checked before anything grows with it), and
+    ValueError for geometry that cannot be built (a fillet or chamfer that does
+    not fit).
     """
     robot = spec.robot.params()
     fp = Footprint.from_params(robot)
+    polygon = None
+    if spec.tunnel.form == "outline":
+        polygon = read_outline(outline_path(spec.tunnel, base))
+    problems = extent_problems(spec.tunnel, fp, polygon)
+    if problems:
+        raise ExtentError(problems)
     params = FieldParams(**spec.field.model_dump())
     scene = Scene(
-        tunnel=build_tunnel(spec.tunnel, base),
+        tunnel=build_tunnel(spec.tunnel, base, polygon),
         footprint=fp,
         field=params,
         obstacles=tuple(build_obstacle(o) for o in spec.obstacles),
@@ -671,6 +834,8 @@ def _build(
         scene = build_scene(spec, path.parent)
     except OutlineError as exc:
         raise ScenarioError([f"{label}: tunnel.outline: {exc}"]) from None
+    except ExtentError as exc:
+        raise ScenarioError([f"{label}: {k}: {m}" for k, m in exc.problems]) from None
     except ValueError as exc:
         raise ScenarioError([f"{label}: tunnel: {exc}"]) from None
     problems = semantic_problems(label, spec, scene, check_queries=not sweep)
