@@ -849,10 +849,27 @@ def _placeholder(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _scene(data: Mapping[str, Any]) -> Any:
-    """The scene of scenario data, built exactly as the loader builds it."""
-    from tunnelbench.bench.scenario import ScenarioSpec, build_scene
+    """The scene of scenario data, built exactly as the loader builds it.
 
-    return build_scene(ScenarioSpec.model_validate(_placeholder(data)))
+    Parameters that draw a tunnel beyond check's sane ranges (docs/scenario-format.md)
+    are a user error, named with the first key that breaks them."""
+    from pydantic import ValidationError
+
+    from tunnelbench.bench.scenario import ExtentError, ScenarioSpec, _format_errors, build_scene
+
+    name = data["metadata"]["name"]
+    try:
+        spec = ScenarioSpec.model_validate(_placeholder(data))
+    except ValidationError as exc:
+        first = _format_errors(name, exc)[0]
+        raise UserError(f"generate: --set draws a file that check rejects ({first})") from None
+    try:
+        return build_scene(spec)
+    except ExtentError as exc:
+        key, message = exc.problems[0]
+        raise UserError(
+            f"generate: --set draws a file that check rejects ({name}: {key}: {message})"
+        ) from None
 
 
 def draw_instance(kind: str, params: Mapping[str, float], seed: int, k: int) -> Instance:

@@ -203,3 +203,13 @@ def test_the_largest_tunnel_allowed_is_checked_within_seconds(tmp_path):
     res = check_subprocess(path)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "largest.toml: ok (2 queries)"
+
+
+def test_generate_refuses_parameters_beyond_the_ranges(tmp_path, capsys):
+    code = main(
+        ["generate", "drift", "--count", "1", "--seed", "1", "--out", str(tmp_path)]
+        + ["--set", "straight_min=1e9", "--set", "straight_max=1e9"]
+    )
+    _, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "check rejects" in err and "|y| must be <= 1e6 m" in err
