@@ -206,10 +206,8 @@ def test_the_largest_tunnel_allowed_is_checked_within_seconds(tmp_path):
 
 
 def test_generate_refuses_parameters_beyond_the_ranges(tmp_path, capsys):
-    code = main(
-        ["generate", "drift", "--count", "1", "--seed", "1", "--out", str(tmp_path)]
-        + ["--set", "straight_min=1e9", "--set", "straight_max=1e9"]
-    )
+    sets = ["--set", "straight_min=1e9", "--set", "straight_max=1e9"]
+    code = main(["generate", "drift", "--count", "1", "--seed", "1", "--out", str(tmp_path), *sets])
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "check rejects" in err and "|y| must be <= 1e6 m" in err
