@@ -265,7 +265,8 @@ def _replay(args: argparse.Namespace) -> int:
         raise UserError("--replay needs --index K (the K-th run record, from 0)")
     runner.import_plugins(args.plugin)
     record = runner.read_run_record(Path(args.replay), args.index)
-    result = runner.replay(record, plugins=args.plugin)
+    given = [Path(f) for f in args.scenarios]  # where else to look for the recorded file
+    result = runner.replay(record, plugins=args.plugin, scenario_files=given)
     old, new = record.get("path"), result["path"]
     if old is None or new is None:
         same = old is None and new is None
@@ -344,7 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
     ls.set_defaults(func=cmd_list)
 
     r = sub.add_parser("run", help="run the benchmark matrix and record every run")
-    r.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="default: all bundled")
+    r.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO",
+        help="default: all bundled; with --replay: where to look for the recorded file",
+    )
     r.add_argument("--planners", metavar="A,B,...", help="default: all registered")
     r.add_argument("--repeats", type=int, help="default: the scenario's run.repeats, else 10")
     r.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")

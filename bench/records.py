@@ -5,6 +5,9 @@ Two record types share the file:
 - ``{"type": "header", ...}`` once per `tunnelbench run` invocation: format
   version, time, argv, machine info, git commit, master seed, and the sha256
   of every scenario file.
+
+Files are named portably (portable_path, portable_argv): relative to the working
+directory, or by name when outside it, never by this machine's absolute path.
 - ``{"type": "run", ...}`` once per finished run (see RUN_KEYS): identity
   (scenario, query, planner, variant, repeat), its seed and parameters, the
   status, validity, times, planner stats, every metric of the core, and the
@@ -69,6 +72,37 @@ OUTCOME_FIELDS = (
     "path",
 )
 RUN_KEYS = ("type", *TASK_FIELDS, *OUTCOME_FIELDS, "worker", "finished")
+
+
+def portable_path(path: str | Path, cwd: str | Path | None = None) -> str:
+    """A file as records and reports name it: relative to the working directory
+    (cwd) when it lies inside, else by its name alone (its sha256, recorded beside
+    it, says which file it was). Never this machine's absolute path."""
+    p = Path(path)
+    if not p.is_absolute():
+        return p.as_posix()
+    base = Path(cwd if cwd is not None else os.getcwd()).resolve()
+    try:
+        return p.resolve().relative_to(base).as_posix()
+    except ValueError:
+        return p.name
+
+
+def portable_argv(argv: list[str], cwd: str | Path | None = None) -> list[str]:
+    """A command line without this machine's absolute paths: the program as
+    `tunnelbench`, every absolute path (also in --key=PATH) as portable_path."""
+    out = []
+    for i, arg in enumerate(map(str, argv)):
+        key, eq, value = arg.partition("=")
+        if i == 0:
+            out.append("tunnelbench")
+        elif eq and key.startswith("--") and os.path.isabs(value):
+            out.append(f"{key}={portable_path(value, cwd)}")
+        elif os.path.isabs(arg):
+            out.append(portable_path(arg, cwd))
+        else:
+            out.append(arg)
+    return out
 
 
 def run_key(record: dict[str, Any]) -> tuple:

@@ -4,7 +4,10 @@ The matrix is scenarios (sweeps expanded) x queries x planner variants x
 repeats. Every run is a Task: a plain dict that names the scenario by file and
 name and carries the planner, its parameters, its budget and its seed, so that
 a worker on this machine or on a Dask cluster can execute it, and so that one
-recorded run can be replayed alone.
+recorded run can be replayed alone. A task holds the file twice: scenario_path,
+where workers load it, and scenario_file, how the record names it
+(records.portable_path: relative to the working directory, or by name); the
+record keeps only records.TASK_FIELDS, so no absolute path reaches it.
 
 Seeds. One master seed feeds numpy's SeedSequence; a run's seed is drawn from
 SeedSequence(master, spawn_key=words of its key), the key being (scenario,
@@ -238,7 +241,8 @@ def build_matrix(
                     {
                         "key": list(key),
                         "scenario": sc.name,
-                        "scenario_file": str(sc.path),
+                        "scenario_file": records.portable_path(sc.path),
+                        "scenario_path": str(sc.path),  # where workers load it; not recorded
                         "scenario_sha256": sc.sha256,
                         "sweep": dict(sc.sweep),
                         "query": q.name,
@@ -271,7 +275,8 @@ def _warmup_task(tasks: list[Task], cells: list, known: list[str]) -> Task | Non
             return {
                 "key": ["warm-up"],
                 "scenario": sc.name,
-                "scenario_file": str(sc.path),
+                "scenario_file": records.portable_path(sc.path),
+                "scenario_path": str(sc.path),
                 "scenario_sha256": sc.sha256,
                 "query": q.name,
                 "planner": name,
@@ -720,13 +725,13 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
         "type": "header",
         "format": records.FORMAT,
         "time": records.now(),
-        "argv": list(opts.argv),
+        "argv": records.portable_argv(list(opts.argv)),
         "machine": records.machine_info(),
         "git": records.git_info(),
         "master_seed": opts.seed,
-        "scenario_sha256": dict(matrix.sha256),
+        "scenario_sha256": {records.portable_path(f): s for f, s in matrix.sha256.items()},
         "options": {
-            "scenarios": [str(p) for p in matrix.scenario_files],
+            "scenarios": [records.portable_path(p) for p in matrix.scenario_files],
             "planners": opts.planners,
             "repeats": opts.repeats,
             "jobs": opts.jobs,
@@ -817,8 +822,9 @@ def run(opts: RunOptions) -> RunSummary:
 
 
 # ----- replay -----------------------------------------------------------------
-def task_from_record(record: dict[str, Any]) -> Task:
-    """The task that produced a run record."""
+def task_from_record(record: dict[str, Any], scenario_files: Sequence[Path] = ()) -> Task:
+    """The task that produced a run record; its scenario file is looked for with
+    locate_scenario_file (scenario_files: where else to look)."""
     from tunnelbench.planners.base import PlannerError, planner_class
 
     if record.get("type") != "run":
@@ -833,17 +839,54 @@ def task_from_record(record: dict[str, Any]) -> Task:
     task = {k: record[k] for k in records.TASK_FIELDS}
     task["key"] = list(records.run_key(record))
     task["fresh"] = fresh
+    task["scenario_path"] = locate_scenario_file(
+        str(record["scenario_file"]), record.get("scenario_sha256"), scenario_files
+    )
     return task
 
 
-def replay(record: dict[str, Any], plugins: Sequence[str] = ()) -> Outcome:
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def locate_scenario_file(
+    recorded: str, sha256: str | None = None, scenario_files: Sequence[Path] = ()
+) -> str:
+    """The file a record names (records.portable_path: relative to the working
+    directory of the run, or by name). Candidates: the recorded path here, the
+    files given, the bundled scenarios of that name; the first with the recorded
+    sha256 wins, else the first that exists (the worker then reports the change)."""
+    from tunnelbench.bench.scenario import bundled_scenarios
+
+    name = Path(recorded).name
+    given = [Path(f) for f in scenario_files]
+    candidates = [Path(recorded), *given, *[b for b in bundled_scenarios() if b.name == name]]
+    found = [c.resolve() for c in dict.fromkeys(candidates) if c.is_file()]
+    for path in found:
+        if sha256 is None or _sha256(path) == sha256:
+            return str(path)
+    if found:
+        return str(found[0])
+    raise UserError(
+        f"{recorded}: no such scenario file here; replay from the run's working "
+        "directory, or name the file: tunnelbench run FILE --replay DIR/runs.jsonl --index K"
+    )
+
+
+def replay(
+    record: dict[str, Any], plugins: Sequence[str] = (), scenario_files: Sequence[Path] = ()
+) -> Outcome:
     """Run one recorded run again, alone, in a fresh worker process.
 
-    The scenario file must be the one recorded (same sha256); the seed,
-    parameters and budget are the record's. Returns run_once's result.
+    The scenario file must be the one recorded (same sha256; see
+    locate_scenario_file); the seed, parameters and budget are the record's.
+    Returns run_once's result.
     """
     import_plugins(plugins)
-    task = task_from_record(record)
+    task = task_from_record(record, scenario_files)
     import tempfile
 
     init = {"plugins": list(plugins), "scenarios": [], "warmup": None}

@@ -171,7 +171,8 @@ def execute_here(scenarios: Scenarios, task: dict[str, Any]) -> dict[str, Any]:
 
     reset_peak_memory()
     try:
-        sc = scenarios.get(task["scenario_file"], task["scenario"], task.get("scenario_sha256"))
+        file = task.get("scenario_path") or task["scenario_file"]
+        sc = scenarios.get(file, task["scenario"], task.get("scenario_sha256"))
         query = sc.query(task["query"])
         result = run_once(
             sc, query, task["planner"], task["params"], task["budget_s"], task["seed"]

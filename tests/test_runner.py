@@ -145,7 +145,9 @@ def test_run_records_header_resume_and_refusal(tmp_path, capsys):
     h = headers[0]
     assert h["master_seed"] == 3 and h["machine"]["cores"] == os.cpu_count()
     assert "commit" in h["git"] and h["format"] == records.FORMAT
-    assert h["scenario_sha256"] == {str(path.resolve()): load_scenario(path).sha256}
+    # named portably: tmp_path lies outside the working directory, so by name
+    assert h["scenario_sha256"] == {records.portable_path(path): load_scenario(path).sha256}
+    assert h["scenario_sha256"] == {path.name: load_scenario(path).sha256}
     for rec in runs:
         assert list(rec) == list(records.RUN_KEYS)
         assert rec["status"] == "solved" and rec["valid"] is True
@@ -361,16 +363,22 @@ def test_replay_gives_the_same_path(tmp_path, capsys):
     # every seeded run took its own seed, and different seeds gave different paths
     assert all(r["stats"]["seeded"] is True for r in runs if r["planner"] == "ompl-rrtconnect")
     assert raw[0]["seed"] != raw[1]["seed"] and raw[0]["path"] != raw[1]["path"]
+    # the records name the file by name only (it lies outside the working directory),
+    # and the bundled file of that name differs: replay needs to be told where it is
+    assert {r["scenario_file"] for r in runs} == {path.name}
+    with pytest.raises(runner.UserError, match="changed since"):
+        runner.replay(raw[0])
     for rec in [*raw, wa[0]]:
-        again = runner.replay(rec)
+        again = runner.replay(rec, scenario_files=[path])
         assert again["status"] == rec["status"]
         assert again["path"] == rec["path"]  # exactly, float for float
         assert again["metrics"]["length_m"] == rec["metrics"]["length_m"]
     # the CLI form
     index = runs.index(raw[1])
-    assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", str(index)]) == 0
+    replay_argv = ["run", str(path), "--replay", str(out / "runs.jsonl")]
+    assert main([*replay_argv, "--index", str(index)]) == 0
     assert "same path: yes" in capsys.readouterr().out
-    assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", "99"]) == 2
+    assert main([*replay_argv, "--index", "99"]) == 2
 
 
 def test_dask_executor_without_dask_is_one_line(tmp_path, monkeypatch, capsys):

@@ -19,7 +19,7 @@ from typing import Any
 
 import pandas as pd
 
-from tunnelbench.bench.records import RUNS_FILE
+from tunnelbench.bench.records import RUNS_FILE, portable_argv, portable_path
 from tunnelbench.bench.report import ompl_log
 from tunnelbench.bench.report.failures import (
     failures_table,
@@ -208,7 +208,7 @@ def provenance_markdown(headers: Sequence[Mapping[str, Any]]) -> str:
         lines.append(f"**Invocation {i}** ({h.get('time', 'time unknown')})")
         lines.append("")
         rows = [
-            ["command", " ".join(map(str, h.get("argv") or [])) or "-"],
+            ["command", " ".join(portable_argv(h.get("argv") or [])) or "-"],
             ["commit", f"{commit}{' (dirty working tree)' if dirty else ''}"],
             ["master seed", h.get("master_seed", "unknown")],
             ["record format", h.get("format", "unknown")],
@@ -227,7 +227,7 @@ def scenarios_markdown(sources: Mapping[str, ScenarioSource]) -> str:
         rows.append(
             [
                 name,
-                ", ".join(src.recorded_files) or "-",
+                ", ".join(dict.fromkeys(map(portable_path, src.recorded_files))) or "-",
                 ", ".join(src.recorded_sha256) or "-",
                 src.current_sha256 or "-",
                 src.status,
@@ -541,7 +541,8 @@ def ompl_setup(scen: str, query: str, src: ScenarioSource | None, sweep: Mapping
     if sweep:
         lines.append("sweep: " + ", ".join(f"{k} = {v}" for k, v in sweep.items()))
     if src is not None:
-        lines.append(f"scenario file: {src.file or '-'} ({src.status})")
+        where = portable_path(src.file) if src.file else "-"
+        lines.append(f"scenario file: {where} ({src.status})")
         lines.append(f"recorded sha256: {', '.join(src.recorded_sha256) or '-'}")
         if src.scenario is not None:
             q = next((q for q in src.scenario.queries if q.name == query), None)

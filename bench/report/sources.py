@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tunnelbench.bench.records import portable_path
 from tunnelbench.bench.report.tables import base_name, sweep_of
 
 
@@ -39,7 +40,7 @@ class ScenarioSource:
         if len(self.recorded_sha256) > 1:
             return (
                 f"runs were recorded against {len(self.recorded_sha256)} versions of the file; "
-                f"{self.file} ({str(self.current_sha256)[:12]}) is used"
+                f"{portable_path(self.file)} ({str(self.current_sha256)[:12]}) is used"
             )
         if not self.recorded_sha256:
             return "no sha256 recorded"
@@ -54,7 +55,7 @@ class ScenarioSource:
             edited = ", ".join(dict.fromkeys(self.changed))
             return (
                 f"CHANGED since the runs (recorded {recorded}): {edited} "
-                f"differs now; {self.file}, which has the recorded sha256, is used"
+                f"differs now; {portable_path(self.file)}, which has the recorded sha256, is used"
             )
         return "matches the runs"
 
@@ -170,12 +171,12 @@ def _match(src: ScenarioSource, candidates: Sequence[Path], load: _Loader) -> No
         if isinstance(sc, Exception):
             problems.append(f"{c.name}: {str(sc).splitlines()[0] if str(sc) else sc}")
             if c.resolve() in recorded:
-                src.changed.append(f"{c} (no longer loads)")
+                src.changed.append(f"{portable_path(c)} (no longer loads)")
             continue
         if sc.base_name == src.name:
             matches.append(sc)
             if c.resolve() in recorded and sc.sha256 not in src.recorded_sha256:
-                src.changed.append(str(c))
+                src.changed.append(portable_path(c))
     if not matches:
         src.problem = "; ".join(problems) or "no file with this scenario name"
         return
