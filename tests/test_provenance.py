@@ -98,3 +98,18 @@ def test_records_and_report_carry_no_absolute_paths(tmp_path, monkeypatch):
         ):
             text = f.read_text(errors="replace")
             assert not [r for r in roots if r in text], f
+
+
+def test_committed_reports_carry_no_absolute_paths():
+    import re
+
+    from helpers import ROOT
+
+    absolute = re.compile(r"(?<![\w.])/(work|root|tmp|home|Users)/")
+    offenders = []
+    for f in sorted((ROOT / "reports").rglob("*")):
+        if f.is_file() and f.suffix in (".md", ".csv", ".log", ".json", ".txt"):
+            for n, line in enumerate(f.read_text(errors="replace").splitlines(), 1):
+                if absolute.search(line):
+                    offenders.append(f"{f.relative_to(ROOT)}:{n}")
+    assert offenders == []
