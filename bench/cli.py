@@ -230,6 +230,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = runner.RunOptions(
         scenarios=list(args.scenarios),
         planners=args.planners,
+        with_variants=args.with_variants,
         repeats=args.repeats,
         jobs=args.jobs,
         seed=args.seed,
@@ -351,7 +352,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SCENARIO",
         help="default: all bundled; with --replay: where to look for the recorded file",
     )
-    r.add_argument("--planners", metavar="A,B,...", help="default: all registered")
+    r.add_argument(
+        "--planners",
+        metavar="A,B,...",
+        help="exactly these planners and variant labels (default: every planner and variant)",
+    )
+    r.add_argument(
+        "--with-variants",
+        action="store_true",
+        help="with --planners: add the scenarios' [[variants]] of the planners named",
+    )
     r.add_argument("--repeats", type=int, help="default: the scenario's run.repeats, else 10")
     r.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     r.add_argument("--seed", type=int, default=0, help="master seed (default 0)")

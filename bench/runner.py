@@ -137,19 +137,27 @@ def scenario_files(names: Sequence[str]) -> list[Path]:
 
 
 def parse_planners(text: str | None) -> list[str] | None:
-    """--planners a,b,c checked against the registry; None means the default set."""
-    from tunnelbench.planners.base import available
-
+    """--planners a,b,c as a list of names (planners or variant labels, checked by
+    build_matrix against the registry and the scenarios); None means the default set."""
     if text is None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise UserError("--planners: give at least one planner name")
-    known = available()
-    for name in names:
-        if name not in known:
-            raise UserError(f"--planners: unknown planner {name!r}{suggest(name, known)}")
     return list(dict.fromkeys(names))
+
+
+def check_planner_names(names: Sequence[str], scenarios: Sequence[Any]) -> None:
+    """Every name of --planners is a registered planner or a variant label of a scenario."""
+    from tunnelbench.planners.base import available
+
+    known = available()
+    labels = sorted({v.label for sc in scenarios for v in sc.spec.variants})
+    for name in names:
+        if name not in known and name not in labels:
+            raise UserError(
+                f"--planners: unknown planner or variant {name!r}{suggest(name, [*known, *labels])}"
+            )
 
 
 def _variant(
@@ -165,8 +173,19 @@ def _variant(
     return Variant(label, planner, params, float(budget_s) if budget_s is not None else budget)
 
 
-def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | None) -> list[Variant]:
-    """The planner variants of one scenario: selected planners, then its [[variants]]."""
+def scenario_variants(
+    sc: Any,
+    planners: list[str] | None,
+    budget_s: float | None,
+    with_variants: bool = False,
+) -> list[Variant]:
+    """The planner variants of one scenario.
+
+    planners None (the default run): the scenario's run.planners (else every
+    registered planner) and every [[variants]] entry of those planners. Names
+    given: exactly the planners and variant labels named; with_variants adds
+    the [[variants]] of the planners named.
+    """
     from tunnelbench.planners.base import available
 
     known = available()
@@ -179,8 +198,10 @@ def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | Non
                 raise UserError(
                     f"{sc.path.name}: run.planners: unknown planner {name!r}{suggest(name, known)}"
                 )
+        labels: set[str] = set()
     else:
-        chosen = planners
+        chosen = [n for n in planners if n in known]
+        labels = set(planners) - set(chosen)
     out = [_variant(sc, name, name, {}, budget_s) for name in chosen]
     for i, v in enumerate(sc.spec.variants):
         where = f"{sc.path.name}: variants[{i}]"
@@ -190,7 +211,8 @@ def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | Non
             )
         if v.label in known:
             raise UserError(f"{where}.label: {v.label!r} is a planner's name; choose another label")
-        if v.planner in chosen:
+        of_chosen = v.planner in chosen and (planners is None or with_variants)
+        if of_chosen or v.label in labels:
             out.append(_variant(sc, v.label, v.planner, dict(v.params), budget_s))
     return out
 
@@ -209,12 +231,16 @@ def build_matrix(
     master_seed: int = 0,
     budget_s: float | None = None,
     plugins: Sequence[str] = (),
+    with_variants: bool = False,
 ) -> Matrix:
-    """Every run of the sweep, interleaved, each with its seed."""
+    """Every run of the sweep, interleaved, each with its seed.
+
+    planners: the names of --planners (see scenario_variants), None for the default set.
+    """
     from tunnelbench.bench.scenario import load_scenario_variants
     from tunnelbench.planners.base import available, planner_class
 
-    cells = []  # (scenario, query, variants, repeats)
+    loaded = []
     sha: dict[str, str] = {}
     names: dict[str, Path] = {}
     for path in files:
@@ -225,10 +251,15 @@ def build_matrix(
                 )
             names[sc.name] = path
             sha[str(path)] = sc.sha256
-            variants = scenario_variants(sc, planners, budget_s)
-            n = repeats if repeats is not None else (sc.spec.run.repeats or DEFAULT_REPEATS)
-            if variants:
-                cells.extend((sc, q, variants, n) for q in sc.queries)
+            loaded.append(sc)
+    if planners is not None:
+        check_planner_names(planners, loaded)
+    cells = []  # (scenario, query, variants, repeats)
+    for sc in loaded:
+        variants = scenario_variants(sc, planners, budget_s, with_variants)
+        n = repeats if repeats is not None else (sc.spec.run.repeats or DEFAULT_REPEATS)
+        if variants:
+            cells.extend((sc, q, variants, n) for q in sc.queries)
     tasks: list[Task] = []
     for r in range(max((c[3] for c in cells), default=0)):
         for i, (sc, q, variants, n) in enumerate(cells):
@@ -634,6 +665,7 @@ def run_dask(
 class RunOptions:
     scenarios: list[str] = field(default_factory=list)
     planners: str | None = None
+    with_variants: bool = False
     repeats: int | None = None
     jobs: int = DEFAULT_JOBS
     seed: int = 0
@@ -660,6 +692,8 @@ class RunSummary:
 
 
 def _check_options(opts: RunOptions) -> None:
+    if opts.with_variants and opts.planners is None:
+        raise UserError("--with-variants goes with --planners (the default run has them all)")
     if opts.repeats is not None and opts.repeats < 1:
         raise UserError(f"--repeats must be at least 1 (got {opts.repeats})")
     if opts.jobs < 1:
@@ -733,6 +767,7 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
         "options": {
             "scenarios": [records.portable_path(p) for p in matrix.scenario_files],
             "planners": opts.planners,
+            "with_variants": opts.with_variants,
             "repeats": opts.repeats,
             "jobs": opts.jobs,
             "budget_s": opts.budget_s,
@@ -767,6 +802,7 @@ def run(opts: RunOptions) -> RunSummary:
         master_seed=opts.seed,
         budget_s=opts.budget_s,
         plugins=opts.plugins,
+        with_variants=opts.with_variants,
     )
     matrix.memory_mb = float(opts.memory_mb)
     out = Path(opts.out)

@@ -91,8 +91,14 @@ planner = "hybrid-astar"
 
 def test_matrix_variants_repeats_order_and_seeds(tmp_path):
     path = one_query(tmp_path, "paper-obstacle-free.toml", VARIANTS)
-    m = runner.build_matrix([path], planners=["grid-astar", "ompl-rrtconnect"], master_seed=7)
-    # planners under their own names, then declared variants whose planner is selected
+    # --planners runs exactly what it names: planners, or variants by their label
+    exact = runner.build_matrix([path], planners=["grid-astar", "hybrid-variant"], repeats=1)
+    assert [t["variant"] for t in exact.tasks] == ["grid-astar", "hybrid-variant"]
+    assert exact.tasks[1]["planner"] == "hybrid-astar"
+    m = runner.build_matrix(
+        [path], planners=["grid-astar", "ompl-rrtconnect"], master_seed=7, with_variants=True
+    )
+    # with_variants: planners under their own names, then declared variants of theirs
     labels = ["grid-astar", "ompl-rrtconnect", "grid-coarse"]
     assert len(m.tasks) == 3 * len(labels)  # [run].repeats = 3, one query
     assert Counter(t["variant"] for t in m.tasks) == dict.fromkeys(labels, 3)
@@ -114,7 +120,7 @@ def test_matrix_variants_repeats_order_and_seeds(tmp_path):
     )
     # --repeats beats [run].repeats; --budget-s beats every budget
     m2 = runner.build_matrix([path], planners=["grid-astar"], repeats=2, budget_s=0.5)
-    assert len(m2.tasks) == 4 and {t["budget_s"] for t in m2.tasks} == {0.5}
+    assert len(m2.tasks) == 2 and {t["budget_s"] for t in m2.tasks} == {0.5}
     assert m.warmup is not None and m.warmup["planner"] == "grid-astar"
     assert not m.warmup["fresh"]
 
@@ -128,8 +134,17 @@ def test_matrix_default_planners_and_errors(tmp_path):
     )
     with pytest.raises(runner.UserError, match=r"run\.planners: unknown planner 'grid-astr'"):
         runner.build_matrix([bad])
-    with pytest.raises(runner.UserError, match="did you mean 'grid-astar'"):
-        runner.parse_planners("grid-astar,grid-astr")
+    with pytest.raises(
+        runner.UserError, match=r"unknown planner or variant 'grid-astr'.*did you mean 'grid-astar'"
+    ):
+        runner.build_matrix([path], planners=runner.parse_planners("grid-astar,grid-astr"))
+    with pytest.raises(runner.UserError, match="did you mean 'grid-coarse'"):
+        runner.build_matrix(
+            [one_query(tmp_path, "paper-obstacle-free.toml", VARIANTS, "v.toml")],
+            planners=["grid-corse"],
+        )
+    with pytest.raises(runner.UserError, match="--with-variants goes with --planners"):
+        runner.run(options([path], tmp_path / "o", with_variants=True))
 
 
 # ----- a real sweep, its records and resume ----------------------------------------
@@ -352,13 +367,13 @@ params = { simplify = false }
 def test_replay_gives_the_same_path(tmp_path, capsys):
     path = one_query(tmp_path, "paper-obstacles.toml", RAW_RRTC)
     out = tmp_path / "out"
-    # ompl-rrtconnect itself is selected so that its [[variants]] entry runs
-    opts = options([path], out, planners="weighted-astar,ompl-rrtconnect", repeats=2)
+    # the variant is named by its label: it runs alone, without ompl-rrtconnect itself
+    opts = options([path], out, planners="weighted-astar,rrtconnect-raw", repeats=2)
     runner.run(opts)
     runs = run_lines(out)
     raw = [r for r in runs if r["variant"] == "rrtconnect-raw"]
     wa = [r for r in runs if r["variant"] == "weighted-astar"]
-    assert len(raw) == 2 and len(wa) == 2
+    assert len(raw) == 2 and len(wa) == 2 and len(runs) == 4
     assert all(r["status"] == "solved" for r in raw + wa)
     # every seeded run took its own seed, and different seeds gave different paths
     assert all(r["stats"]["seeded"] is True for r in runs if r["planner"] == "ompl-rrtconnect")

@@ -65,11 +65,11 @@ def test_add_a_scenario(workdir):
     assert "width = 0.7\n" in text and "x = 0.25\n" in text
     _, runs = read_runs(workdir / "reports" / "my-scenario")
     assert {r["scenario"] for r in runs} == {"my-scenario"}
+    # --planners runs exactly the two planners named, not the file's [[variants]] of them
+    # (the ladder rungs on pf-astar): --with-variants would add those.
+    assert {r["variant"] for r in runs} == {"pf-astar", "grid-astar"}
     assert {r["planner"] for r in runs} == {"pf-astar", "grid-astar"}
-    # pf-astar's ablation rungs ([[variants]] of pf-astar in the copied file) run with it.
-    variants = {r["variant"] for r in runs}
-    assert {"pf-astar", "grid-astar", "ladder-2-posture", "ladder-3-exp-risk"} <= variants
-    assert len(runs) == 2 * len(variants) * 2  # queries x variants x repeats
+    assert len(runs) == 2 * 2 * 2  # queries x planners x repeats
     assert (workdir / "reports" / "my-scenario" / "report.md").exists()
 
 
@@ -82,6 +82,7 @@ def test_add_a_planner(workdir):
         _, runs = read_runs(workdir / "reports" / "my-planner")
         mine = [r for r in runs if r["planner"] == "straight-shot"]
         assert len(mine) == 6  # six queries, one repeat
+        assert {r["variant"] for r in runs} == {"straight-shot", "pf-astar"}  # nothing else
         assert {r["status"] for r in mine} <= {"solved", "failed"}
         assert any(r["status"] == "solved" and r["valid"] for r in mine)
         assert all(r["valid"] for r in mine if r["status"] == "solved")
@@ -108,7 +109,7 @@ def test_add_a_real_tunnel_from_an_outline_file(workdir):
     _, runs = read_runs(workdir / "reports" / "panel")
     assert {r["scenario"] for r in runs} == {"my-panel"}
     mine = [r for r in runs if r["variant"] in {"pf-astar", "hybrid-astar", "ompl-rrtconnect"}]
-    assert len(mine) == 6  # two queries, three planners, one repeat
+    assert len(mine) == len(runs) == 6  # two queries, three planners, one repeat
     # the outline is a real tunnel to every planner: each drives both ways, validly
     assert all(r["status"] == "solved" and r["valid"] for r in mine), [
         (r["variant"], r["query"], r["message"]) for r in mine if not r["valid"]
