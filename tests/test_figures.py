@@ -140,10 +140,9 @@ def test_obstacles_are_drawn_from_their_geometry(bend):
     layers = figures.scene_layers(bend.scene, (-40.0, 0.0, 5.0, 95.0))
     kinds = {o.kind: g for o, g in layers.obstacles}
     assert set(kinds) == {"box", "polygon", "circle"}
-    view = figures.View((-40.0, 0.0, 5.0, 95.0), swap=True, corridor=False)
     for kind in ("box", "polygon"):
-        patch = figures._polygon_patch(kinds[kind], view, facecolor="0.8")
-        drawn = shapely.Polygon(patch.get_path().vertices[:, ::-1])  # back to world (x, y)
+        patch = figures._polygon_patch(kinds[kind], facecolor="0.8")
+        drawn = shapely.Polygon(patch.get_path().vertices)  # the map is world (x, y)
         assert drawn.symmetric_difference(kinds[kind]).area < 1e-9
     # An obstacle outside the window is left out.
     far = figures.scene_layers(bend.scene, (-40.0, 45.0, 5.0, 70.0))
@@ -167,7 +166,7 @@ def test_a_corridor_draws_its_two_straight_walls(roadheader):
     view = figures.figure_view(
         roadheader.scene, np.array([roadheader.queries[0].start, roadheader.queries[0].goal]), []
     )
-    assert view.swap and view.corridor
+    assert view.corridor and not view.wide  # 7.4 m across, its window along y is longer
     layers = figures.scene_layers(roadheader.scene, view.bounds)
     xs = sorted({round(float(x), 9) for w in layers.walls for x in w[:, 0]})
     assert xs == [-3.0, 3.0]
@@ -175,7 +174,7 @@ def test_a_corridor_draws_its_two_straight_walls(roadheader):
 
 
 def test_the_field_is_sampled_inside_the_region_only(bend):
-    view = figures.View((-40.0, 20.0, 5.0, 85.0), swap=True, corridor=False)
+    view = figures.View((-40.0, 20.0, 5.0, 85.0), corridor=False)
     xx, yy, u = figures.field_grid(bend.scene, view)
     assert u.size <= 1.1 * figures.FIELD_NODES
     inside = bend.scene.map.contains(np.column_stack([xx.ravel(), yy.ravel()])).reshape(u.shape)
@@ -191,7 +190,7 @@ def test_the_window_holds_every_footprint_and_turns_with_the_tunnel(bend):
     view = figures.figure_view(scene, ends, [path])
     box = view.box
     assert shapely.covers(box, shapely.multipoints(scene.outline(path).reshape(-1, 2)))
-    assert view.swap == ((view.bounds[3] - view.bounds[1]) >= (view.bounds[2] - view.bounds[0]))
+    assert view.wide == ((view.bounds[2] - view.bounds[0]) >= (view.bounds[3] - view.bounds[1]))
 
 
 def test_profiles_measure_from_the_local_axis(bend):
@@ -224,6 +223,65 @@ def test_subsample_bounds_the_poses_and_keeps_the_ends():
     assert len(sub) <= figures.MAX_DRAWN_POSES
     assert (sub[0] == path[0]).all() and (sub[-1] == path[-1]).all()
     assert figures.subsample(path[:10]).shape == (10, 3)
+
+
+# ----- maps: x to the right, y up, the figure shaped by the window ----------------------
+def _map_checks(fig, path):
+    """The map axis shows world x across and y up, increasing, at equal aspect."""
+    ax = fig.axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    assert x0 < x1 and y0 < y1  # x grows to the right, y upwards: nothing inverted
+    assert ax.get_aspect() == 1.0
+    assert x0 <= path[:, 0].min() and path[:, 0].max() <= x1
+    assert y0 <= path[:, 1].min() and path[:, 1].max() <= y1
+    # the path is drawn as world (x, y): its line's data are the poses' x and y
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == len(path)]
+    assert any(
+        np.allclose(ln.get_xdata(), path[:, 0]) and np.allclose(ln.get_ydata(), path[:, 1])
+        for ln in lines
+    )
+    assert ax.get_xlabel().startswith("x") and ax.get_ylabel().startswith("y")
+    fig.canvas.draw()  # lays the figure out and applies the aspect
+    w_in, h_in = fig.get_size_inches()
+    box = ax.get_position()
+    return box.width * w_in / (box.height * h_in), (w_in, h_in)
+
+
+def test_a_tall_window_is_a_tall_map_beside_the_profiles(bend):
+    path = along_axis(bend.scene, 10.0, 95.0, 300)
+    frame = runs_of("bend", "through", {"pf-astar": path})
+    fig = figures.draw_path_figure(bend.scene, bend.queries[0], frame, {}, "bend")
+    map_ratio, _ = _map_checks(fig, path)
+    q = bend.queries[0]
+    view = figures.figure_view(bend.scene, np.array([q.start, q.goal]), [path])
+    x0, y0, x1, y1 = view.bounds
+    assert not view.wide and map_ratio == pytest.approx((x1 - x0) / (y1 - y0), rel=0.02)
+    map_box, profile_box = fig.axes[0].get_position(), fig.axes[1].get_position()
+    assert map_box.x1 <= profile_box.x0  # the profiles stand beside the map
+
+
+def test_a_wide_window_is_a_wide_map_above_the_profiles(bend):
+    # a drift along x: the window is wide, so the figure is too
+    line = ((0.0, 0.0), (300.0, 0.0))
+    scene = dataclasses.replace(
+        bend.scene, tunnel=DriftNetwork((Drift("main", line, 6.0, 0.0),)), obstacles=()
+    )
+    path = along_axis(scene, 10.0, 290.0, 300)
+    query = SimpleNamespace(start=tuple(path[0]), goal=tuple(path[-1]))
+    fig = figures.draw_path_figure(scene, query, runs_of("x", "q", {"pf-astar": path}), {}, "x")
+    map_ratio, (w_in, h_in) = _map_checks(fig, path)
+    assert map_ratio > 3 and w_in > h_in
+    assert fig.axes[0].get_position().y0 >= fig.axes[1].get_position().y1  # map on top
+
+
+def test_a_corridor_is_drawn_upright(roadheader):
+    q = roadheader.queries[0]
+    path = np.linspace(q.start, q.goal, 50)
+    frame = runs_of(roadheader.name, q.name, {"pf-astar": path})
+    fig = figures.draw_path_figure(roadheader.scene, q, frame, {}, "corridor")
+    _map_checks(fig, path)
+    x0, x1 = fig.axes[0].get_xlim()
+    assert x0 < -3.0 and 3.0 < x1  # both walls, left to right
 
 
 # ----- the figures are written ----------------------------------------------------------

@@ -14,13 +14,13 @@
 - scaling_figure: median time against a length (a column or a sweep key),
   log-log, one line per variant, and the time per unit length.
 
-A version-1 corridor runs left to right: the horizontal axis is y (along the
-tunnel), the vertical axis is x (lateral; the left wall x = -W/2 at the
-bottom), and the lower panels share y. Any other tunnel is drawn as a plan
-of the paths' window (figure_view): y horizontal and x growing downwards
-when the window is taller than wide (the plan turned a quarter, never
-mirrored), else x horizontal; the lower panels show the lateral offset and
-the heading off the local drift axis against the distance along the path.
+Every map is a plan as surveyors draw it: world x to the right, y up, at equal
+aspect, never turned or mirrored. The figure takes the shape of the paths'
+window (figure_view, _canvas): a wide window puts the map on top of the two
+profile panels, a tall one beside them. A version-1 corridor's profiles are
+the lateral position x and the heading against y (along the tunnel); any
+other tunnel's are the lateral offset and the heading off the local drift
+axis against the distance along the path.
 """
 
 from __future__ import annotations
@@ -138,48 +138,37 @@ def subsample(path: np.ndarray, limit: int = MAX_DRAWN_POSES) -> np.ndarray:
 
 @dataclass(frozen=True)
 class View:
-    """The window of a path figure and how world points map onto the plot.
+    """The window of a path figure: the map shows world x to the right, y up.
 
-    bounds: (x0, y0, x1, y1) in world metres. swap: the plot's horizontal axis
-    is world y and its vertical axis world x (a version-1 corridor, and any
-    window taller than wide, so the tunnel runs left to right; for any tunnel
-    but a corridor x then grows downwards, so the plan is turned, not
-    mirrored); otherwise world x is horizontal. corridor: the version-1 layout (lateral panels
-    against y, sharing the field panel's axis).
+    bounds: (x0, y0, x1, y1) in world metres. corridor: a version-1 corridor
+    (its profile panels run against y, along the tunnel).
     """
 
     bounds: tuple[float, float, float, float]
-    swap: bool
     corridor: bool
-
-    def uv(self, xy: np.ndarray) -> np.ndarray:
-        """World (..., 2) points in plot coordinates."""
-        xy = np.asarray(xy, dtype=float)
-        return xy[..., ::-1] if self.swap else xy
-
-    @property
-    def plot_window(self) -> tuple[float, float, float, float]:
-        """(u0, u1, v0, v1): horizontal then vertical limits of the field panel."""
-        x0, y0, x1, y1 = self.bounds
-        return (y0, y1, x0, x1) if self.swap else (x0, x1, y0, y1)
 
     @property
     def box(self) -> shapely.Polygon:
         return shapely.box(*self.bounds)
 
     @property
+    def wide(self) -> bool:
+        """The window is at least as wide (x) as tall (y): the map goes on top."""
+        x0, y0, x1, y1 = self.bounds
+        return (x1 - x0) >= (y1 - y0)
+
+    @property
     def labels(self) -> tuple[str, str]:
-        """Axis labels (horizontal, vertical) of the field panel."""
+        """Axis labels (horizontal, vertical) of the map."""
         if self.corridor:
-            return ("y along the tunnel (m)", "x lateral (m)")
-        return ("y (m)", "x (m)") if self.swap else ("x (m)", "y (m)")
+            return ("x lateral (m)", "y along the tunnel (m)")
+        return ("x (m)", "y (m)")
 
 
-def _outline_uv(scene: Any, poses: np.ndarray, view: View) -> np.ndarray:
-    """Closed footprint outlines as (N, 10, 2) in plot coordinates."""
+def _outlines(scene: Any, poses: np.ndarray) -> np.ndarray:
+    """Closed footprint outlines as (N, 10, 2), world coordinates."""
     k = scene.outline(np.atleast_2d(poses))
-    k = np.concatenate([k, k[:, :1]], axis=1)
-    return view.uv(k)
+    return np.concatenate([k, k[:, :1]], axis=1)
 
 
 @dataclass(frozen=True)
@@ -224,11 +213,10 @@ def figure_view(scene: Any, ends: np.ndarray, paths: Sequence[np.ndarray]) -> Vi
         pad = 0.04 * max(width, float(hi[1] - lo[1]))
         x_pad = 0.12 * width
         bounds = (-width / 2 - x_pad, float(lo[1]) - pad, width / 2 + x_pad, float(hi[1]) + pad)
-        return View(bounds, swap=True, corridor=True)
+        return View(bounds, corridor=True)
     pad = max(0.04 * float(np.max(hi - lo)), 0.12 * scene.map.max_width)
     bounds = (float(lo[0]) - pad, float(lo[1]) - pad, float(hi[0]) + pad, float(hi[1]) + pad)
-    swap = (bounds[3] - bounds[1]) >= (bounds[2] - bounds[0])
-    return View(bounds, swap=swap, corridor=False)
+    return View(bounds, corridor=False)
 
 
 @dataclass(frozen=True)
@@ -262,8 +250,8 @@ def scene_layers(scene: Any, bounds: tuple[float, float, float, float]) -> Scene
     return SceneLayers(walls, rock, obstacles)
 
 
-def _polygon_patch(geom: shapely.Geometry, view: View, **style: Any) -> Any:
-    """A matplotlib patch of a (multi)polygon with holes, in plot coordinates."""
+def _polygon_patch(geom: shapely.Geometry, **style: Any) -> Any:
+    """A matplotlib patch of a (multi)polygon with holes."""
     from matplotlib.patches import PathPatch
     from matplotlib.path import Path as MPath
 
@@ -274,7 +262,7 @@ def _polygon_patch(geom: shapely.Geometry, view: View, **style: Any) -> Any:
             continue
         poly = shapely.geometry.polygon.orient(poly, sign=1.0)
         for ring in (poly.exterior, *poly.interiors):
-            xy = view.uv(np.asarray(ring.coords))
+            xy = np.asarray(ring.coords)
             verts.append(xy)
             codes += [MPath.MOVETO] + [MPath.LINETO] * (len(xy) - 2) + [MPath.CLOSEPOLY]
     if not verts:
@@ -282,22 +270,48 @@ def _polygon_patch(geom: shapely.Geometry, view: View, **style: Any) -> Any:
     return PathPatch(MPath(np.concatenate(verts), codes), **style)
 
 
+MAP_LONG_IN = 8.6  # the map's longer side (inches); the shorter follows the window
+PROFILE_IN = (6.8, 2.0)  # one profile panel (width, height) beside a tall map
+
+
+def map_size_in(view: View) -> tuple[float, float]:
+    """The map panel's (width, height) in inches: equal aspect, the longer side
+    MAP_LONG_IN, the shorter at least 1.2 in (a very long window then leaves
+    some blank beside the map, never distorts it)."""
+    x0, y0, x1, y1 = view.bounds
+    w, h = max(x1 - x0, 1e-9), max(y1 - y0, 1e-9)
+    if w >= h:
+        return MAP_LONG_IN, max(1.2, MAP_LONG_IN * h / w)
+    return max(1.2, MAP_LONG_IN * w / h), MAP_LONG_IN
+
+
 def _canvas(view: View) -> tuple[Figure, Any, Any, Any]:
-    """The figure and its three panels: the field, the lateral position, the heading."""
-    u0, u1, v0, v1 = view.plot_window
-    # The field panel's box is made a little taller than equal aspect needs,
-    # so that the lateral limits grow (never shrink) to keep the aspect.
-    long_in = 8.4
-    field_h = max(2.2, min(7.0, 1.2 * long_in * (v1 - v0) / (u1 - u0)))
-    fig = Figure(figsize=(12.5, field_h + 4.4), dpi=DPI, layout="constrained")
-    gs = fig.add_gridspec(3, 1, height_ratios=[field_h + 0.6, 1.9, 1.9])
-    ax = fig.add_subplot(gs[0])
-    if view.corridor:
-        ax_x = fig.add_subplot(gs[1], sharex=ax)
-        ax_h = fig.add_subplot(gs[2], sharex=ax)
-    else:
+    """The figure and its three panels: the map, the lateral position, the heading.
+
+    Shaped by the window: a wide window puts the map on top of the two profile
+    panels (a wide figure), a tall one puts it on the left of them (a tall map
+    beside the profiles). Room for the colour bar, titles and the legend on the
+    right is added around the panels.
+    """
+    map_w, map_h = map_size_in(view)
+    legend_in = 3.6
+    if view.wide:
+        width = max(map_w, 8.4)
+        fig = Figure(figsize=(width + legend_in, map_h + 1.6 + 4.4), dpi=DPI, layout="constrained")
+        gs = fig.add_gridspec(3, 1, height_ratios=[map_h + 1.6, 1.9, 1.9])
+        ax = fig.add_subplot(gs[0])
         ax_x = fig.add_subplot(gs[1])
         ax_h = fig.add_subplot(gs[2], sharex=ax_x)
+    else:
+        profile_w, _ = PROFILE_IN
+        height = map_h + 1.6
+        fig = Figure(
+            figsize=(map_w + 1.4 + profile_w + legend_in, height), dpi=DPI, layout="constrained"
+        )
+        gs = fig.add_gridspec(2, 2, width_ratios=[map_w + 1.4, profile_w])
+        ax = fig.add_subplot(gs[:, 0])
+        ax_x = fig.add_subplot(gs[0, 1])
+        ax_h = fig.add_subplot(gs[1, 1], sharex=ax_x)
     return fig, ax, ax_x, ax_h
 
 
@@ -334,12 +348,10 @@ def _draw_field(fig: Figure, ax: Any, scene: Any, view: View) -> None:
     if u.size == 0 or not np.isfinite(u).any():
         return
     top = float(np.nanmax(u))
-    # imshow's rows run along the vertical axis: world x when swapped.
-    grid = u.T if view.swap else u
-    hu, hv = view.uv(np.stack([xx, yy], axis=-1)).transpose(2, 0, 1)
-    extent = (float(hu.min()), float(hu.max()), float(hv.min()), float(hv.max()))
+    # imshow's rows run along the vertical axis, world y: the grid's rows.
+    extent = (float(xx.min()), float(xx.max()), float(yy.min()), float(yy.max()))
     mesh = ax.imshow(
-        np.ma.masked_invalid(grid),
+        np.ma.masked_invalid(u),
         origin="lower",
         extent=extent,
         cmap=_field_cmap(),
@@ -353,8 +365,8 @@ def _draw_field(fig: Figure, ax: Any, scene: Any, view: View) -> None:
     level = scene.field.T * scene.field.U_f
     if float(np.nanmin(u)) < level < top:
         ax.contour(
-            hu,
-            hv,
+            xx,
+            yy,
             np.ma.masked_invalid(u),
             levels=[level],
             colors=["#7b3294"],
@@ -370,23 +382,21 @@ _OBSTACLE = {"facecolor": "0.85", "edgecolor": "black", "hatch": "xx", "lw": 1}
 def _draw_walls_and_obstacles(ax: Any, scene: Any, view: View) -> None:
     """Hatched rock, the walls (the free region's boundary) and the named obstacles."""
     layers = scene_layers(scene, view.bounds)
-    patch = _polygon_patch(layers.rock, view, **_ROCK)
+    patch = _polygon_patch(layers.rock, **_ROCK)
     if patch is not None:
         ax.add_patch(patch)
     for line in layers.walls:
-        uv = view.uv(line)
-        ax.plot(uv[:, 0], uv[:, 1], color="black", lw=1.6, solid_capstyle="butt")
+        ax.plot(line[:, 0], line[:, 1], color="black", lw=1.6, solid_capstyle="butt")
     for ob, geom in layers.obstacles:
         if ob.kind == "circle":
-            u, v = view.uv(np.array([ob.x, ob.y]))
-            ax.add_patch(Circle((u, v), ob.r, **_OBSTACLE))
+            ax.add_patch(Circle((ob.x, ob.y), ob.r, **_OBSTACLE))
         else:
-            ax.add_patch(_polygon_patch(geom, view, **_OBSTACLE))
+            ax.add_patch(_polygon_patch(geom, **_OBSTACLE))
         if ob.name and len(layers.obstacles) <= MAX_LABELS:
-            _label_obstacle(ax, scene, ob, geom, view)
+            _label_obstacle(ax, scene, ob, geom)
 
 
-def _label_obstacle(ax: Any, scene: Any, ob: Any, geom: shapely.Geometry, view: View) -> None:
+def _label_obstacle(ax: Any, scene: Any, ob: Any, geom: shapely.Geometry) -> None:
     """The obstacle's name on its wall side, away from the paths in the middle."""
     centre = np.asarray(geom.centroid.coords[0])
     if scene.map.kind == "corridor":
@@ -398,10 +408,8 @@ def _label_obstacle(ax: Any, scene: Any, ob: Any, geom: shapely.Geometry, view: 
         out = centre - on_axis
         out = out / np.hypot(*out) if np.hypot(*out) > 1e-9 else np.array([1.0, 0.0])
     pts = np.asarray(geom.exterior.coords)
-    anchor = view.uv(pts[int(np.argmax(pts @ out))])
-    du, dv = view.uv(out)
-    if view.swap and not view.corridor:
-        dv = -dv  # that vertical axis is inverted: world x grows downwards on the screen
+    anchor = pts[int(np.argmax(pts @ out))]
+    du, dv = out
     if abs(dv) >= abs(du):
         ha, va, off = "center", ("bottom" if dv > 0 else "top"), (0, 3 if dv > 0 else -3)
     else:
@@ -447,15 +455,15 @@ def path_profile(
 
 def _draw_ends(ax: Any, ax_x: Any, scene: Any, ends: np.ndarray, view: View) -> None:
     """The start (solid) and goal (dashed) footprints and their markers."""
-    start_k, goal_k = _outline_uv(scene, ends, view)
+    start_k, goal_k = _outlines(scene, ends)
     ax.plot(start_k[:, 0], start_k[:, 1], color="black", lw=1.6, ls="-")
     ax.plot(goal_k[:, 0], goal_k[:, 1], color="black", lw=1.6, ls="--")
-    s, g = view.uv(ends[0, :2]), view.uv(ends[1, :2])
+    s, g = ends[0, :2], ends[1, :2]
     ax.plot(*s, "o", color="black", ms=5, zorder=5)
     ax.plot(*g, "s", color="black", ms=5, mfc="white", zorder=5)
-    if view.corridor:
-        ax_x.plot(*s, "o", color="black", ms=5, zorder=5)
-        ax_x.plot(*g, "s", color="black", ms=5, mfc="white", zorder=5)
+    if view.corridor:  # the lateral panel: x against y
+        ax_x.plot(s[1], s[0], "o", color="black", ms=5, zorder=5)
+        ax_x.plot(g[1], g[0], "s", color="black", ms=5, mfc="white", zorder=5)
 
 
 def _scene_handles(scene: Any) -> list[Any]:
@@ -494,7 +502,6 @@ def _draw_variants(
     chosen: Sequence[_Drawn],
     colours: Mapping[str, Any],
     n_outlines: int,
-    view: View,
 ) -> list[Any]:
     """Each variant's path, footprints, lateral position and heading; its legend entry."""
     ax, ax_x, ax_h = axes
@@ -509,9 +516,8 @@ def _draw_variants(
             continue
         path = subsample(d.path)
         ls = "-" if d.how != "invalid" else "--"
-        uv = view.uv(path[:, :2])
-        ax.plot(uv[:, 0], uv[:, 1], color=colour, lw=lw, ls=ls, zorder=4)
-        for k in _outline_uv(scene, d.path[_marks(d.path, n_outlines)], view):
+        ax.plot(path[:, 0], path[:, 1], color=colour, lw=lw, ls=ls, zorder=4)
+        for k in _outlines(scene, d.path[_marks(d.path, n_outlines)]):
             ax.plot(k[:, 0], k[:, 1], color=colour, lw=1.0, ls=ls, alpha=0.9, zorder=3)
         along, lateral, heading, junction = path_profile(scene, path)
         ax_x.plot(along, lateral, color=colour, lw=lw, ls=ls)
@@ -532,28 +538,18 @@ def _draw_variants(
 
 
 def _style_field(ax: Any, view: View, title: str, n_outlines: int) -> None:
-    """Equal aspect, the field panel's labels and title."""
-    u0, u1, v0, v1 = view.plot_window
-    # A corridor's vertical limits give way (datalim), centred on the window,
-    # so the three panels keep one width.
-    ax.dataLim.set_points(np.array([[u0, v0], [u1, v1]]))
-    ax.margins(0)
-    ax.autoscale_view()
-    if view.corridor:
-        ax.set_aspect("equal", adjustable="datalim")
-    else:
-        # Any other tunnel: the panel's box fits the window, so no part of the
-        # plot lies outside what was drawn.
-        # Swapped axes are a plan turned a quarter clockwise (world x grows
-        # downwards), never a mirror image.
-        ax.set_xlim(u0, u1)
-        ax.set_ylim((v1, v0) if view.swap else (v0, v1))
-        ax.set_aspect("equal", adjustable="box")
+    """The map: x to the right, y up, equal aspect, exactly the window; labels, title."""
+    x0, y0, x1, y1 = view.bounds
+    # The panel's box fits the window (adjustable="box"), so no part of the plot
+    # lies outside what was drawn and neither axis is stretched.
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal", adjustable="box")
     horizontal, vertical = view.labels
     ax.set_ylabel(vertical)
-    if not view.corridor:
-        ax.set_xlabel(horizontal)
-    ax.set_title(
+    ax.set_xlabel(horizontal)
+    # The figure's title: a tall map is narrower than the title.
+    ax.figure.suptitle(
         f"{title}: the median-time valid run of each variant over the potential field\n"
         f"footprints at the start (black), the goal (black dashed) and {n_outlines} "
         f"point{'s' if n_outlines != 1 else ''} along each path",
@@ -620,7 +616,24 @@ def path_figure(
     title: str,
     n_outlines: int | None = None,
 ) -> Path:
-    """Paths of one query, one representative run per variant, over U_complex.
+    """Paths of one query, one representative run per variant, over U_complex,
+    written to out (see draw_path_figure)."""
+    fig = draw_path_figure(scene, query, runs, colours, title, n_outlines)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out
+
+
+def draw_path_figure(
+    scene: Any,
+    query: Any,
+    runs: pd.DataFrame,
+    colours: Mapping[str, Any],
+    title: str,
+    n_outlines: int | None = None,
+) -> Figure:
+    """The path figure: its axes are the map (x right, y up, equal aspect), the
+    lateral position and the heading.
 
     Any tunnel: the free region's boundary (walls and pillars) from
     scene.map.region, rock hatched, obstacles from their geometry, the field
@@ -639,16 +652,14 @@ def path_figure(
     _draw_walls_and_obstacles(ax, scene, view)
     _draw_ends(ax, ax_x, scene, ends, view)
     handles = _scene_handles(scene)
-    handles += _draw_variants((ax, ax_x, ax_h), scene, chosen, colours, n_outlines, view)
+    handles += _draw_variants((ax, ax_x, ax_h), scene, chosen, colours, n_outlines)
     _style_field(ax, view, title, n_outlines)
     _style_lateral(ax_x, scene, ends, chosen, view)
     _style_heading(ax_h, scene, chosen, view)
     for k in (ax_x, ax_h):
         k.grid(True, lw=0.4, alpha=0.5)
     fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    return out
+    return fig
 
 
 def _plain_log_labels(axis: Any) -> None:
