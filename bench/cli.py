@@ -133,17 +133,19 @@ def parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from tunnelbench.bench.execute import planner_settings, run_once, warm_up
+    from tunnelbench.bench.execute import planner_budget, planner_settings, run_once, warm_up
     from tunnelbench.bench.pathio import write_path_csv
     from tunnelbench.bench.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     query = sc.query(args.query)
-    params, budget = planner_settings(sc, args.planner, parse_set(args.set))
+    overrides = parse_set(args.set)
+    params, budget = planner_settings(sc, args.planner, overrides, query)
+    rule = planner_budget(sc, args.planner, overrides, query).rule
     if args.budget_s is not None:
         if not args.budget_s > 0:
             raise UserError(f"--budget-s must be > 0 (got {args.budget_s})")
-        budget = args.budget_s
+        budget, rule = args.budget_s, f"{args.budget_s:g} s (--budget-s)"
     warm_up(sc)  # the run's time is the planner's, not the first use of the models
     rec = run_once(sc, query, args.planner, params, budget, args.seed)
     if args.out and rec["path"] is not None:
@@ -154,6 +156,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "seed": args.seed,
         "budget_s": budget,
+        "budget_rule": rule,
         "status": rec["status"],
         "valid": rec["valid"],
         "motion_class": rec["motion_class"],
@@ -192,7 +195,16 @@ def describe_planner(name: str) -> str:
     lines.append("Parameters (--set key=value, or [planners.NAME] in a scenario):")
     for field in dataclasses.fields(cls.Params):
         lines.append(f"  {field.name} = {getattr(planner.params, field.name)!r}")
-    lines.append(f"default budget: {cls.default_budget_s:g} s")
+    lines.append(f"default budget: {cls.default_budget_s:g} s per run")
+    lines.append(
+        "  a scenario's [planners.NAME] table may set budget_s (seconds), or budget_s_min and "
+        "budget_s_per_m:"
+    )
+    lines.append(
+        "  budget = budget_s_min + budget_s_per_m x route length (m), the query's route along "
+        "the drift axes"
+    )
+    lines.append("  (the straight line when no chain of axes joins start and goal)")
     lines.append(f"motion class (default parameters): {planner.motion_class()}")
     lines.append(f"deterministic: {'yes' if cls.deterministic else 'no (seeded)'}")
     return "\n".join(lines)

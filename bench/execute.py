@@ -14,7 +14,16 @@ from typing import Any
 import numpy as np
 
 from tunnelbench.bench.errors import UserError
-from tunnelbench.bench.scenario import Query, Scenario
+from tunnelbench.bench.scenario import (
+    BUDGET_KEY,
+    BUDGET_KEYS,
+    BUDGET_MIN_KEY,
+    BUDGET_PER_M_KEY,
+    MAX_BUDGET_S,
+    Query,
+    Scenario,
+    budget_problems,
+)
 from tunnelbench.geometry import validate_path
 from tunnelbench.planners.base import (
     Planner,
@@ -25,26 +34,108 @@ from tunnelbench.planners.base import (
     planner_class,
 )
 
-BUDGET_KEY = "budget_s"
+
+@dataclass(frozen=True)
+class Budget:
+    """The time budget of one run and how it was reached.
+
+    seconds: the budget. rule: how, for people ("5 s (the planner's default)",
+    "2 + 0.005 s/m x 1012 m of route"). straight_line: a per-metre budget found
+    no chain of drift axes between the start and the goal and used the straight
+    line instead.
+    """
+
+    seconds: float
+    rule: str
+    straight_line: bool = False
 
 
-def planner_settings(
-    scenario: Scenario, planner: str, overrides: Mapping[str, Any] | None = None
-) -> tuple[dict[str, Any], float]:
-    """Parameters and time budget of planner in scenario, with overrides on top.
+def route_length(scenario: Scenario, query: Query) -> tuple[float, bool]:
+    """(metres, True) of the query's route along the drift axes; (the straight-line
+    distance, False) when no chain of axes joins its start and goal."""
+    start, goal = query.start_pose[:2], query.goal_pose[:2]
+    try:
+        return float(scenario.scene.map.route(start, goal).length), True
+    except ValueError:
+        return float(np.hypot(*(goal - start))), False
 
-    The scenario's [planners.<name>] table holds hyperparameters and the
-    reserved key budget_s; otherwise the planner's default budget applies.
+
+def _split(
+    scenario: Scenario, planner: str, overrides: Mapping[str, Any] | None
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(hyperparameters, budget keys) of planner in scenario; the overrides' budget
+    keys, if any, replace the file's rule whole."""
+    table = dict(scenario.planners.get(planner, {}))
+    over = dict(overrides or {})
+    rule = {k: table.pop(k) for k in BUDGET_KEYS if k in table}
+    given = {k: over.pop(k) for k in BUDGET_KEYS if k in over}
+    problems = budget_problems(given)
+    if problems:
+        key, message = problems[0]
+        raise UserError(f"{scenario.path.name}: {planner}: {key}: {message}")
+    return {**table, **over}, (given or rule)
+
+
+def planner_budget(
+    scenario: Scenario,
+    planner: str,
+    overrides: Mapping[str, Any] | None = None,
+    query: Query | None = None,
+) -> Budget:
+    """The time budget of planner on query in scenario.
+
+    From the scenario's [planners.<name>] table (or the overrides): budget_s, or
+    BUDGET_FORMULA with the query's route length (route_length); else the
+    planner's default_budget_s. A per-metre rule needs the query.
     """
     try:
         cls = planner_class(planner)
     except PlannerError as exc:
         raise UserError(str(exc)) from None
-    table = {**scenario.planners.get(planner, {}), **(overrides or {})}
-    budget = table.pop(BUDGET_KEY, cls.default_budget_s)
-    if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not budget > 0:
-        raise UserError(f"{scenario.path.name}: planners.{planner}.budget_s: must be > 0")
-    return table, float(budget)
+    _, rule = _split(scenario, planner, overrides)
+    if BUDGET_PER_M_KEY in rule:
+        if query is None:
+            raise ValueError(f"{planner}: a budget per metre needs the query")
+        low, per_m = float(rule[BUDGET_MIN_KEY]), float(rule[BUDGET_PER_M_KEY])
+        length, routed = route_length(scenario, query)
+        seconds = round(low + per_m * length, 3)  # to the millisecond: no float noise
+        where = "of route" if routed else "in a straight line (no chain of drift axes joins them)"
+        if seconds > MAX_BUDGET_S:
+            raise UserError(
+                f"{scenario.path.name}: planners.{planner}.budget_s_per_m: query {query.name} "
+                f"gets {seconds:.3g} s ({length:.4g} m); at most {MAX_BUDGET_S:g} s"
+            )
+        return Budget(seconds, f"{low:g} + {per_m:g} s/m x {length:.4g} m {where}", not routed)
+    if BUDGET_KEY in rule:
+        return Budget(float(rule[BUDGET_KEY]), f"{float(rule[BUDGET_KEY]):g} s (budget_s)")
+    return Budget(float(cls.default_budget_s), f"{cls.default_budget_s:g} s (the default)")
+
+
+def planner_settings(
+    scenario: Scenario,
+    planner: str,
+    overrides: Mapping[str, Any] | None = None,
+    query: Query | None = None,
+) -> tuple[dict[str, Any], float]:
+    """Parameters and time budget (s) of planner on query in scenario, overrides on top.
+
+    The scenario's [planners.<name>] table holds hyperparameters and the reserved
+    budget keys (planner_budget); the budget may follow the query's route, so it
+    needs the query then.
+    """
+    params, _ = _split(scenario, planner, overrides)
+    return params, planner_budget(scenario, planner, overrides, query).seconds
+
+
+def planner_params(
+    scenario: Scenario, planner: str, overrides: Mapping[str, Any] | None = None
+) -> dict[str, Any]:
+    """The hyperparameters of planner in scenario, overrides on top (no budget keys)."""
+    try:
+        planner_class(planner)
+    except PlannerError as exc:
+        raise UserError(str(exc)) from None
+    return _split(scenario, planner, overrides)[0]
 
 
 def build_problem(scenario: Scenario, query: Query, budget_s: float, seed: int) -> Problem:

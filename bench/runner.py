@@ -96,12 +96,25 @@ def run_seed(master_seed: int, key: Sequence[Any]) -> int:
 # ----- the matrix -------------------------------------------------------------
 @dataclass(frozen=True)
 class Variant:
-    """A planner under a label with its parameters and budget."""
+    """A planner under a label with its parameters; its budget is per query.
+
+    overrides: the variant's own params as declared (budget keys included), for
+    execute.planner_budget; budget_s: --budget-s, which beats every rule.
+    """
 
     label: str
     planner: str
     params: dict[str, Any]
-    budget_s: float
+    overrides: dict[str, Any] = field(default_factory=dict)
+    budget_s: float | None = None
+
+    def budget(self, sc: Any, query: Any) -> Any:
+        """execute.Budget of this variant on one query of sc."""
+        from tunnelbench.bench.execute import Budget, planner_budget
+
+        if self.budget_s is not None:
+            return Budget(float(self.budget_s), f"{self.budget_s:g} s (--budget-s)")
+        return planner_budget(sc, self.planner, self.overrides, query)
 
 
 @dataclass
@@ -163,14 +176,14 @@ def check_planner_names(names: Sequence[str], scenarios: Sequence[Any]) -> None:
 def _variant(
     sc: Any, label: str, planner: str, overrides: dict[str, Any], budget_s: float | None
 ) -> Variant:
-    from tunnelbench.bench.execute import make_planner, planner_settings
+    from tunnelbench.bench.execute import make_planner, planner_params
 
-    params, budget = planner_settings(sc, planner, overrides)
+    params = planner_params(sc, planner, overrides)
     try:
         make_planner(planner, params)  # rejects unknown or bad parameters before any run
     except UserError as exc:
         raise UserError(f"{sc.path.name}: {label}: {exc}") from None
-    return Variant(label, planner, params, float(budget_s) if budget_s is not None else budget)
+    return Variant(label, planner, params, dict(overrides), budget_s)
 
 
 def scenario_variants(
@@ -260,6 +273,16 @@ def build_matrix(
         n = repeats if repeats is not None else (sc.spec.run.repeats or DEFAULT_REPEATS)
         if variants:
             cells.extend((sc, q, variants, n) for q in sc.queries)
+    budgets = {}  # (scenario, query, variant) -> execute.Budget, computed once
+    for sc, q, variants, _ in cells:
+        for v in variants:
+            budgets[sc.name, q.name, v.label] = b = v.budget(sc, q)
+            if b.straight_line:
+                print(
+                    f"{sc.path.name}: {sc.name}, query {q.name}: no chain of drift axes joins "
+                    f"start and goal; {v.label}'s budget uses the straight line ({b.rule})",
+                    file=sys.stderr,
+                )
     tasks: list[Task] = []
     for r in range(max((c[3] for c in cells), default=0)):
         for i, (sc, q, variants, n) in enumerate(cells):
@@ -280,7 +303,7 @@ def build_matrix(
                         "planner": v.planner,
                         "variant": v.label,
                         "params": dict(v.params),
-                        "budget_s": v.budget_s,
+                        "budget_s": budgets[sc.name, q.name, v.label].seconds,
                         "repeat": r,
                         "seed": run_seed(master_seed, key),
                         "fresh": not planner_class(v.planner).deterministic,
@@ -302,7 +325,7 @@ def _warmup_task(tasks: list[Task], cells: list, known: list[str]) -> Task | Non
     sc, q = cells[0][0], cells[0][1]
     for name in known:
         if _builtin_deterministic(name):
-            params, budget = planner_settings(sc, name)
+            params, budget = planner_settings(sc, name, query=q)
             return {
                 "key": ["warm-up"],
                 "scenario": sc.name,

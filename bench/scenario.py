@@ -593,6 +593,52 @@ def _format_errors(label: str, exc: ValidationError) -> list[str]:
     return lines
 
 
+# ----- planner budgets ------------------------------------------------------------
+# Reserved keys of a [planners.NAME] table (and of a variant's params): the time budget
+# of one run. Either budget_s (seconds), or budget_s_min and budget_s_per_m: then
+# budget = budget_s_min + budget_s_per_m x the route length of the query (bench/execute.py).
+BUDGET_KEY = "budget_s"
+BUDGET_PER_M_KEY = "budget_s_per_m"
+BUDGET_MIN_KEY = "budget_s_min"
+BUDGET_KEYS = (BUDGET_KEY, BUDGET_PER_M_KEY, BUDGET_MIN_KEY)
+MAX_BUDGET_S = 1e5  # about a day: a longer budget is a typo (and overflows a timer)
+BUDGET_FORMULA = "budget = budget_s_min + budget_s_per_m x route length (m)"
+
+
+def budget_problems(table: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(key, message) for each bad reserved budget key of a planner table."""
+    problems = []
+    for key in BUDGET_KEYS:
+        if key not in table:
+            continue
+        value = table[key]
+        unit = "s/m" if key == BUDGET_PER_M_KEY else "s"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            problems.append((key, f"must be a number of {unit} (got {_got(value)})"))
+        elif not (math.isfinite(value) and value > 0):
+            problems.append((key, f"must be a finite number > 0 (got {_got(value)})"))
+        elif value > MAX_BUDGET_S:
+            problems.append((key, f"must be <= {MAX_BUDGET_S:g} {unit} (got {_got(value)})"))
+    per_m, low = BUDGET_PER_M_KEY in table, BUDGET_MIN_KEY in table
+    if BUDGET_KEY in table and (per_m or low):
+        problems.append((BUDGET_KEY, "give budget_s, or budget_s_min and budget_s_per_m, not both"))
+    elif per_m and not low:
+        problems.append((BUDGET_PER_M_KEY, f"needs budget_s_min ({BUDGET_FORMULA})"))
+    elif low and not per_m:
+        problems.append((BUDGET_MIN_KEY, f"needs budget_s_per_m ({BUDGET_FORMULA})"))
+    return problems
+
+
+def planner_table_problems(label: str, spec: ScenarioSpec) -> list[str]:
+    """Bad reserved keys of the [planners.NAME] tables and of the variants' params."""
+    lines = []
+    for name, table in spec.planners.items():
+        lines += [f"{label}: planners.{name}.{k}: {m}" for k, m in budget_problems(table)]
+    for i, v in enumerate(spec.variants):
+        lines += [f"{label}: variants[{i}].params.{k}: {m}" for k, m in budget_problems(v.params)]
+    return lines
+
+
 # ----- loading ----------------------------------------------------------------
 def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
     label = path.name
@@ -830,6 +876,9 @@ def _build(
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as exc:
         raise ScenarioError(_format_errors(label, exc)) from None
+    problems = planner_table_problems(label, spec)
+    if problems:
+        raise ScenarioError(problems)
     try:
         scene = build_scene(spec, path.parent)
     except OutlineError as exc:

@@ -141,8 +141,8 @@ def problem_snapshot(problem):
 
 
 def plan(scenario, query_name, planner, budget=None, seed=0, scene=None):
-    params, default_budget = planner_settings(scenario, planner)
     query = scenario.query(query_name)
+    params, default_budget = planner_settings(scenario, planner, query=query)
     problem = build_problem(scenario, query, budget or default_budget, seed)
     if scene is not None:
         problem = dataclasses.replace(problem, scene=scene)

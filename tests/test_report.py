@@ -48,6 +48,7 @@ RUNS_CSV_COLUMNS = [
     "collides",
     "not_drivable",
     "goal_missed",
+    "budget_s",
     "time_s",
     "cpu_s",
     "max_rss_mb",

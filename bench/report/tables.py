@@ -35,7 +35,7 @@ IDENTITY_COLUMNS = (
 VERDICT_COLUMNS = ("collision_free", "certified", "drivable", "goal_reached")
 # Why a returned path is invalid; all false when no path was returned.
 FLAG_COLUMNS = ("collides", "not_drivable", "goal_missed")
-TIME_COLUMNS = ("time_s", "cpu_s", "max_rss_mb")
+TIME_COLUMNS = ("budget_s", "time_s", "cpu_s", "max_rss_mb")  # budget_s: the one the run got
 SHAPE_COLUMNS = (
     "length_m",
     "straight_m",

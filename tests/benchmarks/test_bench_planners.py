@@ -61,7 +61,7 @@ def _planners() -> list:
 def test_planner(benchmark, scenarios, bench_rows, planner, scenario, query):
     sc = scenarios[scenario]
     q = sc.query(query)
-    params, budget = planner_settings(sc, planner)
+    params, budget = planner_settings(sc, planner, query=q)
     problem = build_problem(sc, q, budget, seed=0)
     p = make_planner(planner, params)
     rounds = 5 if planner_class(planner).deterministic else 3
