@@ -6,17 +6,11 @@ plans, and nothing in the running half (scenario, runner, worker, execute, recor
 generate) imports it, except the runner's one call that renders a run's report.
 """
 
-from tunnelbench.bench.report.render import (
-    BELOW_BOUND,
-    PREDICTOR_POSES,
-    ROLES,
-    find_scenarios,
-    render_benchmark_report,
-    render_report,
-    run_frame,
-    runs_table,
-    summary_table,
-)
+from tunnelbench.bench.report.paper import BELOW_BOUND, ROLES
+from tunnelbench.bench.report.render import render_benchmark_report, render_report
+from tunnelbench.bench.report.sections import PREDICTOR_POSES
+from tunnelbench.bench.report.sources import find_scenarios
+from tunnelbench.bench.report.tables import run_frame, runs_table, summary_table
 
 __all__ = [
     "BELOW_BOUND",

@@ -39,7 +39,7 @@ from tunnelbench.bench.records import RUNS_FILE, read_runs
 from tunnelbench.bench.report.failures import failures_table, reason_counts_markdown
 from tunnelbench.bench.report.instances import generated_scenarios, instances_section
 from tunnelbench.bench.report.ladder import ladder_section
-from tunnelbench.bench.report.paper import BELOW_BOUND, ROLES, RoleRatios, role_ratios
+from tunnelbench.bench.report.paper import RoleRatios, role_ratios
 from tunnelbench.bench.report.sections import (
     PREDICTOR_POSES,
     ReportContext,
@@ -73,18 +73,6 @@ from tunnelbench.bench.report.tables import (
     summary_table,
     write_csv,
 )
-
-__all__ = [
-    "BELOW_BOUND",
-    "PREDICTOR_POSES",
-    "ROLES",
-    "find_scenarios",
-    "render_benchmark_report",
-    "render_report",
-    "run_frame",
-    "runs_table",
-    "summary_table",
-]
 
 
 def tables(
