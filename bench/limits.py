@@ -14,6 +14,13 @@ MAX_WIDTH_M = 100.0  # every width
 MAX_ANGLE_DEG = 360.0  # every heading and angle, either way
 MIN_STEP_M = 1e-4  # resolutions: arc_tolerance, paper_spacing, paper_grid (if > 0), steps
 
+# How much a file may hold: parsing, validating and checking each query pose take time.
+MAX_FILE_BYTES = 1_000_000  # a scenario file (the bundled ones are 3-12 kB)
+MAX_OUTLINE_BYTES = 2_000_000  # an outline file (WKT, GeoJSON, DXF)
+MAX_QUERIES = 1_000  # each pose is checked exactly (about 0.7 ms a query)
+MAX_OBSTACLES = 5_000
+MAX_DRIFTS = 200  # drifts, or axes beside an outline: their junctions are found pairwise
+
 # The work of building a tunnel grows with its walls: exact collision cuts them into
 # pieces of at most min(MAX_WALL_SEGMENT, 2 x the machine's reach) (geometry/solids.py),
 # and an outline without axes samples its boundary for the medial axis, whose cost

@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry import shape
 
-from tunnelbench.bench.limits import MAX_COORD_M
+from tunnelbench.bench.limits import MAX_COORD_M, MAX_OUTLINE_BYTES
 
 
 class OutlineError(ValueError):
@@ -26,6 +26,9 @@ def read_outline(path: Path) -> shapely.Geometry:
     """The outline polygon (or multipolygon) of a WKT, GeoJSON or DXF file."""
     if not path.is_file():
         raise OutlineError(f"no such file {path}")
+    size = path.stat().st_size
+    if size > MAX_OUTLINE_BYTES:
+        raise OutlineError(f"{path.name}: {size / 1e6:.3g} MB is too large (at most 2 MB)")
     suffix = path.suffix.lower()
     try:
         if suffix == ".dxf":

@@ -14,6 +14,7 @@ import hashlib
 import importlib.util
 import math
 import tomllib
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,8 +38,12 @@ from tunnelbench.bench.limits import (
     MAX_ANGLE_DEG,
     MAX_CHAMFER_WORK,
     MAX_COORD_M,
+    MAX_DRIFTS,
+    MAX_FILE_BYTES,
     MAX_LENGTH_M,
     MAX_MEDIAL_SAMPLES,
+    MAX_OBSTACLES,
+    MAX_QUERIES,
     MAX_WALL_PIECES,
     MAX_WIDTH_M,
     MIN_STEP_M,
@@ -66,6 +71,11 @@ from tunnelbench.geometry.shapes import Obstacle, polygon_problems
 from tunnelbench.geometry.tunnel import CORRIDOR_MARGIN, MAX_WALL_SEGMENT
 
 SCHEMA_VERSION = 2  # version 1 files (straight corridors, circles) still load
+
+
+def _repeated(names: list[str]) -> list[str]:
+    """The names that occur more than once, sorted (linear: files may be long)."""
+    return sorted(n for n, k in Counter(names).items() if k > 1)
 
 
 def _at_most(limit: float, text: str) -> Any:
@@ -177,9 +187,9 @@ class TunnelSpec(_Strict):
     width: Width | None = None
     length: Length | None = None
     range: Annotated[list[float], Field(min_length=2, max_length=2)] | None = None
-    drifts: Annotated[list[DriftSpec], Field(min_length=1)] | None = None
+    drifts: Annotated[list[DriftSpec], Field(min_length=1, max_length=MAX_DRIFTS)] | None = None
     outline: Annotated[str, Field(min_length=1)] | None = None
-    axes: list[AxisSpec] = []
+    axes: Annotated[list[AxisSpec], Field(max_length=MAX_DRIFTS)] = []
     chamfers: list[ChamferSpec] = []
     junction_margin: NonNegLength = 0.0
     arc_tolerance: Resolution = 0.01
@@ -217,7 +227,7 @@ class TunnelSpec(_Strict):
         if self.chamfers and self.form == "corridor":
             raise ValueError("chamfers need drifts or an outline")
         names = [d.name for d in self.drifts or []] + [a.name for a in self.axes]
-        dupes = sorted({n for n in names if names.count(n) > 1})
+        dupes = _repeated(names)
         if dupes:
             raise ValueError(f"drift and axis names must be unique (repeated: {dupes})")
         return self
@@ -430,10 +440,10 @@ class ScenarioSpec(_Strict):
     metadata: MetadataSpec
     tunnel: TunnelSpec
     robot: RobotSpec
-    obstacles: list[ObstacleSpec] = []
+    obstacles: Annotated[list[ObstacleSpec], Field(max_length=MAX_OBSTACLES)] = []
     field: FieldSpec
     metrics: MetricsSpec
-    queries: Annotated[list[QuerySpec], Field(min_length=1)]
+    queries: Annotated[list[QuerySpec], Field(min_length=1, max_length=MAX_QUERIES)]
     planners: dict[str, dict[str, Any]] = {}
     run: RunSpec = RunSpec()
     variants: list[VariantSpec] = []
@@ -452,11 +462,11 @@ class ScenarioSpec(_Strict):
     @model_validator(mode="after")
     def _unique_query_names(self) -> ScenarioSpec:
         names = [q.name for q in self.queries]
-        dupes = sorted({n for n in names if names.count(n) > 1})
+        dupes = _repeated(names)
         if dupes:
             raise ValueError(f"query names must be unique (repeated: {dupes})")
         labels = [v.label for v in self.variants]
-        dupes = sorted({n for n in labels if labels.count(n) > 1})
+        dupes = _repeated(labels)
         if dupes:
             raise ValueError(f"variant labels must be unique (repeated: {dupes})")
         return self
@@ -647,6 +657,11 @@ def read_toml(path: Path) -> tuple[dict[str, Any], bytes]:
     if path.is_dir():
         raise ScenarioError([f"{path}: is a directory, not a scenario file"])
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(
+                [f"{label}: {size / 1e6:.3g} MB is too large for a scenario file (at most 1 MB)"]
+            )
         raw = path.read_bytes()
     except OSError as exc:
         raise ScenarioError([f"{path}: cannot read ({exc.strerror})"]) from None

@@ -211,3 +211,27 @@ def test_generate_refuses_parameters_beyond_the_ranges(tmp_path, capsys):
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "check rejects" in err and "|y| must be <= 1e6 m" in err
+
+
+def test_files_too_large_or_too_long_are_rejected(tmp_path, capsys):
+    big = tmp_path / "big.toml"
+    big.write_text(JUNCTION + "#" * 1_000_001 + "\n")
+    code, _, err = check(capsys, big)
+    assert code == 2 and err == "big.toml: 1 MB is too large for a scenario file (at most 1 MB)"
+    queries = "".join(
+        f'[[queries]]\nname = "q{k}"\nstart = [0.0, 10.0, 0.0]\ngoal = [0.0, 20.0, 0.0]\n\n'
+        for k in range(1001)
+    )
+    many = tmp_path / "many.toml"
+    many.write_text(JUNCTION[: JUNCTION.index("[[queries]]")] + queries)
+    code, _, err = check(capsys, many)
+    assert code == 2 and err == "many.toml: queries: needs at most 1000 item(s) (got 1001)"
+    drifts = "".join(
+        f'[[tunnel.drifts]]\nname = "d{k}"\ncentreline = [[{k}, 0], [{k}, 9]]\nwidth = 3.0\n'
+        for k in range(201)
+    )
+    text = JUNCTION.replace("[[tunnel.drifts]]", drifts + "[[tunnel.drifts]]", 1)
+    wide = tmp_path / "wide.toml"
+    wide.write_text(text)
+    code, _, err = check(capsys, wide)
+    assert code == 2 and err == "wide.toml: tunnel.drifts: needs at most 200 item(s) (got 203)"
