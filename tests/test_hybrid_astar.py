@@ -7,8 +7,8 @@ import math
 import time
 
 import numpy as np
-import shapely
 import pytest
+import shapely
 
 from tunnelbench.bench.execute import build_problem, run_once
 from tunnelbench.geometry import Circle, count_cusps, densify, driving_directions, validate_path
@@ -21,8 +21,8 @@ from tunnelbench.planners.base import (
     planner_class,
 )
 from tunnelbench.planners.hybrid_astar import (
-    Dubins,
     DistanceField,
+    Dubins,
     HybridAStar,
     Primitives,
     ReedsShepp,

@@ -7,7 +7,7 @@ import math
 import pandas as pd
 import pytest
 
-from tunnelbench.bench.profiles import (
+from tunnelbench.bench.report.profiles import (
     cost_at,
     first_valid_time,
     performance_profile,
