@@ -68,6 +68,7 @@ from tunnelbench.geometry.field import validate_field
 from tunnelbench.geometry.footprint import DIMENSIONS
 from tunnelbench.geometry.scene import TunnelSpec as TunnelSpec_
 from tunnelbench.geometry.shapes import Obstacle, polygon_problems
+from tunnelbench.geometry.space import PlanningSettings
 from tunnelbench.geometry.tunnel import CORRIDOR_MARGIN, MAX_WALL_SEGMENT, ChamferError
 
 SCHEMA_VERSION = 2  # version 1 files (straight corridors, circles) still load
@@ -384,6 +385,15 @@ class QuerySpec(_Strict):
     paper: PaperSpec | None = None
 
 
+class PlanningSpec(_Strict):
+    """How far the one planning space reaches (geometry.space.PlanningSettings)."""
+
+    detour: Annotated[float, Field(ge=1.0, le=100.0)] = 1.5
+    slack_m: NonNegLength = 40.0
+    margin_m: NonNegLength = 6.0
+    heading_step_m: Length = 0.1
+
+
 class RunSpec(_Strict):
     """How `tunnelbench run` treats this scenario by default."""
 
@@ -445,6 +455,7 @@ class ScenarioSpec(_Strict):
     metrics: MetricsSpec
     queries: Annotated[list[QuerySpec], Field(min_length=1, max_length=MAX_QUERIES)]
     planners: dict[str, dict[str, Any]] = {}
+    planning: PlanningSpec = PlanningSpec()
     run: RunSpec = RunSpec()
     variants: list[VariantSpec] = []
     sweep: SweepSpec | None = None
@@ -817,6 +828,7 @@ def build_scene(spec: ScenarioSpec, base: Path | None = None) -> Scene:
         field=params,
         obstacles=tuple(build_obstacle(o) for o in spec.obstacles),
         motion=motion_model(robot),
+        planning=PlanningSettings(**spec.planning.model_dump()),
     )
     scene.map  # noqa: B018  (build the geometry now, so that its errors surface here)
     return scene

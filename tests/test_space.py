@@ -198,3 +198,18 @@ def test_distance_field_is_below_each_witness(scenario, query, witness):
     values = field.at(path[:, :2])
     assert np.isfinite(values).all()
     assert (values <= rest + 1e-9).all()
+
+
+def test_the_planning_table_sets_the_space(tmp_path):
+    text = (SCENARIOS / "mine-junction.toml").read_text()
+    narrow = text + "\n[planning]\ndetour = 1.0\nslack_m = 0.0\nmargin_m = 1.0\n"
+    f = tmp_path / "j.toml"
+    f.write_text(narrow)
+    wide, tight = load_scenario(SCENARIOS / "mine-junction.toml"), load_scenario(f)
+    assert tight.scene.planning.detour == 1.0 and tight.scene.planning.margin_m == 1.0
+    assert space_of(tight).area_m2 < 0.8 * space_of(wide).area_m2
+    f.write_text(text + "\n[planning]\ndetour = 0.5\n")
+    from tunnelbench.bench.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"j\.toml: planning\.detour"):
+        load_scenario(f)
