@@ -805,11 +805,15 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
     }
 
 
-def _render_report(out: Path) -> str:
-    """Render DIR's report: the running half's one call into the publishing half."""
+def _render_report(out: Path, files: Sequence[Path] = ()) -> str:
+    """Render DIR's report: the running half's one call into the publishing half.
+
+    files: the run's scenario files, where the report finds them first (the
+    records name files outside the working directory by name only).
+    """
     from tunnelbench.bench.report import render_report
 
-    render_report(out)
+    render_report(out, list(files) or None)
     return f"report: {out / 'report.md'}"
 
 
@@ -876,7 +880,7 @@ def run(opts: RunOptions) -> RunSummary:
         finally:
             bar.close()
     wall = time.perf_counter() - t0
-    note = _render_report(out) if opts.report else "report: not requested"
+    note = _render_report(out, files) if opts.report else "report: not requested"
     return RunSummary(out, len(matrix.tasks), len(matrix.tasks) - len(pending), counts, wall, note)
 
 

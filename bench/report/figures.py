@@ -908,3 +908,67 @@ def scaling_figure(
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     return out
+
+
+def profile_figure(
+    profiles: Mapping[str, pd.DataFrame],
+    success: pd.DataFrame,
+    subopt: pd.DataFrame,
+    out: Path,
+    title: str,
+    ctx: Any = None,
+) -> Path:
+    """Four panels: performance profiles of time and of length (rho against tau, tau on
+    a log axis), success against time and median suboptimality against time (log
+    time), one line per variant."""
+    colours = getattr(ctx, "colours", {}) or {}
+    fig = Figure(figsize=(14, 9), dpi=DPI, layout="constrained")
+    axes = fig.subplots(2, 2)
+    panels = [
+        (axes[0, 0], profiles.get("time_s"), "performance profile: time", "tau (x best time)"),
+        (
+            axes[0, 1],
+            profiles.get("length_m"),
+            "performance profile: length",
+            "tau (x best length)",
+        ),
+    ]
+    for ax, prof, name, xlabel in panels:
+        if prof is None or prof.empty:
+            continue
+        for variant in prof.columns:
+            ax.step(
+                prof.index, prof[variant], where="post", color=colours.get(variant), label=variant
+            )
+        ax.set_xscale("log")
+        _plain_log_labels(ax.xaxis)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("share of feasible problems")
+        ax.set_title(name)
+        ax.grid(True, alpha=0.3)
+    ax_s, ax_c = axes[1, 0], axes[1, 1]
+    for variant in success.columns:
+        ax_s.step(
+            success.index, success[variant], where="post", color=colours.get(variant), label=variant
+        )
+        ys = subopt[variant].replace([np.inf, -np.inf], np.nan)
+        ax_c.plot(subopt.index, ys, color=colours.get(variant), label=variant)
+    for ax in (ax_s, ax_c):
+        ax.set_xscale("log")
+        ax.set_xlabel("time (s)")
+        ax.grid(True, alpha=0.3)
+    ax_c.ticklabel_format(axis="y", useOffset=False)
+    ax_s.set_ylim(-0.02, 1.02)
+    ax_s.set_ylabel("share of runs on feasible problems solved")
+    ax_s.set_title("success against time")
+    ax_c.set_ylabel("median length / best known (gaps: median unsolved)")
+    ax_c.set_title("median suboptimality against time")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    if not handles:
+        handles, labels = ax_s.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside right upper", fontsize=8)
+    fig.suptitle(title)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    return out

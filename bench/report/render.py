@@ -73,6 +73,7 @@ from tunnelbench.bench.report.tables import (
     summary_table,
     write_csv,
 )
+from tunnelbench.bench.report.truth import attach_ground_truth, truth_section
 
 
 def tables(
@@ -84,7 +85,7 @@ def tables(
         for n, s in sources.items()
         if s.scenario is not None
     }
-    frame = run_frame(runs, order)
+    frame = attach_ground_truth(run_frame(runs, order), sources)
     return frame, summary_table(frame)
 
 
@@ -132,6 +133,7 @@ def render_report(
     md += ladder_section(frame[frame["scenario"].isin(plain)])
     md += sweeps_section(ctx)
     md += instances_section(ctx)
+    md += truth_section(ctx)
     md += failures_section(ctx)
     # The predictor study times the predictor and FCL: it runs before the figures are
     # drawn in parallel, on an otherwise idle machine.

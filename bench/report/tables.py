@@ -61,8 +61,11 @@ SAFETY_COLUMNS = (
 )
 GOAL_COLUMNS = ("goal_error_m",)
 SEARCH_COLUMNS = ("expansions", "collision_checks")
+# The query's ground truth (tunnelbench certify; bench/report/truth.py fills them).
+TRUTH_COLUMNS = ("verdict", "best_known_m", "lower_bound_m", "suboptimality")
 RUN_COLUMNS = (
     IDENTITY_COLUMNS
+    + TRUTH_COLUMNS
     + VERDICT_COLUMNS
     + FLAG_COLUMNS
     + TIME_COLUMNS
@@ -73,16 +76,20 @@ RUN_COLUMNS = (
 )
 _INT_COLUMNS = ("repeat", "seed", "cusps", "pivots", "expansions", "collision_checks")
 _BOOL_COLUMNS = VERDICT_COLUMNS + FLAG_COLUMNS
-_TEXT_COLUMNS = ("scenario", "query", "planner", "variant", "status")
+_TEXT_COLUMNS = ("scenario", "query", "planner", "variant", "status", "verdict")
 _FLOAT_COLUMNS = tuple(
     c
     for c in RUN_COLUMNS
-    if c not in IDENTITY_COLUMNS and c not in _INT_COLUMNS and c not in _BOOL_COLUMNS
+    if c not in IDENTITY_COLUMNS
+    and c not in _INT_COLUMNS
+    and c not in _BOOL_COLUMNS
+    and c not in _TEXT_COLUMNS
 )
 
 # Medians (and quartiles) over valid runs in summary.csv.
 SUMMARY_METRICS = (
     "time_s",
+    "suboptimality",
     "expansions",
     "collision_checks",
     "length_m",
@@ -341,6 +348,9 @@ def summary_table(frame: pd.DataFrame) -> pd.DataFrame:
             "planner": planner,
             "variant": variant,
             "motion_class": classes.get(variant, UNKNOWN_CLASS),
+            "verdict": g["verdict"].iloc[0],
+            "best_known_m": float(g["best_known_m"].iloc[0]),
+            "lower_bound_m": float(g["lower_bound_m"].iloc[0]),
             "sweep_key": ",".join(sweep) if sweep else "",
             "sweep_value": num(next(iter(sweep.values()))) if len(sweep) == 1 else math.nan,
             "runs": len(g),
@@ -389,6 +399,9 @@ SUMMARY_COLUMNS = (
     "planner",
     "variant",
     "motion_class",
+    "verdict",
+    "best_known_m",
+    "lower_bound_m",
     "sweep_key",
     "sweep_value",
     "runs",
