@@ -166,6 +166,7 @@ class CertifyOptions:
     planner: str = REFERENCE
     params: dict[str, Any] = field(default_factory=dict)
     force: bool = False
+    from_runs: list[Path] = field(default_factory=list)
     memory_mb: float = 4096.0
     progress: bool = True
 
@@ -176,6 +177,7 @@ class CertifySummary:
     skipped: int
     written: list[Path]
     wall_s: float
+    improved: int = 0  # entries whose best-known cost a recorded run lowered (--from-runs)
 
 
 @dataclass
@@ -372,13 +374,84 @@ def certify(opts: CertifyOptions) -> CertifySummary:
                 runner.run_local(tasks, matrix, opts.jobs, log_dir, on_result)
         finally:
             bar.close()
-    return CertifySummary(counts, skipped, sorted(written), time.perf_counter() - t0)
+    improved = 0
+    if opts.from_runs:
+        for path in files:
+            directory = sidecar(path, opts.out)
+            for entry in _improve(path, directory, certificates[directory], opts.from_runs):
+                counts[entry.pop("_was")] -= 1
+                counts[entry["verdict"]] += 1
+                improved += 1
+                written.add(directory / CERTIFICATE)
+            write_certificate(directory, certificates[directory])
+    return CertifySummary(counts, skipped, sorted(written), time.perf_counter() - t0, improved)
+
+
+def _improve(
+    path: Path, directory: Path, cert: dict[str, Any], run_dirs: list[Path]
+) -> list[dict[str, Any]]:
+    """Entries of the file made better by the shortest valid recorded path of each
+    query (runs.jsonl of run_dirs, recorded against this version of the file): a
+    feasible entry gets a shorter witness, an unknown one becomes feasible. Each
+    path is validated again here; a valid path for an 'infeasible' query is a
+    contradiction of its proof and an error."""
+    from tunnelbench.bench.records import iter_records
+    from tunnelbench.bench.scenario import load_scenario_variants
+    from tunnelbench.geometry import validate_path
+
+    variants = {sc.name: sc for sc in load_scenario_variants(path)}
+    best: dict[str, tuple[float, dict[str, Any], Path]] = {}
+    for run_dir in run_dirs:
+        for rec in iter_records(Path(run_dir)):
+            sc = variants.get(str(rec.get("scenario")))
+            if rec.get("type") != "run" or sc is None or not rec.get("valid"):
+                continue
+            if rec.get("scenario_sha256") != sc.sha256 or rec.get("path") is None:
+                continue
+            key = entry_key(sc.name, str(rec["query"]))
+            length = float((rec.get("metrics") or {}).get("length_m", math.inf))
+            if length < best.get(key, (math.inf,))[0]:
+                best[key] = (length, rec, Path(run_dir))
+    changed = []
+    for key, (length, rec, run_dir) in sorted(best.items()):
+        entry = cert["entries"].get(key)
+        if entry is None:
+            continue
+        sc = variants[entry["scenario"]]
+        if entry["verdict"] == "infeasible":
+            raise UserError(
+                f"{path.name}: {entry['scenario']} {entry['query']}: certified infeasible "
+                f"({entry['reason']}) but {rec['variant']} in {run_dir} recorded a valid path"
+            )
+        known = entry.get("best_known_m")
+        if known is not None and length >= known - 1e-9:
+            continue
+        q = sc.query(entry["query"])
+        poses = np.asarray(rec["path"], dtype=float)
+        report = validate_path(sc.scene, poses, sc.metrics, q.start_pose, q.goal_pose)
+        if not report.valid:
+            continue
+        job = _Job(path, directory, sc, q, key, entry)
+        was = entry["verdict"]
+        _finish(
+            job,
+            {"valid": True, "path": poses, "metrics": report.metrics, "time_s": rec.get("time_s")},
+        )
+        entry["reason"] = (
+            f"the shortest valid path recorded, by {rec['variant']} "
+            f"(run {rec.get('repeat')}, seed {rec.get('seed')}); "
+            f"before: {was}" + (f", {known:.4f} m" if known is not None else "")
+        )
+        entry["_was"] = was
+        changed.append(entry)
+    return changed
 
 
 def summary_lines(summary: CertifySummary) -> list[str]:
     c = summary.counts
+    better = f"; {summary.improved} improved from recorded runs" if summary.improved else ""
     return [
         f"certify: {c['feasible']} feasible, {c['infeasible']} infeasible, {c['unknown']} unknown "
-        f"({summary.skipped} kept from fresh certificates) in {summary.wall_s:.1f} s",
+        f"({summary.skipped} kept from fresh certificates{better}) in {summary.wall_s:.1f} s",
         *(str(p) for p in summary.written),
     ]

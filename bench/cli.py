@@ -377,6 +377,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
         planner=args.planner,
         params=parse_set(args.set),
         force=args.force,
+        from_runs=[Path(d) for d in args.from_runs],
     )
     for line in summary_lines(certify(opts)):
         print(line)
@@ -504,6 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--planner", default="lattice-tracked", help="the reference planner")
     ce.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ce.add_argument("--force", action="store_true", help="certify fresh entries again too")
+    ce.add_argument(
+        "--from-runs",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="lower best-known costs with the shortest valid paths of DIR/runs.jsonl",
+    )
     ce.set_defaults(func=cmd_certify)
 
     s = sub.add_parser("study", help="studies of the collision models")

@@ -171,3 +171,42 @@ def test_generate_feasible_only_redraws_and_drops(tmp_path):
             assert [q.start for q in sc.queries] == [q.start for q in first.queries]
     assert len(plain.files) >= len(summary.files)
     assert summary.redrawn >= len(summary.dropped)
+
+
+def test_recorded_runs_lower_best_known_costs_and_prove_unknowns_feasible(tmp_path):
+    """certify --from-runs: an unknown query that a recorded run solved validly becomes
+    feasible with that path as its witness (validated again); nothing gets longer."""
+    from tunnelbench.bench import runner
+
+    f = _copy(tmp_path, "narrowing.toml")
+    certify(_opts([f]))
+    before = read_certificate(sidecar(f))["entries"]
+    unknown = {k for k, e in before.items() if e["verdict"] == "unknown"}
+    assert unknown
+    out = tmp_path / "runs"
+    runner.run(
+        runner.RunOptions(
+            scenarios=[str(f)],
+            planners="grid-astar",
+            repeats=1,
+            jobs=1,
+            out=out,
+            progress=False,
+            report=False,
+        )
+    )
+    summary = certify(_opts([f], from_runs=[out]))
+    after = read_certificate(sidecar(f))["entries"]
+    assert summary.improved >= 1
+    proved = [k for k in unknown if after[k]["verdict"] == "feasible"]
+    assert proved
+    for k, e in after.items():
+        if before[k]["best_known_m"] is not None:
+            assert e["best_known_m"] <= before[k]["best_known_m"] + 1e-12
+        assert e["verdict"] != "infeasible" or before[k]["verdict"] == "infeasible"
+    for k in proved:
+        sc = next(v for v in load_scenario_variants(f) if v.name == after[k]["scenario"])
+        q = sc.query(after[k]["query"])
+        path = read_path_csv(sidecar(f) / after[k]["witness"])
+        assert validate_path(sc.scene, path, sc.metrics, q.start_pose, q.goal_pose).valid
+        assert "grid-astar" in after[k]["reason"]
