@@ -41,7 +41,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 import shapely
@@ -131,6 +131,41 @@ class SpaceChecker:
         return np.asarray(self._blocked(poses), dtype=bool)
 
 
+class AxisFrame(NamedTuple):
+    """The local axis at N points (PlanningSpace.axis_frame): axis index, arc length
+    along it (m), signed lateral offset to the right of its direction (m), its
+    heading (rad), whether the heading rule holds either way along it, and whether
+    the point lies in a junction (rule lifted)."""
+
+    axis: np.ndarray
+    s: np.ndarray
+    l: np.ndarray
+    heading: np.ndarray
+    two_way: np.ndarray
+    junction: np.ndarray
+
+    def heading_offset(self, theta: np.ndarray) -> np.ndarray:
+        """The offset of headings theta (one per point, or (N, K) for K headings at
+        each point) off these points' local axes: TunnelMap.heading_offset's rule for
+        poses whose axis is known (rad; 0 in a junction)."""
+        theta = np.asarray(theta, dtype=float)
+        shape = (-1,) + (1,) * (theta.ndim - 1)
+        heading = self.heading.reshape(shape)
+        off = np.abs(wrap(theta - heading))
+        back = np.abs(wrap(theta - heading - math.pi))
+        off = np.where(self.two_way.reshape(shape), np.minimum(off, back), off)
+        return np.where(self.junction.reshape(shape), 0.0, off)
+
+
+@dataclass(frozen=True)
+class _WallsOnly:
+    """What DistanceField.build reads of a scene, without its obstacles."""
+
+    map: object
+    footprint: object
+    obstacles: tuple = ()
+
+
 @dataclass(frozen=True, eq=False)
 class PlanningSpace:
     """World SE2 near one query's candidate routes (see the module docstring).
@@ -210,6 +245,42 @@ class PlanningSpace:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         heading, _, two_way = self.scene.map.axis_at(xy)
         return heading, two_way, self.scene.map.in_junction(xy)
+
+    def heading_ok_in(self, frame: AxisFrame, theta: np.ndarray) -> np.ndarray:
+        """heading_ok() for headings theta at points whose axis_frame() is known (no
+        lookup): one heading per point, or (N, K) for K headings at each point."""
+        return frame.heading_offset(theta) <= self.theta_max + _HEADING_EPS
+
+    def axis_frame(self, xy: np.ndarray) -> AxisFrame:
+        """The local axis at points (N, 2) with curvilinear coordinates along it: the
+        nearest axis segment's axis index, the arc length s of the point's foot on that
+        segment along its axis, the signed offset l to the right of the axis's
+        direction (m), and the local_axis() values. One nearest-segment query for all."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        tmap = self.scene.map
+        seg = tmap.nearest_axis(xy)
+        segs, heading, _, two_way = tmap._axis_segments
+        a, b = segs[seg, :2], segs[seg, 2:]
+        d = b - a
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / length[:, None]
+        rel = xy - a
+        along = np.clip(rel[:, 0] * u[:, 0] + rel[:, 1] * u[:, 1], 0.0, length)
+        s = self._segment_arc_start[seg] + along
+        lateral = rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0]
+        return AxisFrame(
+            tmap._axis_owner[seg], s, lateral, heading[seg], two_way[seg], tmap.in_junction(xy)
+        )
+
+    @cached_property
+    def _segment_arc_start(self) -> np.ndarray:
+        """The arc length along its axis at which each axis segment starts."""
+        segs, _, _, _ = self.scene.map._axis_segments
+        owner = self.scene.map._axis_owner
+        length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+        end = np.cumsum(length)
+        first = np.searchsorted(owner, owner, side="left")  # owner is sorted by axis
+        return end - length - (end[first] - length[first])
 
     def allowed_headings(self, xy: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The heading nearest to theta that keeps the rule at each point (N,):
@@ -449,6 +520,18 @@ class PlanningSpace:
         if key not in self._cache:
             self._cache[key] = DistanceField.build(
                 self.scene, self.region, self.goal[:2], cell, hop
+            )
+        return self._cache[key]
+
+    def drift_distance_field(self, cell: float, hop: int = 4) -> DistanceField:
+        """distance_field() over the walls alone, the obstacles left out: a lower bound
+        on the length along the drifts (in a straight corridor it never exceeds the
+        Euclidean distance from a point whose origin is free)."""
+        key = ("drift-distance", float(cell), int(hop))
+        if key not in self._cache:
+            walls_only = _WallsOnly(self.scene.map, self.scene.footprint)
+            self._cache[key] = DistanceField.build(
+                walls_only, self.region, self.goal[:2], cell, hop
             )
         return self._cache[key]
 

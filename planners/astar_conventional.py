@@ -23,14 +23,17 @@ docs/paper-readings.md (section 6.1) says which reading the defaults take:
   lattice's step).
 - b: the weight of Eq. 11.
 
-Where the grid lies: in a version-1 corridor the grid is the paper's, in world
-x and y, anchored at the start. Elsewhere it lies in the frame along the route
-from start to goal that the lattice planners use (planners/frames.py; arc
-length s and lateral offset l): node (i, j) at s = s0 + j step, l = l0 + i step,
-every step a straight motion between the nodes' world poses, collisions, the
-predictor and the heading limit (about the local drift axis) evaluated in
-world coordinates. The goal is one more node, joined to the grid nodes within
-connect_steps units of it along and across (its 8-neighbourhood by default).
+Where the grid lies: in world coordinates, in the query's planning space
+(problem.space, geometry/space.py). From a node the eight steps run along and
+across the local drift axis (the nearest axis segment), one unit each way;
+nodes are counted from the start in whole units of a frame while the axis
+keeps its direction (in a version-1 corridor: the paper's grid, in world x
+and y) and merged on a grid of one unit along and across the axes
+(planners/frames.py). Every step is a straight motion between the nodes'
+poses that must stay in the space's region, keep the heading rule at its
+densified poses and be free under the collision model. The goal is one more
+node, joined to the grid nodes within connect_steps units of it along and
+across (its 8-neighbourhood by default).
 """
 
 from __future__ import annotations
@@ -47,7 +50,6 @@ from tunnelbench.geometry import motion_heading, wrap
 from tunnelbench.planners.base import (
     HOLONOMIC,
     MACHINE,
-    CollisionChecker,
     Deadline,
     Planner,
     PlanResult,
@@ -55,10 +57,18 @@ from tunnelbench.planners.base import (
     Status,
     check_start_goal,
     register,
-    reverse_refusal,
 )
-from tunnelbench.planners.frames import RouteFrame
-from tunnelbench.planners.pf_astar import NoLattice, route_setup, search_params_problem
+from tunnelbench.planners.frames import Anchor, LatticeHash, StepFrame
+from tunnelbench.planners.pf_astar import (
+    Collisions,
+    Heuristic,
+    Refusals,
+    continuous_headings,
+    lines_rule_ok,
+    rule_ok,
+    search_params_problem,
+    step_length,
+)
 
 HEADING_MODES = ("fixed", "motion")
 # The 8-connected neighbourhood of Fig. 8 (left), as (di lateral, dj along) units.
@@ -67,244 +77,234 @@ _GOAL = ("goal",)
 
 
 @dataclass
-class _Refusals:
-    """Why steps out of expanded nodes were not queued (for the failure message)."""
-
-    heading: int = 0
-    reverse: int = 0
-    blocked: int = 0
-
-
-@dataclass
 class _Outcome:
     poses: np.ndarray | None
     expansions: int
-    timed_out: bool
-    refusals: _Refusals = field(default_factory=_Refusals)
+    timed_out: bool = False
+    budget_spent: bool = False
+    refusals: Refusals = field(default_factory=Refusals)
 
 
-class _Grid:
-    """Where the grid's nodes lie: a frame (a corridor's axis, or the route's),
-    the start's and goal's coordinates in it, the unit step and the bounds."""
+@dataclass(slots=True)
+class _GridNode:
+    """A grid node: its pose (where the step into it arrives; for the goal in
+    "motion" mode also the turn onto the final drive), its anchor and counts, the
+    local axis there, its parent's key and g."""
 
-    def __init__(self, problem: Problem, params: AStarConventional.Params) -> None:
-        scene = problem.scene
-        self.scene, self.theta_max = scene, problem.theta_max
-        self.start, self.goal = problem.start_pose, problem.goal_pose
-        if scene.map.kind == "corridor":
-            y_lo, y_hi = scene.tunnel.y_range
-            width = scene.tunnel.width
-            line = np.array([[0.0, y_lo], [0.0, y_hi]])
-            self.frame = RouteFrame.build(line, 1.0, width, math.pi / 2, width / 2, width)
-            self.s0, self.l0 = self.start[1] - y_lo, self.start[0]
-            self.sg, self.lg = self.goal[1] - y_lo, self.goal[0]
-            self.s_lo, self.s_hi = 0.0, y_hi - y_lo
-        else:
-            reverse = problem.motion.reverse or params.heading == "fixed"
-            setup = route_setup(
-                problem, params.corner_radius_frac, params.sharp_turn_deg, "grid", reverse
-            )
-            self.frame, width = setup.frame, setup.width
-            self.s0, self.l0, self.sg, self.lg = setup.s0, setup.l0, setup.sg, setup.lg
-            margin = scene.footprint.length
-            self.s_lo = min(self.s0, self.sg) - margin
-            self.s_hi = max(self.s0, self.sg) + margin
-        self.half = width / 2
-        self.step = params.step_m or params.step_frac * width
-        self.xy: dict[tuple[int, int], tuple[float, float]] = {(0, 0): tuple(self.start[:2])}
+    key: Any
+    pose: tuple[float, float, float]
+    anchor: Anchor
+    a: int
+    b: int
+    psi: float
+    parent: Any
+    g: float
+    turn: tuple[float, float, float] | None = None
 
-    def s_l(self, node: tuple[int, int]) -> tuple[float, float]:
-        return self.s0 + node[1] * self.step, self.l0 + node[0] * self.step
 
-    def inside(self, node: tuple[int, int]) -> bool:
-        s, l = self.s_l(node)
-        return abs(l) < self.half and self.s_lo - 1e-9 <= s <= self.s_hi + 1e-9
-
-    def points(self, nodes: list[tuple[int, int]]) -> np.ndarray:
-        """World (x, y) of nodes (N, 2), computed once per node."""
-        todo = [n for n in nodes if n not in self.xy]
-        if todo:
-            sl = np.array([self.s_l(n) for n in todo])
-            pts = self.frame.point(sl[:, 0], sl[:, 1])
-            self.xy.update(zip(todo, map(tuple, pts.tolist()), strict=True))
-        return np.array([self.xy[n] for n in nodes], dtype=float).reshape(-1, 2)
-
-    def axis_heading(self, s: np.ndarray) -> np.ndarray:
-        """The heading of a machine that faces its way along the frame at s."""
-        return self.frame.facing_heading(np.asarray(s, dtype=float))
-
-    def h(self, node: tuple[int, int]) -> float:
-        """The heuristic: the distance to the goal in the frame (Euclidean in a corridor)."""
-        s, l = self.s_l(node)
-        return math.hypot(self.sg - s, self.lg - l)
-
-    def near_goal(self, node: tuple[int, int], reach: float) -> bool:
-        s, l = self.s_l(node)
-        return abs(self.sg - s) <= reach + 1e-9 and abs(self.lg - l) <= reach + 1e-9
-
-    def step_headings(self, a: np.ndarray, b: np.ndarray, s_mid: np.ndarray) -> tuple:
-        """The machine's heading on straight steps a -> b (N, 2) when it drives along
-        its axis: the direction of motion, or against it when that keeps the facing
-        (reversing); and whether each step reverses."""
-        ref = self.axis_heading(s_mid)
-        rel = wrap(motion_heading(b - a) - ref)
-        back = np.abs(rel) > math.pi / 2
-        rel = np.where(back, wrap(rel + math.pi), rel)
-        return ref + rel, back
-
-    def keeps_limit(self, poses: np.ndarray) -> np.ndarray:
-        return self.scene.heading_offset(poses) <= self.theta_max + 1e-9
+def _facing(psi: float, theta: float) -> float:
+    """The local axis heading (psi or psi + pi) nearer the machine's heading theta."""
+    return psi if abs(float(wrap(theta - psi))) <= math.pi / 2 else float(wrap(psi + math.pi))
 
 
 class _GridSearch:
     """One weighted A* over the grid (Algorithm 2 with Eq. 11) for one plan().
 
-    A state is a node (i, j). Expanding a node checks the motions to all of its
-    8 neighbours in one batched call (Algorithm 2 checks n' when it updates it)
+    A state is a grid node. Expanding a node checks the motions to all of its 8
+    neighbours in one batched call (Algorithm 2 checks n' when it updates it)
     and queues the free ones with f = g + b h; g adds the Euclidean length of
     each step. With heading "motion" a motion turns in place at the node onto
     the step's heading and then drives; with "fixed" it moves straight between
-    the two nodes' poses (at the drift's axis), sliding where the step is not
-    along the axis.
+    the two nodes' poses (at the local drift axis), sliding where the step is
+    not along the axis.
     """
 
     def __init__(
         self,
-        grid: _Grid,
         params: AStarConventional.Params,
         problem: Problem,
-        checker: CollisionChecker,
-        check_step: float,
+        collisions: Collisions,
+        heuristic: Heuristic,
+        step: float,
     ) -> None:
-        self.grid, self.p, self.checker, self.check = grid, params, checker, check_step
+        self.p, self.col, self.h, self.step = params, collisions, heuristic, step
+        self.space = problem.space
+        self.problem = problem
         self.motion = params.heading == "motion"
         self.reverse_ok = problem.motion.reverse
-        self.reach = params.connect_steps * grid.step
-        self.parent: dict[Any, Any] = {}
-        self.pose: dict[Any, tuple[float, float, float]] = {}
-        self.closed: set[Any] = set()
+        self.reach = params.connect_steps * step
+        self.goal = tuple(float(v) for v in problem.goal_pose)
+        self.frame0 = self.space.axis_frame(problem.start_pose[None, :2])
+        self.hash = LatticeHash(self.frame0, step, step)
+        self.closed: dict[Any, _GridNode] = {}
         self.best_g: dict[Any, float] = {}
         self.heap: list[tuple] = []
         self.counter = 0
         self.expansions = 0
-        self.refusals = _Refusals()
+        self.refusals = Refusals()
 
     def run(self, deadline: Deadline) -> _Outcome:
-        start = (0, 0)
-        pose0 = tuple(float(v) for v in self.grid.start)
-        self.heap = [(self.p.b * self.grid.h(start), 0, start, None, 0.0, pose0, None)]
+        sx, sy, sth = (float(v) for v in self.problem.start_pose)
+        psi = float(self.frame0.heading[0])
+        frame = StepFrame.at("axis", psi)
+        key = self.hash.keys(self.frame0, np.zeros(1))[0]
+        start = _GridNode(key, (sx, sy, sth), Anchor(sx, sy, frame), 0, 0, psi, None, 0.0)
+        h0 = self.h(sx, sy)
+        if not math.isfinite(h0):
+            self.refusals.unreachable += 1
+            return _Outcome(None, 0, refusals=self.refusals)
+        self.heap = [(self.p.b * h0, 0, start)]
+        budget = self.p.max_expansions
         while self.heap:
             if deadline.expired():
-                return _Outcome(None, self.expansions, True, self.refusals)
-            _, _, node, via, g, pose, turn = heapq.heappop(self.heap)
-            if node in self.closed:
+                return _Outcome(None, self.expansions, timed_out=True, refusals=self.refusals)
+            if budget and self.expansions >= budget:
+                return _Outcome(None, self.expansions, budget_spent=True, refusals=self.refusals)
+            _, _, node = heapq.heappop(self.heap)
+            if node.key in self.closed:
                 continue
-            self.closed.add(node)
-            self.parent[node], self.pose[node] = via, pose
-            if turn is not None:
-                self.pose[(node, "turn")] = turn
-            if node == _GOAL:
-                return _Outcome(self.trace(), self.expansions, False, self.refusals)
+            self.closed[node.key] = node
+            if node.key == _GOAL:
+                return _Outcome(self.trace(node), self.expansions, refusals=self.refusals)
             self.expansions += 1
-            self.expand(node, g, pose)
-        return _Outcome(None, self.expansions, False, self.refusals)
+            self.expand(node)
+        return _Outcome(None, self.expansions, refusals=self.refusals)
 
-    def expand(self, node: tuple[int, int], g: float, pose: tuple) -> None:
+    def expand(self, node: _GridNode) -> None:
         """Queue the free steps out of node, and the goal when it is in reach."""
-        kids = [(node[0] + di, node[1] + dj) for di, dj in NEIGHBOURS]
-        kids = [k for k in kids if k not in self.closed and self.grid.inside(k)]
-        if kids:
-            poses, lines = self.motions(node, pose, kids)
-            if len(lines):
-                free = self.checker.polylines_free(lines, self.check)
+        x, y, _ = node.pose
+        frame = StepFrame.at("axis", node.psi)
+        same = node.anchor.frame.key == frame.key
+        anchor = node.anchor if same else Anchor(x, y, frame)
+        a0, b0 = (node.a, node.b) if same else (0, 0)
+        pts = np.array(
+            [anchor.point(a0 + di, b0 + dj, self.step, self.step) for di, dj in NEIGHBOURS]
+        )
+        fr = self.space.axis_frame(pts)
+        keys = self.hash.keys(fr, np.zeros(len(pts)))
+        fresh = [i for i, k in enumerate(keys) if k not in self.closed]
+        if fresh:
+            lines, arrive, ok = self.motions(node, pts[fresh], fr.heading[fresh])
+            chosen = [i for i, keep in zip(fresh, ok, strict=True) if keep]
+            if chosen:
+                free = self.col.motions_free_lines(lines[ok])
                 self.refusals.blocked += int((~free).sum())
-                a = np.asarray(pose[:2])
-                for k, ok, arrive in zip(poses["kids"], free, poses["arrive"], strict=True):
-                    if ok:
-                        self.push(k, node, g + math.dist(a, arrive[:2]), tuple(arrive))
-        if self.grid.near_goal(node, self.reach):
-            self.push_goal(node, g, pose)
+                for i, pose, is_free in zip(chosen, arrive[ok].tolist(), free, strict=True):
+                    if not is_free:
+                        continue
+                    hk = self.h(pose[0], pose[1])
+                    if not math.isfinite(hk):
+                        self.refusals.unreachable += 1
+                        continue
+                    di, dj = NEIGHBOURS[i]
+                    kid = _GridNode(
+                        keys[i],
+                        tuple(pose),
+                        anchor,
+                        a0 + di,
+                        b0 + dj,
+                        float(fr.heading[i]),
+                        node.key,
+                        node.g + math.dist((x, y), pose[:2]),
+                    )
+                    self.push(kid, hk)
+        self.push_goal(node, frame)
 
-    def motions(self, node: tuple[int, int], pose: tuple, kids: list) -> tuple[dict, np.ndarray]:
-        """The motions (P, S + 1, 3) from node to the kids that keep the heading
-        limit (and reverse only where the motion model allows it), and their
-        arrival poses."""
-        grid = self.grid
-        b = grid.points(kids)
-        s_kids = np.array([grid.s_l(k)[0] for k in kids])
-        a = np.broadcast_to(np.asarray(pose[:2]), b.shape)
+    def motions(
+        self, node: _GridNode, b: np.ndarray, psi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The motions (P, S + 1, 3) from node to the kids at b (P, 2), their arrival
+        poses, and which keep the heading rule and the region (and reverse only where
+        the motion model allows it)."""
+        x, y, theta = node.pose
+        a = np.broadcast_to(np.array([x, y]), b.shape)
         if self.motion:
-            s_mid = (s_kids + grid.s_l(node)[0]) / 2
-            theta, back = grid.step_headings(a, b, s_mid)
-            depart = np.column_stack([a, theta])
-            arrive = np.column_stack([b, theta])
-            ok = grid.keeps_limit(depart) & grid.keeps_limit(arrive)
-            self.refusals.heading += int((~ok).sum())
+            ref = _facing(node.psi, theta)
+            rel = wrap(motion_heading(b - a) - ref)
+            back = np.abs(rel) > math.pi / 2
+            heading = ref + np.where(back, wrap(rel + math.pi), rel)
+            heading_ok, region_ok = rule_ok(self.space, a, np.full(len(b), theta), heading, b)
+            ok = heading_ok & region_ok
+            self.refusals.heading += int((~heading_ok).sum())
+            self.refusals.region += int((heading_ok & ~region_ok).sum())
             if not self.reverse_ok:
                 self.refusals.reverse += int((ok & back).sum())
                 ok &= ~back
-            here = np.column_stack([a, np.full(len(b), pose[2])])
-            lines = np.stack([here, depart, arrive], axis=1)[ok]
+            here = np.column_stack([a, np.full(len(b), theta)])
+            depart = np.column_stack([a, heading])
+            arrive = np.column_stack([b, heading])
+            lines = np.stack([here, depart, arrive], axis=1)
         else:
-            arrive = np.column_stack([b, grid.axis_heading(s_kids)])
-            ok = grid.keeps_limit(arrive)
-            self.refusals.heading += int((~ok).sum())
-            lines = np.stack([np.broadcast_to(np.asarray(pose), arrive.shape), arrive], axis=1)
-            lines = lines[ok]
-        chosen = [k for k, keep in zip(kids, ok, strict=True) if keep]
-        return {"kids": chosen, "arrive": arrive[ok].tolist()}, lines
+            heading = np.array([_facing(float(p), theta) for p in psi])
+            arrive = np.column_stack([b, heading])
+            here = np.broadcast_to(np.asarray(node.pose), arrive.shape)
+            lines = np.stack([here, arrive], axis=1)
+            heading_ok, region_ok = lines_rule_ok(self.space, lines)
+            ok = heading_ok & region_ok
+            self.refusals.heading += int((~heading_ok).sum())
+            self.refusals.region += int((heading_ok & ~region_ok).sum())
+        return lines, arrive, ok
 
-    def push(self, key: Any, via: Any, g: float, pose: tuple, turn: tuple | None = None) -> None:
-        if g >= self.best_g.get(key, math.inf):
+    def push(self, node: _GridNode, hh: float) -> None:
+        if node.g >= self.best_g.get(node.key, math.inf):
             return
-        self.best_g[key] = g
-        h = 0.0 if key == _GOAL else self.grid.h(key)
+        self.best_g[node.key] = node.g
         self.counter += 1
-        heapq.heappush(self.heap, (g + self.p.b * h, self.counter, key, via, g, pose, turn))
+        heapq.heappush(self.heap, (node.g + self.p.b * hh, self.counter, node))
 
-    def push_goal(self, node: tuple[int, int], g: float, pose: tuple) -> None:
-        """Queue the final connection from node to the goal when it is free."""
-        grid = self.grid
-        gx, gy, gth = (float(v) for v in grid.goal)
-        d = math.hypot(gx - pose[0], gy - pose[1])
+    def push_goal(self, node: _GridNode, frame: StepFrame) -> None:
+        """Queue the final connection from node to the goal when it is in reach and free."""
+        x, y, theta = node.pose
+        gx, gy, gth = self.goal
+        rx, ry = gx - x, gy - y
+        along = rx * frame.t[0] + ry * frame.t[1]
+        across = rx * frame.n[0] + ry * frame.n[1]
+        if abs(along) > self.reach + 1e-9 or abs(across) > self.reach + 1e-9:
+            return
+        d = math.hypot(rx, ry)
         turn = None
-        if not self.motion:
-            line = np.array([pose, (gx, gy, gth)])
-        elif d < 1e-12:
-            line = np.array([pose, (gx, gy, gth)])
+        if not self.motion or d < 1e-12:
+            line = np.array([node.pose, (gx, gy, gth)])
+            heading_ok, region_ok = lines_rule_ok(self.space, line[None])
         else:
-            a, b = np.array([pose[:2]]), np.array([[gx, gy]])
-            theta, back = grid.step_headings(a, b, np.array([(grid.s_l(node)[0] + grid.sg) / 2]))
-            th = float(theta[0])
-            ends = np.array([[pose[0], pose[1], th], [gx, gy, th]])
-            if not grid.keeps_limit(ends).all():
-                self.refusals.heading += 1
-                return
-            if bool(back[0]) and not self.reverse_ok:
+            ref = _facing(node.psi, theta)
+            rel = float(wrap(motion_heading(np.array([rx, ry])) - ref))
+            back = abs(rel) > math.pi / 2
+            th = ref + (float(wrap(rel + math.pi)) if back else rel)
+            if back and not self.reverse_ok:
                 self.refusals.reverse += 1
                 return
+            at = np.array([[x, y], [gx, gy]])
+            heading_ok, region_ok = rule_ok(
+                self.space, at, np.array([theta, th]), np.array([th, gth]), at[[1, 1]]
+            )
             turn = (gx, gy, th)
-            line = np.array([pose, (pose[0], pose[1], th), turn, (gx, gy, gth)])
-        if not self.checker.motion_free(line, self.check):
+            line = np.array([node.pose, (x, y, th), turn, (gx, gy, gth)])
+        if not heading_ok.all():
+            self.refusals.heading += 1
+            return
+        if not region_ok.all():
+            self.refusals.region += 1
+            return
+        if not self.col.motion_free(line):
             self.refusals.blocked += 1
             return
-        self.push(_GOAL, node, g + d, (gx, gy, gth), turn)
+        goal = _GridNode(
+            _GOAL, (gx, gy, gth), node.anchor, 0, 0, node.psi, node.key, node.g + d, turn
+        )
+        self.push(goal, 0.0)
 
-    def trace(self) -> np.ndarray:
+    def trace(self, goal: _GridNode) -> np.ndarray:
         """The path's poses: in "motion" mode each step turns in place, then drives."""
-        chain = []
-        node = _GOAL
-        while node is not None:
-            chain.append(node)
-            node = self.parent[node]
+        chain = [goal]
+        while chain[-1].parent is not None:
+            chain.append(self.closed[chain[-1].parent])
         chain.reverse()
-        out: list[tuple[float, float, float]] = [self.pose[chain[0]]]
+        out: list[tuple[float, float, float]] = [chain[0].pose]
         for node in chain[1:]:
-            arrive = self.pose[node]
-            if node == _GOAL and (node, "turn") in self.pose:
-                arrive, last = self.pose[(node, "turn")], arrive
-            else:
-                last = None
+            arrive, last = node.pose, None
+            if node.turn is not None:
+                arrive, last = node.turn, node.pose
             if self.motion:
                 out.append((out[-1][0], out[-1][1], arrive[2]))
             out.append(arrive)
@@ -312,9 +312,7 @@ class _GridSearch:
                 out.append(last)
         path = np.array(out)
         keep = np.concatenate([[True], np.abs(np.diff(path, axis=0)).max(axis=1) > 1e-12])
-        path = path[keep]
-        path[:, 2] = np.unwrap(path[:, 2])
-        return path
+        return continuous_headings(path[keep])
 
 
 @register("astar-conventional")
@@ -339,12 +337,14 @@ class AStarConventional(Planner):
     connection keeps the limit.
 
     Parameters (defaults): heading ("fixed"; or "motion"), step_m (0:
-    step_frac x the route's narrowest drift width), step_frac (1/6: the 1 m
-    grid of Fig. 8 in the 6 m tunnel, 0.1 m in the 0.6 m passage), b (1.0),
-    collision ("predictor"; or "exact", "grid"), check_step_m (0: check_frac x
-    W_b), check_frac (0.05), connect_steps (1.0: the goal joins the nodes
-    within one unit along and across, its 8-neighbourhood), corner_radius_frac
-    (0.6) and sharp_turn_deg (10): the route frame's, as for pf-astar.
+    step_frac x the narrowest drift width on the shortest route), step_frac
+    (1/6: the 1 m grid of Fig. 8 in the 6 m tunnel, 0.1 m in the 0.6 m
+    passage), b (2.0), collision ("predictor"; or "exact"), check_step_m (0:
+    check_frac x W_b), check_frac (0.05), connect_steps (1.0: the goal joins
+    the nodes within one unit along and across, its 8-neighbourhood),
+    heuristic ("drifts", as for pf-astar: the Euclidean distance in a
+    corridor; or "euclidean"), heuristic_cell_frac (1.0), max_expansions (0:
+    no limit; else a timeout after this many expansions).
     """
 
     default_budget_s = 5.0
@@ -359,8 +359,9 @@ class AStarConventional(Planner):
         check_step_m: float = 0.0
         check_frac: float = 0.05
         connect_steps: float = 1.0
-        corner_radius_frac: float = 0.6
-        sharp_turn_deg: float = 10.0
+        heuristic: str = "drifts"
+        heuristic_cell_frac: float = 1.0
+        max_expansions: int = 0
 
         def check(self) -> str:
             if self.heading not in HEADING_MODES:
@@ -374,47 +375,51 @@ class AStarConventional(Planner):
         p = self.params
         deadline = Deadline(problem.time_budget_s)
         t0 = time.perf_counter()
-        checker = CollisionChecker(problem.scene, p.collision)
         stats: dict[str, Any] = {
             "expansions": 0,
             "collision_checks": 0,
             "search_time_s": 0.0,
             "smoothing_time_s": 0.0,
         }
-        refused = check_start_goal(problem, checker)
-        if refused is None and p.heading == "motion":
-            refused = reverse_refusal(problem)
+        space = problem.space
+        check = p.check_step_m or p.check_frac * problem.scene.footprint.W_b
+        col = Collisions(space, p.collision, check)
+        refused = check_start_goal(problem, col.checker)
         if refused:
-            stats["collision_checks"] = checker.checks
+            stats["collision_checks"] = col.checks
             return PlanResult(refused.status, None, stats, refused.message)
         motion = problem.motion
         if p.heading == "motion" and motion.kind == "tracked" and not motion.pivot:
             message = "heading 'motion' turns in place at every node and the model forbids pivots"
             return PlanResult(Status.FAILED, None, stats, message)
-        try:
-            grid = _Grid(problem, p)
-        except NoLattice as exc:
-            return PlanResult(Status.FAILED, None, stats, str(exc))
-        check = p.check_step_m or p.check_frac * problem.scene.footprint.W_b
-        outcome = _GridSearch(grid, p, problem, checker, check).run(deadline)
+        step = step_length(problem, p.step_m, p.step_frac)
+        heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
+        search = _GridSearch(p, problem, col, heuristic, step)
+        outcome = search.run(deadline)
+        r = outcome.refusals
         stats.update(
             expansions=outcome.expansions,
-            collision_checks=checker.checks,
+            collision_checks=col.checks,
             search_time_s=time.perf_counter() - t0,
-            step_m=grid.step,
-            refused_heading=outcome.refusals.heading,
-            refused_reverse=outcome.refusals.reverse,
-            blocked_steps=outcome.refusals.blocked,
+            step_m=step,
+            refused_heading=r.heading,
+            refused_reverse=r.reverse,
+            blocked_steps=r.blocked,
         )
         if outcome.poses is not None:
             return PlanResult(Status.SOLVED, outcome.poses, stats)
         if outcome.timed_out:
-            message = f"time budget spent after {outcome.expansions} expansions"
+            message = f"timeout after {outcome.expansions} expansions"
             return PlanResult(Status.TIMEOUT, None, stats, message)
-        return PlanResult(Status.FAILED, None, stats, _no_path(grid, p, problem, outcome))
+        if outcome.budget_spent:
+            message = f"expansion budget spent after {outcome.expansions} expansions"
+            return PlanResult(Status.TIMEOUT, None, stats, message)
+        return PlanResult(Status.FAILED, None, stats, _no_path(search, p, problem, outcome))
 
 
-def _no_path(grid: _Grid, p: AStarConventional.Params, problem: Problem, outcome: _Outcome) -> str:
+def _no_path(
+    search: _GridSearch, p: AStarConventional.Params, problem: Problem, outcome: _Outcome
+) -> str:
     """Why the grid holds no path: how many steps each test refused."""
     r = outcome.refusals
     parts = []
@@ -424,14 +429,23 @@ def _no_path(grid: _Grid, p: AStarConventional.Params, problem: Problem, outcome
             "off the drift axis; a diagonal step of this grid points 45 deg off it, a lateral "
             "one 90 deg)"
         )
+    if r.region:
+        parts.append(f"{r.region} left the planning region")
     if r.reverse:
         parts.append(f"{r.reverse} drove backwards, which the motion model forbids")
     if r.blocked:
         were = "was" if r.blocked == 1 else "were"
         parts.append(f"{r.blocked} {were} blocked under the {p.collision} model")
+    if r.unreachable:
+        parts.append(f"{r.unreachable} ended where the goal is out of reach")
     why = "; ".join(parts) if parts else "no step out of the start was possible"
-    message = f"no grid path after {outcome.expansions} expansions: of the steps tried, {why}"
-    side = abs(grid.lg - grid.l0)
+    message = (
+        f"no grid path: search exhausted after {outcome.expansions} expansions "
+        f"(of the steps tried: {why})"
+    )
+    start, goal = problem.start_pose, problem.goal_pose
+    n = StepFrame.at("axis", float(search.frame0.heading[0])).n
+    side = abs((goal[0] - start[0]) * n[0] + (goal[1] - start[1]) * n[1])
     if p.heading == "motion" and r.heading and side > 1e-9:
         message += (
             f". With heading 'motion' only steps along the axis keep the limit, and the goal "

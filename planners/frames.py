@@ -1,26 +1,18 @@
-"""A curvilinear frame along a route: arc length s and lateral offset l.
+"""Frames of the world lattices, and the route frame that OMPL's adapters still use.
 
-The lattice planners (pf-astar, weighted-astar) search in (s, l) along the
-centre-line of the route from the start to the goal (TunnelMap.route); every
-lattice pose is mapped to world coordinates, where the collision checks, the
-predictor and the heading limit are evaluated.
+The lattice planners (pf-astar, weighted-astar, astar-conventional) plan in
+world coordinates in the planning space (geometry/space.py). At each node a
+step is laid out in a StepFrame: along the local drift axis (or, in a
+junction where the heading rule is lifted, along the machine's own heading)
+and across it. Nodes laid out in one frame are counted from one Anchor in
+whole steps and lateral units, so that a straight drift carries an exact
+lattice (a version-1 corridor: the paper's nodes, bit for bit); nodes are
+merged by LatticeHash, a grid of one step along and one lateral unit across
+the nearest drift axis (arc length and offset, PlanningSpace.axis_frame).
 
-The frame is built from the route's polyline:
-
-- corners sharper than `sharp_turn` (where the route changes drifts at a
-  junction, or a drift's own unfilleted corner) are rounded by circular arcs
-  of `radius`, which must exceed the lateral half-width so that the lines of
-  constant l never cross;
-- the position runs along the polyline; the tangent's heading is each
-  segment's own, blended linearly across each vertex over half the shorter
-  of its two segments on either side (through the mean of the two headings
-  at the vertex), so the frame is continuous across the vertices of a finely
-  sampled arc and exact along straight segments.
-
-l is measured to the right of the machine's facing direction (facing = +1:
-along the route's direction of travel, -1: against it, reversing). In a
-version-1 corridor facing +y this makes l the world x, as in the lattice of
-the paper.
+RouteFrame (arc length and lateral offset along a route's centre-line) is no
+longer used by the lattice planners; planners/ompl_planners.py still builds
+its route-guided sampler on it.
 """
 
 from __future__ import annotations
@@ -31,7 +23,88 @@ from dataclasses import dataclass
 import numpy as np
 
 from tunnelbench.geometry import motion_heading, wrap
+from tunnelbench.geometry.space import AxisFrame
 from tunnelbench.geometry.tunnel import CornerError, fillet
+
+
+@dataclass(frozen=True)
+class StepFrame:
+    """The directions a step is laid out in: t along (the way the machine's axis
+    points when it faces along the frame), n to its right. key names the frame
+    (its kind and angle), so that nodes laid out in one frame share an anchor."""
+
+    key: tuple[str, float]
+    t: tuple[float, float]
+    n: tuple[float, float]
+
+    @classmethod
+    def at(cls, kind: str, angle: float) -> StepFrame:
+        """The frame of heading angle (our convention: 0 = +y, counter-clockwise)."""
+        return cls(
+            (kind, angle), (-math.sin(angle), math.cos(angle)), (math.cos(angle), math.sin(angle))
+        )
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """The origin from which the nodes of one frame are counted: node (a, b) lies a
+    lateral units to the right and b steps along the frame from (x, y)."""
+
+    x: float
+    y: float
+    frame: StepFrame
+
+    def point(self, a: int, b: int, lateral: float, step: float) -> tuple[float, float]:
+        across, along = a * lateral, b * step
+        n, t = self.frame.n, self.frame.t
+        return self.x + across * n[0] + along * t[0], self.y + across * n[1] + along * t[1]
+
+
+class LatticeHash:
+    """Keys that merge nodes: the nearest axis, the arc length and lateral offset along
+    it in whole steps and lateral units (counted from the start on its own axis), and
+    the machine's heading: in bins of junction_bin rad in a junction, where the
+    heading rule is lifted and one place may be reached facing any way; elsewhere in
+    bins of heading_bin rad, or not at all when heading_bin is 0 (within theta_max of
+    a one-way axis every heading at a place is one state, as in Algorithm 2)."""
+
+    _NONE = -1  # the heading part of a key where headings are not told apart
+    _JUNCTION = 1_000_000  # junction bins are counted from here, apart from the others
+
+    def __init__(
+        self,
+        start: AxisFrame,
+        step: float,
+        lateral: float,
+        heading_bin: float = 0.0,
+        junction_bin: float = 0.0,
+    ) -> None:
+        self.step, self.lateral = step, lateral
+        self.ref = (int(start.axis[0]), float(start.s[0]), float(start.l[0]))
+        self.heading_bin, self.junction_bin = heading_bin, junction_bin
+
+    def heading_keys(self, theta: np.ndarray, junction: np.ndarray) -> np.ndarray:
+        """The heading part of the keys of headings theta at places in a junction or not."""
+        theta = wrap(np.asarray(theta, dtype=float))
+        junction = np.asarray(junction, dtype=bool)
+        out = np.full(theta.shape, self._NONE, dtype=np.int64)
+        for size, where, base in (
+            (self.heading_bin, ~junction, 0),
+            (self.junction_bin, junction, self._JUNCTION),
+        ):
+            if size > 0 and where.any():
+                bins = round(2 * math.pi / size)
+                out[where] = base + np.round(theta[where] / size).astype(np.int64) % bins
+        return out
+
+    def keys(self, frame: AxisFrame, theta: np.ndarray) -> list[tuple]:
+        """The keys of headings theta at the points of frame."""
+        axis0, s0, l0 = self.ref
+        on_start = frame.axis == axis0
+        s = np.round((frame.s - np.where(on_start, s0, 0.0)) / self.step).astype(np.int64)
+        l = np.round((frame.l - np.where(on_start, l0, 0.0)) / self.lateral).astype(np.int64)
+        h = self.heading_keys(theta, frame.junction)
+        return list(zip(frame.axis.tolist(), s.tolist(), l.tolist(), h.tolist(), strict=True))
 
 
 class FrameError(ValueError):

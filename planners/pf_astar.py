@@ -1,8 +1,10 @@
 """pf-astar (the paper's improved A*) and weighted-astar (step 1 of the ablation ladder).
 
-Both search the same heading-limited lattice (Sec. 3.3.1, Fig. 8 right) and
-reject every motion on which the collision predictor exceeds T (Algorithm 2,
-line 12). They differ in what the paper changed:
+Both search the same heading-limited lattice (Sec. 3.3.1, Fig. 8 right) in
+world coordinates through the query's planning space (problem.space,
+geometry/space.py), and reject every motion on which the collision model
+says blocked (the predictor at T by default: Algorithm 2, line 12). They
+differ in what the paper changed:
 
 - pf-astar: f = g + b h + k |theta_c - theta_e|, with b exp(P_U) h in place
   of b h where P_U > P_T (Eq. 13); Bezier smoothing of the corners (Sec. 3.4).
@@ -12,9 +14,27 @@ line 12). They differ in what the paper changed:
   the ladder's L1. The paper's own "before" method, weighted A* on the
   8-connected grid of Fig. 8 (left), is astar-conventional (L0).
 
-The machine's heading is the direction of its motion (reversed when it drives
-backwards), so a lattice path turns in place at its waypoints; a smoothed
-path turns along its curves instead.
+The lattice. From a node, a step of one unit runs along the local drift axis
+(space.local_axis, the nearest axis segment) the way the machine travels,
+its lateral offset split into `subdivisions` parts on either side up to
+step tan(theta_max) (Fig. 8). In a junction, where the heading rule is
+lifted, the step is laid out about the machine's own heading instead, so
+that it can turn from one drift into another by up to theta_max a step.
+The machine's heading is the direction of its motion, reversed when it
+drives backwards, and it turns in place at the nodes. Every motion (the
+turn in place, then the straight drive) must stay in the space's region and
+keep the heading rule at its densified poses (space.inside, space.heading_ok)
+and be free under the collision model. In a version-1 corridor the axis is
+the corridor's, and the nodes and paths are those of the paper's lattice.
+
+By default (the paper's planner) the machine keeps its facing: it drives
+forwards, or backwards all the way (O1 -> M), whichever leads towards the
+goal from the start. With manoeuvres = true (the bundled variant
+pf-astar-manoeuvres) every node also steps the other way along the axis
+(driving backwards while facing forwards, or the reverse) and, in a
+junction, turns in place by pivot_step_deg at a time: what the paper's
+planner would gain from the manoeuvres its machine has (three-point turns,
+backing into a cross-cut, turning round in a junction).
 
 b defaults to 2.0 for both (the b sweep of docs/paper-readings.md section 6:
 the fewest expansions whose median lengths stay within 0.5 % of b = 1's), so
@@ -23,19 +43,19 @@ that the ladder's rungs share it and each adds one thing.
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import heapq
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from tunnelbench.geometry import densify_polylines, motion_heading, wrap
 from tunnelbench.geometry.motion import segments
+from tunnelbench.geometry.space import AxisFrame, PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
-    CollisionChecker,
     Deadline,
     Planner,
     PlanResult,
@@ -44,16 +64,228 @@ from tunnelbench.planners.base import (
     check_start_goal,
     collision_model_problem,
     register,
-    reverse_refusal,
 )
-from tunnelbench.planners.frames import FrameError, RouteFrame
+from tunnelbench.planners.frames import Anchor, LatticeHash, StepFrame
 from tunnelbench.planners.smoothing import Corner, max_sample_turn, plan_corners, sample_corner
 
+LATTICE_COLLISION_MODELS = ("predictor", "exact")
+HEURISTICS = ("drifts", "euclidean")
 # Below this slip tolerance (deg) curves are sampled as if it were this one; the
 # validator then judges the chords.
 _MIN_SLIP_DEG = 0.5
+# A turn in place is checked against the heading rule at headings at most this far
+# apart. At a fixed point the rule allows one or two arcs of 2 theta_max (all headings
+# in a junction), separated by gaps of at least pi - 2 theta_max (140 deg at 20 deg):
+# finer samples than the gaps find every turn that leaves the allowed arcs.
+_PIVOT_SAMPLE = math.radians(15.0)
+_ALONG_EPS = 1e-9  # m: a node at most this far short of the goal's cross-section is on it
 
 
+# ----- what the planners share with astar-conventional -----------------------------------
+class Collisions:
+    """The planner's collision model over the space's counting checker.
+
+    Poses are tested with checker.blocked (the predictor at T, or python-fcl);
+    motions are densified to check_step under the predictor and certified by
+    the one certifier under "exact" (space.collision_free).
+    """
+
+    def __init__(self, space: PlanningSpace, model: str, check_step: float) -> None:
+        self.space, self.model, self.step = space, model, check_step
+        self.checker: SpaceChecker = space.checker(model)
+        self.threshold = space.scene.field.T
+
+    @property
+    def checks(self) -> int:
+        return self.checker.checks
+
+    def blocked_and_risk(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Blocked-or-free under the model and the predictor's P_U (one risk call
+        under the predictor model)."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        risk = self.space.risk(poses)
+        if self.model == "predictor":
+            self.checker.checks += len(poses)
+            return risk > self.threshold, risk
+        return self.checker.blocked(poses), risk
+
+    def dense(self, poses: np.ndarray) -> np.ndarray:
+        return densify_polylines(np.asarray(poses, dtype=float)[None], self.space.reach, self.step)[
+            0
+        ]
+
+    def motion_free(self, poses: np.ndarray) -> bool:
+        """Whether the motion along poses (linear interpolation) is free."""
+        if self.model == "exact":
+            return self.space.collision_free(poses, self.checker, self.step)
+        return not bool(self.checker.blocked(self.dense(poses)).any())
+
+    def motions_free_lines(self, lines: np.ndarray) -> np.ndarray:
+        """Free-or-not of P polylines (P, S + 1, 3) (one batched call under the predictor)."""
+        lines = np.asarray(lines, dtype=float)
+        if not len(lines):
+            return np.zeros(0, dtype=bool)
+        if self.model == "exact":
+            return np.array([self.motion_free(line) for line in lines], dtype=bool)
+        poses, owner = densify_polylines(lines, self.space.reach, self.step)
+        hit = self.checker.blocked(poses)
+        return ~np.bincount(owner, weights=hit, minlength=len(lines)).astype(bool)
+
+    def motions_free(self, starts: np.ndarray, ends: np.ndarray, max_move: float) -> np.ndarray:
+        """Free-or-not of many straight motions (one batched call under the predictor)."""
+        starts = np.asarray(starts, dtype=float).reshape(-1, 3)
+        ends = np.asarray(ends, dtype=float).reshape(-1, 3)
+        if self.model == "exact":
+            return np.array(
+                [
+                    self.space.collision_free(np.stack([a, b]), self.checker, max_move)
+                    for a, b in zip(starts, ends, strict=True)
+                ],
+                dtype=bool,
+            )
+        poses, owner = densify_polylines(
+            np.stack([starts, ends], axis=1), self.space.reach, max_move
+        )
+        hit = self.checker.blocked(poses)
+        return ~np.bincount(owner, weights=hit, minlength=len(starts)).astype(bool)
+
+
+class Heuristic:
+    """h: the Euclidean distance to the goal, or its maximum with the distance along
+    the drifts (space.drift_distance_field: a 2-D Dijkstra over the region eroded by
+    the footprint's inradius, walls only). Both are lower bounds on the remaining
+    length, so their maximum is too. In a straight corridor the second never exceeds
+    the first, and h is the paper's Euclidean distance; around bends and through
+    junctions it follows the drifts instead of the rock. inf where no chain of cells
+    reaches the goal."""
+
+    def __init__(self, space: PlanningSpace, kind: str, cell: float) -> None:
+        self.gx, self.gy = float(space.goal[0]), float(space.goal[1])
+        self.field = space.drift_distance_field(cell) if kind == "drifts" else None
+
+    def __call__(self, x: float, y: float) -> float:
+        e = math.hypot(self.gx - x, self.gy - y)
+        if self.field is None:
+            return e
+        f = self.field(x, y)
+        return f if f > e else e
+
+
+@dataclass
+class Refusals:
+    """Why steps out of expanded nodes were not queued (for the failure message)."""
+
+    heading: int = 0
+    region: int = 0
+    reverse: int = 0
+    blocked: int = 0
+    unreachable: int = 0
+
+    def why(self, model: str) -> str:
+        parts = []
+        if self.heading:
+            parts.append(f"{self.heading} broke the heading rule about the local axis")
+        if self.region:
+            parts.append(f"{self.region} left the planning region")
+        if self.reverse:
+            parts.append(f"{self.reverse} drove backwards, which the motion model forbids")
+        if self.blocked:
+            were = "was" if self.blocked == 1 else "were"
+            parts.append(f"{self.blocked} {were} blocked under the {model} model")
+        if self.unreachable:
+            parts.append(f"{self.unreachable} ended where the goal is out of reach")
+        return "; ".join(parts) if parts else "none"
+
+
+def rule_ok(
+    space: PlanningSpace,
+    at: np.ndarray,
+    theta_from: np.ndarray,
+    theta_to: np.ndarray,
+    to: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Whether each motion "turn in place at `at` from theta_from to theta_to, then drive
+    straight to `to`" keeps the heading rule at its densified poses (turns sampled at
+    most _PIVOT_SAMPLE apart, drives at space.settings.heading_step_m) and keeps its
+    origin in the region: (heading ok, region ok), one batched query for all."""
+    at = np.asarray(at, dtype=float).reshape(-1, 2)
+    to = np.asarray(to, dtype=float).reshape(-1, 2)
+    th0 = np.asarray(theta_from, dtype=float).reshape(-1)
+    th1 = np.asarray(theta_to, dtype=float).reshape(-1)
+    m = len(at)
+    turn = wrap(th1 - th0)
+    n_turn = np.maximum(1, np.ceil(np.abs(turn) / _PIVOT_SAMPLE - 1e-12).astype(np.int64))
+    dist = np.hypot(*(to - at).T)
+    n_drive = np.ceil(dist / space.settings.heading_step_m - 1e-12).astype(np.int64)
+    # the turn: n_turn + 1 headings at `at` (both ends); the drive: n_drive points after it
+    own_t = np.repeat(np.arange(m), n_turn + 1)
+    k_t = np.arange(own_t.size) - np.repeat(np.cumsum(n_turn + 1) - (n_turn + 1), n_turn + 1)
+    frac_t = k_t / np.repeat(n_turn, n_turn + 1)
+    turn_poses = np.column_stack([at[own_t], th0[own_t] + frac_t * turn[own_t]])
+    own_d = np.repeat(np.arange(m), n_drive)
+    k_d = np.arange(own_d.size) - np.repeat(np.cumsum(n_drive) - n_drive, n_drive) + 1
+    frac_d = k_d / np.maximum(np.repeat(n_drive, n_drive), 1)
+    drive_xy = at[own_d] + frac_d[:, None] * (to - at)[own_d]
+    drive_poses = np.column_stack([drive_xy, th1[own_d]])
+    poses = np.vstack([turn_poses, drive_poses])
+    owner = np.concatenate([own_t, own_d])
+    bad_heading = ~space.heading_ok(poses)
+    heading = np.bincount(owner, weights=bad_heading, minlength=m) == 0
+    region = np.ones(m, dtype=bool)
+    if len(drive_xy):
+        outside = ~space.inside(drive_xy)
+        region = np.bincount(own_d, weights=outside, minlength=m) == 0
+    return heading, region
+
+
+def lines_rule_ok(space: PlanningSpace, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(heading ok, region ok) of P polylines (P, S + 1, 3) densified so that no outline
+    point moves more than space.settings.heading_step_m between checked poses."""
+    lines = np.asarray(lines, dtype=float)
+    poses, owner = densify_polylines(lines, space.reach, space.settings.heading_step_m)
+    m = len(lines)
+    heading = np.bincount(owner, weights=~space.heading_ok(poses), minlength=m) == 0
+    region = np.bincount(owner, weights=~space.inside(poses), minlength=m) == 0
+    return heading, region
+
+
+def step_length(problem: Problem, step_m: float, step_frac: float) -> float:
+    """The unit step: step_m, or step_frac x the narrowest drift on the shortest route
+    (the start's local drift where no route joins start and goal)."""
+    if step_m:
+        return step_m
+    space = problem.space
+    tmap = problem.scene.map
+    if space.route is not None and space.route.axes:
+        width = min(tmap.axes[a].width for a in space.route.axes)
+    else:
+        width = float(tmap.axis_at(problem.start_pose[None, :2])[1][0])
+    return step_frac * width
+
+
+def failure_message(
+    what: str, expansions: int, timed_out: bool, budget_spent: bool, refusals: Refusals, model: str
+) -> tuple[Status, str]:
+    """The status and message of a search that returned no path: its own reason."""
+    if timed_out:
+        return Status.TIMEOUT, f"timeout after {expansions} expansions"
+    if budget_spent:
+        return Status.TIMEOUT, f"expansion budget spent after {expansions} expansions"
+    return Status.FAILED, (
+        f"no {what} path: search exhausted after {expansions} expansions "
+        f"(of the steps tried: {refusals.why(model)})"
+    )
+
+
+def continuous_headings(path: np.ndarray) -> np.ndarray:
+    """The path with its headings unwrapped where they jump across +-pi."""
+    if len(path) > 1 and np.abs(np.diff(path[:, 2])).max() > math.pi:
+        path = path.copy()
+        path[:, 2] = np.unwrap(path[:, 2])
+    return path
+
+
+# ----- the lattice -----------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Evaluation:
     """How the search ranks its states (Eq. 11, or Eq. 13 with risk_heuristic), fixed
@@ -65,448 +297,102 @@ class _Evaluation:
     P_T: float
 
 
+@dataclass(slots=True)
+class _Node:
+    """A lattice state: where it lies (x, y: the node; its parent plus (vx, vy) is
+    where the motion into it arrives, equal up to rounding), the machine's heading,
+    how it was entered (kind "start", "drive" with sign +1 forwards / -1 backwards,
+    "pivot" by turn rad, "goal"), its anchor and lattice counts, and its local axis
+    (heading psi, two_way, junction)."""
+
+    key: Any
+    x: float
+    y: float
+    vx: float
+    vy: float
+    theta: float
+    kind: str
+    sign: float
+    turn: float
+    parent: Any
+    g: float
+    anchor: Anchor | None
+    a: int
+    b: int
+    psi: float
+    two_way: bool
+    junction: bool
+
+    def frame(self) -> AxisFrame:
+        """Its local axis as a one-point AxisFrame (for PlanningSpace.heading_ok_in)."""
+        one = np.zeros(1)
+        return AxisFrame(
+            one.astype(np.int64),
+            one,
+            one,
+            np.array([self.psi]),
+            np.array([self.two_way]),
+            np.array([self.junction]),
+        )
+
+
 @dataclass
 class _Outcome:
-    waypoints: np.ndarray | None
+    nodes: list[_Node] | None
     expansions: int
-    timed_out: bool
-
-
-def _heading(d: np.ndarray, direction: float) -> np.ndarray:
-    """Machine heading for motion vectors d: along them, or against when reversing."""
-    return motion_heading(direction * np.asarray(d, dtype=float))
-
-
-class _LatticePlanner(Planner):
-    """Shared lattice search; subclasses choose the evaluation and smoothing."""
-
-    default_budget_s = 5.0
-
-    def _settings(self, problem: Problem) -> _Evaluation:
-        raise NotImplementedError
-
-    def _smooth(self) -> bool:
-        return False
-
-    def _check_step(self, problem: Problem) -> float:
-        p = self.params
-        return p.check_step_m or p.check_frac * problem.scene.footprint.W_b
-
-    def plan(self, problem: Problem) -> PlanResult:
-        p = self.params
-        deadline = Deadline(problem.time_budget_s)
-        t0 = time.perf_counter()
-        checker = CollisionChecker(problem.scene, p.collision)
-        stats: dict[str, Any] = {
-            "expansions": 0,
-            "collision_checks": 0,
-            "search_time_s": 0.0,
-            "smoothing_time_s": 0.0,
-            "smoothing_fallbacks": 0,
-            "corners": 0,
-        }
-        refused = check_start_goal(problem, checker) or reverse_refusal(problem)
-        if refused:
-            stats["collision_checks"] = checker.checks
-            return PlanResult(refused.status, None, stats, refused.message)
-        if problem.motion.kind == "tracked" and not problem.motion.pivot:
-            message = "the lattice turns in place at its nodes and the motion model forbids pivots"
-            return PlanResult(Status.FAILED, None, stats, message)
-        try:
-            geo = _lattice(problem, p)
-        except NoLattice as exc:
-            stats["collision_checks"] = checker.checks
-            return PlanResult(Status.FAILED, None, stats, str(exc))
-        check = self._check_step(problem)
-        search = _LatticeSearch(p, self._settings(problem), problem, checker, check, geo)
-        outcome = search.run(deadline)
-        stats["expansions"] = outcome.expansions
-        stats["search_time_s"] = time.perf_counter() - t0
-        if outcome.waypoints is None:
-            stats["collision_checks"] = checker.checks
-            if outcome.timed_out:
-                message = f"time budget spent after {outcome.expansions} expansions"
-                return PlanResult(Status.TIMEOUT, None, stats, message)
-            return PlanResult(Status.FAILED, None, stats, "no lattice path")
-        t1 = time.perf_counter()
-        corners: list[Corner] = []
-        if self._smooth():
-            corners, fallbacks = self._smooth_corners(problem, checker, outcome.waypoints, geo)
-            stats["smoothing_fallbacks"] = fallbacks
-            stats["corners"] = len(corners)
-        path = _assemble(outcome.waypoints, corners, geo.direction, problem, check)
-        path = geo.continuous(path)
-        stats["smoothing_time_s"] = time.perf_counter() - t1 if self._smooth() else 0.0
-        stats["waypoints"] = len(outcome.waypoints)
-        stats["collision_checks"] = checker.checks
-        return PlanResult(Status.SOLVED, path, stats)
-
-    # ----- smoothing (Sec. 3.4) -------------------------------------------------
-    def _smooth_corners(
-        self,
-        problem: Problem,
-        checker: CollisionChecker,
-        waypoints: np.ndarray,
-        geo: _StraightLattice | _RouteLattice,
-    ) -> tuple[list[Corner], int]:
-        """Corners that pass the collision model and the heading limit.
-
-        Every candidate curve is checked in one batched call; a curve that
-        collides or breaks the limit falls back to the unsmoothed corner.
-        """
-        p = self.params
-        corners = plan_corners(waypoints, p.min_turn_rad, p.corner_reach)
-        if not corners:
-            return [], 0
-        spacing = self._check_step(problem)
-        max_turn = _max_sample_turn(problem)
-        poses, owner = [], []
-        limit_ok = []
-        for idx, c in enumerate(corners):
-            pts, tan = sample_corner(c, spacing, max_turn)
-            pose = np.column_stack([pts, _heading(tan, geo.direction)])
-            limit_ok.append(
-                geo.poses_keep_limit(pose)
-                and max_sample_turn(tan) <= max_turn
-                and _drivable_curve(pose, problem)
-            )
-            poses.append(pose)
-            owner.append(np.full(len(pose) - 1, idx))
-        starts = np.vstack([q[:-1] for q in poses])
-        stops = np.vstack([q[1:] for q in poses])
-        free = checker.motions_free(starts, stops, spacing)
-        owner_a = np.concatenate(owner)
-        blocked = np.bincount(owner_a, weights=~free, minlength=len(corners)) > 0
-        kept = [c for c, b, ok in zip(corners, blocked, limit_ok, strict=True) if ok and not b]
-        return kept, len(corners) - len(kept)
-
-
-# ----- where the lattice lies: a corridor's straight lattice, or a route frame ------
-class NoLattice(Exception):
-    """The query has no lattice (or grid): its message says why (a failed plan, not an
-    error)."""
-
-
-@dataclass
-class _Children:
-    """The steps out of one node: arrival poses (m, 3), and per step whether it is
-    usable (lateral bound, heading limit), its length, its heading for Eq. 13's
-    k term, and the heuristic at its arrival."""
-
-    arrive: np.ndarray
-    usable: list[bool]
-    length: list[float]
-    heading: list[float]
-    h: list[float]
-
-
-class _StraightLattice:
-    """The lattice of a version-1 corridor: the frame is the identity up to a
-    shift (l = x, s = the distance along y from the start), so it is computed
-    in world coordinates directly, as in the paper, with relative motion tables
-    shared by all nodes."""
-
-    def __init__(self, problem: Problem) -> None:
-        self.sx, self.sy, self.sth = problem.start
-        self.gx, self.gy, self.gth = problem.goal
-        self.direction = 1.0 if self.gy >= self.sy else -1.0
-        self.span = abs(self.gy - self.sy)
-        self.width = problem.scene.tunnel.width
-        self.half = self.width / 2
-        self.theta_max = problem.theta_max
-        self.goal_heading = self.gth  # theta_e of Eq. 13
-        self.start_heading = self.sth
-
-    def setup(self, step: float, lateral: float, n: int, reach: float, check: float) -> None:
-        self.step, self.lateral, self.reach, self.check = step, lateral, reach, check
-        offsets = np.arange(-n, n + 1)
-        self.shifts = offsets * lateral
-        self.headings = _heading(
-            np.column_stack([self.shifts, np.full(len(offsets), self.direction * step)]),
-            self.direction,
-        )
-        self.m = len(offsets)
-        self.shifts_l = self.shifts.tolist()
-        self.headings_l = self.headings.tolist()
-        self.lengths_l = [math.hypot(s, step) for s in self.shifts_l]
-        # Poses of every child motion relative to the parent, per entering step:
-        # turn in place onto the step's heading, then drive one step. The last
-        # pose of each child's block is its arrival at the child node.
-        zero = 0 * self.shifts
-        self.turn_to = np.column_stack([zero, zero, self.headings])
-        arrive = np.column_stack(
-            [self.shifts, np.full(self.m, self.direction * step), self.headings]
-        )
-        self.straight = _motion_poses(self.turn_to, arrive, reach, check)
-        self.enter_heading = {-1: self.sth, **{c: float(self.headings[c]) for c in range(self.m)}}
-        self.tables: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-
-    def node_xy(self, state: tuple) -> tuple[float, float]:
-        return self.sx + state[0] * self.lateral, self.sy + self.direction * state[1] * self.step
-
-    def table(self, entered: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Relative poses of the motions out of a node entered by step `entered`,
-        grouped by child step: (poses, first index, last index)."""
-        if entered not in self.tables:
-            m = self.m
-            here = np.zeros((m, 3))
-            here[:, 2] = self.enter_heading[entered]
-            pivot = _motion_poses(here, self.turn_to, self.reach, self.check)
-            poses = np.vstack([pivot[0], self.straight[0]])
-            owner = np.concatenate([pivot[1], self.straight[1]])
-            order = np.argsort(owner, kind="stable")
-            starts = np.searchsorted(owner[order], np.arange(m))
-            ends = np.append(starts[1:], len(order)) - 1
-            self.tables[entered] = (poses[order], starts, ends)
-        return self.tables[entered]
-
-    def motion(
-        self, via: tuple, entered_via: int, heading_in: float, node: tuple, c: int, theta: float
-    ) -> np.ndarray:
-        """Poses of the motion from state via along step c: turn, then drive."""
-        poses, starts, ends = self.table(entered_via)
-        vx, vy = self.node_xy(via)
-        return poses[starts[c] : ends[c] + 1] + np.array([vx, vy, 0.0])
-
-    def children(self, node: tuple, x: float, y: float) -> _Children:
-        cy = y + self.direction * self.step
-        arrive = np.column_stack([x + self.shifts, np.full(self.m, cy), self.headings])
-        xs = [x + s for s in self.shifts_l]
-        usable = [abs(cx) < self.half for cx in xs]
-        h = [self.h(cx, cy) for cx in xs]
-        return _Children(arrive, usable, self.lengths_l, self.headings_l, h)
-
-    def h(self, x: float, y: float) -> float:
-        """The heuristic: the Euclidean distance to the goal."""
-        return math.hypot(self.gx - x, self.gy - y)
-
-    def start_h(self) -> float:
-        return self.h(self.sx, self.sy)
-
-    def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
-        """(along, lateral) from node to the goal in the frame."""
-        return abs(self.gy - y), self.gx - x
-
-    def connection(self, x: float, y: float) -> tuple[float, float, bool]:
-        """Heading of the final connection from (x, y), its Eq. 13 heading, and
-        whether it keeps the heading limit."""
-        theta = float(_heading(np.array([self.gx - x, self.gy - y]), self.direction))
-        return theta, theta, True
-
-    def poses_keep_limit(self, poses: np.ndarray) -> bool:
-        return bool(np.all(np.abs(poses[:, 2]) <= self.theta_max + 1e-12))
-
-    def continuous(self, path: np.ndarray) -> np.ndarray:
-        return path
+    timed_out: bool = False
+    budget_spent: bool = False
+    refusals: Refusals = field(default_factory=Refusals)
 
 
 @dataclass(frozen=True)
-class RouteSetup:
-    """A query's route frame (planners/frames.py) and where its start and goal lie
-    in it: direction is +1 when the machine faces along the route's travel and -1
-    when it faces against it (it reverses), width the route's narrowest drift."""
+class _Steps:
+    """The steps out of a node in one frame, relative to the node: displacement,
+    heading, lateral offset (units), way along the frame (+-1), driving sign, length,
+    and the drive samples (relative points, and the step each belongs to) at which
+    the region and, where the axis changes, the heading rule are checked."""
 
-    frame: RouteFrame
-    direction: float
-    width: float
-    s0: float
-    l0: float
-    sg: float
-    lg: float
+    vx: np.ndarray
+    vy: np.ndarray
+    heading: np.ndarray
+    offs: np.ndarray
+    along: np.ndarray
+    sign: np.ndarray
+    length: list[float]
+    own: np.ndarray
+    samples: np.ndarray
 
-
-def route_setup(
-    problem: Problem,
-    corner_radius_frac: float,
-    sharp_turn_deg: float,
-    search: str = "lattice",
-    reverse: bool = True,
-) -> RouteSetup:
-    """The frame along the route from start to goal (TunnelMap.route), its corners
-    sharper than sharp_turn_deg rounded by arcs of corner_radius_frac x the drift
-    width; shared by the lattice planners and astar-conventional's grid.
-
-    Raises NoLattice (its message names the search) when the route leaves the
-    map, a corner cannot be rounded, the goal does not lie ahead along the route,
-    the machine faces against the route and reverse is false, or the goal faces
-    the other way.
-    """
-    scene = problem.scene
-    sth = problem.start[2]
-    goal = problem.goal_pose
-    try:
-        route = scene.map.route(problem.start_pose[:2], goal[:2])
-    except ValueError as exc:
-        raise NoLattice(str(exc)) from None
-    width = min(scene.map.axes[a].width for a in route.axes)
-    line = route.line
-    first = line[min(1, len(line) - 1)] - line[0]
-    toward = float(motion_heading(first)) if np.hypot(*first) > 0 else sth
-    direction = 1.0 if abs(float(wrap(sth - toward))) <= math.pi / 2 else -1.0
-    leaves = "query leaves its drift: " if len(route.axes) > 1 else f"no {search} frame: "
-    try:
-        frame = RouteFrame.build(
-            line,
-            direction,
-            corner_radius_frac * width,
-            math.radians(sharp_turn_deg),
-            width / 2,
-            0.02 * width,
-        )
-    except FrameError as exc:
-        raise NoLattice(leaves + str(exc)) from None
-    turns = round((sth - float(frame.facing_heading(np.array([0.0]))[0])) / math.tau)
-    if turns:
-        frame = dataclasses.replace(frame, psi=frame.psi + turns * math.tau)
-    s0, l0 = frame.coordinates(problem.start_pose[:2], 0.0)
-    sg, lg = frame.coordinates(goal[:2], frame.length)
-    _check_facing(frame, direction, sg - s0, float(goal[2]), sg, search, reverse)
-    return RouteSetup(frame, direction, width, s0, l0, sg, lg)
-
-
-def _check_facing(
-    frame: RouteFrame,
-    direction: float,
-    span: float,
-    goal_heading: float,
-    sg: float,
-    search: str,
-    reverse: bool,
-) -> None:
-    if span <= 1e-9:
-        raise NoLattice("the goal does not lie ahead of the start along the route")
-    if direction < 0 and not reverse:
-        raise NoLattice(
-            "the machine faces against the route and the motion model forbids "
-            f"reversing; the {search} keeps the machine's facing and cannot turn it round"
-        )
-    off = abs(float(frame.relative_heading(goal_heading, sg)))
-    if off > math.pi / 2:
-        raise NoLattice(
-            f"the goal faces the other way along the route; the {search} keeps the "
-            "machine's facing and cannot turn it round"
+    @staticmethod
+    def join(tables: list[_Steps]) -> _Steps:
+        shift = np.cumsum([0] + [len(t.vx) for t in tables[:-1]])
+        return _Steps(
+            *(
+                np.concatenate([getattr(t, f) for t in tables])
+                for f in ("vx", "vy", "heading", "offs", "along", "sign")
+            ),
+            [x for t in tables for x in t.length],
+            np.concatenate([t.own + k for t, k in zip(tables, shift, strict=True)]),
+            np.vstack([t.samples for t in tables]),
         )
 
 
-class _RouteLattice:
-    """The lattice along a route frame (planners/frames.py): node (i, j) lies at
-    s = s0 + j step, l = l0 + i lateral; every step is a straight chord in world
-    coordinates whose heading (along it, or against it when reversing) must keep
-    the heading limit about the local drift axis at both of its ends."""
-
-    def __init__(self, problem: Problem, params: LatticeParams) -> None:
-        scene = problem.scene
-        self.scene, self.theta_max = scene, problem.theta_max
-        self.goal = problem.goal_pose
-        self.sth = problem.start[2]
-        reverse = problem.motion.reverse
-        setup = route_setup(
-            problem, params.corner_radius_frac, params.sharp_turn_deg, "lattice", reverse
-        )
-        self.frame, self.direction, self.width = setup.frame, setup.direction, setup.width
-        self.half = self.width / 2
-        self.s0, self.l0, self.sg, self.lg = setup.s0, setup.l0, setup.sg, setup.lg
-        self.span = self.sg - self.s0
-        self.start_heading = float(self.frame.relative_heading(self.sth, self.s0))
-        self.goal_heading = float(self.frame.relative_heading(self.goal[2], self.sg))
-        # Node (0, 0) is the start itself.
-        self.xy: dict[tuple[int, int], tuple[float, float]] = {(0, 0): problem.start[:2]}
-
-    def setup(self, step: float, lateral: float, n: int, reach: float, check: float) -> None:
-        self.step, self.lateral, self.reach, self.check = step, lateral, reach, check
-        self.offsets = np.arange(-n, n + 1)
-        self.m = len(self.offsets)
-
-    def node_xy(self, state: tuple) -> tuple[float, float]:
-        key = (state[0], state[1])
-        if key not in self.xy:
-            s = self.s0 + state[1] * self.step
-            p = self.frame.point(np.array([s]), np.array([self.l0 + state[0] * self.lateral]))
-            self.xy[key] = (float(p[0, 0]), float(p[0, 1]))
-        return self.xy[key]
-
-    def headings(self, chord: np.ndarray, s_mid: float) -> tuple[np.ndarray, np.ndarray]:
-        """Machine headings along chords (continuous with the frame) and their
-        offsets from the frame's facing direction at s_mid."""
-        ref = float(self.frame.facing_heading(np.array([s_mid]))[0])
-        rel = wrap(_heading(chord, self.direction) - ref)
-        return ref + rel, rel
-
-    def motion(
-        self, via: tuple, entered_via: int, heading_in: float, node: tuple, c: int, theta: float
-    ) -> np.ndarray:
-        """Poses of the motion from via to node at heading theta: turn, then drive."""
-        vx, vy = self.node_xy(via)
-        nx, ny = self.node_xy(node)
-        line = np.array([[[vx, vy, heading_in], [vx, vy, theta], [nx, ny, theta]]])
-        return densify_polylines(line, self.reach, self.check)[0]
-
-    def children(self, node: tuple, x: float, y: float) -> _Children:
-        i, j = node[0], node[1]
-        s = self.s0 + (j + 1) * self.step
-        lat = self.l0 + (i + self.offsets) * self.lateral
-        pts = self.frame.point(np.full(self.m, s), lat)
-        chord = pts - np.array([x, y])
-        theta, rel = self.headings(chord, s - self.step / 2)
-        arrive = np.column_stack([pts, theta])
-        depart = np.column_stack([np.full(self.m, x), np.full(self.m, y), theta])
-        off = self.scene.heading_offset(np.vstack([depart, arrive]))
-        limit = self.theta_max + 1e-9
-        usable = (off[: self.m] <= limit) & (off[self.m :] <= limit) & (np.abs(lat) < self.half)
-        length = np.hypot(chord[:, 0], chord[:, 1])
-        h = np.hypot(self.sg - s, self.lg - lat)
-        return _Children(arrive, usable.tolist(), length.tolist(), rel.tolist(), h.tolist())
-
-    def start_h(self) -> float:
-        """The heuristic: the distance to the goal in the frame, hypot(ds, dl), the
-        Euclidean distance of a straight drift; around a bend it follows the
-        drift instead of cutting through the rock (the cost g stays the world
-        length)."""
-        return math.hypot(self.sg - self.s0, self.lg - self.l0)
-
-    def goal_offsets(self, node: tuple, x: float, y: float) -> tuple[float, float]:
-        s = self.s0 + node[1] * self.step
-        return self.sg - s, self.lg - (self.l0 + node[0] * self.lateral)
-
-    def connection(self, x: float, y: float) -> tuple[float, float, bool]:
-        chord = np.array([[self.goal[0] - x, self.goal[1] - y]])
-        theta, rel = self.headings(chord, self.sg - self.step / 2)
-        poses = np.array([[x, y, theta[0]], [self.goal[0], self.goal[1], theta[0]]])
-        ok = bool((self.scene.heading_offset(poses) <= self.theta_max + 1e-9).all())
-        return float(theta[0]), float(rel[0]), ok
-
-    def poses_keep_limit(self, poses: np.ndarray) -> bool:
-        return bool((self.scene.heading_offset(poses) <= self.theta_max + 1e-9).all())
-
-    def continuous(self, path: np.ndarray) -> np.ndarray:
-        out = path.copy()
-        out[:, 2] = np.unwrap(out[:, 2])
-        return out
+@functools.lru_cache(maxsize=4096)
+def _step_frame(kind: str, angle: float) -> StepFrame:
+    return StepFrame.at(kind, angle)
 
 
-def _lattice(problem: Problem, params: LatticeParams) -> _StraightLattice | _RouteLattice:
-    """The corridor's straight lattice, or a lattice along the route frame."""
-    if problem.scene.map.kind == "corridor":
-        return _StraightLattice(problem)
-    return _RouteLattice(problem, params)
-
-
-# ----- the search (Algorithm 2) -------------------------------------------------
-_GOAL = ("goal",)  # the state of the final connection to the goal
-_START = (0, 0, -1)
+_MOTION_CACHE = 4096  # relative motions kept per search (a straight drift repeats a few)
 
 
 class _LatticeSearch:
-    """One search of the heading-limited lattice (Algorithm 2) for one plan().
+    """One weighted A* over the world lattice (Algorithm 2) for one plan().
 
-    A state is a lattice node (i lateral units, j rows from the start); with
-    heading_states it also carries the step that entered it, which decides
-    the turn out of it. Every child motion turns in place onto its step's
-    heading and then drives one step. Motions are checked lazily: a child is
-    queued once its arrival pose is free, and the whole motion into it is
-    checked when it is popped, in the same predictor call as the arrival
-    poses of its own children. Where the nodes lie in the world is the
-    lattice geometry's business (geo).
+    A state is a lattice node (its LatticeHash key: positions only by default, as
+    in Algorithm 2; with heading bins when manoeuvres or heading_states are on).
+    Motions are checked lazily: a child is queued once its arrival pose is free,
+    and the whole motion into it (turn in place, then drive) is checked when it
+    is popped, in the same collision call as the arrival poses of its own
+    children. A node's first arrival is the node (the first one popped).
     """
 
     def __init__(
@@ -514,147 +400,509 @@ class _LatticeSearch:
         params: LatticeParams,
         evaluation: _Evaluation,
         problem: Problem,
-        checker: CollisionChecker,
-        check_step: float,
-        geo: _StraightLattice | _RouteLattice,
+        collisions: Collisions,
+        heuristic: Heuristic,
     ) -> None:
-        self.p, self.s, self.checker, self.geo = params, evaluation, checker, geo
-        scene = problem.scene
-        self.gx, self.gy, _ = problem.goal
-        self.goal = problem.goal
-        self.gth = geo.goal_heading
-        # Step along the drift, lateral unit and subdivisions per side (Fig. 8).
-        step = params.step_m or params.step_frac * geo.width
+        self.p, self.s, self.col, self.h = params, evaluation, collisions, heuristic
+        self.problem = problem
+        self.space = space = problem.space
+        self.start = problem.start_pose
+        self.goal = problem.goal_pose
+        self.gx, self.gy, self.gth = (float(v) for v in self.goal)
+        self.reverse_ok = problem.motion.reverse
+        self.manoeuvres = params.manoeuvres
         n = int(params.subdivisions)
-        lateral = step * math.tan(problem.theta_max) / n
-        span = geo.span
+        self.offsets = np.arange(-n, n + 1)
+        self.offsets_l = self.offsets.tolist()
+        step = step_length(problem, params.step_m, params.step_frac)
+        self.frame0 = frame0 = space.axis_frame(self.start[None, :2])
+        junction0 = bool(frame0.junction[0])
+        start_frame = _step_frame(
+            "heading" if junction0 else "axis",
+            float(self.start[2]) if junction0 else float(frame0.heading[0]),
+        )
+        self.direction = self._start_direction(start_frame, step)
         if params.fit_rows:
-            # Shorten the step so that the goal lies on the last row.
-            rows = max(1, math.ceil(span / step - 1e-9))
-            step = span / rows
-            lateral = step * math.tan(problem.theta_max) / n
-        self.step, self.lateral = step, lateral
-        self.rows = math.floor(span / step + 1e-9)  # whole rows short of (or on) the goal
+            span = self._straight_span(frame0)
+            if span is not None and span > 1e-9:
+                # Shorten the step so that the goal lies on a row (Sec. 6 of the readings).
+                step = span / max(1, math.ceil(span / step - 1e-9))
+        self.step = step
+        self.lateral = step * math.tan(problem.theta_max) / n
         self.connect = params.connect_steps * step
-        self.end_slope = min(math.tan(problem.theta_max), params.end_units * lateral / step)
-        geo.setup(step, lateral, n, scene.footprint.reach, check_step)
-        offsets = np.arange(-n, n + 1)
-        self.first_ok = (np.abs(offsets * lateral) <= self.end_slope * step + 1e-12).tolist()
-        self.m = len(offsets)
-        self.offsets_l = offsets.tolist()
-        self.entered_by: dict[Any, int] = {}
-        self.heading_in: dict[Any, float] = {}
-        self.parent: dict[Any, Any] = {}
-        self.closed: set[Any] = set()
+        self.end_slope = min(math.tan(problem.theta_max), params.end_units * self.lateral / step)
+        self.first_ok = np.abs(self.offsets * self.lateral) <= self.end_slope * step + 1e-12
+        binned = self.manoeuvres or params.heading_states
+        heading_bin = math.radians(params.heading_bin_deg) if binned else 0.0
+        self.hash = LatticeHash(
+            frame0, step, self.lateral, heading_bin, math.radians(params.junction_bin_deg)
+        )
+        self.goal_half_width = float(problem.scene.map.axis_at(self.goal[None, :2])[1][0]) / 2
+        self.pivot_step = math.radians(params.pivot_step_deg)
+        self.pivot_anywhere = 2 * problem.theta_max >= self.pivot_step  # else in junctions only
+        self.rule_step = space.settings.heading_step_m
+        self.closed: dict[Any, _Node] = {}
         self.heap: list[tuple] = []
+        self.cands: list[tuple[_Node, float]] = []
+        self.motions: dict[tuple, np.ndarray] = {}
+        self.tables: dict[tuple, _Steps] = {}
+        self.theta_max = problem.theta_max
+        # Beyond this distance from the goal no step reaches its cross-section.
+        self.near_goal = 2 * self.step + self.goal_half_width
         self.counter = 0
         self.expansions = 0
+        self.refusals = Refusals()
 
-    # ----- evaluation (Eqs. 11 and 13) ----------------------------------------
+    # ----- set-up ---------------------------------------------------------------------
+    def _start_direction(self, frame: StepFrame, step: float) -> float:
+        """+1 (forwards) or -1 (backwards): how the machine, keeping its facing, drives
+        along the axis way whose first step leads closer to the goal."""
+        sx, sy, sth = (float(v) for v in self.start)
+        ahead = self.h(sx + step * frame.t[0], sy + step * frame.t[1])
+        behind = self.h(sx - step * frame.t[0], sy - step * frame.t[1])
+        way = 1.0 if ahead <= behind else -1.0
+        facing = -math.sin(sth) * frame.t[0] + math.cos(sth) * frame.t[1]
+        return 1.0 if way * facing >= 0 else -1.0
+
+    def _straight_span(self, frame0: AxisFrame) -> float | None:
+        """The distance along the axis from the start to the goal when both lie on one
+        straight stretch of it (then the goal can lie on a row); None otherwise."""
+        route = self.space.route
+        if route is None or len(route.axes) != 1:
+            return None
+        d = np.diff(route.line, axis=0)
+        heads = motion_heading(d[np.hypot(d[:, 0], d[:, 1]) > 1e-9])
+        if len(heads) > 1 and np.abs(wrap(heads - heads[0])).max() > 1e-9:
+            return None
+        t = StepFrame.at("axis", float(frame0.heading[0])).t
+        return abs((self.gx - self.start[0]) * t[0] + (self.gy - self.start[1]) * t[1])
+
+    # ----- evaluation (Eqs. 11 and 13) --------------------------------------------------
     def evaluate(self, g: float, hh: float, theta: float, risk: float) -> float:
         s = self.s
         weight = s.b * math.exp(risk) if (s.risk_heuristic and risk > s.P_T) else s.b
-        return g + weight * hh + s.k * abs(theta - self.gth)
+        dth = theta - self.gth
+        if dth > math.pi or dth < -math.pi:
+            dth = float(wrap(dth))
+        return g + weight * hh + s.k * abs(dth)
 
-    def goal_free(self, via: tuple, theta: float) -> bool:
-        """Whether the final connection from state via to the goal is free."""
-        vx, vy = self.geo.node_xy(via)
-        gx, gy, gth = self.goal
-        th_in = self.heading_in[via]
-        motion = np.array([[vx, vy, th_in], [vx, vy, theta], [gx, gy, theta], [gx, gy, gth]])
-        return self.checker.motion_free(motion, self.geo.check)
+    def push(self, f: float, hh: float, node: _Node) -> None:
+        self.counter += 1
+        self.cands.append((node, hh))
+        heapq.heappush(self.heap, (f, hh, self.counter, len(self.cands) - 1))
 
-    # ----- the search ------------------------------------------------------------
+    # ----- the search -------------------------------------------------------------------
     def run(self, deadline: Deadline) -> _Outcome:
-        # heap entries: f, h, tie-break, state, parent state, entering step, g,
-        # heading of the entering step
-        f0 = self.evaluate(0.0, self.geo.start_h(), self.geo.start_heading, 0.0)
-        self.heap = [(f0, 0.0, 0, _START, None, -1, 0.0, self.geo.sth)]
+        sx, sy, sth = (float(v) for v in self.start)
+        f0 = self.frame0
+        key = self.hash.keys(f0, np.array([sth]))[0]
+        start = _Node(
+            key,
+            sx,
+            sy,
+            0.0,
+            0.0,
+            sth,
+            "start",
+            self.direction,
+            0.0,
+            None,
+            0.0,
+            None,
+            0,
+            0,
+            float(f0.heading[0]),
+            bool(f0.two_way[0]),
+            bool(f0.junction[0]),
+        )
+        h0 = self.h(sx, sy)
+        if not math.isfinite(h0):
+            self.refusals.unreachable += 1
+            return _Outcome(None, 0, refusals=self.refusals)
+        self.push(self.evaluate(0.0, h0, sth, 0.0), h0, start)
+        budget = self.p.max_expansions
         while self.heap:
             if deadline.expired():
-                return _Outcome(None, self.expansions, True)
-            _, _, _, node, via, c_in, g, theta = heapq.heappop(self.heap)
-            if node in self.closed:
+                return _Outcome(None, self.expansions, timed_out=True, refusals=self.refusals)
+            if budget and self.expansions >= budget:
+                return _Outcome(None, self.expansions, budget_spent=True, refusals=self.refusals)
+            _, _, _, idx = heapq.heappop(self.heap)
+            node, hh = self.cands[idx]
+            if node.kind == "goal":
+                if self.col.motion_free(self.goal_motion(node)):
+                    return _Outcome(self.trace(node), self.expansions, refusals=self.refusals)
+                self.refusals.blocked += 1
                 continue
-            if node == _GOAL:
-                if not self.goal_free(via, theta):
-                    continue
-                self.parent[node] = via
-                return _Outcome(self.trace(node), self.expansions, False)
-            self.expand(node, via, c_in, g, theta)
-        return _Outcome(None, self.expansions, False)
+            if node.key in self.closed:
+                continue
+            self.expand(node, hh)
+        return _Outcome(None, self.expansions, refusals=self.refusals)
 
-    def expand(self, node: tuple, via: tuple | None, c_in: int, g: float, theta: float) -> None:
+    def motion_into(self, node: _Node) -> np.ndarray:
+        """Poses of the motion into node: turn in place at its parent, then drive (the
+        densified motion relative to the parent, kept for reuse: a straight drift
+        repeats a few)."""
+        if node.parent is None:
+            return np.zeros((0, 3))
+        par = self.closed[node.parent]
+        key = (par.theta, node.theta, node.vx, node.vy, node.turn)
+        rel = self.motions.get(key)
+        if rel is None:
+            if node.kind == "pivot":
+                n = max(1, math.ceil(abs(node.turn) / (math.pi / 2) - 1e-12))
+                th = par.theta + np.linspace(0.0, node.turn, n + 1)
+                line = np.column_stack([np.zeros(n + 1), np.zeros(n + 1), th])
+            else:
+                line = np.array(
+                    [[0.0, 0.0, par.theta], [0.0, 0.0, node.theta], [node.vx, node.vy, node.theta]]
+                )
+            rel = self.col.dense(line)
+            if len(self.motions) >= _MOTION_CACHE:
+                self.motions.clear()
+            self.motions[key] = rel
+        return rel + np.array([par.x, par.y, 0.0])
+
+    def goal_motion(self, node: _Node) -> np.ndarray:
+        par = self.closed[node.parent]
+        return np.array(
+            [
+                [par.x, par.y, par.theta],
+                [par.x, par.y, node.theta],
+                [self.gx, self.gy, node.theta],
+                [self.gx, self.gy, self.gth],
+            ]
+        )
+
+    def expand(self, node: _Node, hh: float) -> None:
         """Close node if the motion into it is free, and queue its children."""
-        j = node[1]
-        x, y = self.geo.node_xy(node)
-        grows = j < self.rows and not (self.p.fit_rows and j == self.rows - 1)
-        # One predictor call: the motion into this node (checked only now,
-        # lazily) and the arrival poses of its children.
-        if via is not None:
-            motion = self.geo.motion(
-                via, self.entered_by[via], self.heading_in[via], node, c_in, theta
-            )
-        else:
-            motion = np.zeros((0, 3))
-        kids = self.geo.children(node, x, y) if grows else None
-        arrive = kids.arrive if kids is not None else np.zeros((0, 3))
-        blocked, risk = self.checker.blocked_and_risk(np.vstack([motion, arrive]))
-        if blocked[: len(motion)].any():
+        kids = self.children(node) + self.pivots(node, hh)
+        motion = self.motion_into(node)
+        # Each child's arrival pose, and its departure pose (the end of the turn in
+        # place at node, part of the motion checked when the child is popped): a child
+        # that would be rejected then for that pose is not queued.
+        n_kids = len(kids)
+        poses = np.empty((len(motion) + 2 * n_kids, 3))
+        poses[: len(motion)] = motion
+        m = len(motion)
+        for c, (kid, _, _) in enumerate(kids):
+            poses[m + c] = (node.x + kid.vx, node.y + kid.vy, kid.theta)
+            poses[m + n_kids + c] = (node.x, node.y, kid.theta)
+        blocked, risk = self.col.blocked_and_risk(poses)
+        if blocked[:m].any():
             return
-        self.closed.add(node)
-        self.parent[node], self.entered_by[node], self.heading_in[node] = via, c_in, theta
+        self.closed[node.key] = node
         self.expansions += 1
-        if kids is not None:
-            k = len(motion)
-            self.push_children(node, kids, g, blocked[k:].tolist(), risk[k:].tolist())
-        self.push_goal(node, x, y, g)
-
-    def push_children(
-        self, node: tuple, kids: _Children, g: float, blocked: list, risk: list
-    ) -> None:
-        i, j, _ = node
-        for c in range(self.m):
-            key = (i + self.offsets_l[c], j + 1, c if self.p.heading_states else 0)
-            if blocked[c] or not kids.usable[c] or key in self.closed:
+        blocked_l = (blocked[m : m + n_kids] | blocked[m + n_kids :]).tolist()
+        risk_l = risk[m : m + n_kids].tolist()
+        for c, (kid, length, hk) in enumerate(kids):
+            if blocked_l[c]:
+                self.refusals.blocked += 1
                 continue
-            if j == 0 and not self.first_ok[c]:
-                continue
-            new_g = g + kids.length[c]
-            hh = kids.h[c]
-            self.counter += 1
-            f = self.evaluate(new_g, hh, kids.heading[c], risk[c])
-            theta = float(kids.arrive[c, 2])
-            heapq.heappush(self.heap, (f, hh, self.counter, key, node, c, new_g, theta))
+            kid.g = node.g + length
+            self.push(self.evaluate(kid.g, hk, kid.theta, risk_l[c]), hk, kid)
+        self.push_goal(node)
 
-    def push_goal(self, node: tuple, x: float, y: float, g: float) -> None:
+    def ways(self, node: _Node) -> tuple[StepFrame, list[tuple[float, float]]]:
+        """The node's step frame and the ways it may travel: (along +-1, driving sign)."""
+        frame = _step_frame(
+            "heading" if node.junction else "axis", node.theta if node.junction else node.psi
+        )
+        facing = -math.sin(node.theta) * frame.t[0] + math.cos(node.theta) * frame.t[1]
+        ways = []
+        for along in (1.0, -1.0):
+            sign = 1.0 if along * facing >= 0 else -1.0
+            if not self.manoeuvres and sign != self.direction:
+                continue
+            ways.append((along, sign))
+        return frame, ways
+
+    def steps(self, frame: StepFrame, along: float, sign: float, first: bool) -> _Steps:
+        """The steps of one way in one frame (relative to the node), computed once."""
+        key = (frame.key, along, sign, first)
+        table = self.tables.get(key)
+        if table is None:
+            n, t = frame.n, frame.t
+            lat, step = self.lateral, self.step
+            vx = (self.offsets * lat) * n[0] + step * (along * t[0])
+            vy = (self.offsets * lat) * n[1] + step * (along * t[1])
+            heading = motion_heading(sign * np.column_stack([vx, vy]))
+            keep = self.first_ok if first else np.ones(len(vx), dtype=bool)
+            vx, vy, heading, offs = vx[keep], vy[keep], heading[keep], self.offsets[keep]
+            length = np.hypot(vx, vy)
+            k = np.maximum(1, np.ceil(length / self.rule_step - 1e-12).astype(np.int64))
+            own = np.repeat(np.arange(len(vx)), k)
+            frac = (np.arange(own.size) - np.repeat(np.cumsum(k) - k, k) + 1) / np.repeat(k, k)
+            table = _Steps(
+                vx,
+                vy,
+                heading,
+                offs,
+                np.full(len(vx), along),
+                np.full(len(vx), sign),
+                [math.hypot(a, b) for a, b in zip(vx.tolist(), vy.tolist(), strict=True)],
+                own,
+                np.column_stack([frac * vx[own], frac * vy[own]]),
+            )
+            if len(self.tables) >= _MOTION_CACHE:
+                self.tables.clear()
+            self.tables[key] = table
+        return table
+
+    def children(self, node: _Node) -> list[tuple[_Node, float, float]]:
+        """The steps out of node that keep the rule and the region and lead somewhere:
+        (child, step length, h at its arrival), in offset order per way."""
+        frame, ways = self.ways(node)
+        tables = []
+        for along, sign in ways:
+            if sign < 0 and not self.reverse_ok:
+                self.refusals.reverse += len(self.offsets_l)
+                continue
+            tables.append(self.steps(frame, along, sign, node.kind == "start"))
+        if not tables:
+            return []
+        st = tables[0] if len(tables) == 1 else _Steps.join(tables)
+        ax, ay = node.x + st.vx, node.y + st.vy
+        live = np.ones(len(ax), dtype=bool)
+        if not self.manoeuvres and math.hypot(self.gx - node.x, self.gy - node.y) <= self.near_goal:
+            # Not onto or across the goal's cross-section within its drift: a node there
+            # cannot reach the goal by a final connection forwards.
+            dx, dy = st.along * frame.t[0], st.along * frame.t[1]
+            ahead = (self.gx - ax) * dx + (self.gy - ay) * dy
+            before = (self.gx - node.x) * dx + (self.gy - node.y) * dy
+            side = np.abs((self.gx - ax) * frame.n[0] + (self.gy - ay) * frame.n[1])
+            live &= ~(
+                (ahead <= _ALONG_EPS * self.step) & (before > 0) & (side <= self.goal_half_width)
+            )
+        fr = self.space.axis_frame(np.column_stack([ax, ay]))
+        keys = self.hash.keys(fr, st.heading)
+        for i, key in enumerate(keys):
+            if key in self.closed:
+                live[i] = False
+        if not live.any():
+            return []
+        heading_ok, region_ok = self.rule(node, st, fr, live)
+        same_anchor = node.anchor is not None and node.anchor.frame.key == frame.key
+        anchor = node.anchor if same_anchor else Anchor(node.x, node.y, frame)
+        a0, b0 = (node.a, node.b) if same_anchor else (0, 0)
+        lat, step = self.lateral, self.step
+        ax_l, ay_l, th_l = ax.tolist(), ay.tolist(), st.heading.tolist()
+        vx_l, vy_l = st.vx.tolist(), st.vy.tolist()
+        psi_l, tw_l, j_l = fr.heading.tolist(), fr.two_way.tolist(), fr.junction.tolist()
+        offs_l, along_l, sign_l = st.offs.tolist(), st.along.tolist(), st.sign.tolist()
+        out: list[tuple[_Node, float, float]] = []
+        for i in np.flatnonzero(live).tolist():
+            if not heading_ok[i]:
+                self.refusals.heading += 1
+                continue
+            if not region_ok[i]:
+                self.refusals.region += 1
+                continue
+            hk = self.h(ax_l[i], ay_l[i])
+            if hk == math.inf:
+                self.refusals.unreachable += 1
+                continue
+            a, b = a0 + offs_l[i], b0 + int(along_l[i])
+            px, py = anchor.point(a, b, lat, step)
+            kid = _Node(
+                keys[i],
+                px,
+                py,
+                vx_l[i],
+                vy_l[i],
+                th_l[i],
+                "drive",
+                sign_l[i],
+                0.0,
+                node.key,
+                0.0,
+                anchor,
+                a,
+                b,
+                psi_l[i],
+                tw_l[i],
+                j_l[i],
+            )
+            out.append((kid, st.length[i], hk))
+        return out
+
+    def rule(
+        self, node: _Node, st: _Steps, fr: AxisFrame, live: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(heading rule kept, region kept) of the steps out of node.
+
+        The turn in place at node: the end heading against the node's axis and, below
+        theta_max = 45 deg, a turn of at most 2 theta_max (both ends then lie in one
+        arc of allowed headings, the arcs being separated by more than 2 theta_max),
+        else headings _PIVOT_SAMPLE apart. The arrival against its own axis. The drive
+        between: sampled every heading_step_m where the axis or the junction changes
+        between its ends (elsewhere the heading and the axis are the same all along).
+        The region at every drive sample."""
+        space = self.space
+        th = st.heading
+        turn = wrap(th - node.theta)
+        frame = node.frame()
+        if self.theta_max < math.pi / 4:
+            ok = (np.abs(turn) <= 2 * self.theta_max + 1e-12) & space.heading_ok_in(
+                frame, th[None]
+            )[0]
+        else:
+            k = max(1, math.ceil(float(np.abs(turn).max(initial=0.0)) / _PIVOT_SAMPLE - 1e-12))
+            samples = node.theta + np.linspace(0.0, 1.0, k + 1)[None, :] * turn[:, None]
+            ok = space.heading_ok_in(frame, samples.reshape(1, -1)).reshape(len(th), -1).all(axis=1)
+        ok &= space.heading_ok_in(fr, th)
+        xy = st.samples + np.array([node.x, node.y])
+        own = st.own
+        use = live[own]
+        outside = np.zeros(len(own), dtype=bool)
+        outside[use] = ~space.inside(xy[use])
+        region = np.bincount(own, weights=outside, minlength=len(th)) == 0
+        changes = live & ((fr.heading != node.psi) | (fr.junction != node.junction))
+        if changes.any():
+            along = changes[own]
+            poses = np.column_stack([xy[along], th[own][along]])
+            bad = ~space.heading_ok(poses)
+            ok &= np.bincount(own[along], weights=bad, minlength=len(th)) == 0
+        return ok, region
+
+    def pivots(self, node: _Node, hh: float) -> list[tuple[_Node, float, float]]:
+        """With manoeuvres: turns in place by +-pivot_step where the rule allows them."""
+        if not self.manoeuvres or not self.problem.motion.pivot:
+            return []
+        if not (node.junction or self.pivot_anywhere):
+            return []
+        turns = np.array([self.pivot_step, -self.pivot_step])
+        th = node.theta + turns
+        frame = node.frame()
+        hkeys = self.hash.heading_keys(th, np.full(len(th), node.junction)).tolist()
+        keys = [(*node.key[:3], k) for k in hkeys]
+        k = max(1, math.ceil(self.pivot_step / _PIVOT_SAMPLE - 1e-12))
+        samples = node.theta + np.linspace(0.0, 1.0, k + 1)[None, :] * turns[:, None]
+        ok = self.space.heading_ok_in(frame, samples.reshape(1, -1)).reshape(len(turns), -1)
+        ok = ok.all(axis=1)
+        cost = self.p.pivot_cost_m_per_rad * self.pivot_step
+        out = []
+        for i, turn in enumerate(turns.tolist()):
+            if keys[i] in self.closed:
+                continue
+            if not ok[i]:
+                self.refusals.heading += 1
+                continue
+            kid = _Node(
+                keys[i],
+                node.x,
+                node.y,
+                0.0,
+                0.0,
+                float(wrap(th[i])),
+                "pivot",
+                node.sign,
+                turn,
+                node.key,
+                0.0,
+                node.anchor,
+                node.a,
+                node.b,
+                node.psi,
+                node.two_way,
+                node.junction,
+            )
+            out.append((kid, cost, hh))
+        return out
+
+    def push_goal(self, node: _Node) -> None:
         """Queue the final connection from node when the goal is in its reach."""
-        dy, dx = self.geo.goal_offsets(node, x, y)
-        if dy <= self.connect + 1e-9 and dy > 1e-12 and abs(dx) <= self.end_slope * dy + 1e-12:
-            theta, rel, ok = self.geo.connection(x, y)
-            if not ok:
-                return
-            new_g = g + math.hypot(self.gx - x, self.gy - y)
-            self.counter += 1
-            f = self.evaluate(new_g, 0.0, rel, 0.0)
-            heapq.heappush(self.heap, (f, 0.0, self.counter, _GOAL, node, -1, new_g, theta))
+        frame, ways = self.ways(node)
+        rx, ry = self.gx - node.x, self.gy - node.y
+        dist = math.hypot(rx, ry)
+        for along, sign in ways:
+            d = (along * frame.t[0], along * frame.t[1])
+            ahead = rx * d[0] + ry * d[1]
+            side = rx * frame.n[0] + ry * frame.n[1]
+            if not (1e-12 < ahead <= self.connect + 1e-9):
+                continue
+            if abs(side) > self.end_slope * ahead + 1e-12:
+                continue
+            if sign < 0 and not self.reverse_ok:
+                self.refusals.reverse += 1
+                continue
+            theta = float(motion_heading(sign * np.array([rx, ry])))
+            at = np.array([[node.x, node.y], [self.gx, self.gy]])
+            heading_ok, region_ok = rule_ok(
+                self.space,
+                at,
+                np.array([node.theta, theta]),
+                np.array([theta, self.gth]),
+                at[[1, 1]],
+            )
+            if not heading_ok.all():
+                self.refusals.heading += 1
+                continue
+            if not region_ok.all():
+                self.refusals.region += 1
+                continue
+            g = node.g + dist
+            goal = _Node(
+                ("goal",),
+                self.gx,
+                self.gy,
+                rx,
+                ry,
+                theta,
+                "goal",
+                sign,
+                0.0,
+                node.key,
+                g,
+                None,
+                0,
+                0,
+                0.0,
+                False,
+                False,
+            )
+            self.push(self.evaluate(g, 0.0, theta, 0.0), 0.0, goal)
 
-    def trace(self, node: Any) -> np.ndarray:
-        """Waypoints (K, 2) from the start to node."""
-        pts = []
-        while node is not None:
-            pts.append((self.goal[0], self.goal[1]) if node == _GOAL else self.geo.node_xy(node))
-            node = self.parent[node]
-        return np.array(pts[::-1])
+    def trace(self, goal: _Node) -> list[_Node]:
+        """The nodes from the start to the goal."""
+        chain = [goal]
+        key = goal.parent
+        while key is not None:
+            chain.append(self.closed[key])
+            key = chain[-1].parent
+        return chain[::-1]
 
 
-def _motion_poses(
-    starts: np.ndarray, ends: np.ndarray, reach: float, max_move: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Poses along straight motions, both ends included, and the motion of each."""
-    poses, owner = densify_polylines(np.stack([starts, ends], axis=1), reach, max_move)
-    order = np.argsort(owner, kind="stable")
-    return poses[order], owner[order]
+# ----- from nodes to a path -----------------------------------------------------------
+@dataclass
+class _Run:
+    """Waypoints driven in one direction (sign +1 forwards, -1 backwards)."""
+
+    sign: float
+    waypoints: list[tuple[float, float]]
+
+
+def _pieces(nodes: list[_Node]) -> list[_Run | tuple[float, float, float]]:
+    """The path's pieces: runs of drives in one direction, and explicit turns in
+    place (x, y, heading) from the manoeuvres' pivots."""
+    out: list[_Run | tuple[float, float, float]] = []
+    run: _Run | None = None
+    prev = nodes[0]
+    for node in nodes[1:]:
+        if node.kind == "pivot":
+            out.append((node.x, node.y, node.theta))
+            run = None
+        else:
+            if run is None or run.sign != node.sign:
+                run = _Run(node.sign, [(prev.x, prev.y)])
+                out.append(run)
+            run.waypoints.append((node.x, node.y))
+        prev = node
+    return out
+
+
+def _heading(d: np.ndarray, direction: float) -> np.ndarray:
+    """Machine heading for motion vectors d: along them, or against when reversing."""
+    return motion_heading(direction * np.asarray(d, dtype=float))
 
 
 def _max_sample_turn(problem: Problem) -> float:
@@ -676,16 +924,12 @@ def _drivable_curve(poses: np.ndarray, problem: Problem) -> bool:
 
 
 def _assemble(
-    waypoints: np.ndarray,
-    corners: list[Corner],
-    direction: float,
+    pieces: list[_Run | tuple[float, float, float]],
+    corners: list[list[Corner]],
     problem: Problem,
     spacing: float,
 ) -> np.ndarray:
-    """Poses along the waypoints: turn in place at raw corners, follow kept curves."""
-    legs = np.diff(waypoints, axis=0)
-    th_leg = _heading(legs, direction)
-    by_first = {c.first: c for c in corners}
+    """Poses along the pieces: turn in place at raw corners, follow kept curves."""
     out: list[tuple[float, float, float]] = [tuple(problem.start)]
 
     def turn(x: float, y: float, theta: float) -> None:
@@ -695,24 +939,158 @@ def _assemble(
         if abs(wrap(theta - out[-1][2])) > 1e-12:
             out.append((x, y, theta))
 
-    turn(*waypoints[0], float(th_leg[0]))
-    i = 1
-    last_wp = len(waypoints) - 1
-    while i < last_wp:
-        c = by_first.get(i)
-        if c is not None:
-            pts, tan = sample_corner(c, spacing, _max_sample_turn(problem))
-            theta = _heading(tan, direction)
-            turn(*pts[0], float(theta[0]))
-            out.extend(
-                (float(a), float(b), float(t)) for (a, b), t in zip(pts[1:], theta[1:], strict=True)
-            )
-            i = c.last + 1
-        else:
-            turn(*waypoints[i], float(th_leg[i]))
-            i += 1
-    turn(*waypoints[-1], float(problem.goal[2]))
+    runs = iter(corners)
+    for piece in pieces:
+        if not isinstance(piece, _Run):
+            turn(*piece)
+            continue
+        waypoints = np.array(piece.waypoints)
+        th_leg = _heading(np.diff(waypoints, axis=0), piece.sign)
+        by_first = {c.first: c for c in next(runs)}
+        turn(*waypoints[0], float(th_leg[0]))
+        i = 1
+        last_wp = len(waypoints) - 1
+        while i < last_wp:
+            c = by_first.get(i)
+            if c is not None:
+                pts, tan = sample_corner(c, spacing, _max_sample_turn(problem))
+                theta = _heading(tan, piece.sign)
+                turn(*pts[0], float(theta[0]))
+                out.extend(
+                    (float(a), float(b), float(t))
+                    for (a, b), t in zip(pts[1:], theta[1:], strict=True)
+                )
+                i = c.last + 1
+            else:
+                turn(*waypoints[i], float(th_leg[i]))
+                i += 1
+        turn(*waypoints[-1], out[-1][2])
+    turn(*problem.goal[:2], float(problem.goal[2]))
     return np.array(out)
+
+
+# ----- the planners ------------------------------------------------------------------------
+class _LatticePlanner(Planner):
+    """Shared lattice search; subclasses choose the evaluation and smoothing."""
+
+    default_budget_s = 5.0
+
+    def _settings(self, problem: Problem) -> _Evaluation:
+        raise NotImplementedError
+
+    def _smooth(self) -> bool:
+        return False
+
+    def _check_step(self, problem: Problem) -> float:
+        p = self.params
+        return p.check_step_m or p.check_frac * problem.scene.footprint.W_b
+
+    def plan(self, problem: Problem) -> PlanResult:
+        p = self.params
+        deadline = Deadline(problem.time_budget_s)
+        t0 = time.perf_counter()
+        stats: dict[str, Any] = {
+            "expansions": 0,
+            "collision_checks": 0,
+            "search_time_s": 0.0,
+            "smoothing_time_s": 0.0,
+            "smoothing_fallbacks": 0,
+            "corners": 0,
+        }
+        space = problem.space
+        check = self._check_step(problem)
+        col = Collisions(space, p.collision, check)
+        refused = check_start_goal(problem, col.checker)
+        if refused:
+            stats["collision_checks"] = col.checks
+            return PlanResult(refused.status, None, stats, refused.message)
+        if problem.motion.kind == "tracked" and not problem.motion.pivot:
+            message = "the lattice turns in place at its nodes and the motion model forbids pivots"
+            return PlanResult(Status.FAILED, None, stats, message)
+        step = step_length(problem, p.step_m, p.step_frac)
+        heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
+        search = _LatticeSearch(p, self._settings(problem), problem, col, heuristic)
+        stats["step_m"] = search.step
+        if not p.manoeuvres and search.direction < 0 and not problem.motion.reverse:
+            stats["collision_checks"] = col.checks
+            message = (
+                "no lattice path: the lattice keeps the machine's facing (manoeuvres = false) "
+                "and towards the goal it would drive backwards; the motion model forbids reversing"
+            )
+            return PlanResult(Status.FAILED, None, stats, message)
+        outcome = search.run(deadline)
+        stats["expansions"] = outcome.expansions
+        stats["search_time_s"] = time.perf_counter() - t0
+        if outcome.nodes is None:
+            stats["collision_checks"] = col.checks
+            status, message = failure_message(
+                "lattice",
+                outcome.expansions,
+                outcome.timed_out,
+                outcome.budget_spent,
+                outcome.refusals,
+                p.collision,
+            )
+            return PlanResult(status, None, stats, message)
+        t1 = time.perf_counter()
+        pieces = _pieces(outcome.nodes)
+        runs = [piece for piece in pieces if isinstance(piece, _Run)]
+        corners: list[list[Corner]] = [[] for _ in runs]
+        if self._smooth():
+            fallbacks = 0
+            for r, run in enumerate(runs):
+                corners[r], lost = self._smooth_corners(
+                    problem, col, np.array(run.waypoints), run.sign
+                )
+                fallbacks += lost
+            stats["smoothing_fallbacks"] = fallbacks
+            stats["corners"] = sum(len(c) for c in corners)
+        path = continuous_headings(_assemble(pieces, corners, problem, check))
+        stats["smoothing_time_s"] = time.perf_counter() - t1 if self._smooth() else 0.0
+        stats["waypoints"] = sum(node.kind != "pivot" for node in outcome.nodes)
+        stats["manoeuvre_pivots"] = sum(node.kind == "pivot" for node in outcome.nodes)
+        stats["collision_checks"] = col.checks
+        return PlanResult(Status.SOLVED, path, stats)
+
+    # ----- smoothing (Sec. 3.4) -------------------------------------------------
+    def _smooth_corners(
+        self,
+        problem: Problem,
+        col: Collisions,
+        waypoints: np.ndarray,
+        direction: float,
+    ) -> tuple[list[Corner], int]:
+        """Corners of one run that pass the collision model and the heading rule.
+
+        Every candidate curve is checked in one batched call; a curve that
+        collides, breaks the rule or slips falls back to the unsmoothed corner.
+        """
+        p = self.params
+        corners = plan_corners(waypoints, p.min_turn_rad, p.corner_reach)
+        if not corners:
+            return [], 0
+        space = problem.space
+        spacing = self._check_step(problem)
+        max_turn = _max_sample_turn(problem)
+        poses, owner = [], []
+        limit_ok = []
+        for idx, c in enumerate(corners):
+            pts, tan = sample_corner(c, spacing, max_turn)
+            pose = np.column_stack([pts, _heading(tan, direction)])
+            limit_ok.append(
+                space.rule_ok(pose)
+                and max_sample_turn(tan) <= max_turn
+                and _drivable_curve(pose, problem)
+            )
+            poses.append(pose)
+            owner.append(np.full(len(pose) - 1, idx))
+        starts = np.vstack([q[:-1] for q in poses])
+        stops = np.vstack([q[1:] for q in poses])
+        free = col.motions_free(starts, stops, spacing)
+        owner_a = np.concatenate(owner)
+        blocked = np.bincount(owner_a, weights=~free, minlength=len(corners)) > 0
+        kept = [c for c, b, ok in zip(corners, blocked, limit_ok, strict=True) if ok and not b]
+        return kept, len(corners) - len(kept)
 
 
 @dataclass(frozen=True)
@@ -731,8 +1109,14 @@ class LatticeParams:
     end_units: float = 1.0
     fit_rows: bool = True
     heading_states: bool = False
-    corner_radius_frac: float = 0.6
-    sharp_turn_deg: float = 10.0
+    heading_bin_deg: float = 45.0
+    junction_bin_deg: float = 20.0
+    heuristic: str = "drifts"
+    heuristic_cell_frac: float = 1.0
+    manoeuvres: bool = False
+    pivot_step_deg: float = 45.0
+    pivot_cost_m_per_rad: float = 0.5
+    max_expansions: int = 0
 
     def check(self) -> str:
         bad = search_params_problem(self)
@@ -742,14 +1126,23 @@ class LatticeParams:
             return f"subdivisions must be >= 1 (got {self.subdivisions})"
         if self.end_units <= 0:
             return f"end_units must be > 0 (got {self.end_units})"
+        if not 0 < self.heading_bin_deg <= 180:
+            return f"heading_bin_deg must be in (0, 180] (got {self.heading_bin_deg})"
+        if not 0 <= self.junction_bin_deg <= 180:
+            return f"junction_bin_deg must be in [0, 180] (got {self.junction_bin_deg})"
+        if not 0 < self.pivot_step_deg < 180:
+            return f"pivot_step_deg must be in (0, 180) (got {self.pivot_step_deg})"
+        if self.pivot_cost_m_per_rad < 0:
+            return f"pivot_cost_m_per_rad must be >= 0 (got {self.pivot_cost_m_per_rad})"
         return ""
 
 
 def search_params_problem(p: Any) -> str:
     """'' when the parameters that the lattice planners and astar-conventional share
     (collision, step_m, step_frac, check_step_m, check_frac, b, connect_steps,
-    corner_radius_frac, sharp_turn_deg) are fine, else the message for Params.check()."""
-    bad = collision_model_problem(p.collision)
+    heuristic, heuristic_cell_frac, max_expansions) are fine, else the message for
+    Params.check()."""
+    bad = collision_model_problem(p.collision, LATTICE_COLLISION_MODELS)
     if bad:
         return bad
     if p.step_m < 0 or p.step_frac <= 0:
@@ -760,11 +1153,12 @@ def search_params_problem(p: Any) -> str:
         return f"b must be > 0 (got {p.b})"
     if p.connect_steps < 1:
         return f"connect_steps must be >= 1 (got {p.connect_steps})"
-    if p.corner_radius_frac < 0.55:
-        # The frame's lines of constant l cross where the radius is under l.
-        return f"corner_radius_frac must be >= 0.55 (got {p.corner_radius_frac})"
-    if not 0 < p.sharp_turn_deg < 90:
-        return f"sharp_turn_deg must be in (0, 90) (got {p.sharp_turn_deg})"
+    if p.heuristic not in HEURISTICS:
+        return f"heuristic must be one of {', '.join(HEURISTICS)} (got {p.heuristic!r})"
+    if p.heuristic_cell_frac <= 0:
+        return f"heuristic_cell_frac must be > 0 (got {p.heuristic_cell_frac})"
+    if p.max_expansions < 0:
+        return f"max_expansions must be >= 0 (got {p.max_expansions})"
     return ""
 
 
@@ -772,53 +1166,60 @@ def search_params_problem(p: Any) -> str:
 class PFAStar(_LatticePlanner):
     """The paper's improved A*: heading-limited lattice, exp(P_U) heuristic, Bezier smoothing.
 
-    Sec. 3.3-3.4, Eq. 13, Algorithm 2. One step of step_m along the drift
-    (forward or backward as the goal needs; the machine keeps its facing)
-    with the lateral offset split into `subdivisions` parts on each side, up
-    to step_m tan(theta_max) (Fig. 8). In a version-1 corridor "along" is +y.
-    Elsewhere the lattice lies in a frame along the route from start to goal
-    (TunnelMap.route; planners/frames.py): arc length and lateral offset,
-    each node mapped to world coordinates, where the collision checks, the
-    predictor and the heading limit (about the local drift axis,
-    scene.heading_offset, at both ends of every step) are evaluated; the
-    route's corners sharper than sharp_turn_deg (where it changes drifts at
-    a junction) are rounded with arcs of corner_radius_frac x the drift
-    width, and a query whose corner cannot be rounded fails with "query
-    leaves its drift". The heading of a step is its direction of motion. A
-    motion on which the predictor exceeds T is rejected. f = g + b h + k
-    |theta_c - theta_e| (headings relative to the frame), with b exp(P_U) h
-    instead of b h where P_U > P_T; g and h are Euclidean. Off-lattice goals
-    are reached by a final connection within the heading limit. The corners
-    are then smoothed with cubic, quartic or quintic Bezier curves, sampled
-    so that the heading turns by at most 1.5 x max_slip between poses; each
-    curve is re-checked and falls back to the raw corner when it collides,
-    breaks the limit or slips. The lattice turns in place at its nodes: a
-    motion model without pivots is refused.
+    Sec. 3.3-3.4, Eq. 13, Algorithm 2, in world coordinates through the query's
+    planning space (the module docstring says how the lattice generalises the
+    paper's corridor lattice to bends and junctions). One step of step_m along
+    the local drift axis (in a junction: along the machine's heading), with
+    the lateral offset split into `subdivisions` parts on each side, up to
+    step_m tan(theta_max) (Fig. 8); the heading of a step is its direction of
+    motion, reversed when driving backwards. A motion whose densified poses
+    leave the planning region, break the heading rule about the local axis or
+    are blocked under the collision model (the predictor at T) is rejected.
+    f = g + b h + k |theta_c - theta_e| (theta_e: the goal's heading), with b
+    exp(P_U) h instead of b h where P_U > P_T; g is the Euclidean length and h
+    the distance to the goal (heuristic). Off-lattice goals are reached by a
+    final connection within the heading rule. The corners are then smoothed
+    with cubic, quartic or quintic Bezier curves, sampled so that the heading
+    turns by at most 1.5 x max_slip between poses; each curve is re-checked
+    and falls back to the raw corner when it collides, breaks the rule or
+    slips. The lattice turns in place at its nodes: a motion model without
+    pivots is refused.
 
     The ladder (bench/report_ladder.py) takes the paper's additions away one
     at a time: exp_risk = false and smooth = false is ladder-2-posture (L2),
     smooth = false alone is ladder-3-exp-risk (L3: pf-astar's raw lattice
     path), pf-astar itself is L4; with k = 0 as well it is weighted-astar
-    (L1). All share b.
+    (L1). All share b. manoeuvres = true is the bundled variant
+    pf-astar-manoeuvres: not a rung, the paper's planner with the manoeuvres
+    its machine has.
 
-    Parameters (defaults): step_m (0: step_frac x the route's narrowest
-    drift width), step_frac (1/6: 1 m in the 6 m tunnel, 0.1 m in the 0.6 m
-    passage), subdivisions (5), b (2.0: the b sweep, docs/paper-readings.md
-    section 6), k (0.1; 0 drops the posture term), exp_risk (true; false
-    drops the exp(P_U) segment of Eq. 13), collision ("predictor"; or
-    "exact", "grid"), check_step_m (0: check_frac x W_b; the most any
-    outline point moves between two checked poses), check_frac (0.05: under
-    the predictor's margin at T = 0.9 in both bundled scenarios, so the
-    motions between checked poses are exactly free too), connect_steps (1.5:
-    how far the final connection may reach), end_units (1.0: the first and
-    the final step shift by at most this many lateral units, keeping the
-    turns in place at the start and goal gentle), fit_rows (true: shorten
-    the step so the goal lies on a row), heading_states (false: states are
-    lattice nodes as in Algorithm 2; true: also the entering step, a
-    complete search), corner_radius_frac (0.6: 3.6 m in a 6 m drift, above
-    the lateral half-width so the frame's lines never cross), sharp_turn_deg
-    (10: the finely sampled arcs of bends turn less per vertex and are
-    followed as they are), smooth (true), min_turn_rad (1e-6: smaller
+    Parameters (defaults): step_m (0: step_frac x the narrowest drift width
+    on the shortest route), step_frac (1/6: 1 m in the 6 m tunnel, 0.1 m in
+    the 0.6 m passage), subdivisions (5), b (2.0: the b sweep,
+    docs/paper-readings.md section 6), k (0.1; 0 drops the posture term),
+    exp_risk (true; false drops the exp(P_U) segment of Eq. 13), collision
+    ("predictor"; or "exact": python-fcl poses, certified motions),
+    check_step_m (0: check_frac x W_b; the most any outline point moves
+    between two checked poses), check_frac (0.05: under the predictor's
+    margin at T = 0.9 in both bundled scenarios, so the motions between
+    checked poses are exactly free too), connect_steps (1.5: how far the
+    final connection may reach), end_units (1.0: the first and the final
+    step shift by at most this many lateral units, keeping the turns in
+    place at the start and goal gentle), fit_rows (true: shorten the step so
+    the goal lies on a row, where start and goal share a straight stretch of
+    axis), heading_states (false: states are positions as in Algorithm 2;
+    true: also the heading, in bins of heading_bin_deg), heading_bin_deg (45:
+    the heading bins of the states when heading_states or manoeuvres are
+    on), heuristic ("drifts": the larger of the Euclidean distance and the
+    distance along the drifts, space.drift_distance_field, which in a
+    straight corridor is the paper's Euclidean distance; or "euclidean"),
+    heuristic_cell_frac (1.0: the distance field's cell as a share of the
+    step), manoeuvres (false: the machine keeps its facing and its direction
+    of travel; true: steps both ways along the axis and turns in place in
+    junctions), pivot_step_deg (45: the turn of one manoeuvre pivot),
+    pivot_cost_m_per_rad (0.5: what a manoeuvre pivot adds to g, per rad),
+    max_expansions (0: no limit; else the search stops with a timeout after
+    this many expansions), smooth (true), min_turn_rad (1e-6: smaller
     direction changes are not corners), corner_reach (0.5: a curve may use
     this fraction of each leg).
     """
@@ -866,12 +1267,13 @@ class WeightedAStar(_LatticePlanner):
     b is a real weight: 2.0 by default, picked with the bench (the b sweep in
     docs/paper-readings.md, section 6); b = 1 is plain A*.
 
-    Parameters (defaults): step_m (0: step_frac x the route's narrowest
-    drift width), step_frac (1/6), subdivisions (5), b (2.0), collision
-    ("predictor"; or "exact", "grid"), check_step_m (0: check_frac x W_b),
-    check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
-    (true), heading_states (false), corner_radius_frac (0.6), sharp_turn_deg
-    (10): the same meaning as for pf-astar.
+    Parameters (defaults): step_m (0), step_frac (1/6), subdivisions (5), b
+    (2.0), collision ("predictor"; or "exact"), check_step_m (0: check_frac x
+    W_b), check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
+    (true), heading_states (false), heading_bin_deg (45), heuristic
+    ("drifts"), heuristic_cell_frac (1.0), manoeuvres (false),
+    pivot_step_deg (45), pivot_cost_m_per_rad (0.5), max_expansions (0): the
+    same meaning as for pf-astar.
     """
 
     Params = LatticeParams

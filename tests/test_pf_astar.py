@@ -108,10 +108,13 @@ def test_bad_parameters_are_rejected():
         make_planner_raw("pf-astar", corner_reach=0.9)
 
 
-@pytest.mark.parametrize("collision", ["exact", "grid"])
-def test_other_collision_models(roadheader, collision):
-    result, m = solve(roadheader, "D1->O1", "pf-astar", collision=collision)
+def test_exact_collision_model(roadheader):
+    result, m = solve(roadheader, "D1->O1", "pf-astar", collision="exact")
     assert result.status == Status.SOLVED and m["collision_free"]
+    # The lattice plans through the planning space, whose checker knows the predictor and
+    # python-fcl; the occupancy grid is grid-astar's.
+    with pytest.raises(PlannerError, match="collision must be one of predictor, exact"):
+        make_planner_raw("pf-astar", collision="grid")
 
 
 def test_timeout_is_reported(lab):
@@ -172,12 +175,9 @@ def test_cubic_stays_inside_its_corner_and_is_tangent():
 
 def test_failed_curves_fall_back_to_raw_corners(roadheader):
     """A curve the collision model rejects is replaced by the unsmoothed corner."""
-    from tunnelbench.planners.pf_astar import PFAStar, _lattice
+    from tunnelbench.planners.pf_astar import PFAStar
 
     class RejectAll:
-        model = "predictor"
-        checks = 0
-
         def motions_free(self, starts, stops, max_move):
             return np.zeros(len(starts), dtype=bool)
 
@@ -185,8 +185,7 @@ def test_failed_curves_fall_back_to_raw_corners(roadheader):
     q = roadheader.query("M->O2")
     problem = build_problem(roadheader, q, 5.0, 0)
     waypoints = polyline([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]) + np.array([0.0, 6.0])
-    geo = _lattice(problem, planner.params)
-    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, geo)
+    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, 1.0)
     assert kept == [] and fallbacks == len(plan_corners(waypoints, 1e-6, 0.5)) > 0
 
 
@@ -220,7 +219,8 @@ def test_start_inside_the_margin_is_failed_not_invalid(narrowing, planner):
     )
     # Under the exact model the same query is searched (and found blocked later).
     exact = make_planner(planner, {"collision": "exact"}).plan(build_problem(sc, q, 5.0, 0))
-    assert exact.status is Status.FAILED and exact.message == "no lattice path"
+    assert exact.status is Status.FAILED
+    assert exact.message.startswith("no lattice path: search exhausted after")
     assert exact.stats["expansions"] > 0
     # One step narrower the start touches the wall: that query is invalid.
     narrower = narrowing[4.0]
