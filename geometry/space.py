@@ -272,6 +272,22 @@ class PlanningSpace:
             tmap._axis_owner[seg], s, lateral, heading[seg], two_way[seg], tmap.in_junction(xy)
         )
 
+    def axis_point(self, axis: int, s: np.ndarray, l: np.ndarray) -> np.ndarray:
+        """The inverse of axis_frame() on one axis: the points (N, 2) at arc lengths s
+        along it and offsets l to the right of it (on the segment that holds s; the
+        first or last segment, extended, beyond the axis's ends)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        l = np.asarray(l, dtype=float).reshape(-1)
+        segs = self.scene.map._axis_segments[0]
+        mine = np.flatnonzero(self.scene.map._axis_owner == axis)
+        starts = self._segment_arc_start[mine]
+        k = mine[np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(mine) - 1)]
+        a, b = segs[k, :2], segs[k, 2:]
+        d = b - a
+        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        along = (s - self._segment_arc_start[k])[:, None]
+        return a + along * u + l[:, None] * np.column_stack([u[:, 1], -u[:, 0]])
+
     @cached_property
     def _segment_arc_start(self) -> np.ndarray:
         """The arc length along its axis at which each axis segment starts."""

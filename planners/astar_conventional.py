@@ -24,16 +24,17 @@ docs/paper-readings.md (section 6.1) says which reading the defaults take:
 - b: the weight of Eq. 11.
 
 Where the grid lies: in world coordinates, in the query's planning space
-(problem.space, geometry/space.py). From a node the eight steps run along and
-across the local drift axis (the nearest axis segment), one unit each way;
-nodes are counted from the start in whole units of a frame while the axis
-keeps its direction (in a version-1 corridor: the paper's grid, in world x
-and y) and merged on a grid of one unit along and across the axes
-(planners/frames.py). Every step is a straight motion between the nodes'
-poses that must stay in the space's region, keep the heading rule at its
-densified poses and be free under the collision model. The goal is one more
-node, joined to the grid nodes within connect_steps units of it along and
-across (its 8-neighbourhood by default).
+(problem.space, geometry/space.py), on unit cells along the drift axes
+(planners/frames.py, AxisGrid): node (i, j) lies j units along the axis and i
+units to its right of the start, so that in a version-1 corridor it is the
+paper's grid in world x and y and around a bend its rows follow the bend. A
+neighbour that lies nearer another axis (in a junction) is that axis's node.
+The node's heading under "fixed" is the axis's (its chord over one unit).
+Every step is a straight motion between the nodes' poses that must stay in
+the space's region, keep the heading rule at its densified poses and be free
+under the collision model. The goal is one more node, joined to the grid nodes
+within connect_steps units of it along and across the local axis (its
+8-neighbourhood by default).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from tunnelbench.geometry import motion_heading, wrap
+from tunnelbench.geometry.space import AxisFrame
 from tunnelbench.planners.base import (
     HOLONOMIC,
     MACHINE,
@@ -58,7 +60,7 @@ from tunnelbench.planners.base import (
     check_start_goal,
     register,
 )
-from tunnelbench.planners.frames import Anchor, LatticeHash, StepFrame
+from tunnelbench.planners.frames import AxisGrid, StepFrame
 from tunnelbench.planners.pf_astar import (
     Collisions,
     Heuristic,
@@ -87,15 +89,12 @@ class _Outcome:
 
 @dataclass(slots=True)
 class _GridNode:
-    """A grid node: its pose (where the step into it arrives; for the goal in
-    "motion" mode also the turn onto the final drive), its anchor and counts, the
-    local axis there, its parent's key and g."""
+    """A grid node (axis, i, j) of the AxisGrid, or the goal: its pose (where the step
+    into it arrives; for the goal in "motion" mode also the turn onto the final
+    drive), the local axis heading there, its parent's key and g."""
 
     key: Any
     pose: tuple[float, float, float]
-    anchor: Anchor
-    a: int
-    b: int
     psi: float
     parent: Any
     g: float
@@ -127,7 +126,7 @@ class _GridSearch:
         heuristic: Heuristic,
         step: float,
     ) -> None:
-        self.p, self.col, self.h, self.step = params, collisions, heuristic, step
+        self.p, self.col, self.world_h, self.step = params, collisions, heuristic, step
         self.space = problem.space
         self.problem = problem
         self.motion = params.heading == "motion"
@@ -135,7 +134,13 @@ class _GridSearch:
         self.reach = params.connect_steps * step
         self.goal = tuple(float(v) for v in problem.goal_pose)
         self.frame0 = self.space.axis_frame(problem.start_pose[None, :2])
-        self.hash = LatticeHash(self.frame0, step, step)
+        self.grid = AxisGrid(self.space, step, problem.start_pose)
+        goal = self.space.axis_frame(problem.goal_pose[None, :2])
+        self.goal_axis, self.goal_s, self.goal_l = (
+            int(goal.axis[0]),
+            float(goal.s[0]),
+            float(goal.l[0]),
+        )
         self.closed: dict[Any, _GridNode] = {}
         self.best_g: dict[Any, float] = {}
         self.heap: list[tuple] = []
@@ -145,11 +150,10 @@ class _GridSearch:
 
     def run(self, deadline: Deadline) -> _Outcome:
         sx, sy, sth = (float(v) for v in self.problem.start_pose)
-        psi = float(self.frame0.heading[0])
-        frame = StepFrame.at("axis", psi)
-        key = self.hash.keys(self.frame0, np.zeros(1))[0]
-        start = _GridNode(key, (sx, sy, sth), Anchor(sx, sy, frame), 0, 0, psi, None, 0.0)
-        h0 = self.h(sx, sy)
+        psi = float(self.grid.tangents(self.grid.axis0, np.zeros(1))[0])
+        start = _GridNode((self.grid.axis0, 0, 0), (sx, sy, sth), psi, None, 0.0)
+        f0 = self.frame0
+        h0 = self.h(sx, sy, int(f0.axis[0]), float(f0.s[0]), float(f0.l[0]))
         if not math.isfinite(h0):
             self.refusals.unreachable += 1
             return _Outcome(None, 0, refusals=self.refusals)
@@ -173,18 +177,11 @@ class _GridSearch:
     def expand(self, node: _GridNode) -> None:
         """Queue the free steps out of node, and the goal when it is in reach."""
         x, y, _ = node.pose
-        frame = StepFrame.at("axis", node.psi)
-        same = node.anchor.frame.key == frame.key
-        anchor = node.anchor if same else Anchor(x, y, frame)
-        a0, b0 = (node.a, node.b) if same else (0, 0)
-        pts = np.array(
-            [anchor.point(a0 + di, b0 + dj, self.step, self.step) for di, dj in NEIGHBOURS]
-        )
-        fr = self.space.axis_frame(pts)
-        keys = self.hash.keys(fr, np.zeros(len(pts)))
+        keys, pts, fr = self.neighbours(node)
+        psi = fr.heading
         fresh = [i for i, k in enumerate(keys) if k not in self.closed]
         if fresh:
-            lines, arrive, ok = self.motions(node, pts[fresh], fr.heading[fresh])
+            lines, arrive, ok = self.motions(node, pts[fresh], psi[fresh])
             chosen = [i for i, keep in zip(fresh, ok, strict=True) if keep]
             if chosen:
                 free = self.col.motions_free_lines(lines[ok])
@@ -192,23 +189,50 @@ class _GridSearch:
                 for i, pose, is_free in zip(chosen, arrive[ok].tolist(), free, strict=True):
                     if not is_free:
                         continue
-                    hk = self.h(pose[0], pose[1])
+                    hk = self.h(pose[0], pose[1], int(fr.axis[i]), float(fr.s[i]), float(fr.l[i]))
                     if not math.isfinite(hk):
                         self.refusals.unreachable += 1
                         continue
-                    di, dj = NEIGHBOURS[i]
-                    kid = _GridNode(
-                        keys[i],
-                        tuple(pose),
-                        anchor,
-                        a0 + di,
-                        b0 + dj,
-                        float(fr.heading[i]),
-                        node.key,
-                        node.g + math.dist((x, y), pose[:2]),
-                    )
-                    self.push(kid, hk)
-        self.push_goal(node, frame)
+                    g = node.g + math.dist((x, y), pose[:2])
+                    self.push(_GridNode(keys[i], tuple(pose), float(psi[i]), node.key, g), hk)
+        self.push_goal(node, StepFrame.at("axis", node.psi))
+
+    def neighbours(self, node: _GridNode) -> tuple[list, np.ndarray, AxisFrame]:
+        """The 8 neighbours of node on its axis's grid (Fig. 8 left): their keys, points
+        and local axes. A neighbour nearer another axis is the node of that axis's grid
+        whose cell holds it (in a junction)."""
+        axis, i, j = node.key
+        di = np.array([d[0] for d in NEIGHBOURS])
+        dj = np.array([d[1] for d in NEIGHBOURS])
+        pts = self.grid.points(axis, i + di, j + dj)
+        fr = self.space.axis_frame(pts)
+        keys = [(axis, i + a, j + b) for a, b in NEIGHBOURS]
+        other = np.flatnonzero(fr.axis != axis)
+        if len(other):
+            moved = self.grid.nodes(pts[other])
+            for k, key in zip(other.tolist(), moved, strict=True):
+                keys[k] = key
+                pts[k] = self.grid.points(key[0], np.array([key[1]]), np.array([key[2]]))[0]
+            again = self.space.axis_frame(pts[other])
+            fr = AxisFrame(*(a.copy() for a in fr))
+            for mine, theirs in zip(fr, again, strict=True):
+                mine[other] = theirs
+        # The axis heading at each node: its chord over one unit (smooth round a bend).
+        heading = fr.heading.copy()
+        for a in {k[0] for k in keys}:
+            mine = [n for n, k in enumerate(keys) if k[0] == a]
+            heading[mine] = self.grid.tangents(a, np.array([keys[n][2] for n in mine]))
+        return keys, pts, fr._replace(heading=heading)
+
+    def h(self, x: float, y: float, axis: int, s: float, l: float) -> float:
+        """The heuristic at a node: on the goal's axis the distance in the axis's
+        coordinates (arc length and offset; the Euclidean distance along a straight
+        axis, as the paper's grid has it, and along a bend its rows rather than a chord
+        through the inside, which a grid that slides would cut), elsewhere the lattice
+        planners' heuristic."""
+        if self.p.heuristic == "drifts" and axis == self.goal_axis:
+            return math.hypot(self.goal_s - s, self.goal_l - l)
+        return self.world_h(x, y)
 
     def motions(
         self, node: _GridNode, b: np.ndarray, psi: np.ndarray
@@ -289,9 +313,7 @@ class _GridSearch:
         if not self.col.motion_free(line):
             self.refusals.blocked += 1
             return
-        goal = _GridNode(
-            _GOAL, (gx, gy, gth), node.anchor, 0, 0, node.psi, node.key, node.g + d, turn
-        )
+        goal = _GridNode(_GOAL, (gx, gy, gth), node.psi, node.key, node.g + d, turn)
         self.push(goal, 0.0)
 
     def trace(self, goal: _GridNode) -> np.ndarray:
@@ -321,10 +343,11 @@ class AStarConventional(Planner):
 
     L0 of the ablation ladder: the predictor as the hard test (risk > T
     rejects a step), f = g + b h with g the Euclidean length and h the
-    Euclidean distance to the goal (in the route's frame outside version-1
-    corridors), no heading limit in the neighbourhood, no posture term, no
-    exp(P_U) segment, no smoothing. See the module docstring for where the
-    grid lies and how the goal joins it.
+    distance to the goal (the Euclidean distance in a corridor; on the goal's
+    axis the distance in its arc length and offset, elsewhere the lattice
+    planners' distance along the drifts), no heading limit in the
+    neighbourhood, no posture term, no exp(P_U) segment, no smoothing. See
+    the module docstring for where the grid lies and how the goal joins it.
 
     motion_class(): with heading "fixed" (the default) the machine keeps the
     drift's heading and slides sideways on every diagonal or lateral step, so
@@ -342,8 +365,9 @@ class AStarConventional(Planner):
     passage), b (2.0), collision ("predictor"; or "exact"), check_step_m (0:
     check_frac x W_b), check_frac (0.05), connect_steps (1.0: the goal joins
     the nodes within one unit along and across, its 8-neighbourhood),
-    heuristic ("drifts", as for pf-astar: the Euclidean distance in a
-    corridor; or "euclidean"), heuristic_cell_frac (1.0), max_expansions (0:
+    heuristic ("drifts": on the goal's axis the distance in its arc length and
+    offset, elsewhere pf-astar's; the Euclidean distance in a corridor; or
+    "euclidean"), heuristic_cell_frac (1.0), max_expansions (0:
     no limit; else a timeout after this many expansions).
     """
 

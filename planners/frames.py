@@ -9,6 +9,8 @@ whole steps and lateral units, so that a straight drift carries an exact
 lattice (a version-1 corridor: the paper's nodes, bit for bit); nodes are
 merged by LatticeHash, a grid of one step along and one lateral unit across
 the nearest drift axis (arc length and offset, PlanningSpace.axis_frame).
+astar-conventional's 8-connected grid lies on AxisGrid: unit cells along the
+drift axes, whose rows follow a bend.
 
 RouteFrame (arc length and lateral offset along a route's centre-line) is no
 longer used by the lattice planners; planners/ompl_planners.py still builds
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tunnelbench.geometry import motion_heading, wrap
-from tunnelbench.geometry.space import AxisFrame
+from tunnelbench.geometry.space import AxisFrame, PlanningSpace
 from tunnelbench.geometry.tunnel import CornerError, fillet
 
 
@@ -105,6 +107,49 @@ class LatticeHash:
         l = np.round((frame.l - np.where(on_start, l0, 0.0)) / self.lateral).astype(np.int64)
         h = self.heading_keys(theta, frame.junction)
         return list(zip(frame.axis.tolist(), s.tolist(), l.tolist(), h.tolist(), strict=True))
+
+
+class AxisGrid:
+    """A grid of unit cells along the drift axes: node (axis, i, j) lies j units along
+    the axis and i units to its right, counted from the start's projection on the
+    start's axis (from the axis's origin on the others); a point belongs to the node
+    of the nearest axis whose cell holds it (PlanningSpace.axis_frame). Along a
+    straight axis it is a square grid; around a bend its rows follow the bend."""
+
+    def __init__(self, space: PlanningSpace, unit: float, start: np.ndarray) -> None:
+        self.space, self.unit = space, unit
+        frame = space.axis_frame(np.asarray(start, dtype=float)[None, :2])
+        self.axis0 = int(frame.axis[0])
+        self.ref0 = (float(frame.s[0]), float(frame.l[0]))
+
+    def _ref(self, axis: int) -> tuple[float, float]:
+        return self.ref0 if axis == self.axis0 else (0.0, 0.0)
+
+    def points(self, axis: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """World points (N, 2) of nodes (axis, i, j)."""
+        s0, l0 = self._ref(axis)
+        j, i = np.asarray(j, dtype=float), np.asarray(i, dtype=float)
+        return self.space.axis_point(axis, s0 + j * self.unit, l0 + i * self.unit)
+
+    def tangents(self, axis: int, j: np.ndarray) -> np.ndarray:
+        """The axis's heading at nodes (axis, ., j): the direction of its chord over one
+        unit centred on them, which follows a bend across the vertices of its polyline
+        (the heading of a straight axis)."""
+        s0, _ = self._ref(axis)
+        s = s0 + np.asarray(j, dtype=float) * self.unit
+        zero = np.zeros(len(s))
+        ahead = self.space.axis_point(axis, s + self.unit / 2, zero)
+        behind = self.space.axis_point(axis, s - self.unit / 2, zero)
+        return motion_heading(ahead - behind)
+
+    def nodes(self, xy: np.ndarray) -> list[tuple[int, int, int]]:
+        """The nodes whose cells hold points (N, 2)."""
+        frame = self.space.axis_frame(xy)
+        out = []
+        for axis, s, l in zip(frame.axis.tolist(), frame.s.tolist(), frame.l.tolist(), strict=True):
+            s0, l0 = self._ref(axis)
+            out.append((axis, round((l - l0) / self.unit), round((s - s0) / self.unit)))
+        return out
 
 
 class FrameError(ValueError):

@@ -121,7 +121,15 @@ def test_parameters_are_checked():
 def test_timeout_says_how_far_it_got(lab):
     result = plan(lab, "S2->G", budget=1e-6)
     assert result.status is Status.TIMEOUT and result.path is None
-    assert result.message.startswith("time budget spent after")
+    assert result.message.startswith("timeout after")
+
+
+def test_an_expansion_budget_stops_the_search(lab):
+    """max_expansions: the search stops after that many expansions, whatever the clock."""
+    result = plan(lab, "S2->G", budget=60.0, max_expansions=3)
+    assert result.status is Status.TIMEOUT and result.path is None
+    assert result.message == "expansion budget spent after 3 expansions"
+    assert result.stats["expansions"] == 3
 
 
 # ----- real tunnels: the grid in the route frame ---------------------------------------
@@ -158,4 +166,4 @@ def test_a_junction_without_chamfers_fails_with_a_message():
             build_problem(sc, sc.query("turn-right"), 10.0, 0)
         )
         assert result.status is Status.FAILED and result.path is None
-        assert result.message.startswith("no grid path after")
+        assert result.message.startswith("no grid path: search exhausted after")

@@ -216,13 +216,19 @@ def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     assert sc.scene.map.in_junction(path[turning, :2]).all()
 
 
-def test_a_corner_too_close_to_the_start_leaves_the_drift(tmp_path):
+def test_a_corner_close_to_the_start_is_planned_not_refused(tmp_path):
+    """4.5 m short of the junction the route's corner could not be rounded, and the
+    route-frame lattice refused the query ("query leaves its drift"). The world
+    lattice plans it: a valid path within an expansion budget."""
     sc = scenario(tmp_path, TEE, query((0.0, 45.5, 0.0), (25.0, 50.0, -90.0)))
-    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    problem = build_problem(sc, sc.queries[0], 60.0, 0)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
-        assert result.status is Status.FAILED and result.path is None
-        assert result.message.startswith("query leaves its drift: the route turns 90 deg")
+        result = make(planner, max_expansions=5000).plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        report = validate_path(
+            sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+        )
+        assert report.valid, report.problems
 
 
 def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
