@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from tunnelbench.geometry import densify_polylines, motion_heading, wrap
+from tunnelbench.geometry import densify_polylines, densify_segments, motion_heading, wrap
 from tunnelbench.geometry.motion import segments
 from tunnelbench.geometry.space import AxisFrame, PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
@@ -402,8 +402,10 @@ class _LatticeSearch:
         problem: Problem,
         collisions: Collisions,
         heuristic: Heuristic,
+        banned: set[tuple] | frozenset = frozenset(),
     ) -> None:
         self.p, self.s, self.col, self.h = params, evaluation, collisions, heuristic
+        self.banned = banned
         self.problem = problem
         self.space = space = problem.space
         self.start = problem.start_pose
@@ -529,7 +531,9 @@ class _LatticeSearch:
             _, _, _, idx = heapq.heappop(self.heap)
             node, hh = self.cands[idx]
             if node.kind == "goal":
-                if self.col.motion_free(self.goal_motion(node)):
+                if (node.parent, node.key) not in self.banned and self.col.motion_free(
+                    self.goal_motion(node)
+                ):
                     return _Outcome(self.trace(node), self.expansions, refusals=self.refusals)
                 self.refusals.blocked += 1
                 continue
@@ -575,6 +579,8 @@ class _LatticeSearch:
 
     def expand(self, node: _Node, hh: float) -> None:
         """Close node if the motion into it is free, and queue its children."""
+        if (node.parent, node.key) in self.banned:
+            return
         kids = self.children(node) + self.pivots(node, hh)
         motion = self.motion_into(node)
         # Each child's arrival pose, and its departure pose (the end of the turn in
@@ -875,27 +881,44 @@ class _LatticeSearch:
 # ----- from nodes to a path -----------------------------------------------------------
 @dataclass
 class _Run:
-    """Waypoints driven in one direction (sign +1 forwards, -1 backwards)."""
+    """Waypoints driven in one direction (sign +1 forwards, -1 backwards), and for each
+    the transition (parent key, node key) whose motion arrives there."""
 
     sign: float
     waypoints: list[tuple[float, float]]
+    moves: list[tuple]
 
 
-def _pieces(nodes: list[_Node]) -> list[_Run | tuple[float, float, float]]:
+@dataclass
+class _Turn:
+    """A manoeuvre's turn in place to heading theta, and its transition."""
+
+    x: float
+    y: float
+    theta: float
+    move: tuple
+
+
+def _move(node: _Node) -> tuple:
+    return (node.parent, node.key)
+
+
+def _pieces(nodes: list[_Node]) -> list[_Run | _Turn]:
     """The path's pieces: runs of drives in one direction, and explicit turns in
-    place (x, y, heading) from the manoeuvres' pivots."""
-    out: list[_Run | tuple[float, float, float]] = []
+    place from the manoeuvres' pivots."""
+    out: list[_Run | _Turn] = []
     run: _Run | None = None
     prev = nodes[0]
     for node in nodes[1:]:
         if node.kind == "pivot":
-            out.append((node.x, node.y, node.theta))
+            out.append(_Turn(node.x, node.y, node.theta, _move(node)))
             run = None
         else:
             if run is None or run.sign != node.sign:
-                run = _Run(node.sign, [(prev.x, prev.y)])
+                run = _Run(node.sign, [(prev.x, prev.y)], [_move(prev)])
                 out.append(run)
             run.waypoints.append((node.x, node.y))
+            run.moves.append(_move(node))
         prev = node
     return out
 
@@ -924,30 +947,39 @@ def _drivable_curve(poses: np.ndarray, problem: Problem) -> bool:
 
 
 def _assemble(
-    pieces: list[_Run | tuple[float, float, float]],
+    pieces: list[_Run | _Turn],
     corners: list[list[Corner]],
     problem: Problem,
     spacing: float,
-) -> np.ndarray:
-    """Poses along the pieces: turn in place at raw corners, follow kept curves."""
+) -> tuple[np.ndarray, list]:
+    """Poses along the pieces (turn in place at raw corners, follow kept curves), and
+    for each pose what produced the motion that ends there: a transition (parent key,
+    node key), or ("corner", run index, corner) for a kept curve."""
     out: list[tuple[float, float, float]] = [tuple(problem.start)]
+    tags: list = [None]
 
-    def turn(x: float, y: float, theta: float) -> None:
+    def turn(x: float, y: float, theta: float, drive: Any, pivot: Any) -> None:
         last = out[-1]
         if abs(last[0] - x) > 1e-12 or abs(last[1] - y) > 1e-12:
             out.append((x, y, out[-1][2]))  # drive straight to (x, y) first
+            tags.append(drive)
         if abs(wrap(theta - out[-1][2])) > 1e-12:
             out.append((x, y, theta))
+            tags.append(pivot)
 
-    runs = iter(corners)
+    r = -1
+    last_move = None
     for piece in pieces:
-        if not isinstance(piece, _Run):
-            turn(*piece)
+        if isinstance(piece, _Turn):
+            turn(piece.x, piece.y, piece.theta, piece.move, piece.move)
+            last_move = piece.move
             continue
+        r += 1
         waypoints = np.array(piece.waypoints)
+        moves = piece.moves
         th_leg = _heading(np.diff(waypoints, axis=0), piece.sign)
-        by_first = {c.first: c for c in next(runs)}
-        turn(*waypoints[0], float(th_leg[0]))
+        by_first = {c.first: c for c in corners[r]}
+        turn(*waypoints[0], float(th_leg[0]), moves[0], moves[1])
         i = 1
         last_wp = len(waypoints) - 1
         while i < last_wp:
@@ -955,18 +987,38 @@ def _assemble(
             if c is not None:
                 pts, tan = sample_corner(c, spacing, _max_sample_turn(problem))
                 theta = _heading(tan, piece.sign)
-                turn(*pts[0], float(theta[0]))
+                turn(*pts[0], float(theta[0]), moves[i], ("corner", r, c.first))
                 out.extend(
                     (float(a), float(b), float(t))
                     for (a, b), t in zip(pts[1:], theta[1:], strict=True)
                 )
+                tags.extend([("corner", r, c.first)] * (len(pts) - 1))
                 i = c.last + 1
             else:
-                turn(*waypoints[i], float(th_leg[i]))
+                turn(*waypoints[i], float(th_leg[i]), moves[i], moves[i + 1])
                 i += 1
-        turn(*waypoints[-1], out[-1][2])
-    turn(*problem.goal[:2], float(problem.goal[2]))
-    return np.array(out)
+        turn(*waypoints[-1], out[-1][2], moves[-1], moves[-1])
+        last_move = moves[-1]
+    turn(*problem.goal[:2], float(problem.goal[2]), last_move, last_move)
+    return np.array(out), tags
+
+
+def _first_rejected(problem: Problem, path: np.ndarray) -> int | None:
+    """The first segment of path that the validator would reject for its motion (not
+    certified collision-free, or breaking the heading rule between its poses), or
+    None: the same certifier and the same density as validate_path."""
+    space = problem.space
+    cert = space.certify(path, tolerance=problem.validate_step)
+    bad = None if cert.collision_free else int(cert.contact_segment)
+    if len(path) > 1:
+        poses, owner = densify_segments(
+            path[:-1], np.diff(path, axis=0), space.reach, problem.validate_step
+        )
+        wrong = np.flatnonzero(~space.heading_ok(poses))
+        if len(wrong):
+            k = int(owner[wrong[0]])
+            bad = k if bad is None else min(bad, k)
+    return bad
 
 
 # ----- the planners ------------------------------------------------------------------------
@@ -996,6 +1048,8 @@ class _LatticePlanner(Planner):
             "smoothing_time_s": 0.0,
             "smoothing_fallbacks": 0,
             "corners": 0,
+            "rechecks": 0,
+            "exact_fallback": False,
         }
         space = problem.space
         check = self._check_step(problem)
@@ -1009,48 +1063,103 @@ class _LatticePlanner(Planner):
             return PlanResult(Status.FAILED, None, stats, message)
         step = step_length(problem, p.step_m, p.step_frac)
         heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
-        search = _LatticeSearch(p, self._settings(problem), problem, col, heuristic)
-        stats["step_m"] = search.step
-        if not p.manoeuvres and search.direction < 0 and not problem.motion.reverse:
-            stats["collision_checks"] = col.checks
-            message = (
-                "no lattice path: the lattice keeps the machine's facing (manoeuvres = false) "
-                "and towards the goal it would drive backwards; the motion model forbids reversing"
-            )
-            return PlanResult(Status.FAILED, None, stats, message)
-        outcome = search.run(deadline)
-        stats["expansions"] = outcome.expansions
-        stats["search_time_s"] = time.perf_counter() - t0
-        if outcome.nodes is None:
-            stats["collision_checks"] = col.checks
-            status, message = failure_message(
-                "lattice",
-                outcome.expansions,
-                outcome.timed_out,
-                outcome.budget_spent,
-                outcome.refusals,
-                p.collision,
-            )
-            return PlanResult(status, None, stats, message)
-        t1 = time.perf_counter()
-        pieces = _pieces(outcome.nodes)
+        evaluation = self._settings(problem)
+        banned: set[tuple] = set()
+        expansions = 0
+        while True:
+            search = _LatticeSearch(p, evaluation, problem, col, heuristic, banned)
+            stats["step_m"] = search.step
+            if not p.manoeuvres and search.direction < 0 and not problem.motion.reverse:
+                stats["collision_checks"] = col.checks
+                message = (
+                    "no lattice path: the lattice keeps the machine's facing (manoeuvres = "
+                    "false) and towards the goal it would drive backwards; the motion model "
+                    "forbids reversing"
+                )
+                return PlanResult(Status.FAILED, None, stats, message)
+            outcome = search.run(deadline)
+            expansions += outcome.expansions
+            stats["expansions"] = expansions
+            stats["rechecks"] = len(banned)
+            stats["search_time_s"] = time.perf_counter() - t0
+            if outcome.nodes is None:
+                stats["collision_checks"] = col.checks
+                status, message = failure_message(
+                    "lattice",
+                    expansions,
+                    outcome.timed_out,
+                    outcome.budget_spent,
+                    outcome.refusals,
+                    p.collision,
+                )
+                if banned and status is Status.FAILED:
+                    message += (
+                        f"; {len(banned)} motions of earlier paths were blocked by the exact "
+                        "re-check"
+                    )
+                return PlanResult(status, None, stats, message)
+            path, refused = self._path(problem, col, outcome.nodes, stats)
+            if refused is None:
+                break
+            if len(banned) >= p.recheck_rounds:
+                stats["collision_checks"] = col.checks
+                message = (
+                    f"no lattice path: the exact re-check rejected {len(banned) + 1} paths found "
+                    f"under the {p.collision} model (recheck_rounds = {p.recheck_rounds})"
+                )
+                return PlanResult(Status.FAILED, None, stats, message)
+            banned.add(refused)  # search again without the motion the re-check rejected
+            if (
+                col.model != "exact"
+                and p.recheck_exact_after
+                and len(banned) >= p.recheck_exact_after
+            ):
+                # The model keeps passing motions that the exact re-check rejects here
+                # (rock it cannot see): search on under the exact model.
+                checks = col.checks
+                col = Collisions(space, "exact", check)
+                col.checker.checks = checks
+                stats["exact_fallback"] = True
+        stats["waypoints"] = sum(node.kind != "pivot" for node in outcome.nodes)
+        stats["manoeuvre_pivots"] = sum(node.kind == "pivot" for node in outcome.nodes)
+        stats["collision_checks"] = col.checks
+        return PlanResult(Status.SOLVED, path, stats)
+
+    def _path(
+        self, problem: Problem, col: Collisions, nodes: list[_Node], stats: dict[str, Any]
+    ) -> tuple[np.ndarray, tuple | None]:
+        """The path along the nodes, smoothed (Sec. 3.4), and the lattice motion the exact
+        re-check rejects (None when it passes, or without recheck). A kept curve that
+        the re-check rejects falls back to its raw corner."""
+        p = self.params
+        check = self._check_step(problem)
+        pieces = _pieces(nodes)
         runs = [piece for piece in pieces if isinstance(piece, _Run)]
         corners: list[list[Corner]] = [[] for _ in runs]
+        fallbacks = 0
+        t0 = time.perf_counter()
         if self._smooth():
-            fallbacks = 0
             for r, run in enumerate(runs):
                 corners[r], lost = self._smooth_corners(
                     problem, col, np.array(run.waypoints), run.sign
                 )
                 fallbacks += lost
-            stats["smoothing_fallbacks"] = fallbacks
-            stats["corners"] = sum(len(c) for c in corners)
-        path = continuous_headings(_assemble(pieces, corners, problem, check))
-        stats["smoothing_time_s"] = time.perf_counter() - t1 if self._smooth() else 0.0
-        stats["waypoints"] = sum(node.kind != "pivot" for node in outcome.nodes)
-        stats["manoeuvre_pivots"] = sum(node.kind == "pivot" for node in outcome.nodes)
-        stats["collision_checks"] = col.checks
-        return PlanResult(Status.SOLVED, path, stats)
+            stats["smoothing_time_s"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        while True:
+            path, tags = _assemble(pieces, corners, problem, check)
+            path = continuous_headings(path)
+            k = _first_rejected(problem, path) if p.recheck else None
+            tag = None if k is None else tags[k + 1]
+            if tag is None or tag[0] != "corner":
+                break
+            _, r, first = tag
+            corners[r] = [c for c in corners[r] if c.first != first]
+            fallbacks += 1
+        stats["recheck_time_s"] = stats.get("recheck_time_s", 0.0) + time.perf_counter() - t1
+        stats["smoothing_fallbacks"] = fallbacks
+        stats["corners"] = sum(len(c) for c in corners)
+        return path, tag
 
     # ----- smoothing (Sec. 3.4) -------------------------------------------------
     def _smooth_corners(
@@ -1117,6 +1226,9 @@ class LatticeParams:
     pivot_step_deg: float = 45.0
     pivot_cost_m_per_rad: float = 0.5
     max_expansions: int = 0
+    recheck: bool = True
+    recheck_rounds: int = 20
+    recheck_exact_after: int = 3
 
     def check(self) -> str:
         bad = search_params_problem(self)
@@ -1132,6 +1244,8 @@ class LatticeParams:
             return f"junction_bin_deg must be in [0, 180] (got {self.junction_bin_deg})"
         if not 0 < self.pivot_step_deg < 180:
             return f"pivot_step_deg must be in (0, 180) (got {self.pivot_step_deg})"
+        if self.recheck_rounds < 0 or self.recheck_exact_after < 0:
+            return "recheck_rounds and recheck_exact_after must be >= 0"
         if self.pivot_cost_m_per_rad < 0:
             return f"pivot_cost_m_per_rad must be >= 0 (got {self.pivot_cost_m_per_rad})"
         return ""

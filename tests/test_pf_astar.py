@@ -117,6 +117,35 @@ def test_exact_collision_model(roadheader):
         make_planner_raw("pf-astar", collision="grid")
 
 
+def test_an_expansion_budget_stops_the_search(lab):
+    """max_expansions stops the search after that many expansions, whatever the clock."""
+    problem = build_problem(lab, lab.query("S1->G"), 600.0, 0)
+    result = make_planner_raw("pf-astar", max_expansions=5).plan(problem)
+    assert result.status == Status.TIMEOUT and result.path is None
+    assert result.message == "expansion budget spent after 5 expansions"
+    assert result.stats["expansions"] == 5
+
+
+def test_every_bundled_scenario_runs_pf_astar_manoeuvres():
+    from helpers import SCENARIOS
+
+    for path in sorted(SCENARIOS.glob("*.toml")):
+        sc = load_scenario_variants(path)[0]
+        variants = {v.label: v for v in sc.spec.variants}
+        assert "pf-astar-manoeuvres" in variants, path.name
+        v = variants["pf-astar-manoeuvres"]
+        assert v.planner == "pf-astar" and v.params == {"manoeuvres": True}, path.name
+
+
+def test_manoeuvres_keep_the_paper_queries(roadheader):
+    """In the straight corridor no manoeuvre pays: pf-astar-manoeuvres finds paths of
+    the same length as pf-astar on the paper's queries."""
+    for query in ("D1->O1", "O1->M"):
+        _, paper = solve(roadheader, query, "pf-astar")
+        _, m = solve(roadheader, query, "pf-astar", manoeuvres=True)
+        assert m["length_m"] == pytest.approx(paper["length_m"], abs=1e-6)
+
+
 def test_timeout_is_reported(lab):
     q = lab.query("S1->G")
     problem = build_problem(lab, q, 1e-6, 0)

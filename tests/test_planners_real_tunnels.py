@@ -231,6 +231,41 @@ def test_a_corner_close_to_the_start_is_planned_not_refused(tmp_path):
         assert report.valid, report.problems
 
 
+def test_manoeuvres_back_into_a_cross_cut(tmp_path):
+    """The goal faces out of the cross-cut: the machine must back into it. pf-astar
+    keeps its facing and its direction of travel and exhausts its lattice;
+    pf-astar-manoeuvres (manoeuvres = true) drives past the junction and backs in (a
+    cusp). Both stop on expansion budgets, not on the clock."""
+    sc = scenario(tmp_path, TEE, query((0.0, 30.0, 0.0), (25.0, 50.0, 90.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    paper = make("pf-astar", max_expansions=6000).plan(problem)
+    assert paper.status is Status.FAILED and paper.path is None
+    assert paper.message.startswith("no lattice path: search exhausted after")
+    result = make("pf-astar", manoeuvres=True, max_expansions=6000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert report.metrics["cusps"] >= 1 and report.metrics["reverse_m"] > 0
+
+
+@pytest.mark.parametrize("manoeuvres", [False, True])
+def test_headings_either_side_of_180_degrees(tmp_path, manoeuvres):
+    """Facing down a drift (theta near +-pi): start at 179 deg, goal at -179 deg. The
+    lattice's headings cross +-pi; the path's are continuous and it is valid."""
+    sc = scenario(tmp_path, STRAIGHT, query((0.0, 40.0, 179.0), (0.5, 10.0, -179.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    result = make("pf-astar", manoeuvres=manoeuvres, max_expansions=2000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert np.abs(np.diff(result.path[:, 2])).max() < math.pi / 2
+    assert report.metrics["reverse_m"] == 0  # it faces the way it goes
+
+
 def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
     line = np.array([[0.0, 0.0], [0.0, 20.0], [20.0, 20.0]])
     frame = RouteFrame.build(line, 1.0, 3.6, math.radians(10), 3.0, 0.05)
