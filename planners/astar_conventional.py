@@ -66,6 +66,7 @@ from tunnelbench.planners.pf_astar import (
     Heuristic,
     Refusals,
     continuous_headings,
+    first_rejected,
     lines_rule_ok,
     rule_ok,
     search_params_problem,
@@ -81,6 +82,7 @@ _GOAL = ("goal",)
 @dataclass
 class _Outcome:
     poses: np.ndarray | None
+    tags: list | None
     expansions: int
     timed_out: bool = False
     budget_spent: bool = False
@@ -125,8 +127,10 @@ class _GridSearch:
         collisions: Collisions,
         heuristic: Heuristic,
         step: float,
+        banned: set[tuple] | frozenset = frozenset(),
     ) -> None:
         self.p, self.col, self.world_h, self.step = params, collisions, heuristic, step
+        self.banned = banned
         self.space = problem.space
         self.problem = problem
         self.motion = params.heading == "motion"
@@ -156,30 +160,37 @@ class _GridSearch:
         h0 = self.h(sx, sy, int(f0.axis[0]), float(f0.s[0]), float(f0.l[0]))
         if not math.isfinite(h0):
             self.refusals.unreachable += 1
-            return _Outcome(None, 0, refusals=self.refusals)
+            return _Outcome(None, None, 0, refusals=self.refusals)
         self.heap = [(self.p.b * h0, 0, start)]
         budget = self.p.max_expansions
         while self.heap:
             if deadline.expired():
-                return _Outcome(None, self.expansions, timed_out=True, refusals=self.refusals)
+                return _Outcome(None, None, self.expansions, timed_out=True, refusals=self.refusals)
             if budget and self.expansions >= budget:
-                return _Outcome(None, self.expansions, budget_spent=True, refusals=self.refusals)
+                return _Outcome(
+                    None, None, self.expansions, budget_spent=True, refusals=self.refusals
+                )
             _, _, node = heapq.heappop(self.heap)
             if node.key in self.closed:
                 continue
             self.closed[node.key] = node
             if node.key == _GOAL:
-                return _Outcome(self.trace(node), self.expansions, refusals=self.refusals)
+                path, tags = self.trace(node)
+                return _Outcome(path, tags, self.expansions, refusals=self.refusals)
             self.expansions += 1
             self.expand(node)
-        return _Outcome(None, self.expansions, refusals=self.refusals)
+        return _Outcome(None, None, self.expansions, refusals=self.refusals)
 
     def expand(self, node: _GridNode) -> None:
         """Queue the free steps out of node, and the goal when it is in reach."""
         x, y, _ = node.pose
         keys, pts, fr = self.neighbours(node)
         psi = fr.heading
-        fresh = [i for i, k in enumerate(keys) if k not in self.closed]
+        fresh = [
+            i
+            for i, k in enumerate(keys)
+            if k not in self.closed and (node.key, k) not in self.banned
+        ]
         if fresh:
             lines, arrive, ok = self.motions(node, pts[fresh], psi[fresh])
             chosen = [i for i, keep in zip(fresh, ok, strict=True) if keep]
@@ -280,6 +291,8 @@ class _GridSearch:
         """Queue the final connection from node to the goal when it is in reach and free."""
         x, y, theta = node.pose
         gx, gy, gth = self.goal
+        if (node.key, _GOAL) in self.banned:
+            return
         rx, ry = gx - x, gy - y
         along = rx * frame.t[0] + ry * frame.t[1]
         across = rx * frame.n[0] + ry * frame.n[1]
@@ -316,25 +329,31 @@ class _GridSearch:
         goal = _GridNode(_GOAL, (gx, gy, gth), node.psi, node.key, node.g + d, turn)
         self.push(goal, 0.0)
 
-    def trace(self, goal: _GridNode) -> np.ndarray:
-        """The path's poses: in "motion" mode each step turns in place, then drives."""
+    def trace(self, goal: _GridNode) -> tuple[np.ndarray, list]:
+        """The path's poses (in "motion" mode each step turns in place, then drives), and
+        for each pose the step (parent key, node key) whose motion ends there."""
         chain = [goal]
         while chain[-1].parent is not None:
             chain.append(self.closed[chain[-1].parent])
         chain.reverse()
         out: list[tuple[float, float, float]] = [chain[0].pose]
+        tags: list = [None]
         for node in chain[1:]:
+            move = (node.parent, node.key)
             arrive, last = node.pose, None
             if node.turn is not None:
                 arrive, last = node.turn, node.pose
             if self.motion:
                 out.append((out[-1][0], out[-1][1], arrive[2]))
+                tags.append(move)
             out.append(arrive)
+            tags.append(move)
             if last is not None:
                 out.append(last)
+                tags.append(move)
         path = np.array(out)
         keep = np.concatenate([[True], np.abs(np.diff(path, axis=0)).max(axis=1) > 1e-12])
-        return continuous_headings(path[keep])
+        return continuous_headings(path[keep]), [t for t, k in zip(tags, keep, strict=True) if k]
 
 
 @register("astar-conventional")
@@ -368,7 +387,9 @@ class AStarConventional(Planner):
     heuristic ("drifts": on the goal's axis the distance in its arc length and
     offset, elsewhere pf-astar's; the Euclidean distance in a corridor; or
     "euclidean"), heuristic_cell_frac (1.0), max_expansions (0:
-    no limit; else a timeout after this many expansions).
+    no limit; else a timeout after this many expansions), recheck (true),
+    recheck_rounds (20), recheck_exact_after (3): the exact re-check of the
+    returned path, as for pf-astar.
     """
 
     default_budget_s = 5.0
@@ -386,8 +407,13 @@ class AStarConventional(Planner):
         heuristic: str = "drifts"
         heuristic_cell_frac: float = 1.0
         max_expansions: int = 0
+        recheck: bool = True
+        recheck_rounds: int = 20
+        recheck_exact_after: int = 3
 
         def check(self) -> str:
+            if self.recheck_rounds < 0 or self.recheck_exact_after < 0:
+                return "recheck_rounds and recheck_exact_after must be >= 0"
             if self.heading not in HEADING_MODES:
                 return f"heading must be one of {', '.join(HEADING_MODES)} (got {self.heading!r})"
             return search_params_problem(self)
@@ -418,25 +444,48 @@ class AStarConventional(Planner):
             return PlanResult(Status.FAILED, None, stats, message)
         step = step_length(problem, p.step_m, p.step_frac)
         heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
-        search = _GridSearch(p, problem, col, heuristic, step)
-        outcome = search.run(deadline)
-        r = outcome.refusals
-        stats.update(
-            expansions=outcome.expansions,
-            collision_checks=col.checks,
-            search_time_s=time.perf_counter() - t0,
-            step_m=step,
-            refused_heading=r.heading,
-            refused_reverse=r.reverse,
-            blocked_steps=r.blocked,
-        )
-        if outcome.poses is not None:
-            return PlanResult(Status.SOLVED, outcome.poses, stats)
+        banned: set[tuple] = set()
+        expansions = 0
+        while True:
+            search = _GridSearch(p, problem, col, heuristic, step, banned)
+            outcome = search.run(deadline)
+            expansions += outcome.expansions
+            r = outcome.refusals
+            stats.update(
+                expansions=expansions,
+                collision_checks=col.checks,
+                search_time_s=time.perf_counter() - t0,
+                step_m=step,
+                refused_heading=r.heading,
+                refused_reverse=r.reverse,
+                blocked_steps=r.blocked,
+                rechecks=len(banned),
+            )
+            if outcome.poses is None:
+                break
+            k = first_rejected(problem, outcome.poses) if p.recheck else None
+            if k is None:
+                return PlanResult(Status.SOLVED, outcome.poses, stats)
+            if len(banned) >= p.recheck_rounds:
+                message = (
+                    f"no grid path: the exact re-check rejected {len(banned) + 1} paths found "
+                    f"under the {col.model} model (recheck_rounds = {p.recheck_rounds})"
+                )
+                return PlanResult(Status.FAILED, None, stats, message)
+            banned.add(outcome.tags[k + 1])  # search again without the step it rejected
+            if (
+                col.model != "exact"
+                and p.recheck_exact_after
+                and len(banned) >= p.recheck_exact_after
+            ):
+                checks = col.checks
+                col = Collisions(space, "exact", check)
+                col.checker.checks = checks
         if outcome.timed_out:
-            message = f"timeout after {outcome.expansions} expansions"
+            message = f"timeout after {expansions} expansions"
             return PlanResult(Status.TIMEOUT, None, stats, message)
         if outcome.budget_spent:
-            message = f"expansion budget spent after {outcome.expansions} expansions"
+            message = f"expansion budget spent after {expansions} expansions"
             return PlanResult(Status.TIMEOUT, None, stats, message)
         return PlanResult(Status.FAILED, None, stats, _no_path(search, p, problem, outcome))
 

@@ -110,9 +110,9 @@ class Collisions:
         return self.checker.blocked(poses), risk
 
     def dense(self, poses: np.ndarray) -> np.ndarray:
-        return densify_polylines(np.asarray(poses, dtype=float)[None], self.space.reach, self.step)[
-            0
-        ]
+        """The poses of one motion densified to the check step."""
+        lines = np.asarray(poses, dtype=float)[None]
+        return densify_polylines(lines, self.space.reach, self.step)[0]
 
     def motion_free(self, poses: np.ndarray) -> bool:
         """Whether the motion along poses (linear interpolation) is free."""
@@ -120,34 +120,27 @@ class Collisions:
             return self.space.collision_free(poses, self.checker, self.step)
         return not bool(self.checker.blocked(self.dense(poses)).any())
 
-    def motions_free_lines(self, lines: np.ndarray) -> np.ndarray:
-        """Free-or-not of P polylines (P, S + 1, 3) (one batched call under the predictor)."""
+    def motions_free_lines(self, lines: np.ndarray, max_move: float | None = None) -> np.ndarray:
+        """Free-or-not of P polylines (P, S + 1, 3), densified to max_move (default: the
+        check step); one batched call under the predictor."""
         lines = np.asarray(lines, dtype=float)
+        step = max_move or self.step
         if not len(lines):
             return np.zeros(0, dtype=bool)
         if self.model == "exact":
-            return np.array([self.motion_free(line) for line in lines], dtype=bool)
-        poses, owner = densify_polylines(lines, self.space.reach, self.step)
+            return np.array(
+                [self.space.collision_free(line, self.checker, step) for line in lines],
+                dtype=bool,
+            )
+        poses, owner = densify_polylines(lines, self.space.reach, step)
         hit = self.checker.blocked(poses)
         return ~np.bincount(owner, weights=hit, minlength=len(lines)).astype(bool)
 
     def motions_free(self, starts: np.ndarray, ends: np.ndarray, max_move: float) -> np.ndarray:
-        """Free-or-not of many straight motions (one batched call under the predictor)."""
+        """Free-or-not of many straight motions starts -> ends."""
         starts = np.asarray(starts, dtype=float).reshape(-1, 3)
         ends = np.asarray(ends, dtype=float).reshape(-1, 3)
-        if self.model == "exact":
-            return np.array(
-                [
-                    self.space.collision_free(np.stack([a, b]), self.checker, max_move)
-                    for a, b in zip(starts, ends, strict=True)
-                ],
-                dtype=bool,
-            )
-        poses, owner = densify_polylines(
-            np.stack([starts, ends], axis=1), self.space.reach, max_move
-        )
-        hit = self.checker.blocked(poses)
-        return ~np.bincount(owner, weights=hit, minlength=len(starts)).astype(bool)
+        return self.motions_free_lines(np.stack([starts, ends], axis=1), max_move)
 
 
 class Heuristic:
@@ -1003,7 +996,7 @@ def _assemble(
     return np.array(out), tags
 
 
-def _first_rejected(problem: Problem, path: np.ndarray) -> int | None:
+def first_rejected(problem: Problem, path: np.ndarray) -> int | None:
     """The first segment of path that the validator would reject for its motion (not
     certified collision-free, or breaking the heading rule between its poses), or
     None: the same certifier and the same density as validate_path."""
@@ -1149,7 +1142,7 @@ class _LatticePlanner(Planner):
         while True:
             path, tags = _assemble(pieces, corners, problem, check)
             path = continuous_headings(path)
-            k = _first_rejected(problem, path) if p.recheck else None
+            k = first_rejected(problem, path) if p.recheck else None
             tag = None if k is None else tags[k + 1]
             if tag is None or tag[0] != "corner":
                 break
@@ -1324,7 +1317,9 @@ class PFAStar(_LatticePlanner):
     axis), heading_states (false: states are positions as in Algorithm 2;
     true: also the heading, in bins of heading_bin_deg), heading_bin_deg (45:
     the heading bins of the states when heading_states or manoeuvres are
-    on), heuristic ("drifts": the larger of the Euclidean distance and the
+    on), junction_bin_deg (20: in a junction, where the heading rule is
+    lifted, states always carry the heading in bins this wide; 0: not),
+    heuristic ("drifts": the larger of the Euclidean distance and the
     distance along the drifts, space.drift_distance_field, which in a
     straight corridor is the paper's Euclidean distance; or "euclidean"),
     heuristic_cell_frac (1.0: the distance field's cell as a share of the
@@ -1333,9 +1328,14 @@ class PFAStar(_LatticePlanner):
     junctions), pivot_step_deg (45: the turn of one manoeuvre pivot),
     pivot_cost_m_per_rad (0.5: what a manoeuvre pivot adds to g, per rad),
     max_expansions (0: no limit; else the search stops with a timeout after
-    this many expansions), smooth (true), min_turn_rad (1e-6: smaller
-    direction changes are not corners), corner_reach (0.5: a curve may use
-    this fraction of each leg).
+    this many expansions), recheck (true: the returned path is certified by
+    the one certifier and its heading rule checked at the validator's
+    density; a curve that fails falls back to its corner, a lattice motion
+    that fails is banned and the search runs again), recheck_rounds (20: at
+    most this many searches again), recheck_exact_after (3: after this many
+    bans the search runs on under the exact model; 0: never), smooth (true),
+    min_turn_rad (1e-6: smaller direction changes are not corners),
+    corner_reach (0.5: a curve may use this fraction of each leg).
     """
 
     @dataclass(frozen=True)
@@ -1384,9 +1384,10 @@ class WeightedAStar(_LatticePlanner):
     Parameters (defaults): step_m (0), step_frac (1/6), subdivisions (5), b
     (2.0), collision ("predictor"; or "exact"), check_step_m (0: check_frac x
     W_b), check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
-    (true), heading_states (false), heading_bin_deg (45), heuristic
-    ("drifts"), heuristic_cell_frac (1.0), manoeuvres (false),
-    pivot_step_deg (45), pivot_cost_m_per_rad (0.5), max_expansions (0): the
+    (true), heading_states (false), heading_bin_deg (45), junction_bin_deg
+    (20), heuristic ("drifts"), heuristic_cell_frac (1.0), manoeuvres
+    (false), pivot_step_deg (45), pivot_cost_m_per_rad (0.5), max_expansions
+    (0), recheck (true), recheck_rounds (20), recheck_exact_after (3): the
     same meaning as for pf-astar.
     """
 
