@@ -57,17 +57,18 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
-    check_start_goal,
     register,
 )
 from tunnelbench.planners.frames import AxisGrid, StepFrame
 from tunnelbench.planners.pf_astar import (
     Collisions,
     Heuristic,
+    Rechecks,
     Refusals,
     continuous_headings,
     first_rejected,
     lines_rule_ok,
+    open_plan,
     rule_ok,
     search_params_problem,
     step_length,
@@ -425,26 +426,19 @@ class AStarConventional(Planner):
         p = self.params
         deadline = Deadline(problem.time_budget_s)
         t0 = time.perf_counter()
-        stats: dict[str, Any] = {
-            "expansions": 0,
-            "collision_checks": 0,
-            "search_time_s": 0.0,
-            "smoothing_time_s": 0.0,
-        }
+        stats: dict[str, Any] = {}
         space = problem.space
         check = p.check_step_m or p.check_frac * problem.scene.footprint.W_b
-        col = Collisions(space, p.collision, check)
-        refused = check_start_goal(problem, col.checker)
-        if refused:
-            stats["collision_checks"] = col.checks
-            return PlanResult(refused.status, None, stats, refused.message)
-        motion = problem.motion
-        if p.heading == "motion" and motion.kind == "tracked" and not motion.pivot:
-            message = "heading 'motion' turns in place at every node and the model forbids pivots"
-            return PlanResult(Status.FAILED, None, stats, message)
+        turns = p.heading == "motion"
+        col, refused = open_plan(
+            problem, p.collision, check, turns, "heading 'motion' turns", stats
+        )
+        if refused is not None:
+            return refused
         step = step_length(problem, p.step_m, p.step_frac)
         heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
-        banned: set[tuple] = set()
+        rechecks = Rechecks(p, space, col)
+        banned = rechecks.banned
         expansions = 0
         while True:
             search = _GridSearch(p, problem, col, heuristic, step, banned)
@@ -466,21 +460,10 @@ class AStarConventional(Planner):
             k = first_rejected(problem, outcome.poses) if p.recheck else None
             if k is None:
                 return PlanResult(Status.SOLVED, outcome.poses, stats)
-            if len(banned) >= p.recheck_rounds:
-                message = (
-                    f"no grid path: the exact re-check rejected {len(banned) + 1} paths found "
-                    f"under the {col.model} model (recheck_rounds = {p.recheck_rounds})"
-                )
+            message = rechecks.ban(outcome.tags[k + 1], "grid")
+            col = rechecks.col
+            if message:
                 return PlanResult(Status.FAILED, None, stats, message)
-            banned.add(outcome.tags[k + 1])  # search again without the step it rejected
-            if (
-                col.model != "exact"
-                and p.recheck_exact_after
-                and len(banned) >= p.recheck_exact_after
-            ):
-                checks = col.checks
-                col = Collisions(space, "exact", check)
-                col.checker.checks = checks
         if outcome.timed_out:
             message = f"timeout after {expansions} expansions"
             return PlanResult(Status.TIMEOUT, None, stats, message)
@@ -494,24 +477,13 @@ def _no_path(
     search: _GridSearch, p: AStarConventional.Params, problem: Problem, outcome: _Outcome
 ) -> str:
     """Why the grid holds no path: how many steps each test refused."""
-    r = outcome.refusals
-    parts = []
-    if r.heading:
-        parts.append(
-            f"{r.heading} broke the heading limit ({math.degrees(problem.theta_max):.3g} deg "
-            "off the drift axis; a diagonal step of this grid points 45 deg off it, a lateral "
-            "one 90 deg)"
-        )
-    if r.region:
-        parts.append(f"{r.region} left the planning region")
-    if r.reverse:
-        parts.append(f"{r.reverse} drove backwards, which the motion model forbids")
-    if r.blocked:
-        were = "was" if r.blocked == 1 else "were"
-        parts.append(f"{r.blocked} {were} blocked under the {p.collision} model")
-    if r.unreachable:
-        parts.append(f"{r.unreachable} ended where the goal is out of reach")
-    why = "; ".join(parts) if parts else "no step out of the start was possible"
+    heading = (
+        f"broke the heading limit ({math.degrees(problem.theta_max):.3g} deg off the drift "
+        "axis; a diagonal step of this grid points 45 deg off it, a lateral one 90 deg)"
+    )
+    why = outcome.refusals.why(p.collision, heading)
+    if why == "none":
+        why = "no step out of the start was possible"
     message = (
         f"no grid path: search exhausted after {outcome.expansions} expansions "
         f"(of the steps tried: {why})"
@@ -519,7 +491,7 @@ def _no_path(
     start, goal = problem.start_pose, problem.goal_pose
     n = StepFrame.at("axis", float(search.frame0.heading[0])).n
     side = abs((goal[0] - start[0]) * n[0] + (goal[1] - start[1]) * n[1])
-    if p.heading == "motion" and r.heading and side > 1e-9:
+    if p.heading == "motion" and outcome.refusals.heading and side > 1e-9:
         message += (
             f". With heading 'motion' only steps along the axis keep the limit, and the goal "
             f"lies {side:.3g} m to the side of the start"

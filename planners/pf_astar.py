@@ -174,10 +174,12 @@ class Refusals:
     blocked: int = 0
     unreachable: int = 0
 
-    def why(self, model: str) -> str:
+    def why(self, model: str, heading: str = "broke the heading rule about the local axis") -> str:
+        """What refused the steps, for a failure message (heading: how a step that broke
+        the heading rule is described)."""
         parts = []
         if self.heading:
-            parts.append(f"{self.heading} broke the heading rule about the local axis")
+            parts.append(f"{self.heading} {heading}")
         if self.region:
             parts.append(f"{self.region} left the planning region")
         if self.reverse:
@@ -188,6 +190,34 @@ class Refusals:
         if self.unreachable:
             parts.append(f"{self.unreachable} ended where the goal is out of reach")
         return "; ".join(parts) if parts else "none"
+
+
+class Rechecks:
+    """The exact re-check's bookkeeping over the searches of one plan(): the motions it
+    banned (transitions (parent key, node key)), and the collision model, which turns
+    exact after recheck_exact_after bans."""
+
+    def __init__(self, params: Any, space: PlanningSpace, col: Collisions) -> None:
+        self.p, self.space, self.col = params, space, col
+        self.banned: set[tuple] = set()
+
+    def ban(self, move: tuple, what: str) -> str:
+        """Ban move and say why no further search runs ('' when one does)."""
+        if len(self.banned) >= self.p.recheck_rounds:
+            return (
+                f"no {what} path: the exact re-check rejected {len(self.banned) + 1} paths "
+                f"found under the {self.col.model} model (recheck_rounds = "
+                f"{self.p.recheck_rounds})"
+            )
+        self.banned.add(move)
+        after = self.p.recheck_exact_after
+        if self.col.model != "exact" and after and len(self.banned) >= after:
+            # The model keeps passing motions that the exact re-check rejects here (rock
+            # it cannot see): search on under the exact model.
+            checks = self.col.checks
+            self.col = Collisions(self.space, "exact", self.col.step)
+            self.col.checker.checks = checks
+        return ""
 
 
 def rule_ok(
@@ -240,6 +270,34 @@ def lines_rule_ok(space: PlanningSpace, lines: np.ndarray) -> tuple[np.ndarray, 
     heading = np.bincount(owner, weights=~space.heading_ok(poses), minlength=m) == 0
     region = np.bincount(owner, weights=~space.inside(poses), minlength=m) == 0
     return heading, region
+
+
+def open_plan(
+    problem: Problem,
+    collision: str,
+    check_step: float,
+    pivots: bool,
+    who: str,
+    stats: dict[str, Any],
+) -> tuple[Collisions, PlanResult | None]:
+    """The collision model of one plan(), and its refusal when the query cannot be
+    planned: a start or goal that breaks the heading rule or collides (invalid_query),
+    or is blocked under the model, or, for a search that turns in place at its nodes
+    (pivots), a motion model without pivots. Fills stats with the counters every
+    planner reports."""
+    for key in ("expansions", "collision_checks", "rechecks"):
+        stats.setdefault(key, 0)
+    for key in ("search_time_s", "smoothing_time_s"):
+        stats.setdefault(key, 0.0)
+    col = Collisions(problem.space, collision, check_step)
+    refused = check_start_goal(problem, col.checker)
+    stats["collision_checks"] = col.checks
+    if refused:
+        return col, PlanResult(refused.status, None, stats, refused.message)
+    if pivots and problem.motion.kind == "tracked" and not problem.motion.pivot:
+        message = f"{who} in place at its nodes and the motion model forbids pivots"
+        return col, PlanResult(Status.FAILED, None, stats, message)
+    return col, None
 
 
 def step_length(problem: Problem, step_m: float, step_frac: float) -> float:
@@ -1034,30 +1092,17 @@ class _LatticePlanner(Planner):
         p = self.params
         deadline = Deadline(problem.time_budget_s)
         t0 = time.perf_counter()
-        stats: dict[str, Any] = {
-            "expansions": 0,
-            "collision_checks": 0,
-            "search_time_s": 0.0,
-            "smoothing_time_s": 0.0,
-            "smoothing_fallbacks": 0,
-            "corners": 0,
-            "rechecks": 0,
-            "exact_fallback": False,
-        }
+        stats: dict[str, Any] = {"smoothing_fallbacks": 0, "corners": 0, "exact_fallback": False}
         space = problem.space
         check = self._check_step(problem)
-        col = Collisions(space, p.collision, check)
-        refused = check_start_goal(problem, col.checker)
-        if refused:
-            stats["collision_checks"] = col.checks
-            return PlanResult(refused.status, None, stats, refused.message)
-        if problem.motion.kind == "tracked" and not problem.motion.pivot:
-            message = "the lattice turns in place at its nodes and the motion model forbids pivots"
-            return PlanResult(Status.FAILED, None, stats, message)
+        col, refused = open_plan(problem, p.collision, check, True, "the lattice turns", stats)
+        if refused is not None:
+            return refused
         step = step_length(problem, p.step_m, p.step_frac)
         heuristic = Heuristic(space, p.heuristic, p.heuristic_cell_frac * step)
         evaluation = self._settings(problem)
-        banned: set[tuple] = set()
+        rechecks = Rechecks(p, space, col)
+        banned = rechecks.banned
         expansions = 0
         while True:
             search = _LatticeSearch(p, evaluation, problem, col, heuristic, banned)
@@ -1094,25 +1139,12 @@ class _LatticePlanner(Planner):
             path, refused = self._path(problem, col, outcome.nodes, stats)
             if refused is None:
                 break
-            if len(banned) >= p.recheck_rounds:
+            message = rechecks.ban(refused, "lattice")
+            col = rechecks.col
+            stats["exact_fallback"] = col.model != p.collision
+            if message:
                 stats["collision_checks"] = col.checks
-                message = (
-                    f"no lattice path: the exact re-check rejected {len(banned) + 1} paths found "
-                    f"under the {p.collision} model (recheck_rounds = {p.recheck_rounds})"
-                )
                 return PlanResult(Status.FAILED, None, stats, message)
-            banned.add(refused)  # search again without the motion the re-check rejected
-            if (
-                col.model != "exact"
-                and p.recheck_exact_after
-                and len(banned) >= p.recheck_exact_after
-            ):
-                # The model keeps passing motions that the exact re-check rejects here
-                # (rock it cannot see): search on under the exact model.
-                checks = col.checks
-                col = Collisions(space, "exact", check)
-                col.checker.checks = checks
-                stats["exact_fallback"] = True
         stats["waypoints"] = sum(node.kind != "pivot" for node in outcome.nodes)
         stats["manoeuvre_pivots"] = sum(node.kind == "pivot" for node in outcome.nodes)
         stats["collision_checks"] = col.checks
