@@ -15,11 +15,13 @@ from tunnelbench.planners.astar_conventional import NEIGHBOURS
 from tunnelbench.planners.base import HOLONOMIC, MACHINE, PlannerError, Status, make
 
 
-def plan(scenario, query, budget=10.0, scene=None, **params):
+def plan(scenario, query, budget=600.0, scene=None, **params):
+    """Plan with a clock budget that never binds (unless a test sets one) and an
+    expansion budget: the results do not depend on the machine's speed."""
     problem = build_problem(scenario, scenario.query(query), budget, 0)
     if scene is not None:
         problem = dataclasses.replace(problem, scene=scene)
-    return make("astar-conventional", **params).plan(problem)
+    return make("astar-conventional", **{"max_expansions": 20_000, **params}).plan(problem)
 
 
 def without(scenario, **motion):
@@ -162,8 +164,8 @@ def test_a_junction_without_chamfers_fails_with_a_message():
     variants = load_scenario_variants(SCENARIOS / "mine-junction.toml")
     sc = next(v for v in variants if v.sweep and next(iter(v.sweep.values())) == 0)
     for heading in ("fixed", "motion"):
-        result = make_planner("astar-conventional", {"heading": heading}).plan(
-            build_problem(sc, sc.query("turn-right"), 10.0, 0)
-        )
+        result = make_planner(
+            "astar-conventional", {"heading": heading, "max_expansions": 20_000}
+        ).plan(build_problem(sc, sc.query("turn-right"), 600.0, 0))
         assert result.status is Status.FAILED and result.path is None
         assert result.message.startswith("no grid path: search exhausted after")

@@ -18,12 +18,16 @@ from tunnelbench.planners.base import PlannerError, Status, make
 from tunnelbench.planners.smoothing import bezier, bezier_tangent, plan_corners, sample_corner
 
 FREE_QUERIES = ["D1->O1", "O1->M", "M->O2", "O2->M", "M->O1", "O1->D2"]
+# Results asserted here do not depend on the machine's speed: the clock's budget never
+# binds, an expansion budget stops a search that runs away.
+BUDGET_S = 600.0
+WORK = {"max_expansions": 20_000}
 
 
 def solve(scenario, query, planner, **params):
     q = scenario.query(query)
-    problem = build_problem(scenario, q, 10.0, 0)
-    result = make_planner(planner, params).plan(problem)
+    problem = build_problem(scenario, q, BUDGET_S, 0)
+    result = make_planner(planner, {**WORK, **params}).plan(problem)
     verdict = assess(scenario, q, result)
     assert verdict.valid, verdict.message
     return result, verdict.metrics
@@ -241,20 +245,21 @@ def test_start_inside_the_margin_is_failed_not_invalid(narrowing, planner):
     risk = float(sc.scene.risk(start)[0])
     T = sc.scene.field.T
     assert risk > T
-    result = make_planner(planner, {}).plan(build_problem(sc, q, 5.0, 0))
+    result = make_planner(planner, WORK).plan(build_problem(sc, q, BUDGET_S, 0))
     assert result.status is Status.FAILED and result.path is None
     assert f"start inside the planner's safety margin (risk {risk:.2f} > T {T:g})" in (
         result.message
     )
     # Under the exact model the same query is searched (and found blocked later).
-    exact = make_planner(planner, {"collision": "exact"}).plan(build_problem(sc, q, 5.0, 0))
+    exact = make_planner(planner, {**WORK, "collision": "exact"})
+    exact = exact.plan(build_problem(sc, q, BUDGET_S, 0))
     assert exact.status is Status.FAILED
     assert exact.message.startswith("no lattice path: search exhausted after")
     assert exact.stats["expansions"] > 0
     # One step narrower the start touches the wall: that query is invalid.
     narrower = narrowing[4.0]
     assert narrower.scene.collides(start).all()
-    bad = make_planner(planner, {}).plan(build_problem(narrower, q, 5.0, 0))
+    bad = make_planner(planner, WORK).plan(build_problem(narrower, q, BUDGET_S, 0))
     assert bad.status is Status.INVALID_QUERY and "start collides" in bad.message
 
 
@@ -265,13 +270,13 @@ def test_goal_behind_without_reversing_fails_at_once(roadheader, planner):
     scene = dataclasses.replace(
         roadheader.scene, motion=dataclasses.replace(roadheader.scene.motion, reverse=False)
     )
-    problem = build_problem(roadheader, roadheader.query("O1->M"), 5.0, 0)
-    result = make_planner(planner, {}).plan(dataclasses.replace(problem, scene=scene))
+    problem = build_problem(roadheader, roadheader.query("O1->M"), BUDGET_S, 0)
+    result = make_planner(planner, WORK).plan(dataclasses.replace(problem, scene=scene))
     assert result.status is Status.FAILED and result.path is None
     assert "forbids reversing" in result.message and result.stats["expansions"] == 0
     # A forward query is planned as before.
-    forward = build_problem(roadheader, roadheader.query("M->O2"), 5.0, 0)
-    result = make_planner(planner, {}).plan(dataclasses.replace(forward, scene=scene))
+    forward = build_problem(roadheader, roadheader.query("M->O2"), BUDGET_S, 0)
+    result = make_planner(planner, WORK).plan(dataclasses.replace(forward, scene=scene))
     assert result.status is Status.SOLVED
 
 
@@ -331,7 +336,7 @@ def test_version_1_paths_are_those_of_before_the_ladder(scenario, planner, raw):
     bitwise, rounded = hashlib.sha256(), hashlib.sha256()
     for sc in load_scenario_variants(SCENARIOS / f"{scenario}.toml"):
         for q in sc.queries:
-            result = make(planner, **params).plan(build_problem(sc, q, 30.0, 0))
+            result = make(planner, **WORK, **params).plan(build_problem(sc, q, BUDGET_S, 0))
             for digest in (bitwise, rounded):
                 digest.update(str(result.status).encode())
             if result.path is not None:
@@ -350,11 +355,11 @@ def _plan_all(request, params_by_name, scene_change=None):
     out = {}
     for fixture, query in LADDER_QUERIES:
         sc = request.getfixturevalue(fixture)
-        problem = build_problem(sc, sc.query(query), 10.0, 0)
+        problem = build_problem(sc, sc.query(query), BUDGET_S, 0)
         if scene_change is not None:
             problem = dataclasses.replace(problem, scene=scene_change(sc.scene))
         for name, (planner, params) in params_by_name.items():
-            out[(query, name)] = make(planner, **params).plan(problem)
+            out[(query, name)] = make(planner, **WORK, **params).plan(problem)
     return out
 
 

@@ -28,6 +28,10 @@ HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
 PLANNERS = ["pf-astar", "weighted-astar", "hybrid-astar", "grid-astar"]
 BUDGET_S = 4.0
+# The lattice planners' results do not depend on the machine's speed: a clock budget that
+# never binds, and an expansion budget.
+LATTICE = ("pf-astar", "weighted-astar")
+WORK = {"max_expansions": 20_000}
 
 
 def scenario(tmp_path, tunnel: str, queries: str, obstacles: str = "", name: str = "s"):
@@ -126,7 +130,10 @@ def records(scenes):
     for name, sc in scenes.items():
         for planner in PLANNERS:
             q = sc.queries[0]
-            out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
+            if planner in LATTICE:
+                out[(name, planner)] = run_once(sc, q, planner, WORK, 600.0, seed=0)
+            else:
+                out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
     return out
 
 
@@ -170,9 +177,9 @@ def test_grid_astar_says_why_it_cannot_turn(records):
 # ----- pf-astar: the lattice follows the route ------------------------------------------
 def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     for smooth in (False, True):
-        result = make("pf-astar", smooth=smooth).plan(problem)
+        result = make("pf-astar", smooth=smooth, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         path = result.path
         offset = sc.scene.heading_offset(path)
@@ -182,7 +189,7 @@ def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     # Raw lattice: every waypoint lies on the route's frame within the half-width.
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     line = shapely.LineString(route.line)
-    raw = make("pf-astar", smooth=False).plan(problem).path
+    raw = make("pf-astar", smooth=False, **WORK).plan(problem).path
     assert (shapely.distance(shapely.points(raw[:, :2]), line) < 3.0).all()
 
 
@@ -191,19 +198,19 @@ def test_pf_astar_follows_a_bend_row_by_row(scenes):
     search expands about one node per row, as in a straight drift (with the
     Euclidean distance through the rock it expanded thousands)."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     rows = route.length / (sc.scene.map.width / 6)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
+        result = make(planner, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         assert result.stats["expansions"] <= 1.5 * rows
 
 
 def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     sc = scenes["tee"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     report = validate_path(sc.scene, path, MetricSettings(), problem.start_pose, problem.goal_pose)
     assert report.valid, report.problems
     # The turn happens inside the junction, where the limit is lifted: the poses
@@ -427,8 +434,8 @@ def test_hybrid_holonomic_bound_covers_only_the_route_corridor(scenes):
 def test_hybrid_holonomic_bound_is_a_lower_bound_in_a_bend(scenes):
     """Below the length of the lattice planner's valid path from each of its poses."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     rest = np.concatenate([np.cumsum(np.hypot(*np.diff(path[::-1, :2], axis=0).T))[::-1], [0]])
     from tunnelbench.planners.hybrid_astar import _RouteArea
 
