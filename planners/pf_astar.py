@@ -656,6 +656,8 @@ class _LatticeSearch:
                 self.refusals.blocked += 1
                 continue
             kid.g = node.g + length
+            if kid.kind == "drive" and node.kind == "drive" and kid.sign != node.sign:
+                kid.g += self.p.cusp_cost_m  # a manoeuvre's change of direction
             self.push(self.evaluate(kid.g, hk, kid.theta, risk_l[c]), hk, kid)
         self.push_goal(node)
 
@@ -898,6 +900,8 @@ class _LatticeSearch:
                 self.refusals.region += 1
                 continue
             g = node.g + dist
+            if node.kind == "drive" and sign != node.sign:
+                g += self.p.cusp_cost_m
             goal = _Node(
                 ("goal",),
                 self.gx,
@@ -1057,18 +1061,29 @@ def _assemble(
 def first_rejected(problem: Problem, path: np.ndarray) -> int | None:
     """The first segment of path that the validator would reject for its motion (not
     certified collision-free, or breaking the heading rule between its poses), or
-    None: the same certifier and the same density as validate_path."""
+    None: the same certifier and the same density as validate_path. The heading rule
+    is checked densely on the segments whose two poses lie at different local axes
+    (or one in a junction): on the others the heading and the axis stay as they are
+    at both ends, which the poses' own check covers."""
     space = problem.space
     cert = space.certify(path, tolerance=problem.validate_step)
     bad = None if cert.collision_free else int(cert.contact_segment)
     if len(path) > 1:
-        poses, owner = densify_segments(
-            path[:-1], np.diff(path, axis=0), space.reach, problem.validate_step
-        )
-        wrong = np.flatnonzero(~space.heading_ok(poses))
+        frame = space.axis_frame(path[:, :2])
+        wrong = np.flatnonzero(~space.heading_ok_in(frame, path[:, 2]))
         if len(wrong):
-            k = int(owner[wrong[0]])
+            k = max(int(wrong[0]) - 1, 0)
             bad = k if bad is None else min(bad, k)
+        change = (np.diff(frame.heading) != 0) | (np.diff(frame.junction.astype(int)) != 0)
+        segs = np.flatnonzero(change)
+        if len(segs):
+            poses, owner = densify_segments(
+                path[segs], path[segs + 1] - path[segs], space.reach, problem.validate_step
+            )
+            wrong = np.flatnonzero(~space.heading_ok(poses))
+            if len(wrong):
+                k = int(segs[owner[wrong[0]]])
+                bad = k if bad is None else min(bad, k)
     return bad
 
 
@@ -1250,6 +1265,7 @@ class LatticeParams:
     manoeuvres: bool = False
     pivot_step_deg: float = 45.0
     pivot_cost_m_per_rad: float = 0.5
+    cusp_cost_m: float = 2.0
     max_expansions: int = 0
     recheck: bool = True
     recheck_rounds: int = 20
@@ -1271,8 +1287,8 @@ class LatticeParams:
             return f"pivot_step_deg must be in (0, 180) (got {self.pivot_step_deg})"
         if self.recheck_rounds < 0 or self.recheck_exact_after < 0:
             return "recheck_rounds and recheck_exact_after must be >= 0"
-        if self.pivot_cost_m_per_rad < 0:
-            return f"pivot_cost_m_per_rad must be >= 0 (got {self.pivot_cost_m_per_rad})"
+        if self.pivot_cost_m_per_rad < 0 or self.cusp_cost_m < 0:
+            return "pivot_cost_m_per_rad and cusp_cost_m must be >= 0"
         return ""
 
 
@@ -1359,6 +1375,9 @@ class PFAStar(_LatticePlanner):
     of travel; true: steps both ways along the axis and turns in place in
     junctions), pivot_step_deg (45: the turn of one manoeuvre pivot),
     pivot_cost_m_per_rad (0.5: what a manoeuvre pivot adds to g, per rad),
+    cusp_cost_m (2.0: what a change between driving forwards and backwards
+    adds to g; without it the manoeuvres drive past an off-lattice goal and
+    back into it rather than reach it sideways),
     max_expansions (0: no limit; else the search stops with a timeout after
     this many expansions), recheck (true: the returned path is certified by
     the one certifier and its heading rule checked at the validator's
@@ -1418,7 +1437,8 @@ class WeightedAStar(_LatticePlanner):
     W_b), check_frac (0.05), connect_steps (1.5), end_units (1.0), fit_rows
     (true), heading_states (false), heading_bin_deg (45), junction_bin_deg
     (20), heuristic ("drifts"), heuristic_cell_frac (1.0), manoeuvres
-    (false), pivot_step_deg (45), pivot_cost_m_per_rad (0.5), max_expansions
+    (false), pivot_step_deg (45), pivot_cost_m_per_rad (0.5), cusp_cost_m
+    (2.0), max_expansions
     (0), recheck (true), recheck_rounds (20), recheck_exact_after (3): the
     same meaning as for pf-astar.
     """

@@ -141,13 +141,16 @@ def test_every_bundled_scenario_runs_pf_astar_manoeuvres():
         assert v.planner == "pf-astar" and v.params == {"manoeuvres": True}, path.name
 
 
-def test_manoeuvres_keep_the_paper_queries(roadheader):
+def test_manoeuvres_keep_the_paper_queries(request):
     """In the straight corridor no manoeuvre pays: pf-astar-manoeuvres finds paths of
-    the same length as pf-astar on the paper's queries."""
-    for query in ("D1->O1", "O1->M"):
-        _, paper = solve(roadheader, query, "pf-astar")
-        _, m = solve(roadheader, query, "pf-astar", manoeuvres=True)
-        assert m["length_m"] == pytest.approx(paper["length_m"], abs=1e-6)
+    the same length as pf-astar on the paper's queries, without a cusp (with
+    cusp_cost_m = 0 it drives past M->O2's off-lattice goal and backs into it)."""
+    for fixture, query in LADDER_QUERIES:
+        sc = request.getfixturevalue(fixture)
+        _, paper = solve(sc, query, "pf-astar")
+        _, m = solve(sc, query, "pf-astar", manoeuvres=True)
+        assert m["length_m"] == pytest.approx(paper["length_m"], abs=1e-6), query
+        assert m["cusps"] == 0, query
 
 
 def test_timeout_is_reported(lab):
