@@ -15,7 +15,7 @@ differ in what the paper changed:
   8-connected grid of Fig. 8 (left), is astar-conventional (L0).
 
 The lattice. From a node, a step of one unit runs along the local drift axis
-(space.local_axis, the nearest axis segment) the way the machine travels,
+(space.axis_frame: the nearest axis segment) the way the machine travels,
 its lateral offset split into `subdivisions` parts on either side up to
 step tan(theta_max) (Fig. 8). In a junction, where the heading rule is
 lifted, the step is laid out about the machine's own heading instead, so
@@ -440,10 +440,11 @@ class _LatticeSearch:
 
     A state is a lattice node (its LatticeHash key: positions only by default, as
     in Algorithm 2; with heading bins when manoeuvres or heading_states are on).
-    Motions are checked lazily: a child is queued once its arrival pose is free,
-    and the whole motion into it (turn in place, then drive) is checked when it
-    is popped, in the same collision call as the arrival poses of its own
-    children. A node's first arrival is the node (the first one popped).
+    Motions are checked lazily: a child is queued once its arrival pose and its
+    departure pose (the end of the turn in place) are free, and the whole motion
+    into it (turn in place, then drive) is checked when it is popped, in the same
+    collision call as the poses of its own children. A node's first arrival is
+    the node (the first one popped).
     """
 
     def __init__(
