@@ -87,9 +87,11 @@ class LatticeHash:
 
     def heading_keys(self, theta: np.ndarray, junction: np.ndarray) -> np.ndarray:
         """The heading part of the keys of headings theta at places in a junction or not."""
-        theta = wrap(np.asarray(theta, dtype=float))
         junction = np.asarray(junction, dtype=bool)
-        out = np.full(theta.shape, self._NONE, dtype=np.int64)
+        out = np.full(junction.shape, self._NONE, dtype=np.int64)
+        if self.heading_bin <= 0 and (self.junction_bin <= 0 or not junction.any()):
+            return out  # positions only here
+        theta = wrap(np.asarray(theta, dtype=float))
         for size, where, base in (
             (self.heading_bin, ~junction, 0),
             (self.junction_bin, junction, self._JUNCTION),
