@@ -18,12 +18,16 @@ from tunnelbench.planners.base import PlannerError, Status, make
 from tunnelbench.planners.smoothing import bezier, bezier_tangent, plan_corners, sample_corner
 
 FREE_QUERIES = ["D1->O1", "O1->M", "M->O2", "O2->M", "M->O1", "O1->D2"]
+# Results asserted here do not depend on the machine's speed: the clock's budget never
+# binds, an expansion budget stops a search that runs away.
+BUDGET_S = 600.0
+WORK = {"max_expansions": 20_000}
 
 
 def solve(scenario, query, planner, **params):
     q = scenario.query(query)
-    problem = build_problem(scenario, q, 10.0, 0)
-    result = make_planner(planner, params).plan(problem)
+    problem = build_problem(scenario, q, BUDGET_S, 0)
+    result = make_planner(planner, {**WORK, **params}).plan(problem)
     verdict = assess(scenario, q, result)
     assert verdict.valid, verdict.message
     return result, verdict.metrics
@@ -108,10 +112,45 @@ def test_bad_parameters_are_rejected():
         make_planner_raw("pf-astar", corner_reach=0.9)
 
 
-@pytest.mark.parametrize("collision", ["exact", "grid"])
-def test_other_collision_models(roadheader, collision):
-    result, m = solve(roadheader, "D1->O1", "pf-astar", collision=collision)
+def test_exact_collision_model(roadheader):
+    result, m = solve(roadheader, "D1->O1", "pf-astar", collision="exact")
     assert result.status == Status.SOLVED and m["collision_free"]
+    # The lattice plans through the planning space, whose checker knows the predictor and
+    # python-fcl; the occupancy grid is grid-astar's.
+    with pytest.raises(PlannerError, match="collision must be one of predictor, exact"):
+        make_planner_raw("pf-astar", collision="grid")
+
+
+def test_an_expansion_budget_stops_the_search(lab):
+    """max_expansions stops the search after that many expansions, whatever the clock."""
+    problem = build_problem(lab, lab.query("S1->G"), 600.0, 0)
+    result = make_planner_raw("pf-astar", max_expansions=5).plan(problem)
+    assert result.status == Status.TIMEOUT and result.path is None
+    assert result.message == "expansion budget spent after 5 expansions"
+    assert result.stats["expansions"] == 5
+
+
+def test_every_bundled_scenario_runs_pf_astar_manoeuvres():
+    from helpers import SCENARIOS
+
+    for path in sorted(SCENARIOS.glob("*.toml")):
+        sc = load_scenario_variants(path)[0]
+        variants = {v.label: v for v in sc.spec.variants}
+        assert "pf-astar-manoeuvres" in variants, path.name
+        v = variants["pf-astar-manoeuvres"]
+        assert v.planner == "pf-astar" and v.params == {"manoeuvres": True}, path.name
+
+
+def test_manoeuvres_keep_the_paper_queries(request):
+    """In the straight corridor no manoeuvre pays: pf-astar-manoeuvres finds paths of
+    the same length as pf-astar on the paper's queries, without a cusp (with
+    cusp_cost_m = 0 it drives past M->O2's off-lattice goal and backs into it)."""
+    for fixture, query in LADDER_QUERIES:
+        sc = request.getfixturevalue(fixture)
+        _, paper = solve(sc, query, "pf-astar")
+        _, m = solve(sc, query, "pf-astar", manoeuvres=True)
+        assert m["length_m"] == pytest.approx(paper["length_m"], abs=1e-6), query
+        assert m["cusps"] == 0, query
 
 
 def test_timeout_is_reported(lab):
@@ -172,12 +211,9 @@ def test_cubic_stays_inside_its_corner_and_is_tangent():
 
 def test_failed_curves_fall_back_to_raw_corners(roadheader):
     """A curve the collision model rejects is replaced by the unsmoothed corner."""
-    from tunnelbench.planners.pf_astar import PFAStar, _lattice
+    from tunnelbench.planners.pf_astar import PFAStar
 
     class RejectAll:
-        model = "predictor"
-        checks = 0
-
         def motions_free(self, starts, stops, max_move):
             return np.zeros(len(starts), dtype=bool)
 
@@ -185,8 +221,7 @@ def test_failed_curves_fall_back_to_raw_corners(roadheader):
     q = roadheader.query("M->O2")
     problem = build_problem(roadheader, q, 5.0, 0)
     waypoints = polyline([0.0, 0.0, 0.1, 0.2, 0.2, 0.2]) + np.array([0.0, 6.0])
-    geo = _lattice(problem, planner.params)
-    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, geo)
+    kept, fallbacks = planner._smooth_corners(problem, RejectAll(), waypoints, 1.0)
     assert kept == [] and fallbacks == len(plan_corners(waypoints, 1e-6, 0.5)) > 0
 
 
@@ -213,19 +248,21 @@ def test_start_inside_the_margin_is_failed_not_invalid(narrowing, planner):
     risk = float(sc.scene.risk(start)[0])
     T = sc.scene.field.T
     assert risk > T
-    result = make_planner(planner, {}).plan(build_problem(sc, q, 5.0, 0))
+    result = make_planner(planner, WORK).plan(build_problem(sc, q, BUDGET_S, 0))
     assert result.status is Status.FAILED and result.path is None
     assert f"start inside the planner's safety margin (risk {risk:.2f} > T {T:g})" in (
         result.message
     )
     # Under the exact model the same query is searched (and found blocked later).
-    exact = make_planner(planner, {"collision": "exact"}).plan(build_problem(sc, q, 5.0, 0))
-    assert exact.status is Status.FAILED and exact.message == "no lattice path"
+    exact = make_planner(planner, {**WORK, "collision": "exact"})
+    exact = exact.plan(build_problem(sc, q, BUDGET_S, 0))
+    assert exact.status is Status.FAILED
+    assert exact.message.startswith("no lattice path: search exhausted after")
     assert exact.stats["expansions"] > 0
     # One step narrower the start touches the wall: that query is invalid.
     narrower = narrowing[4.0]
     assert narrower.scene.collides(start).all()
-    bad = make_planner(planner, {}).plan(build_problem(narrower, q, 5.0, 0))
+    bad = make_planner(planner, WORK).plan(build_problem(narrower, q, BUDGET_S, 0))
     assert bad.status is Status.INVALID_QUERY and "start collides" in bad.message
 
 
@@ -236,13 +273,13 @@ def test_goal_behind_without_reversing_fails_at_once(roadheader, planner):
     scene = dataclasses.replace(
         roadheader.scene, motion=dataclasses.replace(roadheader.scene.motion, reverse=False)
     )
-    problem = build_problem(roadheader, roadheader.query("O1->M"), 5.0, 0)
-    result = make_planner(planner, {}).plan(dataclasses.replace(problem, scene=scene))
+    problem = build_problem(roadheader, roadheader.query("O1->M"), BUDGET_S, 0)
+    result = make_planner(planner, WORK).plan(dataclasses.replace(problem, scene=scene))
     assert result.status is Status.FAILED and result.path is None
     assert "forbids reversing" in result.message and result.stats["expansions"] == 0
     # A forward query is planned as before.
-    forward = build_problem(roadheader, roadheader.query("M->O2"), 5.0, 0)
-    result = make_planner(planner, {}).plan(dataclasses.replace(forward, scene=scene))
+    forward = build_problem(roadheader, roadheader.query("M->O2"), BUDGET_S, 0)
+    result = make_planner(planner, WORK).plan(dataclasses.replace(forward, scene=scene))
     assert result.status is Status.SOLVED
 
 
@@ -302,7 +339,7 @@ def test_version_1_paths_are_those_of_before_the_ladder(scenario, planner, raw):
     bitwise, rounded = hashlib.sha256(), hashlib.sha256()
     for sc in load_scenario_variants(SCENARIOS / f"{scenario}.toml"):
         for q in sc.queries:
-            result = make(planner, **params).plan(build_problem(sc, q, 30.0, 0))
+            result = make(planner, **WORK, **params).plan(build_problem(sc, q, BUDGET_S, 0))
             for digest in (bitwise, rounded):
                 digest.update(str(result.status).encode())
             if result.path is not None:
@@ -321,11 +358,11 @@ def _plan_all(request, params_by_name, scene_change=None):
     out = {}
     for fixture, query in LADDER_QUERIES:
         sc = request.getfixturevalue(fixture)
-        problem = build_problem(sc, sc.query(query), 10.0, 0)
+        problem = build_problem(sc, sc.query(query), BUDGET_S, 0)
         if scene_change is not None:
             problem = dataclasses.replace(problem, scene=scene_change(sc.scene))
         for name, (planner, params) in params_by_name.items():
-            out[(query, name)] = make(planner, **params).plan(problem)
+            out[(query, name)] = make(planner, **WORK, **params).plan(problem)
     return out
 
 

@@ -27,6 +27,10 @@ HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
 PLANNERS = ["pf-astar", "weighted-astar", "hybrid-astar", "grid-astar"]
 BUDGET_S = 4.0
+# The lattice planners' results do not depend on the machine's speed: a clock budget that
+# never binds, and an expansion budget.
+LATTICE = ("pf-astar", "weighted-astar")
+WORK = {"max_expansions": 20_000}
 
 
 def scenario(tmp_path, tunnel: str, queries: str, obstacles: str = "", name: str = "s"):
@@ -125,7 +129,10 @@ def records(scenes):
     for name, sc in scenes.items():
         for planner in PLANNERS:
             q = sc.queries[0]
-            out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
+            if planner in LATTICE:
+                out[(name, planner)] = run_once(sc, q, planner, WORK, 600.0, seed=0)
+            else:
+                out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
     return out
 
 
@@ -168,9 +175,9 @@ def test_grid_astar_says_why_it_cannot_turn(scenes):
 # ----- pf-astar: the lattice follows the route ------------------------------------------
 def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     for smooth in (False, True):
-        result = make("pf-astar", smooth=smooth).plan(problem)
+        result = make("pf-astar", smooth=smooth, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         path = result.path
         offset = sc.scene.heading_offset(path)
@@ -180,7 +187,7 @@ def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     # Raw lattice: every waypoint lies on the route's frame within the half-width.
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     line = shapely.LineString(route.line)
-    raw = make("pf-astar", smooth=False).plan(problem).path
+    raw = make("pf-astar", smooth=False, **WORK).plan(problem).path
     assert (shapely.distance(shapely.points(raw[:, :2]), line) < 3.0).all()
 
 
@@ -189,19 +196,19 @@ def test_pf_astar_follows_a_bend_row_by_row(scenes):
     search expands about one node per row, as in a straight drift (with the
     Euclidean distance through the rock it expanded thousands)."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     rows = route.length / (sc.scene.map.width / 6)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
+        result = make(planner, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         assert result.stats["expansions"] <= 1.5 * rows
 
 
 def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     sc = scenes["tee"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     report = validate_path(sc.scene, path, MetricSettings(), problem.start_pose, problem.goal_pose)
     assert report.valid, report.problems
     # The turn happens inside the junction, where the limit is lifted: the poses
@@ -214,13 +221,54 @@ def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     assert sc.scene.map.in_junction(path[turning, :2]).all()
 
 
-def test_a_corner_too_close_to_the_start_leaves_the_drift(tmp_path):
+def test_a_corner_close_to_the_start_is_planned_not_refused(tmp_path):
+    """4.5 m short of the junction the route's corner could not be rounded, and the
+    route-frame lattice refused the query ("query leaves its drift"). The world
+    lattice plans it: a valid path within an expansion budget."""
     sc = scenario(tmp_path, TEE, query((0.0, 45.5, 0.0), (25.0, 50.0, -90.0)))
-    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    problem = build_problem(sc, sc.queries[0], 60.0, 0)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
-        assert result.status is Status.FAILED and result.path is None
-        assert result.message.startswith("query leaves its drift: the route turns 90 deg")
+        result = make(planner, max_expansions=5000).plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        report = validate_path(
+            sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+        )
+        assert report.valid, report.problems
+
+
+def test_manoeuvres_back_into_a_cross_cut(tmp_path):
+    """The goal faces out of the cross-cut: the machine must back into it. pf-astar
+    keeps its facing and its direction of travel and exhausts its lattice;
+    pf-astar-manoeuvres (manoeuvres = true) drives past the junction and backs in (a
+    cusp). Both stop on expansion budgets, not on the clock."""
+    sc = scenario(tmp_path, TEE, query((0.0, 30.0, 0.0), (25.0, 50.0, 90.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    paper = make("pf-astar", max_expansions=6000).plan(problem)
+    assert paper.status is Status.FAILED and paper.path is None
+    assert paper.message.startswith("no lattice path: search exhausted after")
+    result = make("pf-astar", manoeuvres=True, max_expansions=6000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert report.metrics["cusps"] >= 1 and report.metrics["reverse_m"] > 0
+
+
+@pytest.mark.parametrize("manoeuvres", [False, True])
+def test_headings_either_side_of_180_degrees(tmp_path, manoeuvres):
+    """Facing down a drift (theta near +-pi): start at 179 deg, goal at -179 deg. The
+    lattice's headings cross +-pi; the path's are continuous and it is valid."""
+    sc = scenario(tmp_path, STRAIGHT, query((0.0, 40.0, 179.0), (0.5, 10.0, -179.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    result = make("pf-astar", manoeuvres=manoeuvres, max_expansions=2000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert np.abs(np.diff(result.path[:, 2])).max() < math.pi / 2
+    assert report.metrics["reverse_m"] == 0  # it faces the way it goes
 
 
 def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
@@ -384,8 +432,8 @@ def test_hybrid_holonomic_bound_covers_only_the_route_corridor(scenes):
 def test_hybrid_holonomic_bound_is_a_lower_bound_in_a_bend(scenes):
     """Below the length of the lattice planner's valid path from each of its poses."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     rest = np.concatenate([np.cumsum(np.hypot(*np.diff(path[::-1, :2], axis=0).T))[::-1], [0]])
     from tunnelbench.planners.hybrid_astar import _RouteArea
 
