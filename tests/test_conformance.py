@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 import time
@@ -237,3 +238,106 @@ def test_seeded_planners_repeat_in_fresh_processes(planner, tmp_path):
     a = _plan_in_fresh_process(planner, 7, tmp_path / "a.csv")
     b = _plan_in_fresh_process(planner, 7, tmp_path / "b.csv")
     check_reproduces(a, b, tmp_path / "a.csv", tmp_path / "b.csv")
+
+
+# ----- real tunnels: the planner plans in the mine, not in a frame --------------------
+# Refusals that only a frame, a chart or a corridor built by the suite could give: a
+# planner loses to the problem, never to the suite's geometry.
+HARNESS_REFUSALS = (
+    "no chart",
+    "lattice frame",
+    "leaves its drift",
+    "the route turns with radius",
+    "rounding it with radius",
+    "no chain of drift axes",
+    "in drift networks and outlines",
+)
+# Work budgets by parameter name: a planner stops on its own work count, so these
+# checks do not depend on the machine's speed; the clock budget is a backstop only.
+WORK_BUDGETS = {"max_expansions": 20_000, "max_iterations": 20_000, "max_propagations": 20_000}
+BACKSTOP_S = 300.0
+
+
+def work_params(planner: str) -> dict:
+    fields = {f.name for f in dataclasses.fields(planner_class(planner).Params)}
+    return {k: v for k, v in WORK_BUDGETS.items() if k in fields}
+
+
+def plan_on_work(scenario, query, planner, seed=0):
+    params, _ = planner_settings(scenario, planner, query=query)
+    params = {**params, **work_params(planner)}
+    problem = build_problem(scenario, query, BACKSTOP_S, seed)
+    p = make_planner(planner, params)
+    return p.plan(problem), problem, p.motion_class()
+
+
+def check_valid_or_own_failure(result: PlanResult, scenario, query, motion_class: str) -> None:
+    """A path is valid (collision-free and at the goal for a holonomic reference); no
+    path comes with the planner's own reason, never a frame the suite could not build."""
+    if result.status == Status.SOLVED:
+        verdict = assess(scenario, query, result)
+        assert verdict.metrics["collision_free"] and verdict.metrics["goal_reached"], (
+            verdict.message
+        )
+        if motion_class == MACHINE:
+            assert verdict.valid, verdict.message
+        return
+    assert result.path is None
+    assert result.status in (Status.FAILED, Status.TIMEOUT), (result.status, result.message)
+    text = result.message.lower()
+    assert result.message and not any(h in text for h in HARNESS_REFUSALS), result.message
+
+
+def _junction(tmp_path_factory, legs: float):
+    from tunnelbench.bench.scenario import load_scenario_variants
+
+    return next(
+        v
+        for v in load_scenario_variants(SCENARIOS / "mine-junction.toml")
+        if v.sweep.get("tunnel.chamfers.0.legs") == legs
+    )
+
+
+@pytest.fixture(scope="module")
+def real_tunnels(tmp_path_factory):
+    from tunnelbench.bench.generate import generate
+    from tunnelbench.bench.scenario import load_scenario
+
+    out = tmp_path_factory.mktemp("network")
+    network = load_scenario(generate("network", 1, 1, out).files[0])
+    return {
+        "bend": (load_scenario(SCENARIOS / "mine-curve.toml"), "through"),
+        "junction": (_junction(tmp_path_factory, 4.0), "turn-right"),
+        "network": (network, network.queries[0].name),
+    }
+
+
+@pytest.mark.parametrize("where", ["bend", "junction", "network"])
+@pytest.mark.parametrize("planner", planners_for("real-tunnel"))
+def test_real_tunnels(planner, where, real_tunnels):
+    sc, name = real_tunnels[where]
+    q = sc.query(name)
+    result, _, motion = plan_on_work(sc, q, planner)
+    check_valid_or_own_failure(result, sc, q, motion)
+
+
+def _across_pi(sc, reverse: bool):
+    """Straight 34 m along mine-junction's main drift, facing -y at headings either side
+    of +-180 degrees (178 and -178): forwards down the drift, or backwards up it."""
+    from tunnelbench.bench.scenario import Query
+
+    a, b = (0.0, 92.0), (0.0, 58.0)
+    if reverse:
+        a, b = b, a
+    start = (*a, math.radians(178.0))
+    goal = (*b, math.radians(-178.0))
+    return Query("across-pi-reverse" if reverse else "across-pi", start, goal)
+
+
+@pytest.mark.parametrize("reverse", [False, True], ids=["forwards", "reverse"])
+@pytest.mark.parametrize("planner", planners_for("across-pi"))
+def test_headings_either_side_of_pi(planner, reverse, real_tunnels):
+    sc = real_tunnels["junction"][0]
+    q = _across_pi(sc, reverse)
+    result, _, motion = plan_on_work(sc, q, planner)
+    check_solves_and_validates(result, sc, q, motion)

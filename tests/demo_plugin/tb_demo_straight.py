@@ -8,45 +8,30 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from tunnelbench.geometry.metrics import motion_heading
-from tunnelbench.planners.base import (
-    CollisionChecker,
-    Planner,
-    PlanResult,
-    Problem,
-    Status,
-    check_start_goal,
-)
+from tunnelbench.planners.base import Planner, PlanResult, Problem, Status, check_start_goal
 
 
 class StraightLine(Planner):
     """Turn in place, drive straight to the goal, turn in place (a third-party example).
 
-    Parameters (defaults): collision ("exact"), reverse (true: drive backwards
-    when the goal lies behind, keeping the machine facing +y).
+    Parameters (defaults): collision ("exact" or "predictor").
     """
 
     @dataclass(frozen=True)
     class Params:
         collision: str = "exact"
-        reverse: bool = True
 
     def plan(self, problem: Problem) -> PlanResult:
-        checker = CollisionChecker(problem.scene, self.params.collision)
-        refused = check_start_goal(problem, checker)
+        space = problem.space  # the one planning space: region, heading rule, motions
+        checker = space.checker(self.params.collision)
         stats = {"expansions": 0, "search_time_s": 0.0, "smoothing_time_s": 0.0}
+        refused = check_start_goal(problem, checker)
         if refused:
             stats["collision_checks"] = checker.checks
             return PlanResult(refused.status, None, stats, refused.message)
-        s, g = problem.start_pose, problem.goal_pose
-        d = g[:2] - s[:2]
-        backwards = self.params.reverse and d[1] < 0
-        heading = float(motion_heading(-d if backwards else d))
-        path = np.array([s, [*s[:2], heading], [*g[:2], heading], g])
-        ok = abs(heading) <= problem.theta_max and checker.motion_free(path, problem.validate_step)
+        path = space.turn_drive_turn(problem.start_pose, problem.goal_pose)
+        free = path is not None and space.motion_ok(path, checker, problem.validate_step)
         stats["collision_checks"] = checker.checks
-        if not ok:
+        if not free:
             return PlanResult(Status.FAILED, None, stats, "the straight line is blocked")
         return PlanResult(Status.SOLVED, path, stats)
