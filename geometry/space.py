@@ -415,6 +415,19 @@ class PlanningSpace:
             margin=margin,
         )
 
+    def wall_solids(self, near: shapely.Geometry) -> shapely.Geometry:
+        """The exact checker's wall slabs that meet `near`, each as the convex hull of
+        its vertices (as python-fcl takes a convex piece), in one geometry: rock as the
+        certifier sees it. A slab may reach into the tunnel's free region where a wall
+        turns sharply; a planner that rasterises rock must count it too."""
+        solids = self.scene._solids
+        tree = solids._tree
+        idx = np.sort(tree.query(near))
+        hulls = [
+            shapely.convex_hull(tree.geometries[k]) for k in idx if solids._solids[k].kind == "slab"
+        ]
+        return shapely.union_all(hulls) if hulls else shapely.Polygon()
+
     def collision_free(
         self, poses: np.ndarray, checker: SpaceChecker, step: float, margin: float = 0.0
     ) -> bool:

@@ -83,6 +83,8 @@ FREE, UNSURE, ROCK = 0, 1, 2
 _ALL, _NONE = np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64(0)
 # Rule raster flags.
 _INSIDE, _JUNCTION, _TWO_WAY, _AXIS = 1, 2, 4, 8
+# ... and of its centre, a lattice point: in the region, in a junction, two-way axis
+_C_INSIDE, _C_JUNCTION, _C_TWO_WAY = 16, 32, 64
 # What the expansion kernel says of a primitive.
 _OK, _CHECK, _BLOCKED, _RULE = 0, 1, 2, 4
 _TILE_SHIFT = 6  # tiles of 64 x 64 cells
@@ -391,7 +393,7 @@ def _block_tile(dirs, notfree, meta, gi0, gj0, out):
 def _successors(
     i, j, k, lo, hi, pint, pflt, head, ublocks, ucells, pblocks, entry, swept, must, origin,
     fdir, fnotfree, frock, fmeta, bdir, fblock,
-    rdir, rflags, raxis, rspread, rmeta,
+    rdir, rflags, raxis, rspread, rcentre, rmeta,
     hdir, hdata, hmeta, hgeo, headings, goal_theta, turn_cost, theta_max,
     s_notfree, s_rock, s_clear,
     out_state, out_cost, out_h, out_status, out_prim,
@@ -435,6 +437,21 @@ def _successors(
             continue
         dth = abs((goal_theta - headings[tk] + math.pi) % (2 * math.pi) - math.pi)
         h = max(h, turn_cost * dth)
+        # the successor itself must lie in the region and keep the heading rule
+        slot = _slot(rdir, rmeta, ti, tj)
+        if slot < 0:
+            continue
+        fl = rflags[slot, ti & rm, tj & rm]
+        if not fl & _C_INSIDE:
+            continue
+        if not fl & _C_JUNCTION:
+            a = rcentre[slot, ti & rm, tj & rm]
+            off = abs((headings[tk] - a + math.pi) % (2 * math.pi) - math.pi)
+            if fl & _C_TWO_WAY:
+                back = abs((headings[tk] - a) % (2 * math.pi) - math.pi)
+                off = min(off, back)
+            if off > theta_max + 1e-9:
+                continue
         status = _OK
         for q in range(pint[p, 3], pint[p, 4]):
             if s_clear[pblocks[q, 0]]:
@@ -560,12 +577,21 @@ _CACHE: OrderedDict[_Spec, PrimitiveSet] = OrderedDict()
 _CACHE_SIZE = 4
 
 
-def primitive_set(spec: _Spec) -> PrimitiveSet:
-    """The primitive set of spec, built once per process (the last few are kept)."""
+class _OutOfTime(Exception):
+    """The time budget ran out before the search could begin."""
+
+
+_SWEEPS: OrderedDict[tuple[_Spec, int], list] = OrderedDict()
+
+
+def primitive_set(spec: _Spec, deadline: Deadline | None = None) -> PrimitiveSet:
+    """The primitive set of spec, built once per process (the last few are kept).
+    Raises _OutOfTime when the deadline passes first; what was built is kept, so a
+    later call goes on from there."""
     if spec in _CACHE:
         _CACHE.move_to_end(spec)
         return _CACHE[spec]
-    out = _build_primitives(spec)
+    out = _build_primitives(spec, deadline)
     _CACHE[spec] = out
     while len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -667,7 +693,7 @@ def _map_heading(k: int, n: int, r: int, mirror: bool) -> int:
     return (k + r * n // 4) % n
 
 
-def _build_primitives(spec: _Spec) -> PrimitiveSet:
+def _build_primitives(spec: _Spec, deadline: Deadline | None = None) -> PrimitiveSet:
     """Every primitive of every start heading, with its swept cells: the octant's
     headings are built and rasterised, the others are their images under the
     lattice's symmetries (the footprint is symmetric about its axis)."""
@@ -677,11 +703,17 @@ def _build_primitives(spec: _Spec) -> PrimitiveSet:
     ring = np.ascontiguousarray(fp.key_points, dtype=float)
     base: dict[int, list] = {}
     for k in range(n // 8 + 1):
-        base[k] = [
-            (kind, k2, ab, poses, _swept_bits(poses, ring, fp.reach, c / nf, nf),
-             _origin_cells(poses, c))
-            for kind, k2, ab, poses in _octant_motions(spec, vectors, headings, k)
-        ]  # fmt: skip
+        if (spec, k) not in _SWEEPS:
+            if deadline is not None and deadline.expired():
+                raise _OutOfTime
+            _SWEEPS[spec, k] = [
+                (kind, k2, ab, poses, _swept_bits(poses, ring, fp.reach, c / nf, nf),
+                 _origin_cells(poses, c))
+                for kind, k2, ab, poses in _octant_motions(spec, vectors, headings, k)
+            ]  # fmt: skip
+            while len(_SWEEPS) > _CACHE_SIZE * (n // 8 + 1):
+                _SWEEPS.popitem(last=False)
+        base[k] = _SWEEPS[spec, k]
     # every heading as the image of an octant heading
     forward: dict[int, list] = {}
     for kk in range(n):
@@ -960,12 +992,16 @@ def _rings(geom: shapely.Geometry) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, 4))
 
 
-def _free_space(scene, domain: shapely.Geometry, grow: float, margin: float):
-    """(sure, maybe): the scene's free space near domain with every point at least
-    grow + margin from rock, and grown by grow with the obstacles' cores cut out (a
-    point outside maybe is more than grow inside rock). Polygonal buffers are
-    inscribed in their round joins; the distances carry slack for it."""
-    free = shapely.intersection(scene.map.region, domain)
+def _free_space(space, domain: shapely.Geometry, grow: float, margin: float):
+    """(sure, maybe): the free space near domain with every point at least grow +
+    margin from rock, and grown by grow with the obstacles' cores cut out (a point
+    outside maybe is more than grow inside rock). Rock is what the certifier sees:
+    outside the tunnel's region, its wall slabs, the obstacles. Polygonal buffers
+    are inscribed in their round joins; the distances carry slack for it."""
+    scene = space.scene
+    free = shapely.difference(
+        shapely.intersection(scene.map.region, domain), space.wall_solids(domain)
+    )
     near = [ob for ob in scene.obstacles if shapely.intersects(ob.geometry, domain)]
     e_in = (grow + margin) * 1.01
     e_out = grow * 1.01
@@ -996,9 +1032,9 @@ class _RockRaster:
     (every point at least margin from rock) / surely rock (every point in rock).
     Uniform tiles share one slot; outside the domain every fine cell reads unsure."""
 
-    def __init__(self, scene, domain, origin: np.ndarray, cell: float, nf: int, margin: float):
+    def __init__(self, space, domain, origin: np.ndarray, cell: float, nf: int, margin: float):
         rho = cell / nf
-        sure, maybe = _free_space(scene, domain, rho / math.sqrt(2), margin)
+        sure, maybe = _free_space(space, domain, rho / math.sqrt(2), margin)
         shapely.prepare(sure)
         shapely.prepare(maybe)
         x0, y0, x1, y1 = domain.bounds
@@ -1088,7 +1124,10 @@ class _RuleRaster:
     """Lattice cells centred on lattice points: _INSIDE where the whole cell lies in
     the planning region, _JUNCTION where it lies in a junction (heading rule lifted),
     else the interval of headings of every axis segment that may be nearest to one
-    of its points (axis, spread; _TWO_WAY where the rule holds either way)."""
+    of its points (axis, spread; _TWO_WAY where the rule holds either way). At the
+    centre itself, the space's own verdicts: _C_INSIDE, _C_JUNCTION, and the local
+    axis (centre, _C_TWO_WAY), so a lattice state keeps the rule exactly when the
+    space's heading_ok says so."""
 
     def __init__(self, space, origin: np.ndarray, cell: float, domain) -> None:
         tmap = space.scene.map
@@ -1106,6 +1145,7 @@ class _RuleRaster:
         self.flags = _Raster(box, np.uint8, fills=(0,))
         self.axis = _Raster(box, np.float32, fills=(0.0,))
         self.spread = _Raster(box, np.float32, fills=(np.inf,))
+        self.centre = _Raster(box, np.float64, fills=(0.0,))
         segs, heading, two = _axis_segments(tmap)
         tree = shapely.STRtree(shapely.linestrings(segs.reshape(-1, 2, 2)))
         ti, tj = self.flags.tile_index()
@@ -1135,6 +1175,12 @@ class _RuleRaster:
             ax = np.zeros(_TILE * _TILE)
             sp = np.full(_TILE * _TILE, np.inf)
             fl = f.ravel().copy()
+            xy = np.column_stack([cx.ravel(), cy.ravel()])
+            c_axis, c_two, c_junction = space.local_axis(xy)
+            fl |= (
+                space.inside(xy) * _C_INSIDE + c_junction * _C_JUNCTION + c_two * _C_TWO_WAY
+            ).astype(np.uint8)
+            self.centre.put(int(ti[t]), int(tj[t]), np.asarray(c_axis, float).reshape(_TILE, _TILE))
             _axis_intervals(
                 cx.ravel(), cy.ravel(), np.ascontiguousarray(segs[near]), heading[near],
                 two[near], 2 * hd, ax, sp, fl,
@@ -1142,7 +1188,7 @@ class _RuleRaster:
             self.flags.put(int(ti[t]), int(tj[t]), fl.reshape(_TILE, _TILE))
             self.axis.put(int(ti[t]), int(tj[t]), ax.reshape(_TILE, _TILE))
             self.spread.put(int(ti[t]), int(tj[t]), sp.reshape(_TILE, _TILE))
-        for r in (self.flags, self.axis, self.spread):
+        for r in (self.flags, self.axis, self.spread, self.centre):
             r.seal()
 
 
@@ -1211,7 +1257,7 @@ class LatticeTracked(Planner):
         weight: float = 3.0
         weight_step: float = 0.5
         max_expansions: int = 0
-        fine: int = 4
+        fine: int = 8
         heuristic_cell: float = 2.0
         hop: int = 4
 
@@ -1286,21 +1332,24 @@ class _LatticeSearch:
         )
 
     def setup(self) -> None:
+        """The heuristic, the primitives and the rasters; _OutOfTime if the budget
+        ends first."""
         problem, p = self.problem, self.p
         self.space = space = problem.space
         self.checker = space.checker("exact")
-        self.prims = prims = primitive_set(self.spec())
         self.origin = problem.start_pose[:2].copy()
         self.goal = problem.goal_pose
+        self.field = space.distance_field(p.heuristic_cell * self.cell, p.hop)
+        self.on_time()
+        self.prims = prims = primitive_set(self.spec(), self.deadline)
         self.headings = prims.headings
-        reach = self.fp.reach
-        domain = space.region.buffer(prims.extent_m + reach + 4 * self.cell)
+        self.on_time()
+        domain = space.region.buffer(prims.extent_m + self.fp.reach + 4 * self.cell)
         margin = _MARGIN_WB * self.fp.W_b
-        self.rock = _RockRaster(space.scene, domain, self.origin, self.cell, prims.nf, margin)
+        self.rock = _RockRaster(space, domain, self.origin, self.cell, prims.nf, margin)
+        self.on_time()
         self.rule = _RuleRaster(space, self.origin, self.cell, domain)
-        field = space.distance_field(p.heuristic_cell * self.cell, p.hop)
-        self.field = field
-        self.hraster, hg = _heuristic_raster(field)
+        self.hraster, hg = _heuristic_raster(self.field)
         self.hgeo = np.array([hg[0], hg[1], hg[2], self.origin[0], self.origin[1], self.cell])
         radius = self.motion.min_turn_radius * 0.999
         self.turn_cost = min(self.pivot_cost, radius) if self.motion.pivot else radius
@@ -1317,11 +1366,19 @@ class _LatticeSearch:
             np.empty(n, np.int8),
             np.empty(n, np.int64),
         )
+        self.on_time()
+        self.starts = self.start_connectors()
+        self.goals = self.goal_connectors()
+        self.stats["goal_connectors"] = len(self.goals)
         self.stats["primitives"] = n
         self.stats["raster_mb"] = (
             self.rock.nbytes + 9 * self.rule.flags.nbytes + self.hraster.nbytes
         ) / 1e6
         self.stats["rock_tiles_mixed"] = self.rock.mixed
+
+    def on_time(self) -> None:
+        if self.deadline.expired():
+            raise _OutOfTime
 
     def h(self, state: int) -> float:
         i, j, k = _decode(state)
@@ -1343,7 +1400,8 @@ class _LatticeSearch:
             i, j, k, pr.lo[k], pr.lo[k + 1], pr.pint, pr.pflt, pr.head, pr.ublocks, pr.ucells,
             pr.pblocks, pr.entry, pr.swept, pr.must, pr.origin,
             rk.dirs, rk.notfree.data, rk.rock.data, rk.meta, rk.block.dirs, rk.block.data,
-            rr.flags.dirs, rr.flags.data, rr.axis.data, rr.spread.data, rr.flags.meta,
+            rr.flags.dirs, rr.flags.data, rr.axis.data, rr.spread.data, rr.centre.data,
+            rr.flags.meta,
             hr.dirs, hr.data, hr.meta, self.hgeo, self.headings, float(self.goal[2]),
             self.turn_cost, float(self.problem.theta_max), *self.scratch, *self.out,
         )  # fmt: skip
@@ -1360,13 +1418,21 @@ class _LatticeSearch:
         self.stats["rule_checks"] += 1
         return self.space.rule_ok(poses, self.problem.validate_step)
 
-    def free(self, poses: np.ndarray) -> bool:
+    def free(self, poses: np.ndarray, target: int | None = None) -> bool:
         """The one certifier's verdict on a motion (exact clearances), after a quick
-        look for contact at its last and middle poses."""
+        look for contact at the lattice state it reaches (once per state) and at its
+        middle pose."""
         self.stats["exact_checks"] += 1
-        probe = poses[[len(poses) // 2, -1]]
-        self.checker.checks += len(probe)
-        if self.space.collides(probe).any():
+        if target is not None:
+            ok = self.state_free.get(target)
+            if ok is None:
+                self.checker.checks += 1
+                ok = self.state_free[target] = not bool(self.space.collides(poses[-1:])[0])
+            if not ok:
+                self.stats["exact_rejected"] += 1
+                return False
+        self.checker.checks += 1
+        if self.space.collides(poses[len(poses) // 2 : len(poses) // 2 + 1])[0]:
             self.stats["exact_rejected"] += 1
             return False
         ok = self.space.collision_free(poses, self.checker, self.problem.validate_step)
@@ -1502,21 +1568,46 @@ class _LatticeSearch:
         refused = check_start_goal(problem, problem.space.checker("exact"))
         if refused:
             return self.result(refused.status, None, refused.message)
-        self.setup()
+        try:
+            self.setup()
+        except _OutOfTime:
+            return self.result(Status.TIMEOUT, None, "time budget spent building the lattice")
         self.stats["setup_time_s"] = self.elapsed()
-        status, message = self.search()
-        self.stats["search_time_s"] = self.elapsed()
-        self.stats["collision_checks"] = self.checker.checks
-        if self.best_goal is None:
-            return self.result(status, None, message)
-        path = self.path()
-        problems = self.final_check(path)
-        if problems:
+        if not math.isfinite(self.field(*problem.start_pose[:2])):
             return self.result(
-                Status.FAILED,
-                None,
-                "the lattice path failed its final check: " + "; ".join(problems),
+                Status.FAILED, None, "no path: the distance field reaches no free way to the goal"
             )
+        self.checked: dict[int, bool] = {}
+        self.state_free: dict[int, bool] = {}
+        self.banned: dict[str, set[int]] = {"edge": set(), "start": set(), "goal": set()}
+        self.stats["repairs"] = 0
+        while True:
+            status, message = self.search()
+            self.stats["collision_checks"] = self.checker.checks
+            if self.best_goal is None:
+                return self.result(status, None, message)
+            motions = self.solution()
+            path = self.join(motions)
+            problems = self.final_check(path)
+            if not problems:
+                break
+            # the rasters called a motion free that the certifier does not: never
+            # again, and search anew
+            bad = [
+                (kind, key)
+                for kind, key, poses in motions
+                if not (self.space.rule_ok(poses, problem.validate_step)
+                        and self.space.certify(poses).collision_free)
+            ]  # fmt: skip
+            if not bad or self.deadline.remaining() < self.reserve():
+                return self.result(
+                    Status.FAILED, None, "the lattice path failed its final check: "
+                    + "; ".join(problems),
+                )  # fmt: skip
+            for kind, key in bad:
+                self.banned[kind].add(key)
+            self.stats["repairs"] += 1
+            self.stats["improvements"] = []
         self.stats["cost_m"] = self.g_goal
         self.stats["length_m"] = float(np.hypot(*np.diff(path[:, :2], axis=0).T).sum())
         self.stats["cusps"] = count_cusps(path, self.fp.length)
@@ -1531,13 +1622,9 @@ class _LatticeSearch:
         self.g: dict[int, float] = {}
         self.parent: dict[int, int] = {}  # >= 0: primitive; < 0: start connector -(n + 1)
         self.pending: list[tuple[int, float, int, int]] = []  # (kind, g, a, b)
-        self.checked: dict[int, bool] = {}
         self.g_goal = math.inf
         self.best_goal: tuple[int, int] | None = None  # (lattice state or -1, connector)
-        self.starts = self.start_connectors()
-        self.goals = self.goal_connectors()
         self.goal_list: list[np.ndarray] = []
-        self.stats["goal_connectors"] = len(self.goals)
         eps = p.weight
         heap: list = []
         self.closed: set[int] = set()
@@ -1546,7 +1633,7 @@ class _LatticeSearch:
             h = self.h(state)
             self.push_pending(heap, 1, cost, n, 0, h, eps)
         direct = self.space.turn_drive_turn(self.problem.start_pose, self.goal)
-        if direct is not None:
+        if direct is not None and -1 not in self.banned["goal"]:
             self.goal_list.append(direct)
             cost = self.motion_cost(direct)
             self.push_pending(heap, 2, cost, -1, len(self.goal_list) - 1, 0.0, eps)
@@ -1626,9 +1713,11 @@ class _LatticeSearch:
             if g > self.g.get(a, math.inf) + self.prims.pflt[b, 0] + 1e-9:
                 return None  # the parent has improved: a newer entry carries it
             key = a * self.prims.count + b
+            if key in self.banned["edge"]:
+                return None
             ok = self.checked.get(key)
             if ok is None:
-                ok = self.checked[key] = self.free(self.motion_of(a, b))
+                ok = self.checked[key] = self.free(self.motion_of(a, b), target)
             if not ok:
                 return None
             self.g[target] = g
@@ -1636,7 +1725,7 @@ class _LatticeSearch:
             return target
         if kind == 1:  # a start connector
             state, _, poses = self.starts[a]
-            if g >= self.g.get(state, math.inf):
+            if g >= self.g.get(state, math.inf) or a in self.banned["start"]:
                 return None
             if not (self.space.rule_ok(poses, self.problem.validate_step) and self.free(poses)):
                 return None
@@ -1644,7 +1733,7 @@ class _LatticeSearch:
             self.parent[state] = -(a + 1)
             return state
         # a goal connector: a = lattice state (-1: the start), b = its motion
-        if g >= self.g_goal:
+        if g >= self.g_goal or a in self.banned["goal"]:
             return None
         poses = self.goal_list[b]
         if not (self.space.rule_ok(poses, self.problem.validate_step) and self.free(poses)):
@@ -1659,18 +1748,13 @@ class _LatticeSearch:
         if not final:
             self.closed.add(state)
         join = self.goals.get(state)
-        if join is not None and g_s + join[0] < self.g_goal:
+        if join is not None and g_s + join[0] < self.g_goal and state not in self.banned["goal"]:
             self.goal_list.append(join[1])
             self.push_pending(heap, 2, g_s + join[0], state, len(self.goal_list) - 1, 0.0, eps)
         count = self.successors(state)
         states, costs, hs, status, prims = self.out
-        g, parent, closed, incons, g_goal = (
-            self.g,
-            self.parent,
-            self.closed,
-            self.incons,
-            self.g_goal,
-        )
+        g, parent, closed, incons = self.g, self.parent, self.closed, self.incons
+        g_goal, banned = self.g_goal, self.banned["edge"]
         for n in range(count):
             t = int(states[n])
             g_t = g_s + float(costs[n])
@@ -1680,6 +1764,8 @@ class _LatticeSearch:
             prim = int(prims[n])
             st = int(status[n])
             key = state * n_prim + prim
+            if banned and key in banned:
+                continue
             if st & _RULE:
                 ok = self.checked.get(-key - 1)
                 if ok is None:
@@ -1701,22 +1787,27 @@ class _LatticeSearch:
                 heapq.heappush(heap, (g_t + eps * h, -g_t, h, t))
 
     # ----- the path ---------------------------------------------------------------------------
-    def path(self) -> np.ndarray:
+    def solution(self) -> list[tuple[str, int, np.ndarray]]:
+        """The motions of the best solution, start to goal: (kind, key, poses), kind
+        "start", "edge" or "goal" with the key that bans it."""
         last, b = self.best_goal
-        chunks = [self.goal_list[b]]
+        out = [("goal", last, self.goal_list[b])]
         state = last
         while state >= 0:
             code = self.parent[state]
             if code < 0:
-                chunks.append(self.starts[-code - 1][2])
+                out.append(("start", -code - 1, self.starts[-code - 1][2]))
                 break
             di, dj, _ = self.prims.displacement(code)
             i, j, _ = _decode(state)
             prev = _encode(i - di, j - dj, self._start_k(code))
-            chunks.append(self.motion_of(prev, code))
+            out.append(("edge", prev * self.prims.count + code, self.motion_of(prev, code)))
             state = prev
-        pieces = [chunks[-1]] + [c[1:] for c in chunks[-2::-1]]
-        path = np.concatenate(pieces)
+        return out[::-1]
+
+    def join(self, motions: list[tuple[str, int, np.ndarray]]) -> np.ndarray:
+        """One path of the motions' poses, headings wrapped, exactly from start to goal."""
+        path = np.concatenate([motions[0][2]] + [poses[1:] for _, _, poses in motions[1:]])
         keep = np.concatenate([[True], np.any(np.abs(np.diff(path, axis=0)) > 0, axis=1)])
         path = path[keep]
         path[:, 2] = wrap(path[:, 2])
