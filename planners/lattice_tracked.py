@@ -85,6 +85,7 @@ _ALL, _NONE = np.uint64(0xFFFFFFFFFFFFFFFF), np.uint64(0)
 _INSIDE, _JUNCTION, _TWO_WAY, _AXIS = 1, 2, 4, 8
 # ... and of its centre, a lattice point: in the region, in a junction, two-way axis
 _C_INSIDE, _C_JUNCTION, _C_TWO_WAY = 16, 32, 64
+_C_ROOM = 128  # ... and the footprint's inscribed disc about it may be clear of rock
 # What the expansion kernel says of a primitive.
 _OK, _CHECK, _BLOCKED, _RULE = 0, 1, 2, 4
 _TILE_SHIFT = 6  # tiles of 64 x 64 cells
@@ -92,7 +93,7 @@ _BLOCK = 4  # swept cells are skipped in blocks of 4 x 4 clear of rock
 _TILE = 1 << _TILE_SHIFT
 # A state is one int: ((i + _OFF) * _SPAN + (j + _OFF)) * _KMAX + k.
 _OFF, _SPAN, _KMAX = 1 << 20, 1 << 21, 128
-_MARGIN_WB = 0.002  # a free raster cell keeps this share of W_b from rock
+_MARGIN_WB = 0.0005  # a free raster cell keeps this share of W_b from rock
 _ARC_STEP_SLIP = 0.75  # arcs are sampled with heading steps of 2 x this x max_slip
 _MAX_ARC_STEP = math.radians(3.0)
 
@@ -393,7 +394,7 @@ def _block_tile(dirs, notfree, meta, gi0, gj0, out):
 def _successors(
     i, j, k, lo, hi, pint, pflt, head, ublocks, ucells, pblocks, entry, swept, must, origin,
     fdir, fnotfree, frock, fmeta, bdir, fblock,
-    rdir, rflags, raxis, rspread, rcentre, rmeta,
+    rdir, rflags, raxis, rspread, rcentre, rbound, rmeta,
     hdir, hdata, hmeta, hgeo, headings, goal_theta, turn_cost, theta_max,
     s_notfree, s_rock, s_clear,
     out_state, out_cost, out_h, out_status, out_prim,
@@ -444,6 +445,10 @@ def _successors(
         fl = rflags[slot, ti & rm, tj & rm]
         if not fl & _C_INSIDE:
             continue
+        bound = rbound[slot, ti & rm, tj & rm]
+        if not bound < np.inf:
+            continue
+        h = max(h, bound)
         if not fl & _C_JUNCTION:
             a = rcentre[slot, ti & rm, tj & rm]
             off = abs((headings[tk] - a + math.pi) % (2 * math.pi) - math.pi)
@@ -1127,7 +1132,8 @@ class _RuleRaster:
     of its points (axis, spread; _TWO_WAY where the rule holds either way). At the
     centre itself, the space's own verdicts: _C_INSIDE, _C_JUNCTION, and the local
     axis (centre, _C_TWO_WAY), so a lattice state keeps the rule exactly when the
-    space's heading_ok says so."""
+    space's heading_ok says so; _C_ROOM unless the footprint's inscribed disc about
+    the centre surely meets rock (then every pose there collides)."""
 
     def __init__(self, space, origin: np.ndarray, cell: float, domain) -> None:
         tmap = space.scene.map
@@ -1155,6 +1161,7 @@ class _RuleRaster:
         boxes = shapely.box(bx, by, bx + side, by + side)
         use = np.flatnonzero(shapely.intersects(space.region, boxes))
         e_in, e_j = _rings(inside), _rings(junction)
+        e_room = _rings(_room(space, domain))
         centre = shapely.points(bx[use] + side / 2, by[use] + side / 2)
         _, d0 = tree.query_nearest(centre, return_distance=True, all_matches=False)
         u = np.arange(_TILE)
@@ -1164,7 +1171,9 @@ class _RuleRaster:
             _fill_inside(e_in, bx[t], by[t], cell, _TILE, _TILE, f)
             if len(e_j):
                 _fill_inside(e_j, bx[t], by[t], cell, _TILE, _TILE, jn)
-            f = f * _INSIDE | jn * _JUNCTION
+            room = np.zeros((_TILE, _TILE), np.uint8)
+            _fill_inside(e_room, bx[t], by[t], cell, _TILE, _TILE, room)
+            f = f * _INSIDE | jn * _JUNCTION | room * _C_ROOM
             reach = float(d0[n]) + side / math.sqrt(2) + 2 * hd + 1e-6
             near = tree.query(
                 shapely.box(
@@ -1190,6 +1199,64 @@ class _RuleRaster:
             self.spread.put(int(ti[t]), int(tj[t]), sp.reshape(_TILE, _TILE))
         for r in (self.flags, self.axis, self.spread, self.centre):
             r.seal()
+
+
+def _room(space, domain) -> shapely.Geometry:
+    """Points whose distance to rock may reach the footprint's inradius: a polygon
+    that holds every such point (it is grown a little past the true set), so a
+    point outside it has no collision-free heading."""
+    r = space.inradius * 0.99
+    scene = space.scene
+    free = shapely.difference(
+        shapely.intersection(scene.map.region, domain), space.wall_solids(domain)
+    )
+    out = free.buffer(-r)
+    near = [ob for ob in scene.obstacles if shapely.intersects(ob.geometry, domain)]
+    if near:
+        cores = [
+            shapely.Point(ob.x, ob.y).buffer(ob.r + r, quad_segs=16)
+            if isinstance(ob, Circle)
+            else ob.geometry.buffer(r)
+            for ob in near
+        ]
+        out = shapely.difference(out, shapely.union_all(cores))
+    return out
+
+
+@njit(cache=True)
+def _lattice_bound(dirs, flags, meta, disp, weight, seeds, seed_value, out):
+    """Shortest chains of primitive displacements (disp (D, 2), chords weight (D,))
+    from the seeds to every lattice point whose flags have _C_INSIDE and _C_ROOM:
+    out[slot, u, v] (inf: none), a Dijkstra over the rule raster's tiles."""
+    m = meta[3]
+    heap = [(0.0, 0, 0)]
+    heap.pop()
+    for n in range(seeds.shape[0]):
+        gi, gj = seeds[n, 0], seeds[n, 1]
+        slot = _slot(dirs, meta, gi, gj)
+        if slot < 0:
+            continue
+        if flags[slot, gi & m, gj & m] & (_C_INSIDE | _C_ROOM) != (_C_INSIDE | _C_ROOM):
+            continue
+        if seed_value[n] < out[slot, gi & m, gj & m]:
+            out[slot, gi & m, gj & m] = seed_value[n]
+            heapq.heappush(heap, (seed_value[n], gi, gj))
+    while heap:
+        d, gi, gj = heapq.heappop(heap)
+        slot = _slot(dirs, meta, gi, gj)
+        if d > out[slot, gi & m, gj & m]:
+            continue
+        for e in range(disp.shape[0]):
+            ai, aj = gi - disp[e, 0], gj - disp[e, 1]
+            sa = _slot(dirs, meta, ai, aj)
+            if sa < 0:
+                continue
+            if flags[sa, ai & m, aj & m] & (_C_INSIDE | _C_ROOM) != (_C_INSIDE | _C_ROOM):
+                continue
+            nd = d + weight[e]
+            if nd < out[sa, ai & m, aj & m]:
+                out[sa, ai & m, aj & m] = nd
+                heapq.heappush(heap, (nd, ai, aj))
 
 
 def _heuristic_raster(field) -> tuple[_Raster, np.ndarray]:
@@ -1367,14 +1434,40 @@ class _LatticeSearch:
             np.empty(n, np.int64),
         )
         self.on_time()
-        self.starts = self.start_connectors()
         self.goals = self.goal_connectors()
         self.stats["goal_connectors"] = len(self.goals)
+        self.on_time()
+        self.bound = self.lattice_bound()
+        self.starts = self.start_connectors()
         self.stats["primitives"] = n
         self.stats["raster_mb"] = (
             self.rock.nbytes + 9 * self.rule.flags.nbytes + self.hraster.nbytes
         ) / 1e6
         self.stats["rock_tiles_mixed"] = self.rock.mixed
+
+    def lattice_bound(self) -> np.ndarray:
+        """A lower bound on the cost from each lattice point to the goal (rule raster's
+        tiles): shortest chains, through points in the region with room for the
+        footprint's inscribed disc, of the primitives' displacements weighted by their
+        chords, from the points of the goal connectors at their distance to the goal.
+        Every lattice path is such a chain and costs at least its chords, and every
+        primitive is one link: the bound is admissible and consistent. (A straight
+        drive of several steps passes through free lattice points, so one step of each
+        direction stands for all its lengths.)"""
+        pr = self.prims
+        d = pr.pint[:, 1:3]
+        step = (pr.kind == 1) | ((pr.kind == 0) & (np.gcd(d[:, 0], d[:, 1]) == 1))
+        disp = np.unique(d[step], axis=0)
+        weight = np.hypot(disp[:, 0], disp[:, 1]) * self.cell
+        seeds = np.array([_decode(s)[:2] for s in self.goals], dtype=np.int64).reshape(-1, 2)
+        seeds = np.unique(seeds, axis=0)
+        xy = self.origin + seeds * self.cell
+        value = np.hypot(xy[:, 0] - self.goal[0], xy[:, 1] - self.goal[1])
+        rr = self.rule.flags
+        out = np.full(rr.data.shape, np.inf)
+        _lattice_bound(rr.dirs, rr.data, rr.meta, disp, weight, seeds, value, out)
+        self.stats["bound_links"] = len(disp)
+        return out
 
     def on_time(self) -> None:
         if self.deadline.expired():
@@ -1384,6 +1477,9 @@ class _LatticeSearch:
         i, j, k = _decode(state)
         x, y = self.origin[0] + i * self.cell, self.origin[1] + j * self.cell
         d = self.field(x, y)
+        rr = self.rule.flags
+        slot = _slot(rr.dirs, rr.meta, i, j)
+        d = max(d, self.bound[slot, i & (_TILE - 1), j & (_TILE - 1)] if slot >= 0 else math.inf)
         turn = abs(float(wrap(self.goal[2] - self.headings[k])))
         return max(d, self.turn_cost * turn)
 
@@ -1401,7 +1497,7 @@ class _LatticeSearch:
             pr.pblocks, pr.entry, pr.swept, pr.must, pr.origin,
             rk.dirs, rk.notfree.data, rk.rock.data, rk.meta, rk.block.dirs, rk.block.data,
             rr.flags.dirs, rr.flags.data, rr.axis.data, rr.spread.data, rr.centre.data,
-            rr.flags.meta,
+            self.bound, rr.flags.meta,
             hr.dirs, hr.data, hr.meta, self.hgeo, self.headings, float(self.goal[2]),
             self.turn_cost, float(self.problem.theta_max), *self.scratch, *self.out,
         )  # fmt: skip
@@ -1435,7 +1531,10 @@ class _LatticeSearch:
         if self.space.collides(poses[len(poses) // 2 : len(poses) // 2 + 1])[0]:
             self.stats["exact_rejected"] += 1
             return False
-        ok = self.space.collision_free(poses, self.checker, self.problem.validate_step)
+        # the verdict only: no refinement for the accuracy of the smallest clearance
+        cert = self.space.certify(poses, tolerance=math.inf)
+        self.checker.checks += cert.samples
+        ok = cert.collision_free
         if not ok:
             self.stats["exact_rejected"] += 1
         return ok
@@ -1752,17 +1851,12 @@ class _LatticeSearch:
             self.goal_list.append(join[1])
             self.push_pending(heap, 2, g_s + join[0], state, len(self.goal_list) - 1, 0.0, eps)
         count = self.successors(state)
-        states, costs, hs, status, prims = self.out
         g, parent, closed, incons = self.g, self.parent, self.closed, self.incons
-        g_goal, banned = self.g_goal, self.banned["edge"]
-        for n in range(count):
-            t = int(states[n])
-            g_t = g_s + float(costs[n])
-            h = float(hs[n])
-            if g_t >= g.get(t, math.inf) or g_t + h >= g_goal:
+        g_goal, banned, inf, push = self.g_goal, self.banned["edge"], math.inf, heapq.heappush
+        for t, cost, h, st, prim in zip(*(a[:count].tolist() for a in self.out), strict=True):
+            g_t = g_s + cost
+            if g_t >= g.get(t, inf) or g_t + h >= g_goal:
                 continue
-            prim = int(prims[n])
-            st = int(status[n])
             key = state * n_prim + prim
             if banned and key in banned:
                 continue
@@ -1784,7 +1878,7 @@ class _LatticeSearch:
             if not final and t in closed:
                 incons.add(t)
             else:
-                heapq.heappush(heap, (g_t + eps * h, -g_t, h, t))
+                push(heap, (g_t + eps * h, -g_t, h, t))
 
     # ----- the path ---------------------------------------------------------------------------
     def solution(self) -> list[tuple[str, int, np.ndarray]]:
