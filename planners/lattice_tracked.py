@@ -20,26 +20,35 @@ none.
   costs its length, plus `pivot_weight_wb` x W_b metres per radian pivoted,
   plus `reverse_weight` per metre driven backwards. The search is generic.
 - **Motion checks.** A primitive's swept outline is rasterised once per
-  heading into cells of a fine raster (cell / `fine`) and of the lattice's
-  own cells; the rock of the scene near the planning region is classified
-  per cell as free (every point clear of rock), rock (every point in rock) or
-  unsure. A primitive whose swept cells are all free is free (the footprint
-  at the start state is free, and an outline that never meets rock keeps the
-  footprint free); one whose outline surely enters rock is blocked; any other
-  is certified by the one certifier (space.collision_free, exact), lazily,
-  when it reaches the top of the open list. The heading rule and the region
-  are read the same way from a raster of lattice cells (whole cell inside the
-  region, whole cell in a junction, or the heading interval of every axis
-  segment that can be nearest to a point of the cell), falling back to
-  space.rule_ok where the raster cannot tell.
+  heading: the lattice-sized cells it may meet, each with a 64-bit mask of the
+  fine cells (cell / `fine`) it may meet and of those it surely meets. Rock as
+  the certifier sees it (outside the tunnel's region, the wall slabs of
+  space.wall_solids, the obstacles) is read the same way: per lattice-sized
+  cell, masks of its fine cells that are not surely free and that are surely
+  rock. A primitive whose sweep meets only free fine cells is free (the
+  footprint at the start state is free, and an outline that never meets rock
+  keeps it free); one whose outline surely enters rock is blocked; any other is
+  certified by the one certifier (space.certify, exact), lazily, when it
+  reaches the top of the open list. Each lattice state's own verdicts (in the
+  region, in a junction, its local axis) are the space's, read at the lattice
+  point; along a primitive the heading rule and the region come from a raster
+  of lattice cells (whole cell inside the region, whole cell in a junction, or
+  the heading interval of every axis segment that can be nearest to a point of
+  the cell), falling back to space.rule_ok where it cannot tell. The returned
+  path is certified once more as a whole; a motion the certifier rejects there
+  (a raster that disagreed with it) is banned and the search runs again.
 - **Start and goal** are joined exactly: the lattice is anchored at the start,
   which pivots onto a lattice heading; lattice states near the goal join it by
-  a pivot-drive-pivot (space.turn_drive_turn) or by a straight-and-arc,
-  certified exactly.
-- **Heuristic:** the larger of space.distance_field (a 2-D lower bound on
-  length) and the heading change still needed times the cheapest cost of
-  turning a radian. It is admissible, so with weight 1 the search is optimal
-  on the lattice.
+  a pivot-drive-pivot (space.turn_drive_turn) or a straight piece and an arc
+  (the only joins where pivots are not allowed), each certified exactly.
+- **Heuristic:** the largest of space.distance_field (a 2-D lower bound on
+  length), a lattice bound (the shortest chain of primitive displacements,
+  weighted by their chords, through lattice points with room for the
+  footprint's inscribed disc, to the goal's joins: admissible and consistent
+  on this lattice, and far tighter than the distance field on diagonal runs)
+  and the heading change still needed times the cheapest cost of turning a
+  radian. It is admissible, so with weight 1 the search is optimal on the
+  lattice.
 - **Search:** ARA*: weighted A* at `weight`, then lower by `weight_step` down
   to 1, reusing the search; with weight 1 states are reopened, so the last
   iteration is A* with an admissible heuristic. Each improvement of the
@@ -322,8 +331,8 @@ def _fill_inside(edges, x0, y0, rho, nx, ny, out):
                 n += 1
         xs[:n].sort()
         for p in range(0, n - 1, 2):
-            ua = int(math.ceil((xs[p] - x0) / rho - 0.5))
-            ub = int(math.ceil((xs[p + 1] - x0) / rho - 0.5))
+            ua = math.ceil((xs[p] - x0) / rho - 0.5)
+            ub = math.ceil((xs[p + 1] - x0) / rho - 0.5)
             ua, ub = max(ua, 0), min(ub, nx)
             for u in range(ua, ub):
                 out[u, v] = 1
@@ -824,7 +833,7 @@ def _origin_cells(poses: np.ndarray, cell: float) -> np.ndarray:
     cross: samples every cell / 4, each marking the cells within 5/8 cell (L-inf)."""
     xy = poses[:, :2] / cell
     pts = [xy[:1]]
-    for a, b in zip(xy[:-1], xy[1:], strict=True):
+    for a, b in itertools.pairwise(xy):
         m = max(1, math.ceil(np.hypot(*(b - a)) * 4))
         t = np.linspace(0.0, 1.0, m + 1)[1:, None]
         pts.append(a + t * (b - a))
@@ -1185,11 +1194,16 @@ class _RuleRaster:
             sp = np.full(_TILE * _TILE, np.inf)
             fl = f.ravel().copy()
             xy = np.column_stack([cx.ravel(), cy.ravel()])
-            c_axis, c_two, c_junction = space.local_axis(xy)
-            fl |= (
-                space.inside(xy) * _C_INSIDE + c_junction * _C_JUNCTION + c_two * _C_TWO_WAY
-            ).astype(np.uint8)
-            self.centre.put(int(ti[t]), int(tj[t]), np.asarray(c_axis, float).reshape(_TILE, _TILE))
+            # the space's own verdicts at the centres in the region (no state lies elsewhere)
+            c_in = space.inside(xy)
+            c_axis = np.zeros(len(xy))
+            if c_in.any():
+                heading_in, two_in, junction_in = space.local_axis(xy[c_in])
+                c_axis[c_in] = heading_in
+                fl[c_in] |= (_C_INSIDE + junction_in * _C_JUNCTION + two_in * _C_TWO_WAY).astype(
+                    np.uint8
+                )
+            self.centre.put(int(ti[t]), int(tj[t]), c_axis.reshape(_TILE, _TILE))
             _axis_intervals(
                 cx.ravel(), cy.ravel(), np.ascontiguousarray(segs[near]), heading[near],
                 two[near], 2 * hd, ax, sp, fl,
@@ -1325,7 +1339,7 @@ class LatticeTracked(Planner):
         weight_step: float = 0.5
         max_expansions: int = 0
         fine: int = 8
-        heuristic_cell: float = 2.0
+        heuristic_cell: float = 4.0
         hop: int = 4
 
         def check(self) -> str:
@@ -1571,56 +1585,39 @@ class _LatticeSearch:
         return out
 
     def arc_joins(self, pose: np.ndarray, k: int, towards_lattice: bool):
-        """Straight-and-arc motions between pose and lattice states of heading k nearby
-        (to them from pose, or from them to pose), radius >= the motion model's."""
+        """Straight-and-arc motions (radius >= the motion model's, forwards, or
+        backwards where allowed) between pose and the lattice states of heading k
+        nearby: from pose to them, or from them to pose. (cost-sorted; 12 at most)"""
         c, radius = self.cell, self.motion.min_turn_radius
         theta_k = float(self.headings[k])
-        turn = float(wrap(theta_k - pose[2]))
+        th_from, th_to = (pose[2], theta_k) if towards_lattice else (theta_k, pose[2])
+        turn = float(wrap(th_to - th_from))
         if abs(turn) < 1e-9:
             return []
-        span = (
-            math.ceil(
-                (2 * radius * abs(math.sin(turn / 2)) + self.p.long_straight_wb * self.fp.W_b) / c
-            )
-            + 2
-        )
+        reach = 2 * radius * abs(math.sin(turn / 2)) + self.p.long_straight_wb * self.fp.W_b
+        span = math.ceil(reach / c) + 2
         i0 = round((pose[0] - self.origin[0]) / c)
         j0 = round((pose[1] - self.origin[1]) / c)
         ii, jj = np.meshgrid(
             np.arange(i0 - span, i0 + span + 1), np.arange(j0 - span, j0 + span + 1), indexing="ij"
         )
-        pts = self.origin + np.column_stack([ii.ravel(), jj.ravel()]) * c
+        ij = np.column_stack([ii.ravel(), jj.ravel()])
+        pts = self.origin + ij * c
+        rel = pts - pose[:2] if towards_lattice else pose[:2] - pts
         step = _arc_step(self.spec())
         found = []
         for line_first in (True, False):
-            if towards_lattice:
-                line, s, sturn = solve_turn(pose, theta_k, pts, line_first)
-            else:  # from a lattice state at (pts, theta_k) to pose: solve the reverse way
-                line, s, sturn = solve_turn(pose, theta_k, pts, not line_first)
-                line, s, sturn = -line, -s, sturn
+            line, s, sturn = solve_turn(np.array([0.0, 0.0, th_from]), th_to, rel, line_first)
             fwd = (line >= -1e-9) & (s * sturn > 0)
             back = (line <= 1e-9) & (s * sturn < 0) & self.motion.reverse
             ok = (fwd | back) & (np.abs(s) >= radius * (1 - 1e-9))
             for q in np.flatnonzero(ok).tolist():
-                a, b = int(ii.ravel()[q]), int(jj.ravel()[q])
-                if towards_lattice:
-                    poses = turn_poses(
-                        pose,
-                        theta_k,
-                        float(line[q]) if fwd[q] else float(line[q]),
-                        float(s[q]),
-                        line_first,
-                        step,
-                    )
-                    poses[-1] = (*pts[q], theta_k)
-                else:
-                    # the motion from pose back to the lattice state, reversed
-                    poses = turn_poses(
-                        pose, theta_k, -float(line[q]), -float(s[q]), not line_first, step
-                    )[::-1].copy()
-                    poses[0] = (*pts[q], theta_k)
-                    poses[-1] = pose
-                found.append((_encode(a, b, k), self.motion_cost(poses), poses))
+                lattice = np.array([*pts[q], theta_k])
+                start, end = (pose, lattice) if towards_lattice else (lattice, pose)
+                poses = turn_poses(start, th_to, float(line[q]), float(s[q]), line_first, step)
+                poses[-1] = end
+                state = _encode(int(ij[q, 0]), int(ij[q, 1]), k)
+                found.append((state, self.motion_cost(poses), poses))
         found.sort(key=lambda t: t[1])
         return found[:12]
 
@@ -1746,7 +1743,7 @@ class _LatticeSearch:
                     return self.stop("time budget spent", expansions, eps)
                 if budget and expansions >= budget:
                     return self.stop("expansion budget spent", expansions, eps)
-                f, negg, h, code = heapq.heappop(heap)
+                _, negg, _, code = heapq.heappop(heap)
                 g0 = -negg
                 if code >= 0:
                     state = code
