@@ -72,6 +72,7 @@ import shapely
 from numba import njit
 
 from tunnelbench.geometry.footprint import Footprint
+from tunnelbench.geometry.kernels import _point_segment
 from tunnelbench.geometry.metrics import densify
 from tunnelbench.geometry.motion import MotionModel, count_cusps, motion_problems, segments, wrap
 from tunnelbench.geometry.shapes import Circle
@@ -80,10 +81,10 @@ from tunnelbench.planners.base import (
     Planner,
     PlanResult,
     Problem,
-    Status,
     check_start_goal,
     register,
 )
+from tunnelbench.planners.status import Status
 
 __all__ = ["LatticeTracked", "PrimitiveSet", "lattice_headings"]
 
@@ -203,17 +204,6 @@ def turn_poses(
 
 # ----- compiled rasterisation -------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _seg_dist2(px, py, ax, ay, bx, by):
-    dx, dy = bx - ax, by - ay
-    ll = dx * dx + dy * dy
-    t = 0.0
-    if ll > 0.0:
-        t = min(max(((px - ax) * dx + (py - ay) * dy) / ll, 0.0), 1.0)
-    ex, ey = px - ax - t * dx, py - ay - t * dy
-    return ex * ex + ey * ey
-
-
-@njit(cache=True, inline="always")
 def _in_triangle(px, py, ax, ay, bx, by, cx, cy):
     d1 = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
     d2 = (cx - bx) * (py - by) - (cy - by) * (px - bx)
@@ -296,7 +286,7 @@ def _mark_hull(mask, qx, qy, r, r2, rho, u0, v0, nu, nv):
             if not hit:
                 for t in range(4):
                     for w in range(t + 1, 4):
-                        if _seg_dist2(cx, cy, qx[t], qy[t], qx[w], qy[w]) <= r2:
+                        if _point_segment(cx, cy, qx[t], qy[t], qx[w], qy[w])[0] <= r2:
                             hit = True
                             break
                     if hit:
@@ -348,7 +338,9 @@ def _axis_intervals(cx, cy, segs, heading, two_way, slack, axis, spread, flags):
         px, py = cx[n], cy[n]
         best = np.inf
         for s in range(segs.shape[0]):
-            dist[s] = math.sqrt(_seg_dist2(px, py, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]))
+            dist[s] = math.sqrt(
+                _point_segment(px, py, segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3])[0]
+            )
             best = min(best, dist[s])
         if segs.shape[0] == 0:
             continue

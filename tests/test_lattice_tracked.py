@@ -271,6 +271,17 @@ def test_paper_queries_are_solved_optimally(file, query):
     assert all(b[1] <= a[1] and b[0] >= a[0] for a, b in itertools.pairwise(imp))
 
 
+def test_a_machine_that_cannot_pivot_joins_start_and_goal_by_arcs(roadheader):
+    """Without pivots the start's and the goal's joins are straight-and-arc motions of
+    radius >= min_turn_radius, and the path turns in place nowhere."""
+    scene = roadheader.scene
+    motion = dataclasses.replace(scene.motion, pivot=False)
+    sc = dataclasses.replace(roadheader, scene=dataclasses.replace(scene, motion=motion))
+    result, q, _ = plan(sc, "D1->O1")
+    assert_valid(sc, q, result)
+    assert not segments(result.path, scene.footprint.length).pivot.any()
+
+
 def test_same_problem_same_path():
     sc = load_scenario(SCENARIOS / "paper-obstacle-free.toml")
     a, *_ = plan(sc, "O1->M")
