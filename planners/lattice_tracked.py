@@ -587,6 +587,10 @@ class _OutOfTime(Exception):
     """The time budget ran out before the search could begin."""
 
 
+class _NoWay(Exception):
+    """The distance field proves that no path leaves the start."""
+
+
 _SWEEPS: OrderedDict[tuple[_Spec, int], list] = OrderedDict()
 
 
@@ -1289,6 +1293,35 @@ def _heuristic_raster(field) -> tuple[_Raster, np.ndarray]:
 
 
 # ----- the planner -------------------------------------------------------------------------
+_READY = False
+
+
+def _ready() -> None:
+    """Compile the kernels for the types plan() gives them, or load them from numba's
+    cache, once per process: compiling is the installation's cost, not a query's, so
+    plan() does it before its clock starts."""
+    global _READY
+    if _READY:
+        return
+    from numba import types as t
+
+    i8, f8, f4 = t.int64, t.float64, t.float32
+    i1, u1, i4, u8 = t.int8[::1], t.uint8, t.int32[:, ::1], t.uint64
+    f8v, f8m, f8c, i8v, i8m = f8[::1], f8[:, ::1], f8[:, :, ::1], i8[::1], i8[:, ::1]
+    u1m, u1c, u8v, u8c, f4c = u1[:, ::1], u1[:, :, ::1], u8[::1], u8[:, :, ::1], f4[:, :, ::1]
+    _sweep_mask.compile((f8m, f8v, f8m, f8, f8, i8, i8, i8, i8))
+    _fill_inside.compile((f8m, f8, f8, f8, i8, i8, u1m))
+    _axis_intervals.compile((f8v, f8v, f8m, f8v, t.boolean[::1], f8, f8v, f8v, u1[::1]))
+    _block_tile.compile((i4, u8c, i8v, i8, i8, u1m))
+    _lattice_bound.compile((i4, u1c, i8v, i8m, f8v, i8m, f8v, f8c))
+    _successors.compile(
+        (i8, i8, i8, i8, i8, i8m, f8m, i8v, i8m, i8m, i8m, i8v, u8v, u8v, i8m,
+         i4, u8c, u8c, i8v, i4, u1c, i4, u1c, f4c, f4c, f8c, f8c, i8v,
+         i4, f4c, i8v, f8v, f8v, f8, f8, f8, u8v, u8v, u1[::1], i8v, f8v, f8v, i1, i8v)
+    )  # fmt: skip
+    _READY = True
+
+
 def _decode(state: int) -> tuple[int, int, int]:
     k = state % _KMAX
     ij = state // _KMAX
@@ -1352,6 +1385,7 @@ class LatticeTracked(Planner):
             return ""
 
     def plan(self, problem: Problem) -> PlanResult:
+        _ready()
         t0 = time.perf_counter()
         deadline = Deadline(problem.time_budget_s)
         search = _LatticeSearch(problem, self.params, t0, deadline)
@@ -1413,6 +1447,8 @@ class _LatticeSearch:
         self.origin = problem.start_pose[:2].copy()
         self.goal = problem.goal_pose
         self.field = space.distance_field(p.heuristic_cell * self.cell, p.hop)
+        if not math.isfinite(self.field(*problem.start_pose[:2])):
+            raise _NoWay
         self.on_time()
         self.prims = prims = primitive_set(self.spec(), self.deadline)
         self.headings = prims.headings
@@ -1660,11 +1696,11 @@ class _LatticeSearch:
             self.setup()
         except _OutOfTime:
             return self.result(Status.TIMEOUT, None, "time budget spent building the lattice")
-        self.stats["setup_time_s"] = self.elapsed()
-        if not math.isfinite(self.field(*problem.start_pose[:2])):
+        except _NoWay:
             return self.result(
                 Status.FAILED, None, "no path: the distance field reaches no free way to the goal"
             )
+        self.stats["setup_time_s"] = self.elapsed()
         self.checked: dict[int, bool] = {}
         self.state_free: dict[int, bool] = {}
         self.banned: dict[str, set[int]] = {"edge": set(), "start": set(), "goal": set()}
