@@ -1794,7 +1794,13 @@ class _LatticeSearch:
                 heapq.heappush(heap, (0.0, -self.g[state], self.h(state), state))
             self.incons.clear()
             self.closed.clear()
-            heap = [(-ng + eps * h, ng, h, code) for _, ng, h, code in heap]
+            # re-key for the new weight, leaving out entries a better g has made stale
+            g = self.g
+            heap = [
+                (-ng + eps * h, ng, h, code)
+                for _, ng, h, code in heap
+                if code < 0 or -ng <= g.get(code, math.inf)
+            ]
             heapq.heapify(heap)
         self.stats["expansions"] = expansions
         self.stats["states"] = len(self.g)
