@@ -1,18 +1,27 @@
-"""hybrid-astar: Hybrid A* for heading-limited tracked machines.
+"""hybrid-astar: Hybrid A* for heading-limited tracked machines, in the planning space.
 
 After Dolgov, Thrun, Montemerlo and Diebel, "Practical search techniques in
-path planning for autonomous driving" (2008), adapted to a machine whose
-heading must stay within +-theta_max of the local drift axis everywhere
-outside junctions.
+path planning for autonomous driving" (2008), adapted to a tracked machine
+that may turn in place and whose heading must stay within +-theta_max of the
+local drift axis everywhere outside junctions.
 
-A* over world (x, y, theta) cells whose nodes keep continuous poses. Nodes
-grow by forward and (where the motion model allows it) reverse arcs whose
-heading never leaves the limit about the local axis; the heuristic is the larger of the
-obstacle-free Reeds-Shepp length (OMPL; Dubins where reversing is not
-allowed) and a grid lower bound on the holonomic distance around obstacles;
-an "analytic shot" along that curve to the goal ends the search once it is
-free. The turning radius is the motion model's min_turn_radius. Every
-successor of one expansion is checked in one batched call.
+The search works in world coordinates through the query's planning space
+(problem.space, geometry.space.PlanningSpace) and nothing else: its region
+bounds where origins may go, its heading rule where headings may point, its
+collision queries and its certifier what is free. It never reads the
+tunnel's width or a corridor's range, and a straight corridor is one case
+of the mine.
+
+A* over world (x, y, heading, driving direction) cells whose nodes keep
+continuous poses. Nodes grow by the motion model's primitives (straights and
+arcs of radius >= min_turn_radius, forwards and, where allowed, backwards;
+pivots in place where allowed), built once per plan from the space's own
+motions and placed at each node by a rigid transform. The heuristic is the
+larger of the obstacle-free Reeds-Shepp length (OMPL; Dubins where the
+machine neither reverses nor pivots) and the 2-D Dijkstra lower bound of the
+space (space.distance_field); analytic shots (a Reeds-Shepp or Dubins curve,
+and a turn-drive-turn where pivots are allowed) end the search at the goal
+once they are free.
 """
 
 from __future__ import annotations
@@ -22,17 +31,15 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import shapely
 
-from tunnelbench.geometry import Scene, count_cusps, driving_directions, wrap
+from tunnelbench.geometry import count_cusps, densify, wrap
 from tunnelbench.geometry.distance import DistanceField, inradius
 from tunnelbench.geometry.motion import motion_problems
 from tunnelbench.planners.base import (
     CollisionChecker,
-    CollisionModel,
     Deadline,
     Planner,
     PlanResult,
@@ -44,75 +51,192 @@ from tunnelbench.planners.base import (
     reverse_refusal,
 )
 
-__all__ = ["DistanceField", "HybridAStar", "Primitives", "inradius"]
+if TYPE_CHECKING:
+    from tunnelbench.geometry.motion import MotionModel
+    from tunnelbench.geometry.space import PlanningSpace
+
+__all__ = ["DistanceField", "Dubins", "HybridAStar", "Primitives", "ReedsShepp", "inradius"]
+
+COLLISION_MODELS = ("predictor", "exact")
+STRAIGHT, ARC, PIVOT = "straight", "arc", "pivot"
+
+
+# ----- poses placed at a node -------------------------------------------------
+def place(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    """Poses rel (N, 3), given relative to the pose (0, 0, 0), moved rigidly so that
+    (0, 0, 0) lands on pose: the same motion started from pose."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    out = np.empty_like(rel)
+    out[:, 0] = pose[0] + c * rel[:, 0] - s * rel[:, 1]
+    out[:, 1] = pose[1] + s * rel[:, 0] + c * rel[:, 1]
+    out[:, 2] = wrap(pose[2] + rel[:, 2])
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Flat:
+    """Poses of many primitives in one array (relative to (0, 0, 0)) and the
+    primitive each belongs to."""
+
+    poses: np.ndarray
+    owner: np.ndarray
+
+    @classmethod
+    def join(cls, parts: list[np.ndarray]) -> _Flat:
+        owner = np.repeat(np.arange(len(parts)), [len(p) for p in parts])
+        poses = np.concatenate(parts) if parts else np.zeros((0, 3))
+        return cls(poses, owner)
 
 
 # ----- motion primitives ------------------------------------------------------
+def heading_slack(poses: np.ndarray) -> np.ndarray:
+    """Per pose of a motion's coarse samples (N, 3): how far below the heading limit
+    its offset must stay for the rule to hold up to its neighbours (rad).
+
+    Where the local axis is constant the offset between two samples exceeds the
+    larger of theirs by at most the heading change between them, and it jumps
+    only where the axis does (a junction's edge, the switch from one drift's axis
+    to the next), where the sample beyond the jump reads the new axis. A pivot
+    keeps its origin, and with it the axis, so its samples need no slack; a
+    drive's get the turn to each neighbour plus _AXIS_SLACK for the axis's own
+    turn along a bend.
+    """
+    d = np.diff(poses, axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 0
+    turn = np.where(moving, np.abs(wrap(d[:, 2])) + _AXIS_SLACK, 0.0)
+    return np.maximum(np.append(turn, 0.0), np.append(0.0, turn))
+
+
+def rule_reach(step: float) -> float:
+    """The reach that densifies a motion for the region and heading-rule checks: the
+    origin moves at most step between two poses, the heading at most 10 degrees (a
+    pivot cannot pass from one way of an axis to the other unseen)."""
+    return step / math.radians(10.0)
+
+
 @dataclass(frozen=True, eq=False)
 class Primitives:
-    """The steering set: one row per primitive, all of arc length `length`.
+    """The steering set of one motion model, in data, relative to the pose (0, 0, 0).
 
-    direction is +1 (forward) or -1 (reverse); curvature is dtheta/ds of the
-    forward motion in 1/m (positive turns counter-clockwise). `samples` is the
-    number of poses each primitive yields after its start.
+    One row per primitive: kind (straight, arc or pivot), direction (+1
+    forwards, -1 backwards, 0 for a pivot), length driven (m), turn (rad,
+    counter-clockwise positive) and cost without the cusp penalty. poses[i]
+    are its poses from (0, 0, 0) (included) to its end, as the returned path
+    will hold them: arcs are chords whose heading changes by at most
+    max_slip_deg, so each slips by at most half the tolerance. rule holds the
+    poses at which the region and the heading rule are checked (the poses of
+    a drive densified to rule_step of origin travel; a pivot's end, since its
+    origin stays put and a pivot of under 90 degrees cannot cross from one
+    way of an axis to the other); screen the poses at which the collision
+    screen is read (no outline point moves more than screen_step between two
+    of them). The first pose, the node's own, is in neither.
     """
 
+    kinds: tuple[str, ...]
     direction: np.ndarray
-    curvature: np.ndarray
-    length: float
-    samples: int
+    length: np.ndarray
+    turn: np.ndarray
+    cost: np.ndarray
+    poses: tuple[np.ndarray, ...]
+    rule: _Flat
+    rule_slack: np.ndarray
+    screen: _Flat
 
     @classmethod
     def build(
-        cls, radius: float, levels: int, length: float, spacing: float, reverse: bool = True
+        cls,
+        space: PlanningSpace,
+        motion: MotionModel,
+        step: float,
+        levels: int,
+        pivot_step: float,
+        costs: _Costs,
+        rule_step: float,
+        screen_step: float,
     ) -> Primitives:
-        """Curvatures k / (levels radius), k = -levels .. levels, forward and, where
-        reverse is allowed, reverse."""
-        kappa = np.arange(-levels, levels + 1) / (levels * radius) if levels else np.zeros(1)
-        ways = [1.0, -1.0] if reverse else [1.0]
-        direction = np.repeat(ways, len(kappa))
-        samples = max(1, math.ceil(length / spacing))
-        return cls(direction, np.tile(kappa, len(ways)), length, samples)
+        """Straights of length step and arcs of length step at radii levels R / k
+        (k = 1 .. levels), forwards and (where allowed) backwards, and pivots of
+        +-pivot_step (rad; where allowed and pivot_step > 0)."""
+        origin = np.zeros(3)
+        radius = motion.min_turn_radius
+        max_turn = math.radians(motion.max_slip_deg)
+        rows: list[tuple[str, int, float, float, np.ndarray]] = []
+        for d in (1, -1) if motion.reverse else (1,):
+            rows.append((STRAIGHT, d, step, 0.0, space.straight(origin, d * step)))
+            if max_turn > 0:  # without slip tolerance no chord follows an arc
+                for k in range(1, levels + 1):
+                    r = radius * levels / k
+                    for side in (1, -1):
+                        turn = side * step / r
+                        rows.append((ARC, d, step, turn, space.arc(origin, r, turn, d, max_turn)))
+        if motion.pivot and pivot_step > 0:
+            for side in (1, -1):
+                rows.append(
+                    (PIVOT, 0, 0.0, side * pivot_step, space.pivot(origin, side * pivot_step))
+                )
+        kinds = tuple(r[0] for r in rows)
+        direction = np.array([r[1] for r in rows], dtype=float)
+        length = np.array([r[2] for r in rows])
+        turn = np.array([r[3] for r in rows])
+        poses = tuple(r[4] for r in rows)
+        cost = np.array([costs.drive(k, d, s, t) for k, d, s, t, _ in rows])
+        rule = [densify(p, rule_reach(rule_step), rule_step) for p in poses]
+        slack = np.concatenate([heading_slack(r)[1:] for r in rule]) if rule else np.zeros(0)
+        screen = [densify(p, space.reach, screen_step)[1:] for p in poses]
+        return cls(
+            kinds,
+            direction,
+            length,
+            turn,
+            cost,
+            poses,
+            _Flat.join([r[1:] for r in rule]),
+            slack,
+            _Flat.join(screen),
+        )
 
-    def expand(
-        self, pose: np.ndarray, theta_max: float, axis: float = 0.0
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Poses along every primitive from pose: (poses, arc_len, direction, curvature).
+    def __len__(self) -> int:
+        return len(self.kinds)
 
-        poses is (P, samples, 3), the start excluded. An arc that would carry
-        the heading past axis +- theta_max turns only up to the limit and goes
-        straight for the rest of its length (saturation), so every pose keeps
-        |theta - axis| <= theta_max (axis: the local drift axis's heading, the
-        way the machine faces; theta_max = inf where the limit is lifted); a
-        primitive that saturates at once would repeat the straight one and is
-        dropped. Consecutive poses are close enough
-        that linear interpolation between them is the arc up to its chord
-        error. arc_len is the turning part of each kept primitive, direction
-        and curvature its row of the steering set.
-        """
-        x0, y0, th0 = (float(v) for v in pose)
-        d, kappa = self.direction, self.curvature
-        rate = kappa * d  # dtheta per metre travelled along the primitive
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sat = np.where(rate != 0, (axis + np.sign(rate) * theta_max - th0) / rate, np.inf)
-        sat = np.maximum(sat, 0.0)
-        keep = (rate == 0) | (sat > 1e-9 * self.length)
-        d, kappa, sat = d[keep], kappa[keep], sat[keep]
-        sig = np.linspace(0.0, self.length, self.samples + 1)[1:]
-        sig_arc = np.minimum(sig[None, :], sat[:, None])
-        sig_line = sig[None, :] - sig_arc
-        s_arc = d[:, None] * sig_arc  # signed arc length
-        dth = kappa[:, None] * s_arc
-        half = dth / 2
-        chord = s_arc * np.sinc(half / np.pi)  # chord of the arc, exact as kappa -> 0
-        mid = th0 + half
-        th1 = th0 + dth
-        out = np.empty((len(d), self.samples, 3))
-        out[..., 0] = x0 - chord * np.sin(mid) - d[:, None] * sig_line * np.sin(th1)
-        out[..., 1] = y0 + chord * np.cos(mid) + d[:, None] * sig_line * np.cos(th1)
-        out[..., 2] = np.clip(th1, axis - theta_max, axis + theta_max)
-        arc_len = np.minimum(sat, self.length)
-        return out, arc_len, d, kappa
+
+@dataclass(frozen=True)
+class _Costs:
+    """The cost of motions: metres driven (times reverse_penalty backwards), plus
+    steer_penalty x R per radian turned on an arc, pivot_cost per radian turned in
+    place, and cusp per change of driving direction (all in metres)."""
+
+    radius: float
+    reverse_penalty: float
+    steer_penalty: float
+    pivot_cost: float
+    cusp: float
+
+    def drive(self, kind: str, direction: int, length: float, turn: float) -> float:
+        if kind == PIVOT:
+            return self.pivot_cost * abs(turn)
+        factor = self.reverse_penalty if direction < 0 else 1.0
+        steer = self.steer_penalty * self.radius * abs(turn) if kind == ARC else 0.0
+        return length * factor + steer
+
+    def of_path(self, poses: np.ndarray, machine_length: float, direction: float) -> float:
+        """The cost of driving along poses (linear interpolation) after arriving in
+        direction (0: none yet)."""
+        from tunnelbench.geometry.motion import segments
+
+        seg = segments(poses, machine_length)
+        factor = np.where(seg.reverse, self.reverse_penalty, 1.0)
+        moving = ~seg.still
+        steer = np.where(moving, self.steer_penalty * self.radius, self.pivot_cost)
+        sign = np.where(seg.still, 0, np.where(seg.reverse, -1, 1))
+        ways = sign[sign != 0]
+        cusps = int(np.count_nonzero(ways[1:] != ways[:-1]))
+        if direction and len(ways) and ways[0] != direction:
+            cusps += 1
+        return float(
+            (seg.translation * factor).sum()
+            + (steer * np.abs(seg.dtheta)).sum()
+            + self.cusp * cusps
+        )
 
 
 # ----- Reeds-Shepp through OMPL ----------------------------------------------
@@ -159,21 +283,15 @@ class ReedsShepp:
 
     def curve(self, pose: np.ndarray, n: int) -> np.ndarray:
         """n + 1 poses equally spaced in arc length from pose to the goal (exact ends)."""
-        self._set(self._a, pose)
-        out = np.empty((n + 1, 3))
-        o = self._out
-        for k in range(n + 1):
-            self.space.interpolate(self._a, self._goal, k / n, o)
-            out[k] = (-o.getY(), o.getX(), o.getYaw())
-        out[0] = pose
-        out[-1] = self.goal
-        out[:, 2] = np.unwrap(out[:, 2])
-        return out
+        return np.concatenate(
+            [p if k == 0 else p[1:] for k, p in enumerate(self.pieces(pose, n, n))]
+        )
 
     def pieces(self, pose: np.ndarray, n: int, size: int) -> Iterator[np.ndarray]:
         """The poses of curve(pose, n) in consecutive pieces of up to size + 1 poses,
         each beginning with the last pose of the one before: a caller that stops
-        at the first blocked piece pays for the curve up to there only."""
+        at the first blocked piece pays for the curve up to there only. Headings
+        are wrapped to [-pi, pi)."""
         self._set(self._a, pose)
         o = self._out
         last = None
@@ -186,7 +304,7 @@ class ReedsShepp:
             out[0] = pose if last is None else last
             if k1 == n:
                 out[-1] = self.goal
-            out[:, 2] = np.unwrap(out[:, 2])
+            out[:, 2] = wrap(out[:, 2])
             last = out[-1].copy()
             yield out
 
@@ -206,9 +324,9 @@ def steering_curves(radius: float, goal: np.ndarray, extent: float, reverse: boo
     return (ReedsShepp if reverse else Dubins)(radius, goal, extent)
 
 
-# Samples per piece of an analytic shot's curve (90 m of coarse samples for the
-# roadheader, 9 m of dense ones).
-_SHOT_PIECE = 256
+# Samples per piece of an analytic shot's curve: a blocked shot costs what lies
+# before its first blocked piece.
+_SHOT_PIECE = 128
 
 
 # ----- search bookkeeping -----------------------------------------------------
@@ -217,188 +335,222 @@ class _Node:
     pose: np.ndarray
     g: float
     parent: int
-    direction: float  # +1 forward, -1 reverse, 0 for the start
-    samples: np.ndarray  # poses from the parent's pose (excluded) to this pose
-    rs: float = 0.0
+    direction: float  # the last driving direction: +1 forwards, -1 backwards, 0 none yet
+    edge: np.ndarray  # poses from the parent's pose (included) to this pose
+    level: int  # 0: coarse cells and primitives; 1: fine (a tight place)
+    rs: float  # Reeds-Shepp length to the goal
+    certified: bool = False  # its edge is certified (and its heading checked finely)
+    near_limit: bool = False  # its edge comes near the heading limit: check it finely
 
 
 @dataclass
 class _Stats:
     expansions: int = 0
     nodes: int = 1
-    analytic_shots: int = 0
-    analytic_shots_checked: int = 0
+    fine_expansions: int = 0
+    rejected: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(("region", "heading", "screen", "certify"), 0)
+    )
+    shots: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(
+            ("tried", "drivable", "region", "heading", "screen", "certify"), 0
+        )
+    )
     extra: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"nodes": self.nodes, "fine_expansions": self.fine_expansions}
+        out |= {f"rejected_{k}": v for k, v in self.rejected.items()}
+        out["analytic_shots"] = self.shots["tried"]
+        out |= {f"shots_failed_{k}": v for k, v in self.shots.items() if k != "tried"}
+        return out | self.extra
 
 
 @register("hybrid-astar")
 class HybridAStar(Planner):
-    """Hybrid A* (Dolgov 2008): heading-limited arcs, Reeds-Shepp heuristic and shots.
+    """Hybrid A* (Dolgov 2008) in the planning space: arcs, straights and pivots.
 
-    Search: A* over cells (x, y, heading bin, driving direction) that keep the
-    continuous pose of their best node. R is the scene's motion model
-    min_turn_radius (3.5 m for the roadheader, 0.2 m for the lab robot: W_b).
-    Each expansion applies 2 * (2 * steer_levels + 1) arcs of length step
-    (forward and reverse, curvatures k / (steer_levels * R) for k =
-    -steer_levels .. steer_levels; forward only where the motion model
-    forbids reversing) and checks
-    all of them in one batched call under the chosen collision model, each
-    as straight motions between poses path_spacing apart, densified to the
-    problem's validate_step. An arc that would break the heading limit about
-    the local drift axis (the nearest axis, the way the machine faces; the
-    +y axis of a version-1 corridor) turns to the limit and goes straight;
-    in a junction the limit is lifted and arcs turn freely, and a primitive
-    any of whose poses breaks the limit (scene.heading_offset: the axis
-    turns in a bend, a junction ends) is refused, so the limit holds at
-    every pose of every primitive. Origins must stay in the planning area:
-    in a version-1 corridor the planning range (cut to window_wb before and
-    after the query, widened to include start and goal), elsewhere the
-    corridor around the route from start to goal (TunnelMap.route,
-    corridor_margin_wb beyond its drifts). The holonomic bound covers that
-    area only (planners/holonomic.py), so nothing is sized by the network.
+    Search: A* over world cells (x, y, heading bin, last driving direction)
+    that keep the continuous pose of their best node; x and y are counted
+    from the planning region's corner, headings in bins round the circle (a
+    heading either side of +-180 degrees falls in one bin). R is the motion
+    model's min_turn_radius (3.5 m for the roadheader, 0.2 m for the lab
+    robot). Each expansion places the motion model's primitives at the node:
+    straights and arcs at radii steer_levels R / k (k = 1 .. steer_levels),
+    all of length step, forwards and, where the motion model allows it,
+    backwards; pivots of +-pivot_step_deg where it allows pivots. Arcs are
+    chords that each turn by at most max_slip_deg (so slip stays within half
+    the tolerance). All primitives of an expansion are checked together
+    through the space: the region and the heading rule (space.inside and
+    space.heading_ok) at their densified poses in one call each, then the
+    collision screen in one call. A node's own motion is certified exactly
+    by the space's certifier (space.certify, keeping clearance_margin_wb)
+    when it is taken from the open list, before it is expanded: only the
+    motions the search builds on pay for the certificate, and the returned
+    path consists of certified motions only.
 
-    Cost: length (times reverse_penalty when reversing) + steer_penalty x
-    length of arc x |curvature| R + switch_penalty_wb x W_b per change of
-    direction. Every motion has curvature <= 1 / R and costs at least the
-    length driven, so the heuristic max(Reeds-Shepp length at radius R
-    (OMPL), holonomic grid bound, both in metres) is admissible; without
-    reversing every motion is forward, and the Dubins length at R replaces
-    the Reeds-Shepp one;
-    heuristic_weight > 1 inflates it (weighted A*: faster, bounded
-    suboptimality instead of admissibility). Outside version-1 corridors it
-    is inflated by route_heuristic_weight too (default 1.5): over a bend's
-    diagonal runs the holonomic bound loses up to ~7% per metre (its chain
-    edges lose a cell sideways per hop), and the admissible search floods the
-    drift's lateral, heading and reverse cells on the way (mine-curve:
-    10975 expansions and 117 s at 1.0; 125 expansions and 0.9 s at 1.5).
+    Collision models: "predictor" screens with the paper's test, a pose is
+    blocked when its risk P_U exceeds the field's T (a margin of about
+    0.11 m to the walls of a 6 m drift); "exact" screens with risk >
+    screen_risk only (P_U = 1 lies about 4 cm from a wall: a cheap test that
+    drops nearly every colliding pose before the certificate), so that only
+    exact clearance decides.
 
-    Outcomes: invalid_query when start or goal breaks the heading limit or
-    collides (exact check); failed at once when either is blocked only under
-    the planner's model (the predictor's margin), when the goal lies behind
-    the start and the motion model forbids reversing, or when the holonomic
-    bound proves that no free corridor joins them; failed when the open list
-    empties; timeout when the budget runs out. Stats
-    add nodes, analytic_shots (tried), analytic_shots_checked (past the
-    coarse screen), direction_switches (cusps of the returned path),
-    path_cost and holonomic_free_cells.
+    Cost: metres driven (times reverse_penalty backwards) + steer_penalty x
+    R per radian turned on an arc + pivot_weight x R per radian turned in
+    place + cusp_penalty_wb x W_b per change of driving direction (a pivot
+    between two drives of opposite directions does not hide a cusp). The
+    heuristic is max(2-D bound, s x Reeds-Shepp length at R): the 2-D bound
+    (space.distance_field over the region eroded by the footprint's inradius)
+    is at most the metres the origin still has to drive; a Reeds-Shepp curve
+    turns in place by phi in R phi metres, so any drive with pivots is
+    matched by a Reeds-Shepp curve no longer than its metres plus R per
+    radian pivoted, and s = min(1, pivot_weight) keeps the term below the
+    cost (where the machine neither reverses nor pivots, the Dubins length
+    replaces it). The heuristic is admissible; heuristic_weight > 1
+    inflates it (weighted A*: the cost of the path found is at most that
+    factor above the optimum over the cells, and the search floods far fewer
+    lateral and heading cells along a drift).
 
     Analytic expansion: from every shot_every-th expanded node, and from
-    every node whose Reeds-Shepp (or Dubins) distance is below shot_near_wb
-    x W_b, the shortest such curve to the goal is sampled, rejected if a pose
-    breaks the heading limit or leaves the range, screened on coarse samples,
-    checked densely like a primitive, and dropped if its samples break the
-    motion model (a cusp hidden between two samples turns faster than 1 / R,
-    which counts where pivots are not allowed); the first free shot ends the
-    search exactly at the goal. A node within goal_tol and goal_heading_tol
-    also ends it. Hybrid A* is resolution-complete only up to its cells and
-    not optimal (cells keep one pose; the first free shot wins).
+    every node whose Reeds-Shepp distance is below shot_near_wb x W_b, a
+    turn-drive-turn to the goal (pivot, straight, pivot; where pivots are
+    allowed) and the Reeds-Shepp (or, without reversing, Dubins) curve to the
+    goal are tried. A shot is checked piece by piece through the space like
+    a primitive (region, heading rule, screen), must be drivable under the
+    motion model as sampled, and is certified before it ends the search
+    exactly at the goal. A node within goal_tol and goal_heading_tol ends it
+    too. Hybrid A* is resolution-complete only up to its cells and not
+    optimal (cells keep one pose; the first free shot wins).
 
-    Deterministic: no randomness, the seed is unused.
+    Outcomes: invalid_query when start or goal breaks the heading limit or
+    collides (exact check); failed at once when either is blocked under the
+    planner's predictor, when the goal lies behind the start and the motion
+    model forbids reversing, or when the 2-D bound proves that no free way
+    joins them in the planning region; failed when the search is exhausted
+    or max_expansions is spent; timeout when the time budget runs out. The
+    messages say after how many expansions and how many primitives the
+    region, the heading rule, the screen and the certificate rejected.
+    Stats add nodes, rejected_* (primitives by reason), analytic_shots,
+    shots_failed_* (by reason), direction_switches (cusps of the returned
+    path), path_cost and holonomic_free_cells.
+
+    Deterministic: no randomness, the seed is unused. Tests stop it on
+    max_expansions, never on the clock.
 
     Parameters (lengths in units of the footprint width W_b, so the same
     defaults fit the 3.5 m roadheader and the 0.2 m lab robot):
-        collision: "predictor" (default: the paper's risk > T, fast, and
-            its margin to contact made every bundled query's path exactly
-            valid), "exact" (python-fcl, about 20x slower per pose) or "grid"
-            (occupancy grid, heading ignored: approximate).
+        collision: "predictor" (default: the paper's risk > T screens,
+            exact certificates decide) or "exact" (only exact clearance
+            decides; see screen_risk).
         cell_size_wb: xy cell size (default 0.1: 35 cm / 2 cm), also the
-            holonomic grid's cell.
-        heading_bin_deg: heading bin width in degrees (default 2.5).
-        step_wb: arc length of a primitive (default 0.2: 70 cm / 4 cm).
-        steer_levels: curvature levels per side (default 2, i.e. curvatures
-            0, +-1/(2R), +-1/R).
-        reverse_penalty: factor on the length of reverse motion (default 1.5).
-        switch_penalty_wb: cost of one change of direction (default 1.0).
-        steer_penalty: extra cost per metre at full curvature (default 0.2).
-        shot_every: analytic shot every this many expansions (default 5).
-        shot_near_wb: shot at every expansion within this Reeds-Shepp
+            2-D bound's cell.
+        heading_bin_deg: heading bin width in degrees (default 5; rounded
+            so that whole bins fill the circle).
+        step_wb: length of a straight or an arc (default 0.2: 70 cm / 4 cm).
+        steer_levels: arc radii per side (default 1: R only; 2 adds 2 R).
+        pivot_step_deg: the turn of one pivot in place (default 15; 0: no
+            pivots).
+        pivot_weight: cost per radian pivoted, in units of R metres
+            (default 1.0: what a Reeds-Shepp curve pays for the same turn).
+        reverse_penalty: factor on the metres driven backwards (default 1.5).
+        cusp_penalty_wb: cost of one change of driving direction (default
+            1.0).
+        steer_penalty: extra cost per radian turned on an arc, in R metres
+            (default 0.2).
+        shot_every: analytic shots every this many expansions (default 5).
+        shot_near_wb: shots at every expansion within this Reeds-Shepp
             distance of the goal (default 3.0).
-        heuristic_weight: factor on the heuristic (default 1.0; 1.05 cuts
-            the lab queries' expansions about fivefold for paths <= 1 %
-            longer).
-        route_heuristic_weight: a further factor outside version-1
-            corridors (default 1.5; 1.0 keeps the search admissible there).
-        holonomic: use the holonomic bound in the heuristic (default true).
-        holonomic_hop: edge span in cells of the holonomic bound (default 6).
-        path_spacing_wb: spacing of the returned poses along an arc (default
-            0.01: a chord deviates from the arc by under 0.3 degrees of slip
-            at radius R = W_b, the presets' min_turn_radius).
-        grid_resolution_wb: cell of the "grid" model (default 0.05).
-        shot_max_wb: no analytic shot from a node whose steering-curve
-            distance exceeds this (default 0: no limit; shots are checked
-            piece by piece and stop at the first blocked piece, so a long
-            free shot costs its length and a blocked one what lies before
-            the block).
-        window_wb: in a version-1 corridor, the planning range is cut to
-            this far before and after the query (default 10: 35 m for the
-            roadheader, 2 m for the lab robot; the bundled ranges are
-            shorter), so a long range costs nothing.
-        corridor_margin_wb: outside a version-1 corridor, how far beyond
-            the route's drifts origins may go (default 1.0).
+        shot_max_wb: no analytic shot from a node whose Reeds-Shepp
+            distance exceeds this (default 0: no limit; a shot is checked
+            piece by piece and stops at its first blocked piece).
+        heuristic_weight: factor on the heuristic (default 1.5; 1.0 keeps
+            the search admissible).
+        holonomic: use the 2-D bound in the heuristic (default true).
+        holonomic_hop: edge span in cells of the 2-D bound (default 4).
+        check_step_wb: the most an outline point moves between two poses
+            at which the screen is read, and the origin between two poses at
+            which the region and the heading rule are checked (default 0.03:
+            10.5 cm / 6 mm).
+        screen_risk: under "exact", poses whose risk exceeds this are
+            dropped before the certificate (default 1.0; 0 screens nothing).
+        clearance_margin_wb: the clearance every certified motion keeps
+            (default 0.005: 1.75 cm / 1 mm).
+        max_expansions: stop after this many expansions (default 0: no
+            limit); deterministic where the clock is not.
     """
 
     default_budget_s = 10.0
 
     @dataclass(frozen=True)
     class Params:
-        collision: str = "predictor"
+        collision: str = "exact"
         cell_size_wb: float = 0.1
-        heading_bin_deg: float = 2.5
+        heading_bin_deg: float = 5.0
         step_wb: float = 0.2
-        steer_levels: int = 2
-        reverse_penalty: float = 1.5
-        switch_penalty_wb: float = 1.0
+        steer_levels: int = 1
+        pivot_step_deg: float = 15.0
+        fine_step_wb: float = 0.1
+        fine_pivot_step_deg: float = 5.0
+        tight_risk: float = 0.6
+        pivot_weight: float = 1.0
+        reverse_penalty: float = 1.0
+        cusp_penalty_wb: float = 1.0
         steer_penalty: float = 0.2
         shot_every: int = 5
         shot_near_wb: float = 3.0
-        heuristic_weight: float = 1.0
-        route_heuristic_weight: float = 1.5
-        holonomic: bool = True
-        holonomic_hop: int = 6
-        path_spacing_wb: float = 0.01
-        grid_resolution_wb: float = 0.05
         shot_max_wb: float = 0.0
-        window_wb: float = 10.0
-        corridor_margin_wb: float = 1.0
+        heuristic_weight: float = 1.5
+        holonomic: bool = True
+        holonomic_hop: int = 4
+        check_step_wb: float = 0.03
+        screen_risk: float = 1.0
+        clearance_margin_wb: float = 0.005
+        max_expansions: int = 0
 
         def check(self) -> str:
-            bad = collision_model_problem(self.collision)
+            bad = collision_model_problem(self.collision, COLLISION_MODELS)
             if bad:
                 return bad
-            positive = (
+            for name in (
                 "cell_size_wb",
                 "heading_bin_deg",
                 "step_wb",
-                "path_spacing_wb",
-                "grid_resolution_wb",
-                "window_wb",
-            )
-            for name in positive:
+                "fine_step_wb",
+                "check_step_wb",
+            ):
                 if not getattr(self, name) > 0:
                     return f"{name} must be > 0 (got {getattr(self, name)})"
+            if self.heading_bin_deg > 90:
+                return f"heading_bin_deg must be <= 90 (got {self.heading_bin_deg})"
+            for name in ("pivot_step_deg", "fine_pivot_step_deg"):
+                if not 0 <= getattr(self, name) <= 90:
+                    return f"{name} must be in [0, 90] (got {getattr(self, name)})"
             if self.steer_levels < 0:
                 return f"steer_levels must be >= 0 (got {self.steer_levels})"
             if self.reverse_penalty < 1:
                 return f"reverse_penalty must be >= 1 (got {self.reverse_penalty})"
             names = (
-                "switch_penalty_wb",
+                "pivot_weight",
+                "cusp_penalty_wb",
                 "steer_penalty",
                 "shot_near_wb",
                 "shot_max_wb",
-                "corridor_margin_wb",
+                "screen_risk",
+                "clearance_margin_wb",
+                "tight_risk",
             )
             for name in names:
                 if getattr(self, name) < 0:
                     return f"{name} must be >= 0 (got {getattr(self, name)})"
             if self.shot_every < 1:
                 return f"shot_every must be >= 1 (got {self.shot_every})"
-            for name in ("heuristic_weight", "route_heuristic_weight"):
-                if getattr(self, name) < 1:
-                    return f"{name} must be >= 1 (got {getattr(self, name)})"
+            if self.heuristic_weight < 1:
+                return f"heuristic_weight must be >= 1 (got {self.heuristic_weight})"
             if self.holonomic_hop < 2:
                 return f"holonomic_hop must be >= 2 (got {self.holonomic_hop})"
-            if self.path_spacing_wb > self.step_wb:
-                return "path_spacing_wb must not exceed step_wb"
+            if self.max_expansions < 0:
+                return f"max_expansions must be >= 0 (got {self.max_expansions})"
             return ""
 
     # ----- plan ---------------------------------------------------------------
@@ -407,284 +559,281 @@ class HybridAStar(Planner):
         deadline = Deadline(problem.time_budget_s)
         p = self.params
         scene = problem.scene
-        wb = scene.footprint.W_b
-        model = cast(CollisionModel, p.collision)
-        checker = CollisionChecker(scene, model, p.grid_resolution_wb * wb)
+        # The base's refusal test reads the start and goal under the planner's model.
+        refusal_checker = CollisionChecker(scene, p.collision)  # type: ignore[arg-type]
         st = _Stats()
+        space = problem.space
+        checker = space.checker(p.collision)
 
         def done(status: Status, path: np.ndarray | None, message: str) -> PlanResult:
-            return _result(t0, checker, st, status, path, message, scene.footprint.length)
+            stats = {
+                "expansions": st.expansions,
+                "collision_checks": checker.checks + refusal_checker.checks,
+                "search_time_s": time.perf_counter() - t0,
+                "smoothing_time_s": 0.0,
+                "direction_switches": 0
+                if path is None
+                else count_cusps(path, scene.footprint.length),
+                **st.as_dict(),
+            }
+            return PlanResult(status, path, stats, message)
 
-        refused = check_start_goal(problem, checker) or reverse_refusal(problem)
+        refused = check_start_goal(problem, refusal_checker) or reverse_refusal(problem)
         if refused:
             return done(refused.status, None, refused.message)
-        try:
-            area = _planning_area(problem, p)
-        except ValueError as exc:
-            return done(Status.FAILED, None, str(exc))
-        start, goal = problem.start_pose, problem.goal_pose
-        holo = None
-        if p.holonomic:
-            holo = area.holonomic(scene, goal, p.cell_size_wb * wb, p.holonomic_hop)
-            st.extra["holonomic_free_cells"] = holo.free_cells
-            st.extra["holonomic_cells"] = holo.cells
-            if not math.isfinite(holo(*start[:2])):
-                return done(
-                    Status.FAILED,
-                    None,
-                    "no free corridor joins start and goal (the holonomic bound is infinite)",
-                )
-        search = _HybridSearch(p, problem, checker, st, holo, area)
+        search = _HybridSearch(p, problem, space, checker, st)
+        if search.bound is not None and not math.isfinite(search.bound(*problem.start[:2])):
+            return done(
+                Status.FAILED,
+                None,
+                "no free way joins start and goal in the planning region "
+                "(the 2-D bound from the goal does not reach the start)",
+            )
         return done(*search.run(deadline))
-
-
-# ----- where origins may go ----------------------------------------------------
-class _CorridorArea:
-    """A version-1 corridor: origins within the rows y_lo..y_hi, |theta| <= theta_max
-    (the corridor's axis is +y). Cells are counted from (-width / 2, y_lo)."""
-
-    def __init__(self, scene: Scene, y_lo: float, y_hi: float, theta_max: float) -> None:
-        self.y_lo, self.y_hi, self.theta_max = y_lo, y_hi, theta_max
-        self.x0, self.y0 = -scene.tunnel.width / 2, y_lo
-        self.extent = 2 * max(abs(y_lo), abs(y_hi), scene.tunnel.width) + 1.0
-
-    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> DistanceField:
-        half = scene.tunnel.width / 2
-        area = shapely.box(-half, self.y_lo, half, self.y_hi)
-        return DistanceField.build(scene, area, goal, cell, hop)
-
-    def axis(self, pose: np.ndarray) -> tuple[float, float]:
-        """(axis heading, limit) that the primitives from pose saturate against."""
-        return 0.0, self.theta_max
-
-    def primitives_ok(self, poses: np.ndarray) -> np.ndarray:
-        """Which primitives (P, S, 3) keep their origins in the rows (their headings
-        saturate within the limit)."""
-        return (poses[..., 1] >= self.y_lo).all(axis=1) & (poses[..., 1] <= self.y_hi).all(axis=1)
-
-    def curve_ok(self, poses: np.ndarray) -> bool:
-        """Every pose keeps the heading limit and the rows."""
-        return bool(
-            (np.abs(poses[:, 2]) <= self.theta_max + 1e-9).all()
-            and (poses[:, 1] >= self.y_lo).all()
-            and (poses[:, 1] <= self.y_hi).all()
-        )
-
-
-class _RouteArea:
-    """Any other tunnel: origins inside the corridor around the route from start to
-    goal (route.corridor), headings within the limit about the local drift axis
-    (scene.heading_offset; lifted in junctions). Cells are counted from the
-    corridor's lower-left corner, rounded down to a whole cell."""
-
-    def __init__(self, problem: Problem, params: HybridAStar.Params) -> None:
-        scene = problem.scene
-        self.scene, self.theta_max = scene, problem.theta_max
-        self.route = scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
-        margin = params.corridor_margin_wb * scene.footprint.W_b
-        self.reach = max(scene.map.axes[a].width for a in self.route.axes) / 2 + margin
-        self.polygon = self.route.corridor(margin)
-        shapely.prepare(self.polygon)
-        cell = params.cell_size_wb * scene.footprint.W_b
-        x0, y0, x1, y1 = self.polygon.bounds
-        self.x0, self.y0 = math.floor(x0 / cell) * cell, math.floor(y0 / cell) * cell
-        self.extent = 2 * max(abs(x0), abs(y0), abs(x1), abs(y1)) + 1.0
-
-    def holonomic(self, scene: Scene, goal: np.ndarray, cell: float, hop: int) -> DistanceField:
-        return DistanceField.build(scene, self.polygon, goal, cell, hop)
-
-    def axis(self, pose: np.ndarray) -> tuple[float, float]:
-        xy = pose[None, :2]
-        if self.scene.map.in_junction(xy)[0]:
-            return 0.0, math.inf
-        heading, _, two_way = self.scene.map.axis_at(xy)
-        rel = float(wrap(pose[2] - heading[0]))
-        if two_way[0] and abs(rel) > math.pi / 2:
-            rel = float(wrap(rel - math.pi))
-        return float(pose[2]) - rel, self.theta_max
-
-    def _keeps(self, poses: np.ndarray) -> np.ndarray:
-        """Per pose (N, 3): origin inside the corridor and heading within the limit."""
-        inside = shapely.contains_xy(self.polygon, poses[:, 0], poses[:, 1])
-        return inside & (self.scene.heading_offset(poses) <= self.theta_max + 1e-9)
-
-    def primitives_ok(self, poses: np.ndarray) -> np.ndarray:
-        return self._keeps(poses.reshape(-1, 3)).reshape(poses.shape[:2]).all(axis=1)
-
-    def curve_ok(self, poses: np.ndarray) -> bool:
-        return bool(self._keeps(poses).all())
-
-
-def _planning_area(problem: Problem, params: HybridAStar.Params) -> _CorridorArea | _RouteArea:
-    """Where the search may go. In a version-1 corridor: the planning range, cut to
-    window_wb body widths before and after the query (and widened to hold start
-    and goal); elsewhere the route's corridor. Raises ValueError without a route."""
-    scene = problem.scene
-    if scene.map.kind != "corridor":
-        return _RouteArea(problem, params)
-    lo, hi = scene.tunnel.y_range
-    sy, gy = problem.start[1], problem.goal[1]
-    window = params.window_wb * scene.footprint.W_b
-    y_lo = min(max(lo, min(sy, gy) - window), sy, gy)
-    y_hi = max(min(hi, max(sy, gy) + window), sy, gy)
-    return _CorridorArea(scene, y_lo, y_hi, problem.theta_max)
-
-
-def _result(
-    t0: float,
-    checker: CollisionChecker,
-    st: _Stats,
-    status: Status,
-    path: np.ndarray | None,
-    message: str,
-    machine_length: float,
-) -> PlanResult:
-    stats = {
-        "expansions": st.expansions,
-        "collision_checks": checker.checks,
-        "search_time_s": time.perf_counter() - t0,
-        "smoothing_time_s": 0.0,
-        "nodes": st.nodes,
-        "analytic_shots": st.analytic_shots,
-        "analytic_shots_checked": st.analytic_shots_checked,
-        "direction_switches": 0 if path is None else count_cusps(path, machine_length),
-        **st.extra,
-    }
-    return PlanResult(status, path, stats, message)
 
 
 _Outcome = tuple[Status, np.ndarray | None, str]
 
 
 class _HybridSearch:
-    """One Hybrid A* search for one plan(): its nodes, open list and steering set.
+    """One Hybrid A* search for one plan(): its space, nodes, open list and steering sets.
 
     The motion model decides the steering: its min_turn_radius is R for the
-    primitives and for the Reeds-Shepp heuristic and shots alike; where it
-    forbids reversing there are no reverse primitives, and the heuristic and
-    the shots use forward-only Dubins curves at the same radius.
+    arcs and for the Reeds-Shepp heuristic and shots alike; where it forbids
+    reversing there are no backward primitives and the shots use
+    forward-only Dubins curves; where it forbids pivots there are no pivots
+    and no turn-drive-turn shots.
     """
 
     def __init__(
         self,
         params: HybridAStar.Params,
         problem: Problem,
-        checker: CollisionChecker,
+        space: PlanningSpace,
+        checker: Any,
         st: _Stats,
-        holo: DistanceField | None,
-        area: _CorridorArea | _RouteArea,
     ) -> None:
         p = self.p = params
-        self.problem, self.checker, self.st, self.holo = problem, checker, st, holo
+        self.problem, self.space, self.checker, self.st = problem, space, checker, st
         scene = problem.scene
-        motion = problem.motion
+        motion = self.motion = problem.motion
         wb = scene.footprint.W_b
         self.wb = wb
+        self.machine_length = scene.footprint.length
         self.start, self.goal = problem.start_pose, problem.goal_pose
         self.theta_max = problem.theta_max
-        self.area = area
         self.cell = p.cell_size_wb * wb
+        x0, y0, x1, y1 = space.bounds
+        self.x0 = math.floor(x0 / self.cell) * self.cell
+        self.y0 = math.floor(y0 / self.cell) * self.cell
+        self.n_bins = max(4, round(360.0 / p.heading_bin_deg))
         self.radius = motion.min_turn_radius
-        self.spacing = p.path_spacing_wb * wb
-        self.step = p.step_wb * wb
-        self.bin_rad = math.radians(p.heading_bin_deg)
-        self.vstep = problem.validate_step
-        self.machine_length = scene.footprint.length
-        self.switch_cost = p.switch_penalty_wb * wb
+        self.check_step = p.check_step_wb * wb
+        self.margin = p.clearance_margin_wb * wb
+        self.threshold = scene.field.T if p.collision == "predictor" else p.screen_risk
+        self.tight_risk = p.tight_risk
+        self.pivots = motion.pivot and p.pivot_step_deg > 0
+        self.costs = _Costs(
+            radius=self.radius,
+            reverse_penalty=p.reverse_penalty,
+            steer_penalty=p.steer_penalty,
+            pivot_cost=p.pivot_weight * self.radius,
+            cusp=p.cusp_penalty_wb * wb,
+        )
+        sets = [(p.step_wb, p.pivot_step_deg), (p.fine_step_wb, p.fine_pivot_step_deg)]
+        self.prims = [
+            Primitives.build(
+                space,
+                motion,
+                step_wb * wb,
+                p.steer_levels,
+                math.radians(pivot_deg) if self.pivots else 0.0,
+                self.costs,
+                rule_step=self.check_step,
+                screen_step=self.check_step,
+            )
+            for step_wb, pivot_deg in sets
+        ]
+        extent = 2 * max(abs(x0), abs(y0), abs(x1), abs(y1)) + 1.0
+        # The heuristic's curves: Reeds-Shepp bounds any drive that reverses or
+        # pivots (a pivot of phi is matched by R phi metres of curve); Dubins only
+        # where the machine does neither. The shots must be drivable: Dubins
+        # whenever reversing is not allowed.
+        self.h_curves = steering_curves(
+            self.radius, self.goal, extent, motion.reverse or self.pivots
+        )
+        self.shot_curves = (
+            self.h_curves
+            if motion.reverse or not self.pivots
+            else steering_curves(self.radius, self.goal, extent, False)
+        )
+        self.rs_scale = min(1.0, p.pivot_weight) if self.pivots else 1.0
+        self.weight = p.heuristic_weight
         self.shot_max = p.shot_max_wb * wb if p.shot_max_wb > 0 else math.inf
-        self.weight = p.heuristic_weight * (
-            1.0 if isinstance(area, _CorridorArea) else p.route_heuristic_weight
-        )
-        self.rs = steering_curves(self.radius, self.goal, area.extent, motion.reverse)
-        self.prims = Primitives.build(
-            self.radius, p.steer_levels, self.step, self.spacing, reverse=motion.reverse
-        )
+        # Arc-length spacing of shot samples: chords that turn by at most max_slip
+        # (half of it is the slip), and no longer than a fine step.
+        slip = math.radians(motion.max_slip_deg)
+        self.shot_spacing = min(p.fine_step_wb * wb, self.radius * slip) if slip else math.inf
+        self.bound: DistanceField | None = None
+        if p.holonomic:
+            self.bound = space.distance_field(self.cell, p.holonomic_hop)
+            st.extra["holonomic_free_cells"] = self.bound.free_cells
+            st.extra["holonomic_cells"] = self.bound.cells
         self.nodes: list[_Node] = []
-        self.best_g: dict[tuple[int, int, int, int], float] = {}
-        self.closed: set[tuple[int, int, int, int]] = set()
+        self.best_g: dict[tuple[int, ...], float] = {}
+        self.closed: set[tuple[int, ...]] = set()
         self.heap: list[tuple[float, float, int, int]] = []
         self.seq = 1
 
     # ----- cells, heuristic, goal ------------------------------------------------
-    def heuristic(self, pose: np.ndarray) -> tuple[float, float]:
-        """(steering-curve length, heuristic) from pose to the goal."""
-        d_rs = self.rs.distance(pose)
-        h = d_rs if self.holo is None else max(d_rs, self.holo(pose[0], pose[1]))
-        return d_rs, h
-
-    def key(self, pose: np.ndarray, direction: float) -> tuple[int, int, int, int]:
+    def key(self, pose: np.ndarray, direction: float, level: int) -> tuple[int, ...]:
+        """The node's cell: level 1 (a tight place) halves the cell and the bin."""
+        split = 1 + level
+        cell = self.cell / split
+        n_bins = self.n_bins * split
         return (
-            int((pose[0] - self.area.x0) // self.cell),
-            int((pose[1] - self.area.y0) // self.cell),
-            round(pose[2] / self.bin_rad),
+            level,
+            int((pose[0] - self.x0) // cell),
+            int((pose[1] - self.y0) // cell),
+            round(pose[2] * n_bins / (2 * math.pi)) % n_bins,
             int(direction),
         )
 
-    def at_goal(self, poses: np.ndarray) -> np.ndarray:
-        """Which poses (N, 3) lie within goal_tol and goal_heading_tol of the goal."""
-        goal, problem = self.goal, self.problem
-        dxy = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
-        dth = np.abs(wrap(poses[:, 2] - goal[2]))
-        return (dxy <= problem.goal_tol) & (dth <= problem.goal_heading_tol)
+    def heuristics(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(Reeds-Shepp length, heuristic) of each pose (N, 3)."""
+        rs = np.array([self.h_curves.distance(q) for q in poses])
+        h = self.rs_scale * rs
+        if self.bound is not None:
+            h = np.maximum(h, self.bound.at(poses[:, :2]))
+        return rs, h
+
+    def at_goal(self, pose: np.ndarray) -> bool:
+        """Whether a pose lies within goal_tol and goal_heading_tol of the goal."""
+        dxy = math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1])
+        dth = abs(float(wrap(pose[2] - self.goal[2])))
+        return dxy <= self.problem.goal_tol and dth <= self.problem.goal_heading_tol
 
     def path_to(self, index: int) -> np.ndarray:
         chunks = []
         while index > 0:
-            chunks.append(self.nodes[index].samples)
+            chunks.append(self.nodes[index].edge[1:])
             index = self.nodes[index].parent
         chunks.append(self.start[None, :])
         return np.concatenate(chunks[::-1])
 
-    def cost_of(self, poses: np.ndarray, direction: float) -> float:
-        """The cost of driving along poses after arriving in direction."""
-        p = self.p
-        d = np.diff(poses, axis=0)
-        length = np.hypot(d[:, 0], d[:, 1])
-        sign = driving_directions(poses, self.machine_length)
-        moving = sign[sign != 0]
-        switches = count_cusps(poses, self.machine_length)
-        if direction and len(moving) and moving[0] != direction:
-            switches += 1
-        return float(
-            (length * np.where(sign < 0, p.reverse_penalty, 1.0)).sum()
-            + p.steer_penalty * self.radius * np.abs(d[:, 2]).sum()
-            + self.switch_cost * switches
-        )
+    # ----- checks through the space -------------------------------------------------
+    def _offsets(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per pose: inside the region, and the heading's offset off the local axis
+        (inf where outside)."""
+        inside = self.space.inside(poses)
+        offset = np.full(len(poses), np.inf)
+        if inside.any():
+            offset[inside] = self.space.heading_offset(poses[inside])
+        return inside, offset
 
-    def shot(self, node: _Node) -> np.ndarray | None:
-        """Poses of a free steering curve from node to the goal, or None.
+    def _risk(self, poses: np.ndarray) -> np.ndarray:
+        self.checker.checks += len(poses)
+        return self.space.risk(poses)
 
-        The curve is screened on coarse samples, then checked densely, both
-        piece by piece from the node, stopping at the first piece that leaves
-        the planning area, breaks the heading limit or is blocked.
-        """
-        st, rs = self.st, self.rs
-        st.analytic_shots += 1
-        if node.rs <= 1e-12:
+    def _blocked(self, risk: np.ndarray) -> np.ndarray:
+        """Per pose: fails the collision screen (risk above the threshold)."""
+        if self.threshold <= 0 and self.p.collision == "exact":
+            return np.zeros(len(risk), dtype=bool)
+        return risk > self.threshold
+
+    def _certified(self, poses: np.ndarray) -> bool:
+        """Whether the one certifier proves the motion along poses free (margin kept)."""
+        cert = self.space.certify(poses, margin=self.margin, tolerance=math.inf)
+        self.checker.checks += cert.samples
+        return cert.collision_free
+
+    def _heading_exact(self, poses: np.ndarray) -> bool:
+        """The heading rule at the very poses at which the validator reads it: the
+        motion densified to validate_step of outline travel."""
+        dense = densify(poses, self.space.reach, self.problem.validate_step)
+        return bool((self.space.heading_offset(dense) <= self.theta_max + _HEADING_EPS).all())
+
+    def _near_limit(self, poses: np.ndarray, offset: np.ndarray) -> bool:
+        """Whether the heading rule, read at poses (a motion's coarse samples, its
+        first pose included) with offsets offset, might break between two of them
+        (heading_slack)."""
+        return bool((offset > self.theta_max - heading_slack(poses)).any())
+
+    def motion_free(self, poses: np.ndarray, reasons: dict[str, int]) -> bool:
+        """A motion (poses from its first, which is known to be valid) checked in full:
+        region, heading rule, screen, certificate; counts the first failing reason."""
+        if len(poses) < 2:
+            return True
+        rule = densify(poses, rule_reach(self.check_step), self.check_step)
+        inside, offset = self._offsets(rule)
+        if not inside.all():
+            reasons["region"] += 1
+            return False
+        if (offset > self.theta_max + _HEADING_EPS).any() or (
+            self._near_limit(rule, offset) and not self._heading_exact(poses)
+        ):
+            reasons["heading"] += 1
+            return False
+        if self._blocked(self._risk(densify(poses, self.space.reach, self.check_step))).any():
+            reasons["screen"] += 1
+            return False
+        if not self._certified(poses):
+            reasons["certify"] += 1
+            return False
+        return True
+
+    # ----- analytic shots ------------------------------------------------------------
+    def shots(self, node: _Node) -> np.ndarray | None:
+        """Poses of a free motion from node to the goal (node's pose excluded), or None."""
+        if self.pivots:
+            tdt = self.space.turn_drive_turn(node.pose, self.goal)
+            if tdt is not None:
+                self.st.shots["tried"] += 1
+                if self.motion_free(tdt, self.st.shots):
+                    return tdt[1:]
+        if math.isfinite(self.shot_spacing):
+            return self.curve_shot(node)
+        return None
+
+    def curve_shot(self, node: _Node) -> np.ndarray | None:
+        """The steering curve from node to the goal, checked piece by piece (region,
+        heading rule, screen) up to its first failure, then as a whole (drivable as
+        sampled, heading rule, certified)."""
+        shots = self.st.shots
+        length = self.shot_curves.distance(node.pose)
+        if length <= 1e-12:
             return np.zeros((0, 3))
-        n = max(2, math.ceil(node.rs / (self.step / 2)))
-        for k, piece in enumerate(rs.pieces(node.pose, n, _SHOT_PIECE)):
-            if not self.area.curve_ok(piece):
+        shots["tried"] += 1
+        n = max(2, math.ceil(length / self.shot_spacing))
+        parts = [node.pose[None, :]]
+        near = False
+        for piece in self.shot_curves.pieces(node.pose, n, _SHOT_PIECE):
+            rule = densify(piece, rule_reach(self.check_step), self.check_step)
+            inside, offset = self._offsets(rule)
+            if not inside.all():
+                shots["region"] += 1
                 return None
-            # The node's pose and the goal themselves are not screened.
-            inner = piece[1:-1] if (k + 1) * _SHOT_PIECE >= n else piece[1:]
-            if self.checker.blocked(inner).any():
+            if (offset > self.theta_max + _HEADING_EPS).any():
+                shots["heading"] += 1
                 return None
-        st.analytic_shots_checked += 1
-        dense = [node.pose[None, :]]
-        n = max(1, math.ceil(node.rs / self.spacing))
-        for piece in rs.pieces(node.pose, n, _SHOT_PIECE):
-            if not self.area.curve_ok(piece):
+            near = near or self._near_limit(rule, offset)
+            if self._blocked(self._risk(densify(piece, self.space.reach, self.check_step))).any():
+                shots["screen"] += 1
                 return None
-            if not self.checker.motions_free(piece[:-1], piece[1:], self.vstep).all():
-                return None
-            dense.append(piece[1:])
-        dense = np.concatenate(dense)
-        # The samples are chords of the curve: a cusp between two of them
-        # hides a short reverse stretch, and its chord turns faster than 1 / R.
-        # Keep only shots that the motion model accepts as sampled.
-        offset = self.problem.scene.heading_offset(dense)
-        if motion_problems(dense, self.problem.motion, offset, self.theta_max, self.machine_length):
+            parts.append(piece[1:])
+        dense = np.concatenate(parts)
+        # The samples are chords of the curve: a cusp between two of them hides a
+        # short stretch of the other direction, whose chord slips. Keep only shots
+        # that the motion model accepts as sampled.
+        offset = self.space.heading_offset(dense)
+        if motion_problems(dense, self.motion, offset, self.theta_max, self.machine_length):
+            shots["drivable"] += 1
+            return None
+        if near and not self._heading_exact(dense):
+            shots["heading"] += 1
+            return None
+        if not self._certified(dense):
+            shots["certify"] += 1
             return None
         return dense[1:]
 
@@ -692,62 +841,119 @@ class _HybridSearch:
     def run(self, deadline: Deadline) -> _Outcome:
         """(status, path, message) of the search from the start."""
         p, st = self.p, self.st
-        d_rs, h0 = self.heuristic(self.start)
-        self.nodes = [_Node(self.start, 0.0, -1, 0.0, np.zeros((0, 3)), d_rs)]
-        self.best_g = {self.key(self.start, 0.0): 0.0}
-        self.heap = [(self.weight * h0, h0, 0, 0)]
+        rs0, h0 = self.heuristics(self.start[None, :])
+        level = int(self._risk(self.start[None, :])[0] > self.tight_risk)
+        root = _Node(self.start, 0.0, -1, 0.0, self.start[None, :], level, float(rs0[0]), True)
+        self.nodes = [root]
+        self.best_g = {self.key(self.start, 0.0, level): 0.0}
+        self.heap = [(self.weight * float(h0[0]), float(h0[0]), 0, 0)]
         while self.heap:
             if deadline.expired():
-                return Status.TIMEOUT, None, f"time budget spent after {st.expansions} expansions"
+                return Status.TIMEOUT, None, f"time budget spent after {self._summary()}"
+            if p.max_expansions and st.expansions >= p.max_expansions:
+                return Status.FAILED, None, f"expansion budget spent after {self._summary()}"
             _, _, _, index = heapq.heappop(self.heap)
             node = self.nodes[index]
-            k = self.key(node.pose, node.direction)
+            k = self.key(node.pose, node.direction, node.level)
             if k in self.closed or node.g > self.best_g.get(k, math.inf):
                 continue
+            if not node.certified:
+                if node.near_limit and not self._heading_exact(node.edge):
+                    st.rejected["heading"] += 1
+                    self._reopen(k, node)
+                    continue
+                if not self._certified(node.edge):
+                    st.rejected["certify"] += 1
+                    self._reopen(k, node)
+                    continue
+                node.certified = True
             self.closed.add(k)
+            if self.at_goal(node.pose):
+                st.extra["path_cost"] = node.g
+                return Status.SOLVED, self.path_to(index), "reached the goal region"
             near = node.rs <= p.shot_near_wb * self.wb
             if (st.expansions % p.shot_every == 0 or near) and node.rs <= self.shot_max:
-                tail = self.shot(node)
+                tail = self.shots(node)
                 if tail is not None:
                     path = np.concatenate([self.path_to(index), tail])
                     ends = np.concatenate([node.pose[None, :], tail])
-                    st.extra["path_cost"] = node.g + self.cost_of(ends, node.direction)
+                    cost = self.costs.of_path(ends, self.machine_length, node.direction)
+                    st.extra["path_cost"] = node.g + cost
                     return Status.SOLVED, path, "analytic shot reached the goal"
             st.expansions += 1
-            reached = self.expand(index)
-            if reached is not None:
-                return Status.SOLVED, self.path_to(reached), "reached the goal region"
-        return Status.FAILED, None, f"open list empty after {st.expansions} expansions"
+            st.fine_expansions += node.level
+            self.expand(index)
+        return Status.FAILED, None, f"search exhausted after {self._summary()}"
 
-    def expand(self, index: int) -> int | None:
-        """Queue the free successors of node index; the index of one in the goal
-        region ends the search."""
-        p, node = self.p, self.nodes[index]
-        axis, limit = self.area.axis(node.pose)
-        poses, arc_len, direction, kappa = self.prims.expand(node.pose, limit, axis)
-        ok = self.area.primitives_ok(poses)
-        starts = np.concatenate([np.broadcast_to(node.pose, (len(poses), 1, 3)), poses], 1)
-        free = ok & self.checker.polylines_free(starts, self.vstep)
-        length = self.prims.length
-        for i in np.flatnonzero(free):
-            end = poses[i, -1]
-            d = float(direction[i])
-            g = node.g + length * (p.reverse_penalty if d < 0 else 1.0)
-            g += p.steer_penalty * arc_len[i] * abs(kappa[i]) * self.radius
-            if node.direction and node.direction != d:
-                g += self.switch_cost
-            kk = self.key(end, d)
+    def _reopen(self, k: tuple[int, ...], node: _Node) -> None:
+        """A node's motion failed its late check: its cell is open to another node."""
+        if self.best_g.get(k) == node.g:
+            del self.best_g[k]
+
+    def _summary(self) -> str:
+        r = self.st.rejected
+        return (
+            f"{self.st.expansions} expansions (primitives rejected: region {r['region']}, "
+            f"heading rule {r['heading']}, screen {r['screen']}, certificate {r['certify']})"
+        )
+
+    def expand(self, index: int) -> None:
+        """Queue the successors of node index that keep the region, the heading rule
+        and the screen (their certificates wait until they are taken)."""
+        node, st = self.nodes[index], self.st
+        prims = self.prims[node.level]
+        n = len(prims)
+        rule = place(node.pose, prims.rule.poses)
+        inside, offset = self._offsets(rule)
+        owner = prims.rule.owner
+        out = np.zeros(n, dtype=bool)
+        np.logical_or.at(out, owner, ~inside)
+        off = np.zeros(n, dtype=bool)
+        np.logical_or.at(off, owner, inside & (offset > self.theta_max + _HEADING_EPS))
+        near = np.zeros(n, dtype=bool)
+        np.logical_or.at(near, owner, offset > self.theta_max - prims.rule_slack[owner])
+        st.rejected["region"] += int(out.sum())
+        st.rejected["heading"] += int((off & ~out).sum())
+        ok = ~out & ~off
+        if not ok.any():
+            return
+        take = ok[prims.screen.owner]
+        risk = self._risk(place(node.pose, prims.screen.poses[take]))
+        worst = np.zeros(n)
+        np.maximum.at(worst, prims.screen.owner[take], risk)
+        blocked = ok & self._blocked(worst)
+        st.rejected["screen"] += int(blocked.sum())
+        idx = np.flatnonzero(ok & ~blocked)
+        if not len(idx):
+            return
+        edges = [place(node.pose, prims.poses[i]) for i in idx]
+        ends = np.array([e[-1] for e in edges])
+        rs, h = self.heuristics(ends)
+        cusp = self.costs.cusp
+        for j, i in enumerate(idx):
+            if not math.isfinite(h[j]):
+                continue
+            way = prims.direction[i]
+            d = float(way) or node.direction
+            g = node.g + float(prims.cost[i])
+            if node.direction and way and way != node.direction:
+                g += cusp
+            end = ends[j]
+            level = int(worst[i] > self.tight_risk)
+            kk = self.key(end, d, level)
             if kk in self.closed or g >= self.best_g.get(kk, math.inf):
                 continue
-            d_rs, h = self.heuristic(end)
-            if not math.isfinite(h):
-                continue
             self.best_g[kk] = g
-            self.nodes.append(_Node(end.copy(), g, index, d, poses[i], d_rs))
-            self.st.nodes += 1
-            if self.at_goal(end[None, :])[0]:
-                self.st.extra["path_cost"] = g
-                return len(self.nodes) - 1
-            heapq.heappush(self.heap, (g + self.weight * h, h, self.seq, len(self.nodes) - 1))
+            edge = edges[j]
+            edge[0] = node.pose
+            child = _Node(end, g, index, d, edge, level, float(rs[j]), near_limit=bool(near[i]))
+            self.nodes.append(child)
+            st.nodes += 1
+            heapq.heappush(self.heap, (g + self.weight * h[j], h[j], self.seq, len(self.nodes) - 1))
             self.seq += 1
-        return None
+
+
+# Slack (rad) on the heading limit at coarse samples for the axis's own turn between two
+# of them (a bend of 30 m radius turns 0.2 degrees over 10 cm).
+_AXIS_SLACK = math.radians(0.5)
+_HEADING_EPS = 1e-9  # rad of slack on the heading limit, as the validator's
