@@ -153,16 +153,22 @@ class Primitives:
         costs: _Costs,
         rule_step: float,
         screen_step: float,
+        long_step: float = 0.0,
     ) -> Primitives:
-        """Straights of length step and arcs of length step at radii levels R / k
-        (k = 1 .. levels), forwards and (where allowed) backwards, and pivots of
-        +-pivot_step (rad; where allowed and pivot_step > 0)."""
+        """Straights of length step (and long_step, where longer) and arcs of length
+        step at radii levels R / k (k = 1 .. levels), forwards and (where allowed)
+        backwards, and pivots of +-pivot_step (rad; where allowed and pivot_step >
+        0)."""
         origin = np.zeros(3)
         radius = motion.min_turn_radius
-        max_turn = math.radians(motion.max_slip_deg)
+        # A chord of an arc turning by t slips by t / 2: chords turn by at most
+        # _CHORD_SLIP_SHARE x 2 x max_slip_deg.
+        max_turn = 2 * _CHORD_SLIP_SHARE * math.radians(motion.max_slip_deg)
         rows: list[tuple[str, int, float, float, np.ndarray]] = []
         for d in (1, -1) if motion.reverse else (1,):
             rows.append((STRAIGHT, d, step, 0.0, space.straight(origin, d * step)))
+            if long_step > step:
+                rows.append((STRAIGHT, d, long_step, 0.0, space.straight(origin, d * long_step)))
             if max_turn > 0:  # without slip tolerance no chord follows an arc
                 for k in range(1, levels + 1):
                     r = radius * levels / k
@@ -488,11 +494,12 @@ class HybridAStar(Planner):
         cell_size_wb: float = 0.1
         heading_bin_deg: float = 5.0
         step_wb: float = 0.2
+        long_step_wb: float = 0.8
         steer_levels: int = 1
         pivot_step_deg: float = 15.0
         fine_step_wb: float = 0.1
         fine_pivot_step_deg: float = 5.0
-        tight_risk: float = 0.6
+        tight_risk: float = 0.8
         pivot_weight: float = 1.0
         reverse_penalty: float = 1.0
         cusp_penalty_wb: float = 1.0
@@ -500,7 +507,7 @@ class HybridAStar(Planner):
         shot_every: int = 5
         shot_near_wb: float = 3.0
         shot_max_wb: float = 0.0
-        heuristic_weight: float = 1.5
+        heuristic_weight: float = 2.0
         holonomic: bool = True
         holonomic_hop: int = 4
         check_step_wb: float = 0.03
@@ -539,6 +546,7 @@ class HybridAStar(Planner):
                 "screen_risk",
                 "clearance_margin_wb",
                 "tight_risk",
+                "long_step_wb",
             )
             for name in names:
                 if getattr(self, name) < 0:
@@ -640,7 +648,10 @@ class _HybridSearch:
             pivot_cost=p.pivot_weight * self.radius,
             cusp=p.cusp_penalty_wb * wb,
         )
-        sets = [(p.step_wb, p.pivot_step_deg), (p.fine_step_wb, p.fine_pivot_step_deg)]
+        sets = [
+            (p.step_wb, p.pivot_step_deg, p.long_step_wb),
+            (p.fine_step_wb, p.fine_pivot_step_deg, 0.0),
+        ]
         self.prims = [
             Primitives.build(
                 space,
@@ -651,8 +662,9 @@ class _HybridSearch:
                 self.costs,
                 rule_step=self.check_step,
                 screen_step=self.check_step,
+                long_step=long_wb * wb,
             )
-            for step_wb, pivot_deg in sets
+            for step_wb, pivot_deg, long_wb in sets
         ]
         extent = 2 * max(abs(x0), abs(y0), abs(x1), abs(y1)) + 1.0
         # The heuristic's curves: Reeds-Shepp bounds any drive that reverses or
@@ -673,7 +685,11 @@ class _HybridSearch:
         # Arc-length spacing of shot samples: chords that turn by at most max_slip
         # (half of it is the slip), and no longer than a fine step.
         slip = math.radians(motion.max_slip_deg)
-        self.shot_spacing = min(p.fine_step_wb * wb, self.radius * slip) if slip else math.inf
+        self.shot_spacing = (
+            min(p.fine_step_wb * wb, 2 * _CHORD_SLIP_SHARE * self.radius * slip)
+            if slip
+            else math.inf
+        )
         self.bound: DistanceField | None = None
         if p.holonomic:
             self.bound = space.distance_field(self.cell, p.holonomic_hop)
@@ -722,12 +738,14 @@ class _HybridSearch:
         return np.concatenate(chunks[::-1])
 
     # ----- checks through the space -------------------------------------------------
-    def _offsets(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _offsets(
+        self, poses: np.ndarray, all_or_none: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Per pose: inside the region, and the heading's offset off the local axis
-        (inf where outside)."""
+        (inf where outside; everywhere, when all_or_none and some pose is outside)."""
         inside = self.space.inside(poses)
         offset = np.full(len(poses), np.inf)
-        if inside.any():
+        if inside.all() or (inside.any() and not all_or_none):
             offset[inside] = self.space.heading_offset(poses[inside])
         return inside, offset
 
@@ -765,7 +783,7 @@ class _HybridSearch:
         if len(poses) < 2:
             return True
         rule = densify(poses, rule_reach(self.check_step), self.check_step)
-        inside, offset = self._offsets(rule)
+        inside, offset = self._offsets(rule, all_or_none=True)
         if not inside.all():
             reasons["region"] += 1
             return False
@@ -809,7 +827,7 @@ class _HybridSearch:
         near = False
         for piece in self.shot_curves.pieces(node.pose, n, _SHOT_PIECE):
             rule = densify(piece, rule_reach(self.check_step), self.check_step)
-            inside, offset = self._offsets(rule)
+            inside, offset = self._offsets(rule, all_or_none=True)
             if not inside.all():
                 shots["region"] += 1
                 return None
@@ -953,6 +971,8 @@ class _HybridSearch:
             self.seq += 1
 
 
+# Arcs are drawn as chords that slip by at most this share of max_slip_deg.
+_CHORD_SLIP_SHARE = 0.9
 # Slack (rad) on the heading limit at coarse samples for the axis's own turn between two
 # of them (a bend of 30 m radius turns 0.2 degrees over 10 cm).
 _AXIS_SLACK = math.radians(0.5)
