@@ -148,19 +148,20 @@ class Primitives:
         space: PlanningSpace,
         motion: MotionModel,
         step: float,
-        levels: int,
-        pivot_step: float,
-        costs: _Costs,
-        rule_step: float,
-        screen_step: float,
+        levels: int = 1,
+        pivot_step: float = 0.0,
+        costs: _Costs | None = None,
+        rule_step: float = 0.1,
+        screen_step: float = 0.1,
         long_step: float = 0.0,
     ) -> Primitives:
         """Straights of length step (and long_step, where longer) and arcs of length
         step at radii levels R / k (k = 1 .. levels), forwards and (where allowed)
         backwards, and pivots of +-pivot_step (rad; where allowed and pivot_step >
-        0)."""
+        0). costs: the cost of each (default: metres driven, R per radian pivoted)."""
         origin = np.zeros(3)
         radius = motion.min_turn_radius
+        costs = costs or _Costs(radius, 1.0, 0.0, radius, 0.0)
         # A chord of an arc turning by t slips by t / 2: chords turn by at most
         # _CHORD_SLIP_SHARE x 2 x max_slip_deg.
         max_turn = 2 * _CHORD_SLIP_SHARE * math.radians(motion.max_slip_deg)
@@ -381,85 +382,100 @@ class HybridAStar(Planner):
     from the planning region's corner, headings in bins round the circle (a
     heading either side of +-180 degrees falls in one bin). R is the motion
     model's min_turn_radius (3.5 m for the roadheader, 0.2 m for the lab
-    robot). Each expansion places the motion model's primitives at the node:
-    straights and arcs at radii steer_levels R / k (k = 1 .. steer_levels),
-    all of length step, forwards and, where the motion model allows it,
-    backwards; pivots of +-pivot_step_deg where it allows pivots. Arcs are
-    chords that each turn by at most max_slip_deg (so slip stays within half
-    the tolerance). All primitives of an expansion are checked together
-    through the space: the region and the heading rule (space.inside and
-    space.heading_ok) at their densified poses in one call each, then the
-    collision screen in one call. A node's own motion is certified exactly
-    by the space's certifier (space.certify, keeping clearance_margin_wb)
-    when it is taken from the open list, before it is expanded: only the
-    motions the search builds on pay for the certificate, and the returned
-    path consists of certified motions only.
+    robot). Each expansion places a steering set at the node: straights
+    (step_wb, and long_step_wb in open places) and arcs of length step_wb at
+    radii steer_levels R / k (k = 1 .. steer_levels), forwards and, where
+    the motion model allows it, backwards; pivots of +-pivot_step_deg where
+    it allows pivots. Arcs are chords that slip by at most 0.9 max_slip_deg.
+    A node is tight when the motion that reached it reads a risk above
+    tight_risk somewhere (0.8 reads about 0.2 m from a wall): its successors
+    use the fine set (fine_step_wb, fine_pivot_step_deg, no long straights)
+    and its cell is half as wide in x, y and heading, so the search can
+    thread a junction's corner where the coarse cells would merge the few
+    poses that fit.
 
-    Collision models: "predictor" screens with the paper's test, a pose is
-    blocked when its risk P_U exceeds the field's T (a margin of about
-    0.11 m to the walls of a 6 m drift); "exact" screens with risk >
-    screen_risk only (P_U = 1 lies about 4 cm from a wall: a cheap test that
-    drops nearly every colliding pose before the certificate), so that only
-    exact clearance decides.
+    Checks, all through the space: the primitives of one expansion are
+    checked together, the region and the heading rule at their densified
+    poses (space.inside, space.heading_offset), then the collision screen
+    (space.risk) in one call. Where a coarse sample comes within its
+    neighbours' turn of the heading limit, the rule is read again at the very
+    poses at which the validator reads it. A node's own motion is certified
+    exactly by the space's certifier (space.certify, keeping
+    clearance_margin_wb) when it is taken from the open list, before it is
+    expanded: only the motions the search builds on pay for the certificate,
+    and the returned path consists of certified motions only.
+
+    Collision models: "exact" (the default) screens with risk > screen_risk
+    only (P_U = 1 lies about 4 cm from a wall of a 6 m drift: a cheap test
+    that drops nearly every colliding pose), so that exact clearance
+    decides; "predictor" screens with the paper's test, risk > the field's
+    T (a margin of about 0.11 m to the walls), and certifies the same way.
 
     Cost: metres driven (times reverse_penalty backwards) + steer_penalty x
     R per radian turned on an arc + pivot_weight x R per radian turned in
     place + cusp_penalty_wb x W_b per change of driving direction (a pivot
     between two drives of opposite directions does not hide a cusp). The
     heuristic is max(2-D bound, s x Reeds-Shepp length at R): the 2-D bound
-    (space.distance_field over the region eroded by the footprint's inradius)
-    is at most the metres the origin still has to drive; a Reeds-Shepp curve
-    turns in place by phi in R phi metres, so any drive with pivots is
-    matched by a Reeds-Shepp curve no longer than its metres plus R per
-    radian pivoted, and s = min(1, pivot_weight) keeps the term below the
-    cost (where the machine neither reverses nor pivots, the Dubins length
-    replaces it). The heuristic is admissible; heuristic_weight > 1
-    inflates it (weighted A*: the cost of the path found is at most that
-    factor above the optimum over the cells, and the search floods far fewer
-    lateral and heading cells along a drift).
+    (space.distance_field over the region eroded by the footprint's
+    inradius) is at most the metres the origin still has to drive; a
+    Reeds-Shepp curve turns in place by phi in R phi metres, so any drive
+    with pivots is matched by a Reeds-Shepp curve no longer than its metres
+    plus R per radian pivoted, and s = min(1, pivot_weight) keeps the term
+    below the cost (where the machine neither reverses nor pivots, the
+    Dubins length replaces it). The heuristic is admissible;
+    heuristic_weight inflates it (weighted A*: the path found costs at most
+    that factor more than the best over the cells, and the search floods far
+    fewer lateral and heading cells along a drift).
 
     Analytic expansion: from every shot_every-th expanded node, and from
     every node whose Reeds-Shepp distance is below shot_near_wb x W_b, a
     turn-drive-turn to the goal (pivot, straight, pivot; where pivots are
-    allowed) and the Reeds-Shepp (or, without reversing, Dubins) curve to the
-    goal are tried. A shot is checked piece by piece through the space like
-    a primitive (region, heading rule, screen), must be drivable under the
-    motion model as sampled, and is certified before it ends the search
+    allowed) and the Reeds-Shepp (or, without reversing, Dubins) curve to
+    the goal are tried. A shot is checked piece by piece through the space
+    like a primitive (region, heading rule, screen), must be drivable under
+    the motion model as sampled, and is certified before it ends the search
     exactly at the goal. A node within goal_tol and goal_heading_tol ends it
     too. Hybrid A* is resolution-complete only up to its cells and not
     optimal (cells keep one pose; the first free shot wins).
 
     Outcomes: invalid_query when start or goal breaks the heading limit or
     collides (exact check); failed at once when either is blocked under the
-    planner's predictor, when the goal lies behind the start and the motion
+    predictor model, when the goal lies behind the start and the motion
     model forbids reversing, or when the 2-D bound proves that no free way
     joins them in the planning region; failed when the search is exhausted
     or max_expansions is spent; timeout when the time budget runs out. The
-    messages say after how many expansions and how many primitives the
+    messages say after how many expansions, and how many primitives the
     region, the heading rule, the screen and the certificate rejected.
-    Stats add nodes, rejected_* (primitives by reason), analytic_shots,
-    shots_failed_* (by reason), direction_switches (cusps of the returned
-    path), path_cost and holonomic_free_cells.
+    Stats add nodes, fine_expansions, rejected_* (primitives by reason),
+    analytic_shots, shots_failed_* (by reason), direction_switches (cusps of
+    the returned path), path_cost and holonomic_free_cells.
 
     Deterministic: no randomness, the seed is unused. Tests stop it on
     max_expansions, never on the clock.
 
     Parameters (lengths in units of the footprint width W_b, so the same
     defaults fit the 3.5 m roadheader and the 0.2 m lab robot):
-        collision: "predictor" (default: the paper's risk > T screens,
-            exact certificates decide) or "exact" (only exact clearance
-            decides; see screen_risk).
+        collision: "exact" (default: exact certificates decide; see
+            screen_risk) or "predictor" (the paper's risk > T screens).
         cell_size_wb: xy cell size (default 0.1: 35 cm / 2 cm), also the
-            2-D bound's cell.
+            2-D bound's cell; tight cells are half as wide.
         heading_bin_deg: heading bin width in degrees (default 5; rounded
-            so that whole bins fill the circle).
+            so that whole bins fill the circle); tight bins are half as wide.
         step_wb: length of a straight or an arc (default 0.2: 70 cm / 4 cm).
+        long_step_wb: length of the long straights, in open places only
+            (default 0.8: 2.8 m / 16 cm; 0: none).
         steer_levels: arc radii per side (default 1: R only; 2 adds 2 R).
         pivot_step_deg: the turn of one pivot in place (default 15; 0: no
             pivots).
+        fine_step_wb: step_wb in tight places (default 0.1).
+        fine_pivot_step_deg: pivot_step_deg in tight places (default 5).
+        tight_risk: a node is tight when the motion that reached it reads a
+            risk above this (default 0.8; above 1 nothing is tight).
         pivot_weight: cost per radian pivoted, in units of R metres
             (default 1.0: what a Reeds-Shepp curve pays for the same turn).
-        reverse_penalty: factor on the metres driven backwards (default 1.5).
+        reverse_penalty: factor on the metres driven backwards (default
+            1.0; the heuristic cannot tell which way the rest will be
+            driven, so a factor above 1 floods a reversing manoeuvre).
         cusp_penalty_wb: cost of one change of driving direction (default
             1.0).
         steer_penalty: extra cost per radian turned on an arc, in R metres
@@ -470,7 +486,7 @@ class HybridAStar(Planner):
         shot_max_wb: no analytic shot from a node whose Reeds-Shepp
             distance exceeds this (default 0: no limit; a shot is checked
             piece by piece and stops at its first blocked piece).
-        heuristic_weight: factor on the heuristic (default 1.5; 1.0 keeps
+        heuristic_weight: factor on the heuristic (default 2.0; 1.0 keeps
             the search admissible).
         holonomic: use the 2-D bound in the heuristic (default true).
         holonomic_hop: edge span in cells of the 2-D bound (default 4).

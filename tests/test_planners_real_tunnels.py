@@ -5,7 +5,7 @@ with a message; never a 'solved' path that is invalid (grid-astar's slides
 aside: it is the holonomic reference, and its finding is that it is not
 drivable). Then what makes each planner local: pf-astar's lattice keeps the
 heading limit about the local axis, grid-astar builds only the tiles it
-reaches, and hybrid-astar's holonomic bound covers only the route corridor.
+reaches, and hybrid-astar's 2-D bound covers only the planning region.
 """
 
 from __future__ import annotations
@@ -354,75 +354,56 @@ def test_occupancy_tiles_agree_with_a_shapely_oracle(scenes):
     np.testing.assert_array_equal(got, truth)
 
 
-# ----- hybrid-astar: the holonomic bound over the route corridor --------------------------
-def test_hybrid_holonomic_bound_covers_only_the_route_corridor(scenes):
+# ----- hybrid-astar: the planning space, not the mine ------------------------------------
+def test_hybrid_bound_covers_the_planning_region_not_the_mine(scenes):
+    """A side drift off the main drift past the junction: 200 m or 2 km long, the
+    2-D bound has the same cells, and each of them meets the planning region."""
     sc = scenes["tee"]
-    # A long side drift that the route from the main drift into the cross-cut
-    # never uses: it must not add a single cell.
-    side = Drift("side", ((0.0, 70.0), (-2000.0, 70.0)), 6.0)
-    net = dataclasses.replace(sc.scene.tunnel, drifts=(*sc.scene.tunnel.drifts, side))
     cells = []
-    for scene in (sc.scene, dataclasses.replace(sc.scene, tunnel=net)):
-        problem = dataclasses.replace(build_problem(sc, sc.queries[0], 0.5, 0), scene=scene)
-        result = make("hybrid-astar").plan(problem)
+    for length in (200.0, 2000.0):
+        side = Drift("side", ((0.0, 70.0), (-length, 70.0)), 6.0)
+        net = dataclasses.replace(sc.scene.tunnel, drifts=(*sc.scene.tunnel.drifts, side))
+        scene = dataclasses.replace(sc.scene, tunnel=net)
+        problem = dataclasses.replace(build_problem(sc, sc.queries[0], 600.0, 0), scene=scene)
+        result = make("hybrid-astar", max_expansions=1).plan(problem)
         cells.append(result.stats["holonomic_cells"])
     assert cells[0] == cells[1]
-    # Every cell with a bound meets the route's corridor (1 W_b beyond its drifts).
-    from tunnelbench.planners.hybrid_astar import _RouteArea
-
     problem = build_problem(sc, sc.queries[0], 5.0, 0)
     p = make("hybrid-astar").params
-    area = _RouteArea(problem, p)
-    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
+    bound = problem.space.distance_field(p.cell_size_wb * 3.5, p.holonomic_hop)
     ij = np.array(list(bound.values))
     centres = np.column_stack(
         [bound.x0 + (ij[:, 0] + 0.5) * bound.cell, bound.y0 + (ij[:, 1] + 0.5) * bound.cell]
     )
-    d = shapely.distance(shapely.points(centres), area.polygon)
+    d = shapely.distance(shapely.points(centres), problem.space.region)
     assert (d <= bound.cell / math.sqrt(2) + 1e-9).all()
     assert bound.free_cells < 0.8 * bound.cells  # the walls' inradius band is blocked
 
 
-def test_hybrid_holonomic_bound_is_a_lower_bound_in_a_bend(scenes):
+def test_hybrid_bound_is_a_lower_bound_in_a_bend(scenes):
     """Below the length of the lattice planner's valid path from each of its poses."""
     sc = scenes["bend"]
     problem = build_problem(sc, sc.queries[0], 10.0, 0)
     path = make("pf-astar").plan(problem).path
     rest = np.concatenate([np.cumsum(np.hypot(*np.diff(path[::-1, :2], axis=0).T))[::-1], [0]])
-    from tunnelbench.planners.hybrid_astar import _RouteArea
-
     p = make("hybrid-astar").params
-    area = _RouteArea(problem, p)
-    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
-    values = np.array([bound(x, y) for x, y in path[:, :2]])
+    bound = problem.space.distance_field(p.cell_size_wb * 3.5, p.holonomic_hop)
+    values = bound.at(path[:, :2])
     assert np.isfinite(values).all()
     assert (values <= rest + 1e-9).all()
     assert values[0] > 0.9 * rest[0]  # and not a trivial one
 
 
-def test_hybrid_primitives_saturate_about_the_local_axis(scenes):
-    """After the bend the axis heads 60 degrees: arcs from a pose on it turn up to
-    60 +- 20 degrees, not to +-20."""
-    from tunnelbench.planners.hybrid_astar import Primitives, _RouteArea
-
+def test_hybrid_keeps_the_heading_rule_about_the_local_axis(scenes):
+    """Through the bend the heading turns with the drift, to 60 degrees and past
+    +-theta_max about +y, and stays within theta_max of the local axis."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 5.0, 0)
-    area = _RouteArea(problem, make("hybrid-astar").params)
-    pose = np.array(bend_end(2.0))
-    pose[2] = math.radians(60.0) + math.radians(18.0)
-    axis, limit = area.axis(pose)
-    assert axis == pytest.approx(math.radians(60.0), abs=1e-6)
-    prims = Primitives.build(3.5, levels=2, length=5.0, spacing=0.05)
-    poses, _, direction, _ = prims.expand(pose, limit, axis)
-    rel = poses[..., 2] - axis
-    assert rel.max() == pytest.approx(problem.theta_max)
-    assert rel.min() < 0
-    # Ahead, along the straight leg, every arc keeps the limit; reverse arcs back
-    # into the bend (where the axis turns away) break it and are refused.
-    offset = sc.scene.heading_offset(poses.reshape(-1, 3)).reshape(poses.shape[:2])
-    ahead = direction > 0
-    assert (offset[ahead] <= problem.theta_max + 1e-9).all()
-    ok = area.primitives_ok(poses)
-    inside = shapely.contains_xy(area.polygon, poses[..., 0], poses[..., 1]).all(axis=1)
-    np.testing.assert_array_equal(ok, (offset <= problem.theta_max + 1e-9).all(axis=1) & inside)
-    assert not ok.all()
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    result = make("hybrid-astar", max_expansions=3000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    path = result.path
+    offset = sc.scene.heading_offset(path)
+    assert (offset <= problem.theta_max + 1e-9).all()
+    assert np.abs(path[:, 2]).max() > math.radians(50)
+    report = validate_path(sc.scene, path, sc.metrics, problem.start_pose, problem.goal_pose)
+    assert report.valid, report.problems
