@@ -37,7 +37,7 @@ import numpy as np
 
 from tunnelbench.geometry import count_cusps, densify, wrap
 from tunnelbench.geometry.distance import DistanceField, inradius
-from tunnelbench.geometry.motion import motion_problems
+from tunnelbench.geometry.motion import motion_problems, segments
 from tunnelbench.planners.base import (
     CollisionChecker,
     Deadline,
@@ -122,14 +122,14 @@ class Primitives:
     forwards, -1 backwards, 0 for a pivot), length driven (m), turn (rad,
     counter-clockwise positive) and cost without the cusp penalty. poses[i]
     are its poses from (0, 0, 0) (included) to its end, as the returned path
-    will hold them: arcs are chords whose heading changes by at most
-    max_slip_deg, so each slips by at most half the tolerance. rule holds the
-    poses at which the region and the heading rule are checked (the poses of
-    a drive densified to rule_step of origin travel; a pivot's end, since its
-    origin stays put and a pivot of under 90 degrees cannot cross from one
-    way of an axis to the other); screen the poses at which the collision
-    screen is read (no outline point moves more than screen_step between two
-    of them). The first pose, the node's own, is in neither.
+    will hold them (the space's straight, arc and pivot motions): arcs are
+    chords that slip by at most _CHORD_SLIP_SHARE of max_slip_deg. rule holds
+    the poses at which the region and the heading rule are checked (the
+    origin moves at most rule_step, the heading at most 10 degrees between
+    two of them), rule_slack how far below the limit each must stay
+    (heading_slack); screen the poses at which the collision screen is read
+    (no outline point moves more than screen_step between two of them). The
+    first pose, the node's own, is in neither.
     """
 
     kinds: tuple[str, ...]
@@ -205,6 +205,11 @@ class Primitives:
     def __len__(self) -> int:
         return len(self.kinds)
 
+    @property
+    def turns(self) -> np.ndarray:
+        """Which primitives turn the heading (arcs and pivots)."""
+        return self.turn != 0
+
 
 @dataclass(frozen=True)
 class _Costs:
@@ -228,8 +233,6 @@ class _Costs:
     def of_path(self, poses: np.ndarray, machine_length: float, direction: float) -> float:
         """The cost of driving along poses (linear interpolation) after arriving in
         direction (0: none yet)."""
-        from tunnelbench.geometry.motion import segments
-
         seg = segments(poses, machine_length)
         factor = np.where(seg.reverse, self.reverse_penalty, 1.0)
         moving = ~seg.still
@@ -387,12 +390,13 @@ class HybridAStar(Planner):
     radii steer_levels R / k (k = 1 .. steer_levels), forwards and, where
     the motion model allows it, backwards; pivots of +-pivot_step_deg where
     it allows pivots. Arcs are chords that slip by at most 0.9 max_slip_deg.
-    A node is tight when the motion that reached it reads a risk above
-    tight_risk somewhere (0.8 reads about 0.2 m from a wall): its successors
-    use the fine set (fine_step_wb, fine_pivot_step_deg, no long straights)
-    and its cell is half as wide in x, y and heading, so the search can
-    thread a junction's corner where the coarse cells would merge the few
-    poses that fit.
+    Where the screen blocks every coarse primitive that turns (the arcs and
+    the pivots), the fine set is placed as well (fine_step_wb,
+    fine_pivot_step_deg, no long straights), and a node reached by a fine
+    primitive, or by a motion that reads a risk above tight_risk (0.8 reads
+    about 0.2 m from a wall), keys a cell half as wide in x, y and heading:
+    the search can thread a junction's corner where the coarse cells would
+    merge the few poses that fit, and floods no drift at the fine scale.
 
     Checks, all through the space: the primitives of one expansion are
     checked together, the region and the heading rule at their densified
@@ -467,10 +471,10 @@ class HybridAStar(Planner):
         steer_levels: arc radii per side (default 1: R only; 2 adds 2 R).
         pivot_step_deg: the turn of one pivot in place (default 15; 0: no
             pivots).
-        fine_step_wb: step_wb in tight places (default 0.1).
-        fine_pivot_step_deg: pivot_step_deg in tight places (default 5).
-        tight_risk: a node is tight when the motion that reached it reads a
-            risk above this (default 0.8; above 1 nothing is tight).
+        fine_step_wb: step_wb of the fine set (default 0.1).
+        fine_pivot_step_deg: pivot_step_deg of the fine set (default 5).
+        tight_risk: a node reached by a motion that reads a risk above
+            this keys a fine cell (default 0.8; above 1 none does).
         pivot_weight: cost per radian pivoted, in units of R metres
             (default 1.0: what a Reeds-Shepp curve pays for the same turn).
         reverse_penalty: factor on the metres driven backwards (default
@@ -933,9 +937,18 @@ class _HybridSearch:
 
     def expand(self, index: int) -> None:
         """Queue the successors of node index that keep the region, the heading rule
-        and the screen (their certificates wait until they are taken)."""
+        and the screen (their certificates wait until they are taken): the coarse
+        set, and where the screen leaves none of its primitives that turn (an arc
+        or a pivot), the fine set as well."""
+        if self._expand_with(index, 0):
+            self._expand_with(index, 1)
+
+    def _expand_with(self, index: int, level: int) -> bool:
+        """Queue the successors of node index under the steering set of level;
+        whether the screen blocked every primitive of it that turns and keeps the
+        region and the heading rule (and at least one)."""
         node, st = self.nodes[index], self.st
-        prims = self.prims[node.level]
+        prims = self.prims[level]
         n = len(prims)
         rule = place(node.pose, prims.rule.poses)
         inside, offset = self._offsets(rule)
@@ -950,7 +963,7 @@ class _HybridSearch:
         st.rejected["heading"] += int((off & ~out).sum())
         ok = ~out & ~off
         if not ok.any():
-            return
+            return False
         take = ok[prims.screen.owner]
         risk = self._risk(place(node.pose, prims.screen.poses[take]))
         worst = np.zeros(n)
@@ -958,8 +971,25 @@ class _HybridSearch:
         blocked = ok & self._blocked(worst)
         st.rejected["screen"] += int(blocked.sum())
         idx = np.flatnonzero(ok & ~blocked)
-        if not len(idx):
-            return
+        if len(idx):
+            self._push(index, prims, idx, worst, near, fine=level == 1)
+        turning = ok & prims.turns
+        return bool(turning.any() and blocked[turning].all())
+
+    def _push(
+        self,
+        index: int,
+        prims: Primitives,
+        idx: np.ndarray,
+        worst: np.ndarray,
+        near: np.ndarray,
+        fine: bool,
+    ) -> None:
+        """Queue the successors of node index along primitives idx (worst: the
+        largest risk each read; near: whether each comes near the heading limit).
+        A successor is tight (fine cells, fine set) when it was reached by the fine
+        set or read a risk above tight_risk."""
+        node, st = self.nodes[index], self.st
         edges = [place(node.pose, prims.poses[i]) for i in idx]
         ends = np.array([e[-1] for e in edges])
         rs, h = self.heuristics(ends)
@@ -973,7 +1003,7 @@ class _HybridSearch:
             if node.direction and way and way != node.direction:
                 g += cusp
             end = ends[j]
-            level = int(worst[i] > self.tight_risk)
+            level = int(fine or worst[i] > self.tight_risk)
             kk = self.key(end, d, level)
             if kk in self.closed or g >= self.best_g.get(kk, math.inf):
                 continue

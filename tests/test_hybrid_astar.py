@@ -326,12 +326,12 @@ def test_reverses_on_o1_to_m(roadheader, params):
 
 
 # ----- the witnessed junction problems -----------------------------------------------
-# Five problems that every planner failed before (tests/data/witnesses-v1). Measured
-# with the defaults: the expansions each needed, and the budget given here.
+# Five problems that every planner failed before (tests/data/witnesses-v1). With the
+# defaults they took 105, 1120, 1230 and 20 expansions; the budgets leave room.
 WITNESSED = [
     ("gen-network-s1-0046", "turn-2", 1000),
     ("gen-network-s1-0020", "turn-2", 2500),
-    ("gen-network-s1-0026", "turn-1", 5000),
+    ("gen-network-s1-0026", "turn-1", 2500),
     ("mine-junction-chamfer-2", "back-out", 500),
 ]
 
