@@ -53,7 +53,7 @@ from tunnelbench.planners.base import (
 
 if TYPE_CHECKING:
     from tunnelbench.geometry.motion import MotionModel
-    from tunnelbench.geometry.space import PlanningSpace
+    from tunnelbench.geometry.space import PlanningSpace, SpaceChecker
 
 __all__ = ["DistanceField", "Dubins", "HybridAStar", "Primitives", "ReedsShepp", "inradius"]
 
@@ -450,9 +450,10 @@ class HybridAStar(Planner):
     or max_expansions is spent; timeout when the time budget runs out. The
     messages say after how many expansions, and how many primitives the
     region, the heading rule, the screen and the certificate rejected.
-    Stats add nodes, fine_expansions, rejected_* (primitives by reason),
-    analytic_shots, shots_failed_* (by reason), direction_switches (cusps of
-    the returned path), path_cost and holonomic_free_cells.
+    Stats add nodes, fine_expansions (those that placed the fine set too),
+    rejected_* (primitives by reason), analytic_shots, shots_failed_* (by
+    reason), direction_switches (cusps of the returned path), path_cost and
+    holonomic_free_cells.
 
     Deterministic: no randomness, the seed is unused. Tests stop it on
     max_expansions, never on the clock.
@@ -638,7 +639,7 @@ class _HybridSearch:
         params: HybridAStar.Params,
         problem: Problem,
         space: PlanningSpace,
-        checker: Any,
+        checker: SpaceChecker,
         st: _Stats,
     ) -> None:
         p = self.p = params
@@ -723,7 +724,8 @@ class _HybridSearch:
 
     # ----- cells, heuristic, goal ------------------------------------------------
     def key(self, pose: np.ndarray, direction: float, level: int) -> tuple[int, ...]:
-        """The node's cell: level 1 (a tight place) halves the cell and the bin."""
+        """The node's cell: level 1 (reached by a fine motion, or tight) halves the cell
+        and the bin."""
         split = 1 + level
         cell = self.cell / split
         n_bins = self.n_bins * split
@@ -919,7 +921,6 @@ class _HybridSearch:
                     st.extra["path_cost"] = node.g + cost
                     return Status.SOLVED, path, "analytic shot reached the goal"
             st.expansions += 1
-            st.fine_expansions += node.level
             self.expand(index)
         return Status.FAILED, None, f"search exhausted after {self._summary()}"
 
@@ -941,6 +942,7 @@ class _HybridSearch:
         set, and where the screen leaves none of its primitives that turn (an arc
         or a pivot), the fine set as well."""
         if self._expand_with(index, 0):
+            self.st.fine_expansions += 1
             self._expand_with(index, 1)
 
     def _expand_with(self, index: int, level: int) -> bool:
