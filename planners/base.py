@@ -220,35 +220,29 @@ def reverse_refusal(problem: Problem) -> Refusal | None:
 
     Within the heading limit (theta_max < 90 degrees) the machine's axis
     points along its drift, the way it faces, so driving forwards never goes
-    back along the drift. In a version-1 corridor the axis is +y: a goal more
-    than goal_tol behind the start in y cannot be reached. In other tunnels
-    the rule holds along the route from start to goal (scene.map.route) when
-    the route stays on one drift and meets no junction (where the limit is
-    lifted and the machine might turn round): the goal lies behind when the
-    machine faces against the route's direction of travel. Elsewhere nothing
-    is claimed and the planner searches. A planner that would otherwise drive
-    backwards says so instead of searching in vain.
+    back along the drift; only in a junction, where the limit is lifted, can
+    it turn round. So when the route from start to goal (scene.map.route)
+    stays on one drift, the machine faces against its direction of travel,
+    and the planning region (problem.space) holds no junction, no path within
+    the region exists: every planner plans in it. Elsewhere nothing is
+    claimed and the planner searches.
     """
     if problem.motion.reverse or problem.theta_max >= math.pi / 2:
         return None
-    scene = problem.scene
-    if scene.map.kind == "corridor":
-        behind = problem.start[1] - problem.goal[1]
-        along = "in y"
-    else:
-        behind, along = _behind_along_route(problem), "along its drift"
+    behind = _behind_along_route(problem)
     if behind <= problem.goal_tol:
         return None
     return Refusal(
         Status.FAILED,
-        f"the goal lies {behind:.3g} m behind the start {along} and the motion model forbids "
-        "reversing (driving forwards within the heading limit never goes back along the drift)",
+        f"the goal lies {behind:.3g} m behind the start along its drift, the motion model "
+        "forbids reversing and the planning region holds no junction to turn round in "
+        "(driving forwards within the heading limit never goes back along the drift)",
     )
 
 
 def _behind_along_route(problem: Problem) -> float:
-    """How far the goal lies behind the start along a junction-free one-drift route (m);
-    0 when it lies ahead or the rule cannot be applied."""
+    """How far the goal lies behind the start along a one-drift route in a planning
+    region without junctions (m); 0 when it lies ahead or the rule cannot be applied."""
     tunnel = problem.scene.map
     try:
         route = tunnel.route(problem.start_pose[:2], problem.goal_pose[:2])
@@ -258,7 +252,7 @@ def _behind_along_route(problem: Problem) -> float:
     if len(route.axes) != 1 or len(line) < 2 or route.length <= 0:
         return 0.0
     if not tunnel.junctions.is_empty and shapely.intersects(
-        tunnel.junctions, shapely.LineString(line)
+        tunnel.junctions, problem.space.region
     ):
         return 0.0
     travel = line[1] - line[0]
