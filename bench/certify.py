@@ -23,9 +23,11 @@ and goal sum to at most U (no shorter path leaves it), so the bound stays
 local to the query.
 
 Verdicts live in NAME.ref/certificate.json, keyed by the scenario's name (its
-sweep value included) and the query's, each with the file's sha256: a changed
-file makes its entries stale (`tunnelbench check` says so) and certify
-computes them again. The reference runs on the executors of `tunnelbench run`
+sweep value included) and the query's, each with the sha256 of what defines the
+problem (Scenario.problem_sha256: tunnel, robot, obstacles, tolerances, planning
+settings, the query's poses; not planner tables, variants or comments): a
+changed problem makes its entry stale (`tunnelbench check` says so) and certify
+computes it again. The reference runs on the executors of `tunnelbench run`
 (local worker processes, or a Dask cluster), and certify resumes: an entry
 that is fresh for the same reference settings is kept. The certificate is
 rewritten after every finished query, so an interrupted certify loses only
@@ -89,20 +91,41 @@ def write_certificate(directory: Path, data: dict[str, Any]) -> None:
     tmp.replace(directory / CERTIFICATE)
 
 
-def ground_truth(path: Path, sha256: str, out: Path | None = None) -> dict[tuple[str, str], dict]:
-    """The fresh entries of a scenario file's certificate by (scenario name, query)."""
-    cert = read_certificate(sidecar(path, out))
-    fresh = {}
-    for entry in cert.get("entries", {}).values():
-        if entry.get("scenario_sha256") == sha256:
-            fresh[(entry["scenario"], entry["query"])] = entry
-    return fresh
+def problem_hashes(path: Path) -> dict[str, str]:
+    """entry key -> the problem sha256 of every query of every variant of a file."""
+    from tunnelbench.bench.scenario import load_scenario_variants
+
+    return {
+        entry_key(sc.name, q.name): sc.problem_sha256(q.name)
+        for sc in load_scenario_variants(path)
+        for q in sc.queries
+    }
 
 
-def stale_entries(path: Path, sha256: str, out: Path | None = None) -> int:
-    """How many entries of the file's certificate were made for another version of it."""
+def ground_truth(path: Path, out: Path | None = None) -> dict[tuple[str, str], dict]:
+    """The fresh entries of a scenario file's certificate by (scenario name, query):
+    those made for the problem the file states now (Scenario.problem_sha256)."""
     cert = read_certificate(sidecar(path, out))
-    return sum(1 for e in cert.get("entries", {}).values() if e.get("scenario_sha256") != sha256)
+    if not cert:
+        return {}
+    hashes = problem_hashes(path)
+    return {
+        (e["scenario"], e["query"]): e
+        for k, e in cert.get("entries", {}).items()
+        if hashes.get(k) is not None and e.get("problem_sha256") == hashes[k]
+    }
+
+
+def stale_entries(path: Path, out: Path | None = None) -> int:
+    """How many entries of the file's certificate were made for another problem than
+    the file states now (or for a query it no longer has)."""
+    cert = read_certificate(sidecar(path, out))
+    if not cert:
+        return 0
+    hashes = problem_hashes(path)
+    return sum(
+        1 for k, e in cert.get("entries", {}).items() if e.get("problem_sha256") != hashes.get(k)
+    )
 
 
 # ----- proofs and bounds -----------------------------------------------------------
@@ -213,6 +236,7 @@ def _base_entry(sc: Any, q: Any, reference: dict[str, Any]) -> dict[str, Any]:
         "query": q.name,
         "sweep": dict(sc.sweep),
         "scenario_sha256": sc.sha256,
+        "problem_sha256": sc.problem_sha256(q.name),
         "reference": reference,
         "verdict": "unknown",
         "reason": "",
@@ -302,7 +326,7 @@ def certify(opts: CertifyOptions) -> CertifySummary:
             for q in sc.queries:
                 key = entry_key(sc.name, q.name)
                 old = cert["entries"].get(key)
-                fresh = old is not None and old.get("scenario_sha256") == sc.sha256
+                fresh = old is not None and old.get("problem_sha256") == sc.problem_sha256(q.name)
                 if fresh and not opts.force and old.get("reference") == reference:
                     skipped += 1
                     counts[old["verdict"]] += 1
@@ -406,7 +430,11 @@ def _improve(
             sc = variants.get(str(rec.get("scenario")))
             if rec.get("type") != "run" or sc is None or not rec.get("valid"):
                 continue
-            if rec.get("scenario_sha256") != sc.sha256 or rec.get("path") is None:
+            if rec.get("path") is None or str(rec.get("query")) not in {q.name for q in sc.queries}:
+                continue
+            if rec.get("scenario_sha256") != sc.sha256 and rec.get("problem_sha256") != (
+                sc.problem_sha256(str(rec["query"]))
+            ):
                 continue
             key = entry_key(sc.name, str(rec["query"]))
             length = float((rec.get("metrics") or {}).get("length_m", math.inf))

@@ -57,8 +57,11 @@ def _certificate_note(sc: object) -> str:
     for another version of it (tunnelbench certify makes it again)."""
     from tunnelbench.bench.certify import stale_entries
 
-    stale = stale_entries(sc.path, sc.sha256)
-    return f"; certificate stale ({stale} entries: run tunnelbench certify)" if stale else ""
+    stale = stale_entries(sc.path)
+    if not stale:
+        return ""
+    entries = "entry" if stale == 1 else "entries"
+    return f"; certificate stale ({stale} {entries}: run tunnelbench certify)"
 
 
 # ----- evaluate ---------------------------------------------------------------

@@ -1114,7 +1114,7 @@ def _certify_generated(
         out = {}
         for path in summary.files:
             sc = load_scenario(path)
-            truth = ground_truth(path, sc.sha256, opts.out)
+            truth = ground_truth(path, opts.out)
             out[path] = {q.name: truth.get((sc.name, q.name), {}) for q in sc.queries}
         return out
 

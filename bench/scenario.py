@@ -12,6 +12,7 @@ import copy
 import dataclasses
 import hashlib
 import importlib.util
+import json
 import math
 import tomllib
 from collections import Counter
@@ -527,6 +528,28 @@ class Scenario:
     @property
     def base_name(self) -> str:
         return self.spec.metadata.name
+
+    def problem_sha256(self, query: str) -> str:
+        """The sha256 of what defines one query's problem: the tunnel (an outline's file
+        bytes too), the robot and its motion model, the obstacles, the metrics'
+        tolerances, the planning space's settings and the query's poses. Planner
+        tables, variants, run settings and comments do not count, so editing them
+        keeps a certificate fresh (bench/certify.py)."""
+        spec = self.spec
+        q = next(q for q in spec.queries if q.name == query)
+        parts = {
+            "tunnel": spec.tunnel.model_dump(),
+            "robot": spec.robot.model_dump(),
+            "obstacles": [o.model_dump() for o in spec.obstacles],
+            "metrics": spec.metrics.model_dump(),
+            "planning": spec.planning.model_dump(),
+            "query": {"name": q.name, "start": list(q.start), "goal": list(q.goal)},
+        }
+        if spec.tunnel.outline:
+            outline = outline_path(spec.tunnel, self.path.parent)
+            parts["outline_sha256"] = hashlib.sha256(outline.read_bytes()).hexdigest()
+        text = json.dumps(parts, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
     def query(self, name: str) -> Query:
         for q in self.queries:

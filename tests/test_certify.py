@@ -68,7 +68,7 @@ def test_feasible_verdicts_carry_a_valid_witness_and_bounds(certified):
     _, files, _ = certified
     for f in files:
         for sc in load_scenario_variants(f):
-            truth = ground_truth(f, sc.sha256)
+            truth = ground_truth(f)
             for q in sc.queries:
                 entry = truth[(sc.name, q.name)]
                 if entry["verdict"] != "feasible":
@@ -87,7 +87,7 @@ def test_infeasible_verdicts_carry_a_checked_proof(certified):
     _, files, _ = certified
     f = files[1]
     for sc in load_scenario_variants(f):
-        truth = ground_truth(f, sc.sha256)
+        truth = ground_truth(f)
         width = sc.sweep["tunnel.width"]
         for q in sc.queries:
             entry = truth[(sc.name, q.name)]
@@ -127,15 +127,22 @@ def test_resume_keeps_fresh_entries_and_a_changed_file_is_stale(certified, tmp_p
     again = certify(_opts([f]))
     assert again.skipped == 6 and sum(again.counts.values()) == 6
     assert again.written == []
-    # a changed file: check says the certificate is stale, certify makes it anew
+    # a planner table or a comment does not change a problem: the entries stay fresh
+    f.write_text(f.read_text() + "\n# a comment\n[planners.pf-astar]\nbudget_s = 7.0\n")
+    assert main(["check", str(f)]) == 0
+    assert "stale" not in capsys.readouterr().out
+    assert certify(_opts([f])).skipped == 6
+    # a moved goal does: check says one entry is stale, certify makes that one anew
     f.write_text(f.read_text().replace("goal = [-0.67, 11.2, 0.0]", "goal = [-0.6, 11.2, 0.0]", 1))
     assert main(["check", str(f)]) == 0
-    assert "certificate stale (6 entries" in capsys.readouterr().out
+    assert "certificate stale (1 entry" in capsys.readouterr().out
     redo = certify(_opts([f]))
-    assert redo.skipped == 0 and sum(redo.counts.values()) == 6
+    assert redo.skipped == 5 and sum(redo.counts.values()) == 6
     cert = json.loads((sidecar(f) / CERTIFICATE).read_text())
-    sha = load_scenario(f).sha256
-    assert all(e["scenario_sha256"] == sha for e in cert["entries"].values())
+    sc = load_scenario(f)
+    assert all(
+        e["problem_sha256"] == sc.problem_sha256(e["query"]) for e in cert["entries"].values()
+    )
 
 
 def test_unknown_says_what_the_reference_did(tmp_path):
@@ -163,7 +170,7 @@ def test_generate_feasible_only_redraws_and_drops(tmp_path):
     assert set(summary.verdicts) == {"feasible"}
     for path in summary.files:
         sc = load_scenario(path)
-        truth = ground_truth(path, sc.sha256)
+        truth = ground_truth(path)
         assert all(truth[(sc.name, q.name)]["verdict"] == "feasible" for q in sc.queries)
         first = load_scenario(tmp_path / "plain" / path.name)
         redrawn = "--feasible-only" in path.read_text()

@@ -51,7 +51,7 @@ def attach_ground_truth(frame: pd.DataFrame, sources: Mapping[str, Any]) -> pd.D
             continue
         if src.recorded_sha256 and src.current_sha256 not in src.recorded_sha256:
             continue  # the file changed since the runs: its certificate is not theirs
-        truth.update(ground_truth(src.file, src.current_sha256))
+        truth.update(ground_truth(src.file))
     out = frame.copy()
     keys = list(zip(out["scenario"], out["query"], strict=True))
     entries = [truth.get(k, {}) for k in keys]
