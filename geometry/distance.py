@@ -299,21 +299,26 @@ _TILE_M = 20.0
 
 # ----- the Euclidean geodesic: a lower bound on length for the ground truth --------------
 def eroded_free_region(scene: Scene, clip: shapely.Geometry | None = None) -> shapely.Geometry:
-    """Where a free pose's origin may lie: the tunnel's free region (within clip),
-    without the obstacles, eroded by the footprint's inradius.
+    """Where a free pose's origin may lie: the tunnel's free region without the
+    obstacles, eroded by the footprint's inradius, and then cut to clip.
 
     Every free pose has its origin at least the inradius from rock and from
     every obstacle (the footprint holds that disc about its origin). The
     shapes are polygons whose arcs are inscribed in the true circles, so the
     region computed here contains the true one: bounds derived from it stay
-    lower bounds.
+    lower bounds. The erosion is of the tunnel near clip (within twice the
+    inradius of it), so clip bounds the work and is not itself eroded.
     """
-    region = scene.map.region if clip is None else shapely.intersection(scene.map.region, clip)
+    rho = inradius(scene)
+    region = scene.map.region
+    if clip is not None:
+        region = shapely.intersection(region, clip.buffer(2 * rho + 1e-6))
     if scene.obstacles:
         region = shapely.difference(
             region, shapely.union_all([o.geometry for o in scene.obstacles])
         )
-    return shapely.make_valid(region.buffer(-inradius(scene), quad_segs=4))
+    eroded = shapely.make_valid(region.buffer(-rho, quad_segs=4))
+    return eroded if clip is None else shapely.intersection(eroded, clip)
 
 
 def _reflex_vertices(region: shapely.Geometry) -> np.ndarray:

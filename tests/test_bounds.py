@@ -9,6 +9,7 @@ import pytest
 import shapely
 from test_space import WITNESSED, WITNESSES
 
+from tunnelbench.bench.certify import lower_bound
 from tunnelbench.bench.scenario import load_scenario
 from tunnelbench.geometry.distance import eroded_free_region, geodesic_length
 from tunnelbench.geometry.metrics import path_length
@@ -53,3 +54,16 @@ def test_every_witness_is_at_least_its_lower_bound(scenario, query, witness):
     assert straight < bound <= path_length(path)
     # the witness's own origin stays in the eroded region: the bound is its geodesic
     assert shapely.covers(region.buffer(1e-6), shapely.LineString(path[:, :2]))
+
+
+
+def test_a_best_known_cost_clips_the_region_but_not_the_bound(roadheader):
+    # Clipping to the ellipse of paths no longer than U must not erode the clip's own
+    # edge, which lies only (U - d) / 2 behind start and goal: with U just above the
+    # straight distance d the bound is d (it was U itself when the clip was eroded
+    # with the region and the foci fell outside it).
+    for q in roadheader.queries:
+        straight = float(np.hypot(*(q.goal_pose[:2] - q.start_pose[:2])))
+        for upper in (1.02 * straight, 1.5 * straight):
+            bound = lower_bound(roadheader.scene, q.start_pose, q.goal_pose, upper)
+            assert bound == pytest.approx(straight, rel=1e-9)
