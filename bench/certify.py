@@ -13,7 +13,11 @@ verdict:
   eroded by the footprint's inradius does not connect start and goal (every
   free pose has its origin in that region, so no path exists);
 - **unknown**: no proof, and the reference found no path within its budget;
-  the reason says which lattice and how long.
+  the reason says which lattice and how long. Where the reference's search
+  runs out (status failed: no path on its lattice, not a timeout), certify
+  tries it again in refinement rounds (REFINE: lattice-tracked at a third of
+  its cell and 72 headings; `--refine`, `--no-refine`), and the entry records
+  the round that decided it.
 
 Every query also gets a lower bound on its length: the Euclidean geodesic of
 a point from start to goal in the eroded free region (geometry.distance), and
@@ -43,6 +47,7 @@ import re
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +59,10 @@ FORMAT = 1
 REFERENCE = "lattice-tracked"
 DEFAULT_BUDGET_S = 60.0
 CERTIFICATE = "certificate.json"
+# lattice-tracked's finer lattice: a third of its cell (0.035 W_b) and 72 headings.
+# Measured on narrowing's 4.1 m and 4.2 m drifts, whose default lattice holds no
+# path: solved in 20.5 s and 1.5 s.
+REFINE = ({"cell_wb": 0.035, "headings": 72},)
 VERDICTS = ("feasible", "infeasible", "unknown")
 _SAFE = re.compile(r"[^A-Za-z0-9._=+-]+")
 
@@ -188,6 +197,10 @@ class CertifyOptions:
     scheduler: str | None = None
     planner: str = REFERENCE
     params: dict[str, Any] = field(default_factory=dict)
+    # rounds after the first: parameter overrides tried, in turn, on the queries whose
+    # reference search ran out of lattice (status failed, not a timeout)
+    # (None: REFINE for lattice-tracked, no further round for another reference)
+    refine: list[dict[str, Any]] | None = None
     force: bool = False
     from_runs: list[Path] = field(default_factory=list)
     memory_mb: float = 4096.0
@@ -227,7 +240,12 @@ def _check(opts: CertifyOptions) -> None:
 
 
 def _reference(opts: CertifyOptions) -> dict[str, Any]:
-    return {"planner": opts.planner, "params": dict(opts.params), "budget_s": float(opts.budget_s)}
+    return {
+        "planner": opts.planner,
+        "params": dict(opts.params),
+        "budget_s": float(opts.budget_s),
+        "refine": [dict(r) for r in opts.refine or []],
+    }
 
 
 def _base_entry(sc: Any, q: Any, reference: dict[str, Any]) -> dict[str, Any]:
@@ -303,6 +321,8 @@ def certify(opts: CertifyOptions) -> CertifySummary:
     from tunnelbench.planners.base import PlannerError, planner_class
 
     _check(opts)
+    if opts.refine is None:
+        opts.refine = [dict(r) for r in REFINE] if opts.planner == REFERENCE else []
     try:
         cls = planner_class(opts.planner)
     except PlannerError as exc:
@@ -354,50 +374,21 @@ def certify(opts: CertifyOptions) -> CertifySummary:
             record(job, _finish(job, None))
         else:
             searches.append(job)
-    if searches:
-        tasks = []
-        for k, job in enumerate(searches):
-            key = [job.scenario.name, job.query.name, f"certify:{opts.planner}", 0]
-            tasks.append(
-                {
-                    "key": key,
-                    "scenario": job.scenario.name,
-                    "scenario_file": str(job.path),
-                    "scenario_sha256": job.scenario.sha256,
-                    "sweep": dict(job.scenario.sweep),
-                    "query": job.query.name,
-                    "planner": opts.planner,
-                    "variant": f"certify:{opts.planner}",
-                    "params": dict(opts.params),
-                    "budget_s": float(opts.budget_s),
-                    "repeat": 0,
-                    "seed": runner.run_seed(0, key),
-                    "fresh": not cls.deterministic,
-                    "index": k,
-                }
-            )
-        matrix = runner.Matrix(tasks, list(files), {}, None, [], float(opts.memory_mb))
-        by_index = {t["index"]: job for t, job in zip(tasks, searches, strict=True)}
-        from tqdm import tqdm
 
-        bar = tqdm(total=len(tasks), file=sys.stderr, unit="query", disable=not opts.progress)
+    def done(job: _Job, result: dict[str, Any], level: int, retry: list[_Job] | None) -> None:
+        if retry is not None and not result.get("valid") and result.get("status") == "failed":
+            retry.append(job)  # the lattice ran out: a finer one may hold a path
+            return
+        job.entry["reference_round"] = level
+        record(job, _finish(job, result))
 
-        def on_result(task: dict[str, Any], result: dict[str, Any], worker: str) -> None:
-            job = by_index[task["index"]]
-            record(job, _finish(job, result))
-            bar.update(1)
-
-        import tempfile
-
-        log_dir = Path(opts.out) / "certify-logs" if opts.out else Path(tempfile.mkdtemp())
-        try:
-            if opts.executor == "dask":
-                assert opts.scheduler is not None
-                runner.run_dask(tasks, matrix, opts.scheduler, log_dir, on_result)
-            else:
-                runner.run_local(tasks, matrix, opts.jobs, log_dir, on_result)
-        finally:
-            bar.close()
+    rounds = [dict(opts.params)] + [dict(opts.params) | r for r in opts.refine or []]
+    for level, params in enumerate(rounds):
+        if not searches:
+            break
+        retry: list[_Job] | None = [] if level < len(rounds) - 1 else None
+        _search(opts, cls, files, searches, params, level, partial(done, level=level, retry=retry))
+        searches = retry or []
     improved = 0
     if opts.from_runs:
         for path in files:
@@ -409,6 +400,66 @@ def certify(opts: CertifyOptions) -> CertifySummary:
                 written.add(directory / CERTIFICATE)
             write_certificate(directory, certificates[directory])
     return CertifySummary(counts, skipped, sorted(written), time.perf_counter() - t0, improved)
+
+
+def _search(
+    opts: CertifyOptions,
+    cls: Any,
+    files: list[Path],
+    jobs: list[_Job],
+    params: dict[str, Any],
+    level: int,
+    done: Any,
+) -> None:
+    """Run the reference with params on every job (one round); done(job, result) gets
+    each outcome as it arrives."""
+    from tqdm import tqdm
+
+    from tunnelbench.bench import runner
+
+    tasks = []
+    for k, job in enumerate(jobs):
+        key = [job.scenario.name, job.query.name, f"certify:{opts.planner}", level]
+        tasks.append(
+            {
+                "key": key,
+                "scenario": job.scenario.name,
+                "scenario_file": str(job.path),
+                "scenario_sha256": job.scenario.sha256,
+                "sweep": dict(job.scenario.sweep),
+                "query": job.query.name,
+                "planner": opts.planner,
+                "variant": f"certify:{opts.planner}",
+                "params": dict(params),
+                "budget_s": float(opts.budget_s),
+                "repeat": level,
+                "seed": runner.run_seed(0, key),
+                "fresh": not cls.deterministic,
+                "index": k,
+            }
+        )
+    matrix = runner.Matrix(tasks, list(files), {}, None, [], float(opts.memory_mb))
+    by_index = {t["index"]: job for t, job in zip(tasks, jobs, strict=True)}
+    desc = "certify" if level == 0 else f"refine {level}"
+    bar = tqdm(
+        total=len(tasks), file=sys.stderr, unit="query", desc=desc, disable=not opts.progress
+    )
+
+    def on_result(task: dict[str, Any], result: dict[str, Any], worker: str) -> None:
+        done(by_index[task["index"]], result)
+        bar.update(1)
+
+    import tempfile
+
+    log_dir = Path(opts.out) / "certify-logs" if opts.out else Path(tempfile.mkdtemp())
+    try:
+        if opts.executor == "dask":
+            assert opts.scheduler is not None
+            runner.run_dask(tasks, matrix, opts.scheduler, log_dir, on_result)
+        else:
+            runner.run_local(tasks, matrix, opts.jobs, log_dir, on_result)
+    finally:
+        bar.close()
 
 
 def _improve(

@@ -370,6 +370,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_certify(args: argparse.Namespace) -> int:
     from tunnelbench.bench.certify import CertifyOptions, certify, summary_lines
 
+    refine = [parse_set(r.split(",")) for r in args.refine] if args.refine else None
+    if args.no_refine:
+        refine = []
     opts = CertifyOptions(
         files=list(args.files),
         budget_s=args.budget_s,
@@ -379,6 +382,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
         scheduler=args.scheduler,
         planner=args.planner,
         params=parse_set(args.set),
+        refine=refine,
         force=args.force,
         from_runs=[Path(d) for d in args.from_runs],
     )
@@ -507,6 +511,15 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
     ce.add_argument("--planner", default="lattice-tracked", help="the reference planner")
     ce.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ce.add_argument(
+        "--refine",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE[,KEY=VALUE]",
+        help="a further round of the reference with these settings, for the queries whose "
+        "search ran out (repeatable; default for lattice-tracked: cell_wb=0.035,headings=72)",
+    )
+    ce.add_argument("--no-refine", action="store_true", help="one round only")
     ce.add_argument("--force", action="store_true", help="certify fresh entries again too")
     ce.add_argument(
         "--from-runs",

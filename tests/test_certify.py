@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 
 import numpy as np
@@ -217,3 +218,28 @@ def test_recorded_runs_lower_best_known_costs_and_prove_unknowns_feasible(tmp_pa
         path = read_path_csv(sidecar(f) / after[k]["witness"])
         assert validate_path(sc.scene, path, sc.metrics, q.start_pose, q.goal_pose).valid
         assert "grid-astar" in after[k]["reason"]
+
+
+def test_a_reference_that_runs_out_of_lattice_is_tried_again_finer(tmp_path):
+    """narrowing at 4.2 m: lattice-tracked's default lattice holds no path (its search
+    ends, status failed), the refinement round's finer lattice does. The budget is
+    far above either search's work: both stop on their lattice, not on the clock."""
+    text = (SCENARIOS / "narrowing.toml").read_text()
+    f = tmp_path / "narrowing.toml"
+    f.write_text(re.sub(r"(?m)^values = \[.*\]$", "values = [4.2]", text))
+    opts = CertifyOptions(files=[str(f)], budget_s=600.0, jobs=1, progress=False, refine=[])
+    summary = certify(opts)
+    assert summary.counts["unknown"] == 1
+    (entry,) = read_certificate(sidecar(f))["entries"].values()
+    assert entry["reference"]["refine"] == [] and entry["reference_round"] == 0
+    assert "lattice-tracked (failed)" in entry["reason"] and "no path on a" in entry["reason"]
+
+    summary = certify(CertifyOptions(files=[str(f)], budget_s=600.0, jobs=1, progress=False))
+    assert summary.counts["feasible"] == 1 and summary.skipped == 0
+    (entry,) = read_certificate(sidecar(f))["entries"].values()
+    assert entry["reference_round"] == 1
+    assert entry["reference"]["refine"] == [{"cell_wb": 0.035, "headings": 72}]
+    (sc,) = load_scenario_variants(f)
+    (q,) = sc.queries
+    path = read_path_csv(sidecar(f) / entry["witness"])
+    assert validate_path(sc.scene, path, sc.metrics, q.start_pose, q.goal_pose).valid
