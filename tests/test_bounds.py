@@ -56,7 +56,6 @@ def test_every_witness_is_at_least_its_lower_bound(scenario, query, witness):
     assert shapely.covers(region.buffer(1e-6), shapely.LineString(path[:, :2]))
 
 
-
 def test_a_best_known_cost_clips_the_region_but_not_the_bound(roadheader):
     # Clipping to the ellipse of paths no longer than U must not erode the clip's own
     # edge, which lies only (U - d) / 2 behind start and goal: with U just above the
