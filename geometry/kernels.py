@@ -14,12 +14,23 @@ Data layout, shared by the functions:
 - walls: (K, 4) segments (x0, y0, x1, y1), the free region on their left, and
   corner: (K, 2) int8, the kind of corner at each segment's start and end
   (+1 convex: the wall turns left there, -1 reflex, 0 straight or open).
-- Local sets in CSR form: the segments near the points of group u are
-  idx[off[u]:off[u + 1]], and group[n] is the group of point or pose n.
+- Local sets, per tile of the plane (group[n] is the tile of point or pose
+  n), in CSR form. Walls come in chunks of consecutive segments, each with
+  its bounding box: tile u holds chunks tile_chunks[u]:tile_chunks[u + 1],
+  chunk c the segments idx[cseg[c]:cseg[c + 1]] and the box cbox[c] (x0, y0,
+  x1, y1). A chunk whose box lies farther than the best answer so far is
+  skipped, so a tile of a densely drawn outline (many short segments) costs
+  what its segments near the query cost. Obstacles: idx[off[u]:off[u + 1]].
 - obstacles: kind (O,) int8 (CIRCLE, POLYGON or BOX), circle (O, 3) as
   (x, y, r), frame (O, 6) of a box as (x, y, sin, cos, half length, half
   width) about its axis, and each polygon's or box's closed ring as
-  ring_xy[ring_off[o]:ring_off[o + 1]].
+  ring_xy[ring_off[o]:ring_off[o + 1]], with its bounding box obox (O, 4).
+
+A note on numba: an inlined helper that takes arrays and leaves a loop by
+`break` or an early `return` makes numba count references to those arrays
+on every call (two atomic operations per array, which cost more than the
+geometry here). The helpers below therefore take scalars, or leave their
+loops through the loop condition; the kernels' inner loops do the same.
 """
 
 from __future__ import annotations
@@ -32,6 +43,45 @@ from numba import njit
 CIRCLE = 0
 POLYGON = 1
 BOX = 2
+EMPTY_KEY = np.iinfo(np.int64).min  # a free slot of the tile table
+
+
+@njit(cache=True, inline="always")
+def _slot(key, bits):
+    """Home slot of a key in a table of 2**bits slots (Fibonacci hashing)."""
+    h = np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)
+    return np.int64(h >> np.uint64(64 - bits))
+
+
+@njit(cache=True)
+def tile_ids(xy, tile, keys, ids, bits, key_out, id_out):
+    """The tile (i, j) = floor(xy / tile) of each point, packed as
+    key = (i << 32) + j into key_out, and its id from the open-addressing
+    table (keys, ids) of 2**bits slots into id_out (-1: not built yet)."""
+    mask = (1 << bits) - 1
+    for n in range(len(xy)):
+        key = (np.int64(math.floor(xy[n, 0] / tile)) << 32) + np.int64(math.floor(xy[n, 1] / tile))
+        key_out[n] = key
+        s = _slot(key, bits)
+        found = -1
+        while keys[s] != EMPTY_KEY:
+            if keys[s] == key:
+                found = ids[s]
+                break
+            s = (s + 1) & mask
+        id_out[n] = found
+
+
+@njit(cache=True)
+def tile_insert(keys, ids, bits, new_keys, new_ids):
+    """Add keys (not yet present) and their ids to the table (keys, ids)."""
+    mask = (1 << bits) - 1
+    for n in range(len(new_keys)):
+        s = _slot(new_keys[n], bits)
+        while keys[s] != EMPTY_KEY:
+            s = (s + 1) & mask
+        keys[s] = new_keys[n]
+        ids[s] = new_ids[n]
 
 
 @njit(cache=True, inline="always")
@@ -66,16 +116,48 @@ def _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
 
 
 @njit(cache=True, inline="always")
-def _signed_wall_distance(px, py, walls, corner, idx, lo, hi):
-    """Distance of a point to the walls idx[lo:hi], negative past them (np.inf: none).
+def _box_gap2(ax0, ay0, ax1, ay1, bx0, by0, bx1, by1):
+    """Squared gap between two axis-aligned boxes (0 when they overlap)."""
+    gx = max(bx0 - ax1, ax0 - bx1, 0.0)
+    gy = max(by0 - ay1, ay0 - by1, 0.0)
+    return gx * gx + gy * gy
+
+
+@njit(cache=True, inline="always")
+def _place(x, y, theta, body, out):
+    """Body points (V, 2), (forward, left), at the pose (x, y, theta): into out (V, 2)."""
+    s, c = math.sin(theta), math.cos(theta)
+    for v in range(len(body)):
+        a, b = body[v, 0], body[v, 1]
+        out[v, 0] = x - a * s - b * c
+        out[v, 1] = y + a * c - b * s
+
+
+@njit(cache=True, inline="always")
+def _boxes(ring, ebox):
+    """Each edge's bounding box into ebox (V, 4) (edge v runs from ring[v] to
+    the next point, the last closing on the first), and the ring's box."""
+    n_vert = len(ring)
+    x0, y0, x1, y1 = ring[0, 0], ring[0, 1], ring[0, 0], ring[0, 1]
+    for v in range(n_vert):
+        w = v + 1 if v + 1 < n_vert else 0
+        ax, ay, bx, by = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+        ebox[v, 0], ebox[v, 1] = min(ax, bx), min(ay, by)
+        ebox[v, 2], ebox[v, 3] = max(ax, bx), max(ay, by)
+        x0, x1 = min(x0, ax), max(x1, ax)
+        y0, y1 = min(y0, ay), max(y1, ay)
+    return x0, y0, x1, y1
+
+
+@njit(cache=True, inline="always")
+def _scan_signed(px, py, walls, corner, idx, lo, hi, best, sign):
+    """Fold the walls idx[lo:hi] into the nearest squared distance best and its sign.
 
     The sign comes from the nearest segment: the side of its line when the
     foot is inside it, the kind of corner when the foot is an end (points
     nearest a convex corner lie in the rock, nearest a reflex one in the free
     region). Segments as near as the nearest (to 1e-9) that disagree
     are the two sides of a zero-width crack of rock: the point is free."""
-    best = np.inf  # squared
-    sign = 1.0
     for k in range(lo, hi):
         s = idx[k]
         ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
@@ -96,81 +178,157 @@ def _signed_wall_distance(px, py, walls, corner, idx, lo, hi):
         else:  # as near as the best: only a crack of rock, free on both sides, disagrees
             sign = max(sign, side)
         best = min(best, d)
-    return sign * math.sqrt(best)
+    return best, sign
+
+
+@njit(cache=True, inline="always")
+def _signed_nearest(px, py, walls, corner, idx, cseg, cbox, clo, chi):
+    """Signed distance of a point to the walls of chunks clo..chi, negative past
+    them (np.inf: none), and the chunk that holds the nearest wall (-1: none).
+
+    The chunk whose box is nearest is scanned first; a chunk whose box is
+    farther than the nearest segment so far cannot hold a nearer one."""
+    first = -1
+    near = np.inf
+    for c in range(clo, chi):
+        d = _box_gap2(px, py, px, py, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+        if d < near:
+            first, near = c, d
+    best, sign = np.inf, 1.0
+    hit = first
+    if first >= 0:
+        best, sign = _scan_signed(
+            px, py, walls, corner, idx, cseg[first], cseg[first + 1], best, sign
+        )
+        for c in range(clo, chi):
+            if c == first:
+                continue
+            d = _box_gap2(px, py, px, py, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+            if d <= best * (1.0 + 1e-9):
+                was = best
+                best, sign = _scan_signed(
+                    px, py, walls, corner, idx, cseg[c], cseg[c + 1], best, sign
+                )
+                if best < was:
+                    hit = c
+    return sign * math.sqrt(best), hit
 
 
 @njit(cache=True)
-def signed_wall_distance(points, group, walls, corner, off, idx):
-    """Signed distance of points (P, 2) to their group's walls (np.inf: no wall)."""
+def signed_wall_distance(points, group, walls, corner, tile_chunks, cseg, cbox, idx):
+    """Signed distance of points (P, 2) to their tile's walls (np.inf: no wall)."""
     out = np.empty(len(points))
     for n in range(len(points)):
         u = group[n]
-        out[n] = _signed_wall_distance(
-            points[n, 0], points[n, 1], walls, corner, idx, off[u], off[u + 1]
-        )
+        out[n] = _signed_nearest(
+            points[n, 0], points[n, 1], walls, corner, idx, cseg, cbox,
+            tile_chunks[u], tile_chunks[u + 1],
+        )[0]  # fmt: skip
     return out
 
 
 @njit(cache=True, inline="always")
-def _place(pose, body, out):
-    """Body points (V, 2), (forward, left), at a pose (x, y, theta): into out (V, 2)."""
-    s, c = math.sin(pose[2]), math.cos(pose[2])
-    for v in range(len(body)):
-        a, b = body[v, 0], body[v, 1]
-        out[v, 0] = pose[0] - a * s - b * c
-        out[v, 1] = pose[1] + a * c - b * s
+def _pairs_in_chunk(ring, ebox, x0, y0, x1, y1, walls, idx, lo, hi, best2):
+    """Fold the walls idx[lo:hi] into the outline's squared gap best2, from
+    every pair of a wall segment and an outline edge whose boxes lie nearer
+    than best2 (the wall's ends to the edge, the edge's start to the wall).
+    Returns (best2, met): met when a wall crosses or touches the outline."""
+    n_vert = len(ring)
+    met = False
+    k = lo
+    while k < hi and not met:
+        s = idx[k]
+        k += 1
+        ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
+        sx0, sy0, sx1, sy1 = min(ax, bx), min(ay, by), max(ax, bx), max(ay, by)
+        if _box_gap2(sx0, sy0, sx1, sy1, x0, y0, x1, y1) >= best2:
+            continue
+        v = 0
+        while v < n_vert and not met:
+            g2 = _box_gap2(sx0, sy0, sx1, sy1, ebox[v, 0], ebox[v, 1], ebox[v, 2], ebox[v, 3])
+            if g2 < best2:
+                w = v + 1 if v + 1 < n_vert else 0
+                cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+                if g2 == 0.0 and _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
+                    best2 = 0.0
+                else:
+                    best2 = min(best2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
+                    best2 = min(best2, _point_segment(bx, by, cx, cy, dx, dy)[0])
+                    best2 = min(best2, _point_segment(cx, cy, ax, ay, bx, by)[0])
+                met = best2 == 0.0
+            v += 1
+    return best2, met
+
+
+@njit(cache=True, inline="always")
+def _outline_pass(ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, best2):
+    """The outline's squared gap to the walls of chunks clo..chi if below best2
+    (else best2), chunk `first` first; (0, True) when a wall meets the outline.
+    box: the outline's bounding box."""
+    x0, y0, x1, y1 = box
+    best2, met = _pairs_in_chunk(
+        ring, ebox, x0, y0, x1, y1, walls, idx, cseg[first], cseg[first + 1], best2
+    )
+    c = clo
+    while c < chi and not met:
+        if c != first:
+            g2 = _box_gap2(x0, y0, x1, y1, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+            if g2 < best2:
+                best2, met = _pairs_in_chunk(
+                    ring, ebox, x0, y0, x1, y1, walls, idx, cseg[c], cseg[c + 1], best2
+                )
+        c += 1
+    return best2, met
 
 
 @njit(cache=True)
-def outline_wall_gap(poses, body, group, walls, corner, off, idx):
-    """Per pose, the outline's distance to its group's walls, or minus the depth
-    of the deepest vertex past them when the outline meets a wall or the origin
-    lies in the rock.
+def outline_wall_gap(poses, body, group, walls, corner, tile_chunks, cseg, cbox, idx, cap):
+    """Per pose, the outline's distance to its tile's walls, held at cap[tile]
+    when it is farther; or minus the depth of the deepest vertex past the
+    walls when the outline meets a wall or the origin lies in the rock.
 
     poses: (N, 3); body: (V, 2) outline vertices in the body frame (the ring
-    closes from the last to the first). Returns (N,), np.inf where no wall is near.
+    closes from the last to the first). A chunk, segment or (segment, edge)
+    pair whose boxes lie farther apart than the nearest pair so far is
+    skipped, so the cost follows the walls near the outline, not every wall
+    of the tile. Returns (N,).
     """
     n_vert = len(body)
     ring = np.empty((n_vert, 2))
+    ebox = np.empty((n_vert, 4))
     out = np.empty(len(poses))
     for n in range(len(poses)):
-        _place(poses[n], body, ring)
+        px, py = poses[n, 0], poses[n, 1]
+        _place(px, py, poses[n, 2], body, ring)
         u = group[n]
-        lo, hi = off[u], off[u + 1]
-        # Vertices to segments: distance, and how deep the deepest one is.
-        best = np.inf
-        depth = 0.0
-        for v in range(n_vert):
-            d = _signed_wall_distance(ring[v, 0], ring[v, 1], walls, corner, idx, lo, hi)
-            best = min(best, abs(d))
-            depth = max(depth, -d)
-        deep = depth > 0.0 or best == 0.0
-        if not deep:
-            origin = _signed_wall_distance(poses[n, 0], poses[n, 1], walls, corner, idx, lo, hi)
-            deep = origin < 0.0
-        best2 = best * best  # squared, in the segment pass
-        if not deep:
-            # Segment ends to edges, and crossings, for segments near the outline's box.
-            x0, y0 = ring[:, 0].min(), ring[:, 1].min()
-            x1, y1 = ring[:, 0].max(), ring[:, 1].max()
-            for k in range(lo, hi):
-                s = idx[k]
-                ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
-                gx = max(min(ax, bx) - x1, x0 - max(ax, bx), 0.0)
-                gy = max(min(ay, by) - y1, y0 - max(ay, by), 0.0)
-                if gx * gx + gy * gy >= best2:
-                    continue
-                for v in range(n_vert):
-                    w = v + 1 if v + 1 < n_vert else 0
-                    cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
-                    if _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
-                        deep = True
-                        break
-                    best2 = min(best2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
-                    best2 = min(best2, _point_segment(bx, by, cx, cy, dx, dy)[0])
-                if deep:
-                    break
-        out[n] = -depth if deep else min(best, math.sqrt(best2))
+        clo, chi = tile_chunks[u], tile_chunks[u + 1]
+        cap2 = cap[u] * cap[u]
+        origin, first = _signed_nearest(px, py, walls, corner, idx, cseg, cbox, clo, chi)
+        deep = origin < 0.0
+        best2 = cap2
+        if not deep and first >= 0:
+            box = _boxes(ring, ebox)
+            # The ray from the origin to its nearest wall leaves the outline on
+            # its way, so the gap is below the origin's distance: a first bound,
+            # dropped if nothing lies below it (a wall wholly inside the outline).
+            bound2 = min(cap2, origin * origin)
+            best2, deep = _outline_pass(
+                ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, bound2
+            )
+            if not deep and best2 >= bound2 and bound2 < cap2:
+                best2, deep = _outline_pass(
+                    ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, cap2
+                )
+        if deep:
+            depth = 0.0
+            for v in range(n_vert):
+                d = _signed_nearest(
+                    ring[v, 0], ring[v, 1], walls, corner, idx, cseg, cbox, clo, chi
+                )[0]
+                depth = max(depth, -d)
+            out[n] = -depth
+        else:
+            out[n] = math.sqrt(best2) if best2 < cap2 else cap[u]
     return out
 
 
@@ -198,7 +356,7 @@ def _ring_distance(px, py, ring, lo, hi):
 
 @njit(cache=True)
 def outline_obstacle_gap(
-    poses, body, group, off, idx, kind, circle, frame, ring_xy, ring_off, cap
+    poses, body, group, off, idx, kind, circle, frame, ring_xy, ring_off, obox, cap
 ):  # fmt: skip
     """Per pose, the smallest distance of its outline (a curve, not an area) to
     its group's obstacles' rims: r - R for a circle's centre at distance r, 0
@@ -207,51 +365,45 @@ def outline_obstacle_gap(
     skipped (np.inf where none is left)."""
     n_vert = len(body)
     ring = np.empty((n_vert, 2))
+    ebox = np.empty((n_vert, 4))
     out = np.full(len(poses), np.inf)
     for n in range(len(poses)):
         u = group[n]
         if off[u] == off[u + 1]:
             continue
-        _place(poses[n], body, ring)
-        x0, y0 = ring[:, 0].min(), ring[:, 1].min()
-        x1, y1 = ring[:, 0].max(), ring[:, 1].max()
+        _place(poses[n, 0], poses[n, 1], poses[n, 2], body, ring)
+        x0, y0, x1, y1 = _boxes(ring, ebox)
         best = np.inf
         for k in range(off[u], off[u + 1]):
             o = idx[k]
             lo, hi = ring_off[o], ring_off[o + 1]
-            if kind[o] == CIRCLE:
-                cx, cy, r = circle[o, 0], circle[o, 1], circle[o, 2]
-                ox0, oy0, ox1, oy1 = cx - r, cy - r, cx + r, cy + r
-            else:
-                ox0, oy0 = ring_xy[lo:hi, 0].min(), ring_xy[lo:hi, 1].min()
-                ox1, oy1 = ring_xy[lo:hi, 0].max(), ring_xy[lo:hi, 1].max()
-            gx = max(ox0 - x1, x0 - ox1, 0.0)
-            gy = max(oy0 - y1, y0 - oy1, 0.0)
-            if math.sqrt(gx * gx + gy * gy) > min(cap, best):
+            g2 = _box_gap2(x0, y0, x1, y1, obox[o, 0], obox[o, 1], obox[o, 2], obox[o, 3])
+            bound = min(cap, best)
+            if g2 > bound * bound:
                 continue
             if kind[o] == CIRCLE:
+                cx, cy, r = circle[o, 0], circle[o, 1], circle[o, 2]
                 d2 = np.inf
                 for v in range(n_vert):
                     w = v + 1 if v + 1 < n_vert else 0
                     d = _point_segment(cx, cy, ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1])[0]
                     d2 = min(d2, d)
                 best = min(best, math.sqrt(d2) - r)
-                continue
-            if _in_ring(ring[0, 0], ring[0, 1], ring_xy, lo, hi):
+            elif _in_ring(ring[0, 0], ring[0, 1], ring_xy, lo, hi):
                 best = min(best, 0.0)
-                continue
-            d2 = np.inf
-            for v in range(n_vert):
-                w = v + 1 if v + 1 < n_vert else 0
-                cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
-                for j in range(lo, hi - 1):
-                    ax, ay = ring_xy[j, 0], ring_xy[j, 1]
-                    bx, by = ring_xy[j + 1, 0], ring_xy[j + 1, 1]
-                    if _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
-                        d2 = 0.0
-                    d2 = min(d2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
-                    d2 = min(d2, _point_segment(cx, cy, ax, ay, bx, by)[0])
-            best = min(best, math.sqrt(d2))
+            else:
+                d2 = np.inf
+                for v in range(n_vert):
+                    w = v + 1 if v + 1 < n_vert else 0
+                    cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+                    for j in range(lo, hi - 1):
+                        ax, ay = ring_xy[j, 0], ring_xy[j, 1]
+                        bx, by = ring_xy[j + 1, 0], ring_xy[j + 1, 1]
+                        if _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
+                            d2 = 0.0
+                        d2 = min(d2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
+                        d2 = min(d2, _point_segment(cx, cy, ax, ay, bx, by)[0])
+                best = min(best, math.sqrt(d2))
         out[n] = best
     return out
 
@@ -269,7 +421,12 @@ def convex_disc_gap(poses, pose, piece, disc, body, body_off, xyr):
     for t in range(len(pose)):
         lo, hi = body_off[piece[t]], body_off[piece[t] + 1]
         k = hi - lo
-        _place(poses[pose[t]], body[lo:hi], ring[:k])
+        p = pose[t]
+        sn, cs = math.sin(poses[p, 2]), math.cos(poses[p, 2])
+        for v in range(k):
+            a, b = body[lo + v, 0], body[lo + v, 1]
+            ring[v, 0] = poses[p, 0] - a * sn - b * cs
+            ring[v, 1] = poses[p, 1] + a * cs - b * sn
         cx, cy, r = xyr[disc[t], 0], xyr[disc[t], 1], xyr[disc[t], 2]
         best = np.inf
         left = right = 0
@@ -291,19 +448,23 @@ def _point_obstacle_gap(px, py, o, kind, circle, frame, ring_xy, ring_off):
     would cost ~30 ns here, more than the rest: sqrt of the squares instead.)"""
     if kind[o] == CIRCLE:
         dx, dy = px - circle[o, 0], py - circle[o, 1]
-        return math.sqrt(dx * dx + dy * dy) - circle[o, 2]
-    if kind[o] == BOX:
+        gap = math.sqrt(dx * dx + dy * dy) - circle[o, 2]
+    elif kind[o] == BOX:
         x, y, s, c = frame[o, 0], frame[o, 1], frame[o, 2], frame[o, 3]
         dx, dy = px - x, py - y
         along = abs(-dx * s + dy * c) - frame[o, 4]
         across = abs(-dx * c - dy * s) - frame[o, 5]
         if along <= 0.0 and across <= 0.0:
-            return max(along, across)
-        along, across = max(along, 0.0), max(across, 0.0)
-        return math.sqrt(along * along + across * across)
-    lo, hi = ring_off[o], ring_off[o + 1]
-    d = _ring_distance(px, py, ring_xy, lo, hi)
-    return -d if _in_ring(px, py, ring_xy, lo, hi) else d
+            gap = max(along, across)
+        else:
+            along, across = max(along, 0.0), max(across, 0.0)
+            gap = math.sqrt(along * along + across * across)
+    else:
+        lo, hi = ring_off[o], ring_off[o + 1]
+        gap = _ring_distance(px, py, ring_xy, lo, hi)
+        if _in_ring(px, py, ring_xy, lo, hi):
+            gap = -gap
+    return gap
 
 
 @njit(cache=True)
@@ -326,26 +487,28 @@ _ONE = float(1 << _FIXED)
 
 
 @njit(cache=True, inline="always")
-def _edge_steps(pose, edges, counts, g, x0, y0, pad, steps):
+def _edge_steps(x, y, theta, edges, counts, g, x0, y0, pad, steps):
     """Fixed-point node coordinates of each edge's first sample and their step
-    per sample: steps (E, 4) as (u0, v0, du, dv), int64 with _FIXED fraction
-    bits, node (i, j) of sample k being ((u0 + k du) >> _FIXED, ...) + pad.
-    False when a sample's node would lie below the index (u or v < 0)."""
-    s, c = math.sin(pose[2]), math.cos(pose[2])
+    per sample, for the pose (x, y, theta): steps (E, 4) as (u0, v0, du, dv),
+    int64 with _FIXED fraction bits, node (i, j) of sample k being
+    ((u0 + k du) >> _FIXED, ...) + pad. False when a sample's node would lie
+    below the index (u or v < 0)."""
+    s, c = math.sin(theta), math.cos(theta)
+    ok = True
     for e in range(len(edges)):
         a0, b0, a1, b1 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
-        u0 = (pose[0] - a0 * s - b0 * c - x0) / g + 0.5 + pad
-        v0 = (pose[1] + a0 * c - b0 * s - y0) / g + 0.5 + pad
-        u1 = (pose[0] - a1 * s - b1 * c - x0) / g + 0.5 + pad
-        v1 = (pose[1] + a1 * c - b1 * s - y0) / g + 0.5 + pad
-        if min(u0, v0, u1, v1) < 0.0:
-            return False
+        u0 = (x - a0 * s - b0 * c - x0) / g + 0.5 + pad
+        v0 = (y + a0 * c - b0 * s - y0) / g + 0.5 + pad
+        u1 = (x - a1 * s - b1 * c - x0) / g + 0.5 + pad
+        v1 = (y + a1 * c - b1 * s - y0) / g + 0.5 + pad
+        ok = ok and min(u0, v0, u1, v1) >= 0.0
         m = counts[e]
-        steps[e, 0] = np.int64(u0 * _ONE)
-        steps[e, 1] = np.int64(v0 * _ONE)
-        steps[e, 2] = np.int64(round((u1 - u0) / m * _ONE))
-        steps[e, 3] = np.int64(round((v1 - v0) / m * _ONE))
-    return True
+        if ok:
+            steps[e, 0] = np.int64(u0 * _ONE)
+            steps[e, 1] = np.int64(v0 * _ONE)
+            steps[e, 2] = np.int64(round((u1 - u0) / m * _ONE))
+            steps[e, 3] = np.int64(round((v1 - v0) / m * _ONE))
+    return ok
 
 
 @njit(cache=True)
@@ -373,7 +536,9 @@ def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values):
     out = np.empty(len(poses))
     for n in order:
         best = -np.inf
-        if not _edge_steps(poses[n], edges, counts, g, x0, y0, pad, steps):
+        if not _edge_steps(
+            poses[n, 0], poses[n, 1], poses[n, 2], edges, counts, g, x0, y0, pad, steps
+        ):
             out[n] = np.nan
             continue
         for e in range(len(edges)):

@@ -35,6 +35,7 @@ start and goal poses are always checked exactly.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -54,31 +55,145 @@ from tunnelbench.geometry.shapes import Box, Circle, Obstacle
 from tunnelbench.geometry.tunnel import TunnelMap
 
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
-_TILES = 4096  # cached local wall sets (LRU-free: bounded by clearing)
+_TILES = 32768  # tiles kept (LRU-free: bounded by clearing); more than one block's worth
+_CHUNK_WALLS = 8  # consecutive wall segments per chunk (one bounding box) of a tile
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
 _BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
 
 
+class _Buffer:
+    """A numpy array that grows by appending rows (capacity doubles); .view is
+    the filled part, valid until the next append."""
+
+    def __init__(self, dtype: type, width: int | None = None, first: list | None = None) -> None:
+        self._data = np.empty((64,) if width is None else (64, width), dtype=dtype)
+        self.size = 0
+        if first is not None:
+            self.append(np.asarray(first, dtype=dtype))
+
+    def append(self, rows: np.ndarray) -> None:
+        n = len(rows)
+        if self.size + n > len(self._data):
+            grown = np.empty((max(2 * len(self._data), self.size + n), *self._data.shape[1:]),
+                             dtype=self._data.dtype)  # fmt: skip
+            grown[: self.size] = self._data[: self.size]
+            self._data = grown
+        self._data[self.size : self.size + n] = rows
+        self.size += n
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.size]
+
+
+def wall_chunks(walls: np.ndarray, idx: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split sorted wall indices into chunks of at most size consecutive,
+    connected segments: the chunks' start offsets into idx (C + 1,) and their
+    bounding boxes (C, 4) as (x0, y0, x1, y1)."""
+    n = len(idx)
+    if n == 0:
+        return np.zeros(1, dtype=np.int64), np.zeros((0, 4))
+    seg = walls[idx]
+    joined = (np.diff(idx) == 1) & np.all(seg[:-1, 2:] == seg[1:, :2], axis=1)
+    runs = np.concatenate([[0], np.flatnonzero(~joined) + 1, [n]])
+    starts = np.concatenate(
+        [np.arange(lo, hi, size) for lo, hi in itertools.pairwise(runs.tolist())] + [[n]]
+    ).astype(np.int64)
+    lo = np.minimum(seg[:, :2], seg[:, 2:])
+    hi = np.maximum(seg[:, :2], seg[:, 2:])
+    box = np.column_stack(
+        [np.minimum.reduceat(lo, starts[:-1]), np.maximum.reduceat(hi, starts[:-1])]
+    )
+    return starts, box
+
+
+class _Tiles:
+    """The walls and obstacles near each square tile of the plane, and its
+    local width, built when a point first lands in it (by `build(i, j)`), held
+    in flat arrays for the kernels and found through a hash table, so that the
+    lookup costs the same however many tiles a mine has."""
+
+    def __init__(self, size: float, walls: np.ndarray, build) -> None:
+        self.size = size
+        self._walls = walls
+        self._build = build
+        self.clear()
+
+    def clear(self) -> None:
+        self.bits = 10
+        self.keys = np.full(1 << self.bits, kernels.EMPTY_KEY, dtype=np.int64)
+        self.ids = np.full(1 << self.bits, -1, dtype=np.int64)
+        self._added = _Buffer(np.int64)
+        self.half_width = _Buffer(float)
+        self.width = _Buffer(float)
+        self.chunks = _Buffer(np.int64, first=[0])  # per tile: its chunks
+        self.cseg = _Buffer(np.int64, first=[0])  # per chunk: its segments in seg
+        self.cbox = _Buffer(float, 4)
+        self.seg = _Buffer(np.int64)
+        self.ob_off = _Buffer(np.int64, first=[0])
+        self.ob = _Buffer(np.int64)
+
+    @property
+    def count(self) -> int:
+        return self.width.size
+
+    def of(self, xy: np.ndarray) -> np.ndarray:
+        """The tile id of each point (K, 2), building the tiles not seen yet."""
+        key = np.empty(len(xy), dtype=np.int64)
+        tid = np.empty(len(xy), dtype=np.int64)
+        kernels.tile_ids(xy, self.size, self.keys, self.ids, self.bits, key, tid)
+        missing = tid < 0
+        if missing.any():
+            new = np.unique(key[missing])
+            if self.count + len(new) > _TILES:  # bound the memory: start again
+                self.clear()
+                return self.of(xy)
+            first = self.count
+            for k in new.tolist():
+                self._add(k)
+            self._index(new, first + np.arange(len(new)))
+            tid[missing] = first + np.searchsorted(new, key[missing])
+        return tid
+
+    def _index(self, keys: np.ndarray, ids: np.ndarray) -> None:
+        self._added.append(keys)
+        if 2 * self._added.size > len(self.keys):  # keep the table at most half full
+            while 2 * self._added.size > (1 << self.bits):
+                self.bits += 1
+            self.keys = np.full(1 << self.bits, kernels.EMPTY_KEY, dtype=np.int64)
+            self.ids = np.full(1 << self.bits, -1, dtype=np.int64)
+            keys, ids = self._added.view, np.arange(self._added.size, dtype=np.int64)
+        kernels.tile_insert(self.keys, self.ids, self.bits, keys, ids)
+
+    def _add(self, key: int) -> None:
+        i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
+        walls, width, obs = self._build(i, key - (i << 32))
+        starts, box = wall_chunks(self._walls, walls, _CHUNK_WALLS)
+        self.cseg.append(self.seg.size + starts[1:])
+        self.cbox.append(box)
+        self.seg.append(walls)
+        self.chunks.append([self.cbox.size])
+        self.width.append([width])
+        self.half_width.append([width / 2])
+        self.ob.append(obs)
+        self.ob_off.append([self.ob.size])
+
+
 @dataclass(frozen=True)
 class _Groups:
-    """Points grouped by tile: group (N,) into the tiles' width (U,), walls and
-    obstacles in CSR form (kernels' layout)."""
+    """Points' tiles, group (N,), with the tiles' widths (U,), walls in chunks
+    and obstacles in CSR form (kernels' layout)."""
 
     group: np.ndarray
     width: np.ndarray
-    wall_off: np.ndarray
-    wall_idx: np.ndarray
+    half_width: np.ndarray
+    chunks: np.ndarray
+    cseg: np.ndarray
+    cbox: np.ndarray
+    seg: np.ndarray
     ob_off: np.ndarray
     ob_idx: np.ndarray
-
-
-def _offsets(parts: list[np.ndarray]) -> np.ndarray:
-    return np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
-
-
-def _joined(parts: list[np.ndarray]) -> np.ndarray:
-    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
 
 
 class Predictor:
@@ -95,9 +210,9 @@ class Predictor:
         self.tunnel = tunnel
         self.obstacles = obstacles
         self.field = field
-        self._tiles: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
         self._block_values = np.empty((0, _BLOCK, _BLOCK))
         self._tile = max(footprint.W_b, 1e-3)
+        self._tiles = _Tiles(self._tile, tunnel.walls, self._build_tile)
         self._reach_walls = footprint.reach + tunnel.max_width / 2 + self._tile
         # Obstacles whose field can reach a footprint, its samples snapped by the grid.
         self._reach_obstacles = footprint.reach + field.R_de + field.paper_grid + self._tile
@@ -116,6 +231,20 @@ class Predictor:
     @property
     def _corridor(self) -> bool:
         return self.tunnel.kind == "corridor"
+
+    @cached_property
+    def _obstacle_boxes(self) -> np.ndarray:
+        """Each obstacle's bounding box (O, 4) as (x0, y0, x1, y1)."""
+        kind, circle, _, ring_xy, off = self._obstacle_arrays
+        box = np.zeros((len(kind), 4))
+        for o in range(len(kind)):
+            if kind[o] == kernels.CIRCLE:
+                x, y, r = circle[o]
+                box[o] = (x - r, y - r, x + r, y + r)
+            else:
+                ring = ring_xy[off[o] : off[o + 1]]
+                box[o] = (*ring.min(axis=0), *ring.max(axis=0))
+        return box
 
     @cached_property
     def _obstacle_arrays(self) -> tuple[np.ndarray, ...]:
@@ -140,45 +269,36 @@ class Predictor:
 
     def _groups(self, xy: np.ndarray) -> _Groups:
         """The tile of each point, with its tile's walls, width and obstacles."""
-        keys = np.floor(xy / self._tile).astype(np.int64)
-        flat = (keys[:, 0] << 32) + keys[:, 1]
-        uniq, inverse = np.unique(flat, return_inverse=True)
-        tiles = [self._tile_at(int(k)) for k in uniq.tolist()]
-        walls = [t[0] for t in tiles]
-        obs = [t[2] for t in tiles]
+        group = self._tiles.of(np.ascontiguousarray(xy, dtype=float))
+        t = self._tiles
         return _Groups(
-            group=inverse.reshape(-1).astype(np.int64),
-            width=np.array([t[1] for t in tiles]),
-            wall_off=_offsets(walls),
-            wall_idx=_joined(walls),
-            ob_off=_offsets(obs),
-            ob_idx=_joined(obs),
+            group=group,
+            width=t.width.view,
+            half_width=t.half_width.view,
+            chunks=t.chunks.view,
+            cseg=t.cseg.view,
+            cbox=t.cbox.view,
+            seg=t.seg.view,
+            ob_off=t.ob_off.view,
+            ob_idx=t.ob.view,
         )
 
-    def _tile_at(self, key: int) -> tuple[np.ndarray, float, np.ndarray]:
-        """The wall segments and obstacles near one tile, and its local width."""
-        hit = self._tiles.get(key)
-        if hit is None:
-            if len(self._tiles) >= _TILES:
-                self._tiles.clear()
-            i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
-            j = key - (i << 32)
-            t = self._tile
-            x0, y0 = i * t, j * t
-            walls = np.zeros(0, dtype=np.int64)
-            width = self.tunnel.max_width
-            if not self._corridor:
-                r = self._reach_walls
-                walls = np.sort(self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r)))
-                width = float(self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))[1][0])
-            obs = np.zeros(0, dtype=np.int64)
-            if self._obstacle_tree is not None:
-                r = self._reach_obstacles
-                box = shapely.box(x0 - r, y0 - r, x0 + t + r, y0 + t + r)
-                obs = np.sort(self._obstacle_tree.query(box)).astype(np.int64)
-            hit = (walls.astype(np.int64), width, obs)
-            self._tiles[key] = hit
-        return hit
+    def _build_tile(self, i: int, j: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """The wall segments (sorted) and obstacles near tile (i, j), and its local width."""
+        t = self._tile
+        x0, y0 = i * t, j * t
+        walls = np.zeros(0, dtype=np.int64)
+        width = self.tunnel.max_width
+        if not self._corridor:
+            r = self._reach_walls
+            walls = np.sort(self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r)))
+            width = float(self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))[1][0])
+        obs = np.zeros(0, dtype=np.int64)
+        if self._obstacle_tree is not None:
+            r = self._reach_obstacles
+            box = shapely.box(x0 - r, y0 - r, x0 + t + r, y0 + t + r)
+            obs = np.sort(self._obstacle_tree.query(box))
+        return walls.astype(np.int64), width, obs.astype(np.int64)
 
     # ----- the predictor ----------------------------------------------------------------
     def risk(self, poses: np.ndarray, mode: str) -> np.ndarray:
@@ -208,8 +328,11 @@ class Predictor:
             groups.group,
             self.tunnel.walls,
             self.tunnel.wall_corners,
-            groups.wall_off,
-            groups.wall_idx,
+            groups.chunks,
+            groups.cseg,
+            groups.cbox,
+            groups.seg,
+            groups.half_width,
         )
         return wall_field(gap, groups.width[groups.group], self.field, far="centre")
 
@@ -317,8 +440,10 @@ class Predictor:
             groups.group,
             self.tunnel.walls,
             self.tunnel.wall_corners,
-            groups.wall_off,
-            groups.wall_idx,
+            groups.chunks,
+            groups.cseg,
+            groups.cbox,
+            groups.seg,
         )
         far = np.isinf(d)  # no wall within reach: the region decides the side,
         if far.any():  # and the depth saturates at the reach
@@ -400,6 +525,7 @@ class Predictor:
             groups.ob_off,
             groups.ob_idx,
             *self._obstacle_arrays,
+            self._obstacle_boxes,
             self.field.R_de,
         )
         return obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field)

@@ -163,7 +163,8 @@ def test_signed_wall_distance_agrees_with_shapely_in_generated_networks(tmp_path
         pts = np.ascontiguousarray(pts[shapely.distance(shapely.points(pts), m.region) < 1.5])
         groups = scene._predictor._groups(pts)
         d = kernels.signed_wall_distance(
-            pts, groups.group, m.walls, m.wall_corners, groups.wall_off, groups.wall_idx
-        )
+            pts, groups.group, m.walls, m.wall_corners, groups.chunks, groups.cseg, groups.cbox,
+            groups.seg,
+        )  # fmt: skip
         assert d == pytest.approx(wall_oracle(scene, pts), abs=1e-9), path.name
     assert cracks
