@@ -134,24 +134,9 @@ def _place(x, y, theta, body, out):
 
 
 @njit(cache=True, inline="always")
-def _boxes(ring, ebox):
-    """Each edge's bounding box into ebox (V, 4) (edge v runs from ring[v] to
-    the next point, the last closing on the first), and the ring's box."""
-    n_vert = len(ring)
-    x0, y0, x1, y1 = ring[0, 0], ring[0, 1], ring[0, 0], ring[0, 1]
-    for v in range(n_vert):
-        w = v + 1 if v + 1 < n_vert else 0
-        ax, ay, bx, by = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
-        ebox[v, 0], ebox[v, 1] = min(ax, bx), min(ay, by)
-        ebox[v, 2], ebox[v, 3] = max(ax, bx), max(ay, by)
-        x0, x1 = min(x0, ax), max(x1, ax)
-        y0, y1 = min(y0, ay), max(y1, ay)
-    return x0, y0, x1, y1
-
-
-@njit(cache=True, inline="always")
-def _scan_signed(px, py, walls, corner, idx, lo, hi, best, sign):
-    """Fold the walls idx[lo:hi] into the nearest squared distance best and its sign.
+def _scan_signed(px, py, walls, corner, idx, lo, hi, best, sign, nearest):
+    """Fold the walls idx[lo:hi] into the nearest squared distance best, its
+    sign and the nearest segment.
 
     The sign comes from the nearest segment: the side of its line when the
     foot is inside it, the kind of corner when the foot is an end (points
@@ -177,155 +162,193 @@ def _scan_signed(px, py, walls, corner, idx, lo, hi, best, sign):
             sign = side
         else:  # as near as the best: only a crack of rock, free on both sides, disagrees
             sign = max(sign, side)
+        if d < best:
+            nearest = s
         best = min(best, d)
-    return best, sign
-
-
-@njit(cache=True, inline="always")
-def _signed_nearest(px, py, walls, corner, idx, cseg, cbox, clo, chi):
-    """Signed distance of a point to the walls of chunks clo..chi, negative past
-    them (np.inf: none), and the chunk that holds the nearest wall (-1: none).
-
-    The chunk whose box is nearest is scanned first; a chunk whose box is
-    farther than the nearest segment so far cannot hold a nearer one."""
-    first = -1
-    near = np.inf
-    for c in range(clo, chi):
-        d = _box_gap2(px, py, px, py, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
-        if d < near:
-            first, near = c, d
-    best, sign = np.inf, 1.0
-    hit = first
-    if first >= 0:
-        best, sign = _scan_signed(
-            px, py, walls, corner, idx, cseg[first], cseg[first + 1], best, sign
-        )
-        for c in range(clo, chi):
-            if c == first:
-                continue
-            d = _box_gap2(px, py, px, py, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
-            if d <= best * (1.0 + 1e-9):
-                was = best
-                best, sign = _scan_signed(
-                    px, py, walls, corner, idx, cseg[c], cseg[c + 1], best, sign
-                )
-                if best < was:
-                    hit = c
-    return sign * math.sqrt(best), hit
+    return best, sign, nearest
 
 
 @njit(cache=True)
-def signed_wall_distance(points, group, walls, corner, tile_chunks, cseg, cbox, idx):
-    """Signed distance of points (P, 2) to their tile's walls (np.inf: no wall)."""
+def signed_wall_distance(points, group, walls, corner, tile_chunks, cseg, cbox, idx, nearest_out):
+    """Signed distance of points (P, 2) to their tile's walls, negative past
+    them (np.inf: no wall), and the nearest segment of each into nearest_out
+    (P,) (-1: none). The chunk whose box is nearest is scanned first;
+    a chunk whose box is farther than the nearest segment so far cannot hold
+    a nearer one."""
     out = np.empty(len(points))
     for n in range(len(points)):
+        qx, qy = points[n, 0], points[n, 1]
         u = group[n]
-        out[n] = _signed_nearest(
-            points[n, 0], points[n, 1], walls, corner, idx, cseg, cbox,
-            tile_chunks[u], tile_chunks[u + 1],
-        )[0]  # fmt: skip
+        clo, chi = tile_chunks[u], tile_chunks[u + 1]
+        first = -1
+        near = np.inf
+        for c in range(clo, chi):
+            g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+            if g2 < near:
+                first, near = c, g2
+        best, sign, nearest = np.inf, 1.0, -1
+        for r in range(chi - clo):  # first, then the others in order
+            c = first if r == 0 else clo + r - (1 if clo + r <= first else 0)
+            g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+            if g2 <= best * (1.0 + 1e-9):
+                best, sign, nearest = _scan_signed(
+                    qx, qy, walls, corner, idx, cseg[c], cseg[c + 1], best, sign, nearest
+                )
+        out[n] = sign * math.sqrt(best)
+        nearest_out[n] = nearest
     return out
 
 
-@njit(cache=True, inline="always")
-def _pairs_in_chunk(ring, ebox, x0, y0, x1, y1, walls, idx, lo, hi, best2):
-    """Fold the walls idx[lo:hi] into the outline's squared gap best2, from
-    every pair of a wall segment and an outline edge whose boxes lie nearer
-    than best2 (the wall's ends to the edge, the edge's start to the wall).
-    Returns (best2, met): met when a wall crosses or touches the outline."""
-    n_vert = len(ring)
-    met = False
-    k = lo
-    while k < hi and not met:
-        s = idx[k]
-        k += 1
-        ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
-        sx0, sy0, sx1, sy1 = min(ax, bx), min(ay, by), max(ax, bx), max(ay, by)
-        if _box_gap2(sx0, sy0, sx1, sy1, x0, y0, x1, y1) >= best2:
-            continue
-        v = 0
-        while v < n_vert and not met:
-            g2 = _box_gap2(sx0, sy0, sx1, sy1, ebox[v, 0], ebox[v, 1], ebox[v, 2], ebox[v, 3])
-            if g2 < best2:
-                w = v + 1 if v + 1 < n_vert else 0
-                cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
-                if g2 == 0.0 and _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
-                    best2 = 0.0
-                else:
-                    best2 = min(best2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
-                    best2 = min(best2, _point_segment(bx, by, cx, cy, dx, dy)[0])
-                    best2 = min(best2, _point_segment(cx, cy, ax, ay, bx, by)[0])
-                met = best2 == 0.0
-            v += 1
-    return best2, met
-
-
-@njit(cache=True, inline="always")
-def _outline_pass(ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, best2):
-    """The outline's squared gap to the walls of chunks clo..chi if below best2
-    (else best2), chunk `first` first; (0, True) when a wall meets the outline.
-    box: the outline's bounding box."""
-    x0, y0, x1, y1 = box
-    best2, met = _pairs_in_chunk(
-        ring, ebox, x0, y0, x1, y1, walls, idx, cseg[first], cseg[first + 1], best2
-    )
-    c = clo
-    while c < chi and not met:
-        if c != first:
-            g2 = _box_gap2(x0, y0, x1, y1, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
-            if g2 < best2:
-                best2, met = _pairs_in_chunk(
-                    ring, ebox, x0, y0, x1, y1, walls, idx, cseg[c], cseg[c + 1], best2
-                )
-        c += 1
-    return best2, met
-
-
 @njit(cache=True)
-def outline_wall_gap(poses, body, group, walls, corner, tile_chunks, cseg, cbox, idx, cap):
+def outline_wall_gap(
+    poses, body, group, walls, corner, tile_chunks, cseg, cbox, idx, cap, cell_xy, cell_size,
+    cell_side, cell_flag, inner, cell_near,
+):  # fmt: skip
     """Per pose, the outline's distance to its tile's walls, held at cap[tile]
     when it is farther; or minus the depth of the deepest vertex past the
     walls when the outline meets a wall or the origin lies in the rock.
 
     poses: (N, 3); body: (V, 2) outline vertices in the body frame (the ring
-    closes from the last to the first). A chunk, segment or (segment, edge)
-    pair whose boxes lie farther apart than the nearest pair so far is
-    skipped, so the cost follows the walls near the outline, not every wall
-    of the tile. Returns (N,).
+    closes from the last to the first). Returns (N,).
+
+    Each tile carries a grid of cell_side x cell_side square cells of side
+    cell_size, lower corner cell_xy[u], that covers every point its poses'
+    outlines can reach: cell_flag[u * cell_side**2 + i * cell_side + j] says
+    whether cell (i, j) lies wholly in the free region (+1) or in the rock
+    (-1), or neither (0). The tile itself is the inner x inner cells from
+    (cell_side - inner) / 2 on, and cell_near[(u * inner + i) * inner + j]
+    names a wall near its cell (i, j) (-1: none). Then:
+    1. the origin's side is its cell's, else its signed distance (the
+       nearest chunk by box first, chunks farther than the best so far
+       skipped), which also names a wall near it; a vertex in a rock cell
+       puts the outline past a wall;
+    2. the gap, from every pair of a wall segment and an outline edge whose
+       boxes lie nearer than the best pair so far (first bounded by the
+       vertices' distance to the wall near the origin; a chunk is skipped
+       when its box is that far from every edge's box, and a segment is
+       tested only against the edges near its chunk), or the first crossing;
+    3. past a wall, the signed distance of each vertex not in a free cell.
+    So the cost follows the walls near the outline, not every wall of the tile.
     """
     n_vert = len(body)
     ring = np.empty((n_vert, 2))
     ebox = np.empty((n_vert, 4))
+    flag = np.empty(n_vert, dtype=np.int64)
+    near_edges = np.empty(n_vert, dtype=np.int64)
     out = np.empty(len(poses))
+    area = cell_side * cell_side
+    rim = (cell_side - inner) // 2
     for n in range(len(poses)):
         px, py = poses[n, 0], poses[n, 1]
-        _place(px, py, poses[n, 2], body, ring)
         u = group[n]
         clo, chi = tile_chunks[u], tile_chunks[u + 1]
+        gx, gy = cell_xy[u, 0], cell_xy[u, 1]
+        sn, cs = math.sin(poses[n, 2]), math.cos(poses[n, 2])
+        x0, y0, x1, y1 = px, py, px, py
+        deep = False
+        for v in range(n_vert):
+            a, b = body[v, 0], body[v, 1]
+            ax, ay = px - a * sn - b * cs, py + a * cs - b * sn
+            ring[v, 0], ring[v, 1] = ax, ay
+            x0, x1 = min(x0, ax), max(x1, ax)
+            y0, y1 = min(y0, ay), max(y1, ay)
+            i, j = math.floor((ax - gx) / cell_size), math.floor((ay - gy) / cell_size)
+            flag[v] = 0
+            if 0 <= i < cell_side and 0 <= j < cell_side:
+                flag[v] = cell_flag[u * area + i * cell_side + j]
+            deep = deep or flag[v] < 0
+        for v in range(n_vert):
+            w = v + 1 if v + 1 < n_vert else 0
+            ebox[v, 0], ebox[v, 1] = min(ring[v, 0], ring[w, 0]), min(ring[v, 1], ring[w, 1])
+            ebox[v, 2], ebox[v, 3] = max(ring[v, 0], ring[w, 0]), max(ring[v, 1], ring[w, 1])
         cap2 = cap[u] * cap[u]
-        origin, first = _signed_nearest(px, py, walls, corner, idx, cseg, cbox, clo, chi)
-        deep = origin < 0.0
         best2 = cap2
-        if not deep and first >= 0:
-            box = _boxes(ring, ebox)
-            # The ray from the origin to its nearest wall leaves the outline on
-            # its way, so the gap is below the origin's distance: a first bound,
-            # dropped if nothing lies below it (a wall wholly inside the outline).
-            bound2 = min(cap2, origin * origin)
-            best2, deep = _outline_pass(
-                ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, bound2
-            )
-            if not deep and best2 >= bound2 and bound2 < cap2:
-                best2, deep = _outline_pass(
-                    ring, ebox, box, walls, idx, cseg, cbox, clo, chi, first, cap2
-                )
-        if deep:
-            depth = 0.0
-            for v in range(n_vert):
-                d = _signed_nearest(
-                    ring[v, 0], ring[v, 1], walls, corner, idx, cseg, cbox, clo, chi
-                )[0]
+        depth = 0.0
+        # Point q = 0 is the origin, q = v + 1 the vertex v (measured past a wall only).
+        for q in range(n_vert + 1):
+            qx, qy = (px, py) if q == 0 else (ring[q - 1, 0], ring[q - 1, 1])
+            d = np.inf
+            nearest = -1
+            side = 0
+            if q == 0:
+                i = min(max(int((qx - gx) / cell_size) - rim, 0), inner - 1)
+                j = min(max(int((qy - gy) / cell_size) - rim, 0), inner - 1)
+                side = cell_flag[u * area + (i + rim) * cell_side + j + rim]
+                nearest = cell_near[(u * inner + i) * inner + j]
+                d = float(side)  # only its side is needed
+            if (q == 0 and side == 0) or (q > 0 and deep and flag[q - 1] <= 0):
+                # The signed distance of point q: the nearest chunk by box first.
+                first = -1
+                near = np.inf
+                for c in range(clo, chi):
+                    g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+                    if g2 < near:
+                        first, near = c, g2
+                best, sign = np.inf, 1.0
+                for r in range(chi - clo):  # first, then the others in order
+                    c = first if r == 0 else clo + r - (1 if clo + r <= first else 0)
+                    g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+                    if g2 > best * (1.0 + 1e-9):
+                        continue
+                    best, sign, nearest = _scan_signed(
+                        qx, qy, walls, corner, idx, cseg[c], cseg[c + 1], best, sign, nearest
+                    )
+                d = sign * math.sqrt(best)
+            if q > 0:
                 depth = max(depth, -d)
+                continue
+            deep = deep or d < 0.0
+            if not deep and nearest >= 0:
+                # A first bound: the vertices' distance to a wall near the origin.
+                ax, ay = walls[nearest, 0], walls[nearest, 1]
+                bx, by = walls[nearest, 2], walls[nearest, 3]
+                for v in range(n_vert):
+                    best2 = min(best2, _point_segment(ring[v, 0], ring[v, 1], ax, ay, bx, by)[0])
+                c = clo
+                while c < chi and not deep:
+                    cx0, cy0, cx1, cy1 = cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3]
+                    c += 1
+                    if _box_gap2(x0, y0, x1, y1, cx0, cy0, cx1, cy1) >= best2:
+                        continue
+                    m = 0  # the edges near this chunk
+                    for v in range(n_vert):
+                        g2 = _box_gap2(
+                            cx0, cy0, cx1, cy1, ebox[v, 0], ebox[v, 1], ebox[v, 2], ebox[v, 3]
+                        )
+                        if g2 < best2:
+                            near_edges[m] = v
+                            m += 1
+                    k = cseg[c - 1] if m > 0 else cseg[c]
+                    while k < cseg[c] and not deep:
+                        s = idx[k]
+                        k += 1
+                        ax, ay, bx, by = walls[s, 0], walls[s, 1], walls[s, 2], walls[s, 3]
+                        sx0, sy0, sx1, sy1 = min(ax, bx), min(ay, by), max(ax, bx), max(ay, by)
+                        if _box_gap2(sx0, sy0, sx1, sy1, x0, y0, x1, y1) >= best2:
+                            continue
+                        e = 0
+                        while e < m and not deep:
+                            v = near_edges[e]
+                            e += 1
+                            g2 = _box_gap2(
+                                sx0, sy0, sx1, sy1, ebox[v, 0], ebox[v, 1], ebox[v, 2], ebox[v, 3]
+                            )
+                            if g2 < best2:
+                                w = v + 1 if v + 1 < n_vert else 0
+                                cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+                                if g2 == 0.0 and _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
+                                    best2 = 0.0
+                                else:  # the segment's end is the next one's start
+                                    best2 = min(best2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
+                                    best2 = min(best2, _point_segment(cx, cy, ax, ay, bx, by)[0])
+                                    if k == cseg[c]:  # the chunk's last segment
+                                        best2 = min(
+                                            best2, _point_segment(bx, by, cx, cy, dx, dy)[0]
+                                        )
+                                deep = best2 == 0.0
+            if not deep:
+                break
+        if deep:
             out[n] = -depth
         else:
             out[n] = math.sqrt(best2) if best2 < cap2 else cap[u]
@@ -365,14 +388,16 @@ def outline_obstacle_gap(
     skipped (np.inf where none is left)."""
     n_vert = len(body)
     ring = np.empty((n_vert, 2))
-    ebox = np.empty((n_vert, 4))
     out = np.full(len(poses), np.inf)
     for n in range(len(poses)):
         u = group[n]
         if off[u] == off[u + 1]:
             continue
         _place(poses[n, 0], poses[n, 1], poses[n, 2], body, ring)
-        x0, y0, x1, y1 = _boxes(ring, ebox)
+        x0, y0, x1, y1 = ring[0, 0], ring[0, 1], ring[0, 0], ring[0, 1]
+        for v in range(1, n_vert):
+            x0, x1 = min(x0, ring[v, 0]), max(x1, ring[v, 0])
+            y0, y1 = min(y0, ring[v, 1]), max(y1, ring[v, 1])
         best = np.inf
         for k in range(off[u], off[u + 1]):
             o = idx[k]

@@ -36,6 +36,7 @@ start and goal poses are always checked exactly.
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -57,6 +58,7 @@ from tunnelbench.geometry.tunnel import TunnelMap
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
 _TILES = 32768  # tiles kept (LRU-free: bounded by clearing); more than one block's worth
 _CHUNK_WALLS = 8  # consecutive wall segments per chunk (one bounding box) of a tile
+_CELLS = 4  # cells per side of a tile; each known to lie wholly free or in the rock, or not
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
 _BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
@@ -114,9 +116,15 @@ class _Tiles:
     in flat arrays for the kernels and found through a hash table, so that the
     lookup costs the same however many tiles a mine has."""
 
-    def __init__(self, size: float, walls: np.ndarray, build) -> None:
+    def __init__(
+        self, size: float, reach: float, walls: np.ndarray, corners: np.ndarray, build
+    ) -> None:
         self.size = size
+        self.cell = size / _CELLS
+        self.rim = math.ceil(reach / self.cell)  # cells round the tile, out to the reach
+        self.side = _CELLS + 2 * self.rim
         self._walls = walls
+        self._corners = corners
         self._build = build
         self.clear()
 
@@ -133,6 +141,9 @@ class _Tiles:
         self.seg = _Buffer(np.int64)
         self.ob_off = _Buffer(np.int64, first=[0])
         self.ob = _Buffer(np.int64)
+        self.cell_xy = _Buffer(float, 2)  # per tile: its cells' lower corner
+        self.cell_flag = _Buffer(np.int8)  # per cell: +1 wholly free, -1 wholly rock, 0 neither
+        self.cell_near = _Buffer(np.int64)  # per cell of the tile itself: a wall near it
 
     @property
     def count(self) -> int:
@@ -168,7 +179,8 @@ class _Tiles:
 
     def _add(self, key: int) -> None:
         i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
-        walls, width, obs = self._build(i, key - (i << 32))
+        j = key - (i << 32)
+        walls, width, obs = self._build(i, j)
         starts, box = wall_chunks(self._walls, walls, _CHUNK_WALLS)
         self.cseg.append(self.seg.size + starts[1:])
         self.cbox.append(box)
@@ -178,6 +190,34 @@ class _Tiles:
         self.half_width.append([width / 2])
         self.ob.append(obs)
         self.ob_off.append([self.ob.size])
+        self._add_cells(self.count - 1, i * self.size, j * self.size)
+
+    def _add_cells(self, tile: int, x0: float, y0: float) -> None:
+        """The cells round a tile, out to the footprint's reach from it: a cell
+        whose centre lies farther from every wall than its half diagonal holds
+        no wall (the distance is 1-Lipschitz), so it lies wholly on its
+        centre's side. And for the tile's own cells, the wall nearest each
+        centre. (With no wall near, the side reads free, as a search's would.)"""
+        h, rim = self.cell, self.rim
+        k = (np.arange(self.side) - rim + 0.5) * h
+        centres = np.stack(np.meshgrid(x0 + k, y0 + k, indexing="ij"), -1).reshape(-1, 2)
+        nearest = np.empty(len(centres), dtype=np.int64)
+        d = kernels.signed_wall_distance(
+            np.ascontiguousarray(centres),
+            np.full(len(centres), tile, dtype=np.int64),
+            self._walls,
+            self._corners,
+            self.chunks.view,
+            self.cseg.view,
+            self.cbox.view,
+            self.seg.view,
+            nearest,
+        )
+        flag = np.where(np.abs(d) > h * math.sqrt(0.5) * (1 + 1e-9), np.sign(d), 0)
+        self.cell_xy.append([(x0 - rim * h, y0 - rim * h)])
+        self.cell_flag.append(flag.astype(np.int8))
+        inner = nearest.reshape(self.side, self.side)[rim : rim + _CELLS, rim : rim + _CELLS]
+        self.cell_near.append(inner.ravel())
 
 
 @dataclass(frozen=True)
@@ -194,6 +234,9 @@ class _Groups:
     seg: np.ndarray
     ob_off: np.ndarray
     ob_idx: np.ndarray
+    cell_xy: np.ndarray
+    cell_flag: np.ndarray
+    cell_near: np.ndarray
 
 
 class Predictor:
@@ -212,7 +255,9 @@ class Predictor:
         self.field = field
         self._block_values = np.empty((0, _BLOCK, _BLOCK))
         self._tile = max(footprint.W_b, 1e-3)
-        self._tiles = _Tiles(self._tile, tunnel.walls, self._build_tile)
+        self._tiles = _Tiles(
+            self._tile, footprint.reach, tunnel.walls, tunnel.wall_corners, self._build_tile
+        )
         self._reach_walls = footprint.reach + tunnel.max_width / 2 + self._tile
         # Obstacles whose field can reach a footprint, its samples snapped by the grid.
         self._reach_obstacles = footprint.reach + field.R_de + field.paper_grid + self._tile
@@ -281,6 +326,9 @@ class Predictor:
             seg=t.seg.view,
             ob_off=t.ob_off.view,
             ob_idx=t.ob.view,
+            cell_xy=t.cell_xy.view,
+            cell_flag=t.cell_flag.view,
+            cell_near=t.cell_near.view,
         )
 
     def _build_tile(self, i: int, j: int) -> tuple[np.ndarray, float, np.ndarray]:
@@ -333,6 +381,12 @@ class Predictor:
             groups.cbox,
             groups.seg,
             groups.half_width,
+            groups.cell_xy,
+            self._tiles.cell,
+            self._tiles.side,
+            groups.cell_flag,
+            _CELLS,
+            groups.cell_near,
         )
         return wall_field(gap, groups.width[groups.group], self.field, far="centre")
 
@@ -444,6 +498,7 @@ class Predictor:
             groups.cseg,
             groups.cbox,
             groups.seg,
+            np.empty(len(xy), dtype=np.int64),
         )
         far = np.isinf(d)  # no wall within reach: the region decides the side,
         if far.any():  # and the depth saturates at the reach

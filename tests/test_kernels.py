@@ -164,7 +164,7 @@ def test_signed_wall_distance_agrees_with_shapely_in_generated_networks(tmp_path
         groups = scene._predictor._groups(pts)
         d = kernels.signed_wall_distance(
             pts, groups.group, m.walls, m.wall_corners, groups.chunks, groups.cseg, groups.cbox,
-            groups.seg,
+            groups.seg, np.empty(len(pts), dtype=np.int64),
         )  # fmt: skip
         assert d == pytest.approx(wall_oracle(scene, pts), abs=1e-9), path.name
     assert cracks
