@@ -537,7 +537,7 @@ def _edge_steps(x, y, theta, edges, counts, g, x0, y0, pad, steps):
 
 
 @njit(cache=True)
-def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values):
+def grid_max(poses, edges, counts, g, x0, y0, pad, shift, index, values, cshift, window):
     """Algorithm 1's lookup: per pose, the largest grid value at the nodes
     nearest to its outline samples.
 
@@ -545,45 +545,75 @@ def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values):
     counts: (E,) samples per edge, at t = k / counts[e] from its start (as
     Footprint.sample_outline places them). Node (i, j) of a grid of spacing
     g and origin (x0, y0), shifted by pad, lies in block (i >> shift, j >>
-    shift), whose slot in values (S, 2**shift, 2**shift) is index[bi, bj].
-    np.nan where a block is missing or off the index. Poses are visited in
-    the given order (poses that lie close together one after another keep
-    the blocks they share in the cache).
+    shift), whose slot in values (S, 4**shift) is index[bi, bj] (row-major
+    in the block). window (S, 4**(shift - cshift)): per cell of 2**cshift
+    nodes a side, the largest value over the window of 2 x 2 cells from it
+    (reaching into the next blocks). np.nan where a block is missing or off
+    the index. Poses that lie close together one after another keep the
+    blocks they share in the cache.
 
-    Samples are stepped along each edge in fixed point, which equals placing
-    each one from the body frame except within ~1e-9 m of a node midpoint.
+    The vertices (each edge's first sample) are read first; then each edge
+    is stepped in runs of samples whose nodes span at most one cell a side,
+    so that they lie in the window of the cell of their lowest node: a run
+    whose window cannot beat the largest value so far is skipped. Samples are
+    stepped in fixed point, which equals placing each one from the body frame
+    except within ~1e-9 m of a node midpoint.
     """
     mask = (1 << shift) - 1
+    cside = shift - cshift
+    cell = 1 << cshift
     ni, nj = index.shape
-    flat = values.reshape(-1)
-    size = 1 << (2 * shift)
-    steps = np.empty((len(edges), 4), dtype=np.int64)
+    n_edge = len(edges)
+    steps = np.empty((n_edge, 4), dtype=np.int64)
     out = np.empty(len(poses))
-    for n in order:
-        best = -np.inf
-        if not _edge_steps(
+    for n in range(len(poses)):
+        ok = _edge_steps(
             poses[n, 0], poses[n, 1], poses[n, 2], edges, counts, g, x0, y0, pad, steps
-        ):
-            out[n] = np.nan
-            continue
-        for e in range(len(edges)):
+        )
+        best = -np.inf
+        e = 0
+        while ok and e < n_edge:  # the vertices
+            i, j = steps[e, 0] >> _FIXED, steps[e, 1] >> _FIXED
+            bi, bj = i >> shift, j >> shift
+            ok = bi < ni and bj < nj and index[bi, bj] >= 0
+            if ok:
+                best = max(best, values[index[bi, bj], ((i & mask) << shift) + (j & mask)])
+            e += 1
+        e = 0
+        while ok and e < n_edge:
             u, v, du, dv = steps[e, 0], steps[e, 1], steps[e, 2], steps[e, 3]
-            block = -1
-            base = 0
-            for _ in range(counts[e]):
-                i, j = u >> _FIXED, v >> _FIXED
-                u += du
-                v += dv
-                bi, bj = i >> shift, j >> shift
-                key = bi * nj + bj
-                if key != block:
-                    if bi >= ni or bj >= nj or index[bi, bj] < 0:
-                        best = np.nan
-                        break
-                    block = key
-                    base = index[bi, bj] * size
-                best = max(best, flat[base + ((i & mask) << shift) + (j & mask)])
-            if np.isnan(best):
-                break
-        out[n] = best
+            m = counts[e]
+            run = 1 + ((cell - 1) << _FIXED) // max(abs(du), abs(dv), 1)
+            k = 0
+            while ok and k < m:
+                r = min(run, m - k)
+                k += r
+                il = min(u, u + (r - 1) * du) >> _FIXED
+                jl = min(v, v + (r - 1) * dv) >> _FIXED
+                bi, bj = il >> shift, jl >> shift
+                ok = bi < ni and bj < nj and index[bi, bj] >= 0
+                if not ok:
+                    continue
+                w = (((il & mask) >> cshift) << cside) + ((jl & mask) >> cshift)
+                if window[index[bi, bj], w] <= best:
+                    u += r * du
+                    v += r * dv
+                    continue
+                block = -1
+                slot = 0
+                t = 0
+                while ok and t < r:
+                    i, j = u >> _FIXED, v >> _FIXED
+                    u += du
+                    v += dv
+                    t += 1
+                    bi, bj = i >> shift, j >> shift
+                    if bi * nj + bj != block:
+                        ok = bi < ni and bj < nj and index[bi, bj] >= 0
+                        block = bi * nj + bj
+                        slot = index[bi, bj] if ok else 0
+                    if ok:
+                        best = max(best, values[slot, ((i & mask) << shift) + (j & mask)])
+            e += 1
+        out[n] = best if ok else np.nan
     return out

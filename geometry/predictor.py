@@ -61,7 +61,8 @@ _CHUNK_WALLS = 8  # consecutive wall segments per chunk (one bounding box) of a 
 _CELLS = 4  # cells per side of a tile; each known to lie wholly free or in the rock, or not
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
-_BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
+_CSHIFT = 3  # a block's cells (for the windows' maxima) are 2**_CSHIFT nodes a side
+_BLOCKS = 4096  # cached blocks of the paper grid (128 MB: some 20 km of 6 m drifts)
 
 
 class _Buffer:
@@ -220,6 +221,13 @@ class _Tiles:
         self.cell_near.append(inner.ravel())
 
 
+def _place_key(xy: np.ndarray, size: float) -> np.ndarray:
+    """A key per point (K, 2) that sorts points square by square (of side size)."""
+    ij = np.floor(xy / size)
+    ij = np.clip(ij, -(2.0**30), 2.0**30).astype(np.int64)  # any pose, however far
+    return (ij[:, 0] << 32) + ij[:, 1]
+
+
 @dataclass(frozen=True)
 class _Groups:
     """Points' tiles, group (N,), with the tiles' widths (U,), walls in chunks
@@ -253,7 +261,6 @@ class Predictor:
         self.tunnel = tunnel
         self.obstacles = obstacles
         self.field = field
-        self._block_values = np.empty((0, _BLOCK, _BLOCK))
         self._tile = max(footprint.W_b, 1e-3)
         self._tiles = _Tiles(
             self._tile, footprint.reach, tunnel.walls, tunnel.wall_corners, self._build_tile
@@ -350,12 +357,20 @@ class Predictor:
 
     # ----- the predictor ----------------------------------------------------------------
     def risk(self, poses: np.ndarray, mode: str) -> np.ndarray:
-        """P_U of each pose (N,) as a fraction; 1.0 means U_complex = U_f somewhere."""
+        """P_U of each pose (N,) as a fraction; 1.0 means U_complex = U_f somewhere.
+
+        The poses are visited in order of place (by tile, or by grid block), so
+        that each chunk of them reads the tiles and blocks of one stretch of
+        the mine, which stay in the cache, however the poses come."""
         if mode not in ("exact", "paper"):
             raise ValueError(f"unknown predictor mode {mode!r}")
+        poses = np.asarray(poses, dtype=float)
+        size = self._tile if mode == "exact" else _BLOCK * max(self.field.paper_grid, 1e-3)
+        order = np.argsort(_place_key(poses[:, :2], size)) if len(poses) > 1 else None
         out = np.empty(len(poses))
         for start in range(0, len(poses), _CHUNK):
-            block = np.ascontiguousarray(poses[start : start + _CHUNK], dtype=float)
+            sel = slice(start, start + _CHUNK) if order is None else order[start : start + _CHUNK]
+            block = np.ascontiguousarray(poses[sel])
             if mode == "exact":
                 groups = self._groups(block[:, :2])
                 u = np.maximum(
@@ -363,7 +378,7 @@ class Predictor:
                 )
             else:
                 u = self._paper(block)
-            out[start : start + len(block)] = u
+            out[sel] = u
         return out / self.field.U_f
 
     # ----- the tunnel field, exact -------------------------------------------------------
@@ -445,10 +460,9 @@ class Predictor:
         x0, y0 = self.tunnel.bounds[:2]
 
         def lookup(p: np.ndarray) -> np.ndarray:
-            order = np.lexsort(np.floor(p[:, 1::-1] / (g * _BLOCK)).T)  # block by block
             return kernels.grid_max(
-                p, order, edges, counts, g, x0, y0, self._node_pad, _SHIFT, index,
-                self._block_values,
+                p, edges, counts, g, x0, y0, self._node_pad, _SHIFT, index,
+                self._blocks.view, _CSHIFT, self._windows.view,
             )  # fmt: skip
 
         u = lookup(poses)
@@ -530,9 +544,9 @@ class Predictor:
             return
         cells = np.unique(np.concatenate(need))
         missing = cells[index.reshape(-1)[cells] < 0]
-        if len(self._block_values) + len(missing) > _BLOCKS:  # bound the memory: start again
+        if self._blocks.size + len(missing) > _BLOCKS:  # bound the memory: start again
             index[:] = -1
-            self._block_values = np.empty((0, _BLOCK, _BLOCK))
+            self._clear_blocks()
             missing = cells
         if len(missing):
             self._add_blocks(np.column_stack(np.divmod(missing, nj)))
@@ -544,30 +558,45 @@ class Predictor:
 
     @cached_property
     def _block_index(self) -> np.ndarray:
-        """Slot of each grid block in _block_values (-1: not computed yet)."""
+        """Slot of each grid block in _blocks (-1: not computed yet)."""
         x0, y0, x1, y1 = self.tunnel.bounds
         span = _BLOCK * self.field.paper_grid
         pad = 2 * self._node_pad // _BLOCK
         ni = int(np.ceil((x1 - x0) / span)) + pad + 1
         nj = int(np.ceil((y1 - y0) / span)) + pad + 1
-        self._block_values = np.empty((0, _BLOCK, _BLOCK))
+        self._clear_blocks()
         return np.full((ni, nj), -1, dtype=np.int32)
 
+    def _clear_blocks(self) -> None:
+        self._blocks = _Buffer(float, _BLOCK * _BLOCK)  # per block: its nodes, row-major
+        self._windows = _Buffer(float, (_BLOCK >> _CSHIFT) ** 2)  # per block: windows' maxima
+
     def _add_blocks(self, cells: np.ndarray) -> None:
-        """Compute the blocks (B, 2) of block indices and give them slots."""
+        """Compute the blocks (B, 2) of block indices and give them slots.
+
+        Each block is computed with a rim of one cell of the next blocks' nodes,
+        for the maxima over the windows of 2 x 2 cells that grid_max skips by."""
         index = self._block_index
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        step = np.arange(_BLOCK)
-        i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, _BLOCK)
+        cell = 1 << _CSHIFT
+        side = _BLOCK + cell
+        step = np.arange(side)
+        i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, side)
         j = cells[:, 1, None] * _BLOCK + step[None, :] - self._node_pad
-        gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), _BLOCK, _BLOCK))
-        gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), _BLOCK, _BLOCK))
+        gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), side, side))
+        gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), side, side))
         values = self.potential(np.column_stack([gx.ravel(), gy.ravel()]))
-        index[cells[:, 0], cells[:, 1]] = len(self._block_values) + np.arange(len(cells))
-        self._block_values = np.concatenate(
-            [self._block_values, values.reshape(-1, _BLOCK, _BLOCK)]
+        values = values.reshape(len(cells), side, side)
+        k = side // cell
+        peak = values.reshape(len(cells), k, cell, k, cell).max(axis=(2, 4))  # per cell
+        window = np.maximum(
+            np.maximum(peak[:, :-1, :-1], peak[:, 1:, :-1]),
+            np.maximum(peak[:, :-1, 1:], peak[:, 1:, 1:]),
         )
+        index[cells[:, 0], cells[:, 1]] = self._blocks.size + np.arange(len(cells))
+        self._blocks.append(values[:, :_BLOCK, :_BLOCK].reshape(len(cells), -1))
+        self._windows.append(window.reshape(len(cells), -1))
 
     # ----- the obstacle field ----------------------------------------------------------------
     def _obstacles_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:

@@ -3,7 +3,10 @@
 The oracle computes every distance with shapely (GEOS) from the tunnel's free
 region and the obstacles' polygons, and applies the same field functions; the
 predictor must agree to rounding, in both modes, in a bend with a box, a rock
-pile and a prop, and at the convex and reflex corners of a chamfered junction.
+pile and a prop, at the convex and reflex corners of a chamfered junction, and
+in densely drawn tunnels (a bend whose centre-line has a point every metre, and
+a 576-vertex DXF outline with digitising noise), where the kernels skip most
+walls by their chunks' boxes and most points by their tiles' cells.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import shapely
-from helpers import SCENARIOS
+from helpers import SCENARIOS, dense_bend_scenario, write_dense_outline_scenario
 from test_tunnels import curved_scene, poses_along, write
 
 from tunnelbench.bench.scenario import load_scenario, load_scenario_variants
@@ -31,6 +34,20 @@ def bend(tmp_path_factory):
 def junction():
     variants = load_scenario_variants(SCENARIOS / "mine-junction.toml")
     return next(v for v in variants if v.scene.map.wall_corners.min() < 0).scene  # chamfered
+
+
+@pytest.fixture(scope="module")
+def dense_bend(tmp_path_factory):
+    path = tmp_path_factory.mktemp("dense") / "bend.toml"
+    path.write_text(dense_bend_scenario())
+    return load_scenario(path).scene
+
+
+@pytest.fixture(scope="module")
+def dense_outline(tmp_path_factory):
+    scene = load_scenario(write_dense_outline_scenario(tmp_path_factory.mktemp("dense"))).scene
+    assert scene.map.kind == "outline" and len(scene.map.walls) >= 500
+    return scene
 
 
 def _width(scene) -> float:
@@ -74,7 +91,7 @@ def near_poses(scene_or_sc, n, seed):
     return sample_near_poses(scene_or_sc, n, 0.2 * scene_or_sc.scene.footprint.W_b, seed)
 
 
-@pytest.mark.parametrize("which", ["bend", "junction"])
+@pytest.mark.parametrize("which", ["bend", "junction", "dense_bend", "dense_outline"])
 def test_potential_agrees_with_shapely(which, request):
     scene = request.getfixturevalue(which)
     rng = np.random.default_rng(4)
@@ -98,6 +115,33 @@ def test_exact_risk_agrees_with_shapely_at_junction_corners(junction):
     _exact_agrees(junction, poses)
 
 
+@pytest.mark.parametrize("which", ["dense_bend", "dense_outline"])
+def test_exact_risk_agrees_with_shapely_on_densely_drawn_walls(which, request):
+    """Many short wall segments near each pose: the chunks and cells that let
+    the kernel skip most of them must not change the answer."""
+    scene = request.getfixturevalue(which)
+    near = near_poses(SimpleNamespace(scene=scene), 1500, 6)  # half around the car
+    _exact_agrees(scene, np.concatenate([poses_along(scene, 1500, seed=9, spread=1.6), near]))
+
+
+@pytest.mark.parametrize("which", ["bend", "dense_outline"])
+def test_tile_cells_lie_wholly_on_their_side(which, request):
+    """A cell that the exact kernel trusts to be free (or rock) holds no wall."""
+    scene = request.getfixturevalue(which)
+    pred = scene._predictor
+    pred.risk(poses_along(scene, 300, seed=1, spread=1.6), mode="exact")  # build tiles
+    t = pred._tiles
+    flag = t.cell_flag.view.reshape(t.count, t.side, t.side)
+    tile, i, j = np.nonzero(flag)
+    pick = np.random.default_rng(2).choice(len(tile), 3000)
+    tile, i, j = tile[pick], i[pick], j[pick]
+    corner = t.cell_xy.view[tile] + np.column_stack([i, j]) * t.cell
+    pts = corner + np.random.default_rng(3).uniform(0, t.cell, (len(tile), 2))
+    inside = shapely.contains_xy(scene.map.region, pts[:, 0], pts[:, 1])
+    assert (flag[tile, i, j] > 0).any() and (flag[tile, i, j] < 0).any()
+    assert np.array_equal(inside, flag[tile, i, j] > 0)
+
+
 def _exact_agrees(scene, poses):
     outlines = scene.outline(poses)
     rings = shapely.linearrings(outlines)
@@ -114,7 +158,7 @@ def _exact_agrees(scene, poses):
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
-@pytest.mark.parametrize("which", ["bend", "junction"])
+@pytest.mark.parametrize("which", ["bend", "junction", "dense_bend", "dense_outline"])
 def test_paper_risk_is_algorithm_1_with_shapely_distances(which, request):
     """Algorithm 1 written out: sample the outline, snap each sample to the
     nearest grid node, read the composite field there (shapely distances),

@@ -2,8 +2,12 @@
 
 `pytest --benchmark-only tests/benchmarks -k geometry` runs them; plain pytest
 skips them. The issue "Real tunnels" asks the predictor to beat exact FCL by 10x per
-pose on the mine scenarios; these benchmarks measure the ratio (reports/pytest-benchmark
-and the closing note give it), they do not assert it.
+pose on the mine scenarios, whatever the outline's vertex density: the benchmarks
+measure the ratio (reports/pytest-benchmark/geometry.md and the closing note give
+it), and test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines asserts it on
+the mine scenarios, the long drift, and two densely drawn scenes: a 45 deg bend
+whose centre-line has a point every metre (no bend_radius), and the same bend as a
+576-vertex DXF outline (a vertex every 0.5 m per wall), each with a parked car.
 
 Every model builds something on first use: the predictor its tiles (and, in
 paper mode, the blocks of its grid), FCL its objects near the poses. A warm-up
@@ -23,21 +27,38 @@ from tunnelbench.bench.study import sample_near_poses
 N_POSES = 100_000
 
 
-MINE = ["mine-curve", "mine-parked", "mine-junction", "mine-network"]
+MINE = ["mine-curve", "mine-parked", "mine-junction", "mine-network", "long-drift"]
+DENSE = ["dense-bend", "dense-outline"]
+_LOADED: dict[str, tuple] = {}
 
 
-@pytest.fixture(scope="module", params=["roadheader", "lab", *MINE])
+def _scene_and_poses(which: str, request) -> tuple:
+    """The scenario and its N_POSES poses within 0.2 W_b of contact, made once."""
+    if which not in _LOADED:
+        from helpers import SCENARIOS, dense_bend_scenario, write_dense_outline_scenario
+
+        from tunnelbench.bench.scenario import load_scenario, load_scenario_variants
+
+        if which in MINE:
+            sc = load_scenario_variants(SCENARIOS / f"{which}.toml")[0]
+        elif which == "dense-bend":
+            path = request.getfixturevalue("tmp_path_factory").mktemp("dense") / "bend.toml"
+            path.write_text(dense_bend_scenario())
+            sc = load_scenario(path)
+        elif which == "dense-outline":
+            folder = request.getfixturevalue("tmp_path_factory").mktemp("dense")
+            sc = load_scenario(write_dense_outline_scenario(folder))
+        else:
+            sc = request.getfixturevalue(which)
+        poses = sample_near_poses(sc, N_POSES, band=0.2 * sc.scene.footprint.W_b, seed=0)
+        assert len(poses) == N_POSES
+        _LOADED[which] = (sc, poses)
+    return _LOADED[which]
+
+
+@pytest.fixture(scope="module", params=["roadheader", "lab", *MINE, *DENSE])
 def near_poses(request):
-    if request.param in MINE:
-        from helpers import SCENARIOS
-
-        from tunnelbench.bench.scenario import load_scenario_variants
-
-        sc = load_scenario_variants(SCENARIOS / f"{request.param}.toml")[0]
-    else:
-        sc = request.getfixturevalue(request.param)
-    poses = sample_near_poses(sc, N_POSES, band=0.2 * sc.scene.footprint.W_b, seed=0)
-    assert len(poses) == N_POSES
+    sc, poses = _scene_and_poses(request.param, request)
     return request.param, sc, poses
 
 
@@ -89,18 +110,14 @@ def test_geometry_fcl_clearance(benchmark, near_poses, geometry_rows):
     _record(benchmark, geometry_rows, which, "fcl-clearance", 20_000)
 
 
-@pytest.mark.parametrize("which", MINE)
-def test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines(benchmark, which):
+@pytest.mark.parametrize("which", [*MINE, *DENSE])
+def test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines(benchmark, which, request):
     """The issue's target: both predictor modes at least 10x faster per pose
-    than exact FCL collides() on the mine scenarios, on the same 100 000 poses
-    within 0.2 W_b of contact (best of 3 rounds each, after a warm-up round)."""
-    from helpers import SCENARIOS
-
-    from tunnelbench.bench.scenario import load_scenario_variants
-
-    sc = load_scenario_variants(SCENARIOS / f"{which}.toml")[0]
+    than exact FCL collides() on the mine scenarios and the densely drawn
+    scenes, on the same 100 000 poses within 0.2 W_b of contact (best of 3
+    rounds each, after a warm-up round)."""
+    sc, poses = _scene_and_poses(which, request)
     scene = sc.scene
-    poses = sample_near_poses(sc, N_POSES, 0.2 * scene.footprint.W_b, 0)
     models = {
         "exact": lambda: scene.risk(poses, mode="exact"),
         "paper": lambda: scene.risk(poses, mode="paper"),
