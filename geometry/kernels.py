@@ -201,15 +201,15 @@ def signed_wall_distance(points, group, walls, corner, tile_chunks, cseg, cbox, 
 
 @njit(cache=True)
 def outline_wall_gap(
-    poses, body, group, walls, corner, tile_chunks, cseg, cbox, idx, cap, cell_xy, cell_size,
+    poses, order, body, group, walls, corner, tile_chunks, cseg, cbox, idx, cap, cell_xy, cell_size,
     cell_side, cell_flag, inner, cell_near,
 ):  # fmt: skip
     """Per pose, the outline's distance to its tile's walls, held at cap[tile]
     when it is farther; or minus the depth of the deepest vertex past the
     walls when the outline meets a wall or the origin lies in the rock.
 
-    poses: (N, 3); body: (V, 2) outline vertices in the body frame (the ring
-    closes from the last to the first). Returns (N,).
+    poses: (N, 3), visited in the given order; body: (V, 2) outline vertices
+    in the body frame (the ring closes from the last to the first). Returns (N,).
 
     Each tile carries a grid of cell_side x cell_side square cells of side
     cell_size, lower corner cell_xy[u], that covers every point its poses'
@@ -238,7 +238,7 @@ def outline_wall_gap(
     out = np.empty(len(poses))
     area = cell_side * cell_side
     rim = (cell_side - inner) // 2
-    for n in range(len(poses)):
+    for n in order:
         px, py = poses[n, 0], poses[n, 1]
         u = group[n]
         clo, chi = tile_chunks[u], tile_chunks[u + 1]
@@ -379,32 +379,37 @@ def _ring_distance(px, py, ring, lo, hi):
 
 @njit(cache=True)
 def outline_obstacle_gap(
-    poses, body, group, off, idx, kind, circle, frame, ring_xy, ring_off, obox, cap
+    poses, order, body, group, off, idx, kind, circle, frame, ring_xy, ring_off, obox, cap
 ):  # fmt: skip
     """Per pose, the smallest distance of its outline (a curve, not an area) to
     its group's obstacles' rims: r - R for a circle's centre at distance r, 0
     when it meets or lies inside a polygon or box. Exact where it is at most
-    cap; an obstacle whose box is farther than cap from the outline's box is
-    skipped (np.inf where none is left)."""
+    cap; an obstacle whose box is farther than that from the outline's box,
+    or a pair of a rim side and an outline edge whose boxes are, is skipped
+    (np.inf where none is left). Poses are visited in the given order."""
     n_vert = len(body)
     ring = np.empty((n_vert, 2))
+    ebox = np.empty((n_vert, 4))
     out = np.full(len(poses), np.inf)
-    for n in range(len(poses)):
+    for n in order:
         u = group[n]
         if off[u] == off[u + 1]:
             continue
         _place(poses[n, 0], poses[n, 1], poses[n, 2], body, ring)
         x0, y0, x1, y1 = ring[0, 0], ring[0, 1], ring[0, 0], ring[0, 1]
-        for v in range(1, n_vert):
+        for v in range(n_vert):
+            w = v + 1 if v + 1 < n_vert else 0
+            ebox[v, 0], ebox[v, 1] = min(ring[v, 0], ring[w, 0]), min(ring[v, 1], ring[w, 1])
+            ebox[v, 2], ebox[v, 3] = max(ring[v, 0], ring[w, 0]), max(ring[v, 1], ring[w, 1])
             x0, x1 = min(x0, ring[v, 0]), max(x1, ring[v, 0])
             y0, y1 = min(y0, ring[v, 1]), max(y1, ring[v, 1])
         best = np.inf
         for k in range(off[u], off[u + 1]):
             o = idx[k]
             lo, hi = ring_off[o], ring_off[o + 1]
-            g2 = _box_gap2(x0, y0, x1, y1, obox[o, 0], obox[o, 1], obox[o, 2], obox[o, 3])
             bound = min(cap, best)
-            if g2 > bound * bound:
+            bound2 = bound * bound
+            if _box_gap2(x0, y0, x1, y1, obox[o, 0], obox[o, 1], obox[o, 2], obox[o, 3]) > bound2:
                 continue
             if kind[o] == CIRCLE:
                 cx, cy, r = circle[o, 0], circle[o, 1], circle[o, 2]
@@ -415,16 +420,27 @@ def outline_obstacle_gap(
                     d2 = min(d2, d)
                 best = min(best, math.sqrt(d2) - r)
             elif _in_ring(ring[0, 0], ring[0, 1], ring_xy, lo, hi):
-                best = min(best, 0.0)
+                best = 0.0
             else:
-                d2 = np.inf
-                for v in range(n_vert):
-                    w = v + 1 if v + 1 < n_vert else 0
-                    cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
-                    for j in range(lo, hi - 1):
-                        ax, ay = ring_xy[j, 0], ring_xy[j, 1]
-                        bx, by = ring_xy[j + 1, 0], ring_xy[j + 1, 1]
-                        if _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
+                # Pairs of a rim side and an edge whose boxes lie within the
+                # bound (a side just past it still counts, so that a gap at
+                # the bound itself is found), or a crossing.
+                d2 = (bound * (1.0 + 1e-9)) ** 2 if bound < np.inf else np.inf
+                for j in range(lo, hi - 1):
+                    ax, ay = ring_xy[j, 0], ring_xy[j, 1]
+                    bx, by = ring_xy[j + 1, 0], ring_xy[j + 1, 1]
+                    sx0, sy0, sx1, sy1 = min(ax, bx), min(ay, by), max(ax, bx), max(ay, by)
+                    if _box_gap2(sx0, sy0, sx1, sy1, x0, y0, x1, y1) > d2:
+                        continue
+                    for v in range(n_vert):
+                        g2 = _box_gap2(
+                            sx0, sy0, sx1, sy1, ebox[v, 0], ebox[v, 1], ebox[v, 2], ebox[v, 3]
+                        )
+                        if g2 > d2:
+                            continue
+                        w = v + 1 if v + 1 < n_vert else 0
+                        cx, cy, dx, dy = ring[v, 0], ring[v, 1], ring[w, 0], ring[w, 1]
+                        if g2 == 0.0 and _segments_meet(ax, ay, bx, by, cx, cy, dx, dy):
                             d2 = 0.0
                         d2 = min(d2, _point_segment(ax, ay, cx, cy, dx, dy)[0])
                         d2 = min(d2, _point_segment(cx, cy, ax, ay, bx, by)[0])
@@ -511,79 +527,69 @@ _FIXED = 32  # fraction bits of the fixed-point node coordinates
 _ONE = float(1 << _FIXED)
 
 
-@njit(cache=True, inline="always")
-def _edge_steps(x, y, theta, edges, counts, g, x0, y0, pad, steps):
-    """Fixed-point node coordinates of each edge's first sample and their step
-    per sample, for the pose (x, y, theta): steps (E, 4) as (u0, v0, du, dv),
-    int64 with _FIXED fraction bits, node (i, j) of sample k being
-    ((u0 + k du) >> _FIXED, ...) + pad. False when a sample's node would lie
-    below the index (u or v < 0)."""
-    s, c = math.sin(theta), math.cos(theta)
-    ok = True
-    for e in range(len(edges)):
-        a0, b0, a1, b1 = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
-        u0 = (x - a0 * s - b0 * c - x0) / g + 0.5 + pad
-        v0 = (y + a0 * c - b0 * s - y0) / g + 0.5 + pad
-        u1 = (x - a1 * s - b1 * c - x0) / g + 0.5 + pad
-        v1 = (y + a1 * c - b1 * s - y0) / g + 0.5 + pad
-        ok = ok and min(u0, v0, u1, v1) >= 0.0
-        m = counts[e]
-        if ok:
-            steps[e, 0] = np.int64(u0 * _ONE)
-            steps[e, 1] = np.int64(v0 * _ONE)
-            steps[e, 2] = np.int64(round((u1 - u0) / m * _ONE))
-            steps[e, 3] = np.int64(round((v1 - v0) / m * _ONE))
-    return ok
-
-
 @njit(cache=True)
-def grid_max(poses, edges, counts, g, x0, y0, pad, shift, index, values, cshift, window):
+def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values, cshift, window):
     """Algorithm 1's lookup: per pose, the largest grid value at the nodes
     nearest to its outline samples.
 
-    edges: (E, 4) body-frame edges (a0, b0, a1, b1) around the outline;
-    counts: (E,) samples per edge, at t = k / counts[e] from its start (as
-    Footprint.sample_outline places them). Node (i, j) of a grid of spacing
-    g and origin (x0, y0), shifted by pad, lies in block (i >> shift, j >>
-    shift), whose slot in values (S, 4**shift) is index[bi, bj] (row-major
-    in the block). window (S, 4**(shift - cshift)): per cell of 2**cshift
-    nodes a side, the largest value over the window of 2 x 2 cells from it
-    (reaching into the next blocks). np.nan where a block is missing or off
-    the index. Poses that lie close together one after another keep the
-    blocks they share in the cache.
+    edges: (E, 4) body-frame edges (a0, b0, a1, b1) round the outline, each
+    ending where the next begins; counts: (E,) samples per edge, at t = k /
+    counts[e] from its start (as Footprint.sample_outline places them). Node
+    (i, j) of a grid of spacing g and origin (x0, y0), shifted by pad, lies in
+    block (i >> shift, j >> shift), whose slot in values (S, 4**shift) is
+    index[bi, bj] (row-major in the block). window (S, 4**(shift - cshift)):
+    per cell of 2**cshift nodes a side, the largest value over the window of
+    2 x 2 cells from it (reaching into the next blocks). np.nan where a block
+    is missing or off the index. Poses are visited in the given order (poses
+    that lie close together one after another keep the blocks they share in
+    the cache).
 
     The vertices (each edge's first sample) are read first; then each edge
     is stepped in runs of samples whose nodes span at most one cell a side,
     so that they lie in the window of the cell of their lowest node: a run
     whose window cannot beat the largest value so far is skipped. Samples are
-    stepped in fixed point, which equals placing each one from the body frame
-    except within ~1e-9 m of a node midpoint.
+    stepped in fixed point (_FIXED fraction bits), which equals placing each
+    one from the body frame except within ~1e-9 m of a node midpoint.
     """
     mask = (1 << shift) - 1
     cside = shift - cshift
     cell = 1 << cshift
     ni, nj = index.shape
     n_edge = len(edges)
-    steps = np.empty((n_edge, 4), dtype=np.int64)
+    inv_g = 1.0 / g
+    us = np.empty(n_edge, dtype=np.int64)  # each edge's first sample, in fixed point
+    vs = np.empty(n_edge, dtype=np.int64)
+    uf = np.empty(n_edge)  # and in node units
+    vf = np.empty(n_edge)
     out = np.empty(len(poses))
-    for n in range(len(poses)):
-        ok = _edge_steps(
-            poses[n, 0], poses[n, 1], poses[n, 2], edges, counts, g, x0, y0, pad, steps
-        )
+    for n in order:
+        px, py = poses[n, 0], poses[n, 1]
+        sn, cs = math.sin(poses[n, 2]), math.cos(poses[n, 2])
+        ok = True
         best = -np.inf
-        e = 0
-        while ok and e < n_edge:  # the vertices
-            i, j = steps[e, 0] >> _FIXED, steps[e, 1] >> _FIXED
+        block = -1  # the last block read, and its slot
+        slot = 0
+        for e in range(n_edge):  # the vertices
+            a, b = edges[e, 0], edges[e, 1]
+            uf[e] = (px - a * sn - b * cs - x0) * inv_g + 0.5 + pad
+            vf[e] = (py + a * cs - b * sn - y0) * inv_g + 0.5 + pad
+            ok = ok and uf[e] >= 0.0 and vf[e] >= 0.0
+            us[e] = np.int64(uf[e] * _ONE) if ok else 0
+            vs[e] = np.int64(vf[e] * _ONE) if ok else 0
+            i, j = us[e] >> _FIXED, vs[e] >> _FIXED
             bi, bj = i >> shift, j >> shift
-            ok = bi < ni and bj < nj and index[bi, bj] >= 0
+            ok = ok and bi < ni and bj < nj and index[bi, bj] >= 0
             if ok:
                 best = max(best, values[index[bi, bj], ((i & mask) << shift) + (j & mask)])
-            e += 1
         e = 0
         while ok and e < n_edge:
-            u, v, du, dv = steps[e, 0], steps[e, 1], steps[e, 2], steps[e, 3]
+            f = e + 1 if e + 1 < n_edge else 0
             m = counts[e]
+            u, v = us[e], vs[e]
+            du = np.int64(round((uf[f] - uf[e]) / m * _ONE))
+            dv = np.int64(round((vf[f] - vf[e]) / m * _ONE))
             run = 1 + ((cell - 1) << _FIXED) // max(abs(du), abs(dv), 1)
+            e += 1
             k = 0
             while ok and k < m:
                 r = min(run, m - k)
@@ -591,16 +597,15 @@ def grid_max(poses, edges, counts, g, x0, y0, pad, shift, index, values, cshift,
                 il = min(u, u + (r - 1) * du) >> _FIXED
                 jl = min(v, v + (r - 1) * dv) >> _FIXED
                 bi, bj = il >> shift, jl >> shift
-                ok = bi < ni and bj < nj and index[bi, bj] >= 0
-                if not ok:
-                    continue
+                if bi * nj + bj != block:
+                    ok = bi < ni and bj < nj and index[bi, bj] >= 0
+                    block = bi * nj + bj
+                    slot = index[bi, bj] if ok else 0
                 w = (((il & mask) >> cshift) << cside) + ((jl & mask) >> cshift)
-                if window[index[bi, bj], w] <= best:
+                if not ok or window[slot, w] <= best:
                     u += r * du
                     v += r * dv
                     continue
-                block = -1
-                slot = 0
                 t = 0
                 while ok and t < r:
                     i, j = u >> _FIXED, v >> _FIXED
@@ -614,6 +619,5 @@ def grid_max(poses, edges, counts, g, x0, y0, pad, shift, index, values, cshift,
                         slot = index[bi, bj] if ok else 0
                     if ok:
                         best = max(best, values[slot, ((i & mask) << shift) + (j & mask)])
-            e += 1
         out[n] = best if ok else np.nan
     return out

@@ -13,11 +13,19 @@ divided by U_f (Eqs. 6-9). Two modes:
   (0 reads the closed form at the sample itself). As in the paper, the grid
   holds the composite field (walls and obstacles) at its nodes; it is built
   block by block (64 x 64 nodes) where footprints first reach, from the
-  closed form.
+  closed form, with the maximum over each window of 16 x 16 nodes, so that a
+  run of samples that cannot raise a pose's maximum is skipped unread.
 
 The distances come from compiled loops (geometry/kernels.py) over the walls
-and obstacles of each pose's tile (an STRtree query per tile, cached), so the
-cost per pose depends on what lies near it, not on the size of the mine.
+and obstacles of each pose's tile (an STRtree query per tile, built once and
+found through a hash table), so the cost per pose depends on what lies near
+it, not on the size of the mine. A tile's walls come in chunks of consecutive
+segments with bounding boxes, and its cells (a quarter of its side, out to the
+footprint's reach) know whether they lie wholly free or in the rock, so that
+the cost does not grow with the number of vertices an outline is drawn with:
+what lies far from the outline is skipped by its box, and a point in a known
+cell needs no search. Poses are visited in order of place (by tile or grid
+block), so that the tiles and blocks of a chunk of poses stay in the cache.
 
 The tunnel field. In a version-1 corridor it is Eq. 3 of the lateral
 position, both readings of its left piece included. In any other tunnel it
@@ -359,34 +367,44 @@ class Predictor:
     def risk(self, poses: np.ndarray, mode: str) -> np.ndarray:
         """P_U of each pose (N,) as a fraction; 1.0 means U_complex = U_f somewhere.
 
-        The poses are visited in order of place (by tile, or by grid block), so
-        that each chunk of them reads the tiles and blocks of one stretch of
-        the mine, which stay in the cache, however the poses come."""
+        The compiled loops visit the poses in order of place (tile by tile, or
+        grid block by grid block), so that the tiles and blocks that poses
+        close together share stay in the cache, however the poses come."""
         if mode not in ("exact", "paper"):
             raise ValueError(f"unknown predictor mode {mode!r}")
-        poses = np.asarray(poses, dtype=float)
-        size = self._tile if mode == "exact" else _BLOCK * max(self.field.paper_grid, 1e-3)
-        order = np.argsort(_place_key(poses[:, :2], size)) if len(poses) > 1 else None
+        poses = np.ascontiguousarray(poses, dtype=float)
+        u = self._exact(poses) if mode == "exact" else self._paper(poses)
+        return u / self.field.U_f
+
+    @staticmethod
+    def _order(xy: np.ndarray, size: float) -> np.ndarray:
+        """Indices of points (K, 2) square by square (of side size)."""
+        return np.argsort(_place_key(xy, size)).astype(np.int64)
+
+    @staticmethod
+    def _chunked(fn, poses: np.ndarray) -> np.ndarray:
+        """fn over the poses in chunks: bounds the memory of numpy's (N, M) arrays."""
         out = np.empty(len(poses))
         for start in range(0, len(poses), _CHUNK):
-            sel = slice(start, start + _CHUNK) if order is None else order[start : start + _CHUNK]
-            block = np.ascontiguousarray(poses[sel])
-            if mode == "exact":
-                groups = self._groups(block[:, :2])
-                u = np.maximum(
-                    self._walls_exact(block, groups), self._obstacles_exact(block, groups)
-                )
-            else:
-                u = self._paper(block)
-            out[sel] = u
-        return out / self.field.U_f
+            out[start : start + _CHUNK] = fn(poses[start : start + _CHUNK])
+        return out
 
     # ----- the tunnel field, exact -------------------------------------------------------
-    def _walls_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+    def _exact(self, poses: np.ndarray) -> np.ndarray:
+        if self._corridor and not self.obstacles:
+            return self._chunked(self._corridor_exact, poses)
+        groups = self._groups(poses[:, :2])
+        order = self._order(poses[:, :2], self._tile)
         if self._corridor:
-            return self._corridor_exact(poses)
+            walls = self._chunked(self._corridor_exact, poses)
+        else:
+            walls = self._walls_exact(poses, order, groups)
+        return np.maximum(walls, self._obstacles_exact(poses, order, groups))
+
+    def _walls_exact(self, poses: np.ndarray, order: np.ndarray, groups: _Groups) -> np.ndarray:
         gap = kernels.outline_wall_gap(
             poses,
+            order,
             self._body,
             groups.group,
             self.tunnel.walls,
@@ -436,19 +454,25 @@ class Predictor:
         without obstacles, where it has a closed form in x.
         """
         if self.field.paper_grid <= 0:  # the closed form at the samples themselves
-            return self.potential(body_to_world(poses, self._samples)).max(axis=1)
+            return self._chunked(
+                lambda p: self.potential(body_to_world(p, self._samples)).max(axis=1), poses
+            )
         if self._corridor and not self.obstacles:
-            if not tunnel_field_peaks(self.tunnel.width, self.field):
-                # The samples include the key points and snapping is monotone in
-                # x, so the sample nearest to a wall is a snapped key point.
-                half = self.tunnel.width / 2
-                vx = body_to_world(poses, self.footprint.key_points)[..., 0]
-                lo = self._snap(vx.min(axis=1), 0)
-                hi = self._snap(vx.max(axis=1), 0)
-                return wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
-            pts = self._snapped_samples(poses)
-            return tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+            return self._chunked(self._corridor_paper, poses)
         return self._grid_max(poses)
+
+    def _corridor_paper(self, poses: np.ndarray) -> np.ndarray:
+        """Algorithm 1 in a corridor without obstacles: the closed form in x."""
+        if not tunnel_field_peaks(self.tunnel.width, self.field):
+            # The samples include the key points and snapping is monotone in
+            # x, so the sample nearest to a wall is a snapped key point.
+            half = self.tunnel.width / 2
+            vx = body_to_world(poses, self.footprint.key_points)[..., 0]
+            lo = self._snap(vx.min(axis=1), 0)
+            hi = self._snap(vx.max(axis=1), 0)
+            return wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
+        pts = self._snapped_samples(poses)
+        return tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
 
     def _grid_max(self, poses: np.ndarray) -> np.ndarray:
         """The grid's largest value at each pose's snapped samples. A block is
@@ -461,8 +485,8 @@ class Predictor:
 
         def lookup(p: np.ndarray) -> np.ndarray:
             return kernels.grid_max(
-                p, edges, counts, g, x0, y0, self._node_pad, _SHIFT, index,
-                self._blocks.view, _CSHIFT, self._windows.view,
+                p, self._order(p[:, :2], g * _BLOCK), edges, counts, g, x0, y0, self._node_pad,
+                _SHIFT, index, self._blocks.view, _CSHIFT, self._windows.view,
             )  # fmt: skip
 
         u = lookup(poses)
@@ -472,7 +496,9 @@ class Predictor:
             u[missing] = lookup(poses[missing])
             off = np.isnan(u)
             if off.any():
-                u[off] = self.potential(self._snapped_samples(poses[off])).max(axis=1)
+                u[off] = self._chunked(
+                    lambda p: self.potential(self._snapped_samples(p)).max(axis=1), poses[off]
+                )
         return u
 
     @cached_property
@@ -599,11 +625,12 @@ class Predictor:
         self._windows.append(window.reshape(len(cells), -1))
 
     # ----- the obstacle field ----------------------------------------------------------------
-    def _obstacles_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+    def _obstacles_exact(self, poses: np.ndarray, order: np.ndarray, groups: _Groups) -> np.ndarray:
         if not self.obstacles:
             return np.zeros(len(poses))
         gap = kernels.outline_obstacle_gap(
             poses,
+            order,
             self._body,
             groups.group,
             groups.ob_off,
