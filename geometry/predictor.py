@@ -166,7 +166,7 @@ class _Tiles:
         missing = tid < 0
         if missing.any():
             new = np.unique(key[missing])
-            if self.count + len(new) > _TILES:  # bound the memory: start again
+            if self.count and self.count + len(new) > _TILES:  # bound the memory: start again
                 self.clear()
                 return self.of(xy)
             first = self.count

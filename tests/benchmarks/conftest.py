@@ -49,8 +49,10 @@ def _write_geometry(rows: list[dict], path: Path) -> None:
         "`pytest --benchmark-only tests/benchmarks -k geometry`: 100 000 poses within "
         "0.2 W_b of contact per scene (fcl-clearance: 20 000), after a warm-up round. "
         "The last two columns are speed-ups over exact FCL collides(); the issue 'Real "
-        "tunnels' asks for at least 10x on the mine scenarios, which "
-        "test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines asserts.\n\n"
-        + table.to_markdown(floatfmt=".2f")
-        + "\n"
+        "tunnels' asks for at least 10x on the mine scenarios whatever the outline's "
+        "vertex density, which test_geometry_predictor_is_tenfold_faster_than_fcl_in_mines "
+        "asserts on the mine scenarios, long-drift, dense-bend (a 45 deg bend whose "
+        "centre-line has a point every metre, no bend_radius, a parked car) and "
+        "dense-outline (the same bend as a 576-vertex DXF outline, a vertex every 0.5 m "
+        "per wall with 1 cm of digitising noise).\n\n" + table.to_markdown(floatfmt=".2f") + "\n"
     )
