@@ -528,7 +528,7 @@ _ONE = float(1 << _FIXED)
 
 
 @njit(cache=True)
-def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values, cshift, window):
+def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values, radius, bound):
     """Algorithm 1's lookup: per pose, the largest grid value at the nodes
     nearest to its outline samples.
 
@@ -537,23 +537,20 @@ def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values, 
     counts[e] from its start (as Footprint.sample_outline places them). Node
     (i, j) of a grid of spacing g and origin (x0, y0), shifted by pad, lies in
     block (i >> shift, j >> shift), whose slot in values (S, 4**shift) is
-    index[bi, bj] (row-major in the block). window (S, 4**(shift - cshift)):
-    per cell of 2**cshift nodes a side, the largest value over the window of
-    2 x 2 cells from it (reaching into the next blocks). np.nan where a block
-    is missing or off the index. Poses are visited in the given order (poses
-    that lie close together one after another keep the blocks they share in
-    the cache).
+    index[bi, bj] (row-major in the block); bound (S, 4**shift) holds at each
+    node at least the largest value within radius nodes of it along both axes.
+    np.nan where a block is missing or off the index. Poses are visited in the
+    given order (poses that lie close together one after another keep the
+    blocks they share in the cache).
 
-    The vertices (each edge's first sample) are read first; then each edge
-    is stepped in runs of samples whose nodes span at most one cell a side,
-    so that they lie in the window of the cell of their lowest node: a run
-    whose window cannot beat the largest value so far is skipped. Samples are
-    stepped in fixed point (_FIXED fraction bits), which equals placing each
-    one from the body frame except within ~1e-9 m of a node midpoint.
+    The vertices (each edge's first sample) are read first; then each edge is
+    stepped in runs of samples that lie within radius nodes of the run's
+    middle sample along both axes: a run whose middle node's bound cannot beat
+    the largest value so far is skipped. Samples are stepped in fixed point
+    (_FIXED fraction bits), which equals placing each one from the body frame
+    except within ~1e-9 m of a node midpoint.
     """
     mask = (1 << shift) - 1
-    cside = shift - cshift
-    cell = 1 << cshift
     ni, nj = index.shape
     n_edge = len(edges)
     inv_g = 1.0 / g
@@ -588,21 +585,21 @@ def grid_max(poses, order, edges, counts, g, x0, y0, pad, shift, index, values, 
             u, v = us[e], vs[e]
             du = np.int64(round((uf[f] - uf[e]) / m * _ONE))
             dv = np.int64(round((vf[f] - vf[e]) / m * _ONE))
-            run = 1 + ((cell - 1) << _FIXED) // max(abs(du), abs(dv), 1)
+            # Samples h steps either side of the middle one lie within radius nodes of it.
+            half = ((radius - 1) << _FIXED) // max(abs(du), abs(dv), 1)
             e += 1
             k = 0
             while ok and k < m:
-                r = min(run, m - k)
+                r = min(2 * half + 1, m - k)
                 k += r
-                il = min(u, u + (r - 1) * du) >> _FIXED
-                jl = min(v, v + (r - 1) * dv) >> _FIXED
-                bi, bj = il >> shift, jl >> shift
+                mid = (r - 1) // 2
+                i, j = (u + mid * du) >> _FIXED, (v + mid * dv) >> _FIXED
+                bi, bj = i >> shift, j >> shift
                 if bi * nj + bj != block:
                     ok = bi < ni and bj < nj and index[bi, bj] >= 0
                     block = bi * nj + bj
                     slot = index[bi, bj] if ok else 0
-                w = (((il & mask) >> cshift) << cside) + ((jl & mask) >> cshift)
-                if not ok or window[slot, w] <= best:
+                if not ok or bound[slot, ((i & mask) << shift) + (j & mask)] <= best:
                     u += r * du
                     v += r * dv
                     continue

@@ -13,8 +13,9 @@ divided by U_f (Eqs. 6-9). Two modes:
   (0 reads the closed form at the sample itself). As in the paper, the grid
   holds the composite field (walls and obstacles) at its nodes; it is built
   block by block (64 x 64 nodes) where footprints first reach, from the
-  closed form, with the maximum over each window of 16 x 16 nodes, so that a
-  run of samples that cannot raise a pose's maximum is skipped unread.
+  closed form, with a bound at each node (the largest value within 8 nodes),
+  so that a run of samples that cannot raise a pose's maximum is skipped
+  unread.
 
 The distances come from compiled loops (geometry/kernels.py) over the walls
 and obstacles of each pose's tile (an STRtree query per tile, built once and
@@ -64,13 +65,13 @@ from tunnelbench.geometry.shapes import Box, Circle, Obstacle
 from tunnelbench.geometry.tunnel import TunnelMap
 
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
-_TILES = 32768  # tiles kept (LRU-free: bounded by clearing); more than one block's worth
+_TILES = 32768  # tiles kept (LRU-free: bounded by clearing; some 2 kB each)
 _CHUNK_WALLS = 8  # consecutive wall segments per chunk (one bounding box) of a tile
 _CELLS = 4  # cells per side of a tile; each known to lie wholly free or in the rock, or not
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
-_CSHIFT = 3  # a block's cells (for the windows' maxima) are 2**_CSHIFT nodes a side
-_BLOCKS = 4096  # cached blocks of the paper grid (128 MB: some 20 km of 6 m drifts)
+_RADIUS = 8  # nodes: each node's bound is the largest value within this many along both axes
+_BLOCKS = 2730  # cached blocks of the paper grid (128 MB with their bounds: ~13 km of drifts)
 
 
 class _Buffer:
@@ -120,10 +121,11 @@ def wall_chunks(walls: np.ndarray, idx: np.ndarray, size: int) -> tuple[np.ndarr
 
 
 class _Tiles:
-    """The walls and obstacles near each square tile of the plane, and its
-    local width, built when a point first lands in it (by `build(i, j)`), held
-    in flat arrays for the kernels and found through a hash table, so that the
-    lookup costs the same however many tiles a mine has."""
+    """The walls and obstacles near each square tile of the plane, its local
+    width, and its cells, built when a point first lands in it (by
+    `build(i, j)`), held in flat arrays for the kernels (their layout is in
+    geometry/kernels.py) and found through a hash table, so that the lookup
+    costs the same however many tiles a mine has."""
 
     def __init__(
         self, size: float, reach: float, walls: np.ndarray, corners: np.ndarray, build
@@ -238,8 +240,8 @@ def _place_key(xy: np.ndarray, size: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Groups:
-    """Points' tiles, group (N,), with the tiles' widths (U,), walls in chunks
-    and obstacles in CSR form (kernels' layout)."""
+    """Points' tiles, group (N,), with every tile's width, walls in chunks,
+    obstacles in CSR form and cells (the kernels' layout)."""
 
     group: np.ndarray
     width: np.ndarray
@@ -486,7 +488,7 @@ class Predictor:
         def lookup(p: np.ndarray) -> np.ndarray:
             return kernels.grid_max(
                 p, self._order(p[:, :2], g * _BLOCK), edges, counts, g, x0, y0, self._node_pad,
-                _SHIFT, index, self._blocks.view, _CSHIFT, self._windows.view,
+                _SHIFT, index, self._blocks.view, _RADIUS, self._bounds.view,
             )  # fmt: skip
 
         u = lookup(poses)
@@ -595,34 +597,39 @@ class Predictor:
 
     def _clear_blocks(self) -> None:
         self._blocks = _Buffer(float, _BLOCK * _BLOCK)  # per block: its nodes, row-major
-        self._windows = _Buffer(float, (_BLOCK >> _CSHIFT) ** 2)  # per block: windows' maxima
+        self._bounds = _Buffer(np.float32, _BLOCK * _BLOCK)  # and their bounds
 
     def _add_blocks(self, cells: np.ndarray) -> None:
         """Compute the blocks (B, 2) of block indices and give them slots.
 
-        Each block is computed with a rim of one cell of the next blocks' nodes,
-        for the maxima over the windows of 2 x 2 cells that grid_max skips by."""
+        Each block is computed with a rim of _RADIUS nodes of the next blocks,
+        for each node's bound: the largest value within _RADIUS nodes of it
+        along both axes (a running maximum along each axis in turn), rounded
+        up to float32, which grid_max skips runs of samples by."""
         index = self._block_index
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        cell = 1 << _CSHIFT
-        side = _BLOCK + cell
-        step = np.arange(side)
+        side = _BLOCK + 2 * _RADIUS
+        step = np.arange(side) - _RADIUS
         i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, side)
         j = cells[:, 1, None] * _BLOCK + step[None, :] - self._node_pad
         gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), side, side))
         gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), side, side))
         values = self.potential(np.column_stack([gx.ravel(), gy.ravel()]))
         values = values.reshape(len(cells), side, side)
-        k = side // cell
-        peak = values.reshape(len(cells), k, cell, k, cell).max(axis=(2, 4))  # per cell
-        window = np.maximum(
-            np.maximum(peak[:, :-1, :-1], peak[:, 1:, :-1]),
-            np.maximum(peak[:, :-1, 1:], peak[:, 1:, 1:]),
-        )
+        along = values[:, :, :_BLOCK]
+        for k in range(1, 2 * _RADIUS + 1):
+            along = np.maximum(along, values[:, :, k : k + _BLOCK])
+        peak = along[:, :_BLOCK, :]
+        for k in range(1, 2 * _RADIUS + 1):
+            peak = np.maximum(peak, along[:, k : k + _BLOCK, :])
+        bound = peak.astype(np.float32)
+        low = bound < peak
+        bound[low] = np.nextafter(bound[low], np.float32(np.inf))
+        inner = values[:, _RADIUS : _RADIUS + _BLOCK, _RADIUS : _RADIUS + _BLOCK]
         index[cells[:, 0], cells[:, 1]] = self._blocks.size + np.arange(len(cells))
-        self._blocks.append(values[:, :_BLOCK, :_BLOCK].reshape(len(cells), -1))
-        self._windows.append(window.reshape(len(cells), -1))
+        self._blocks.append(inner.reshape(len(cells), -1))
+        self._bounds.append(bound.reshape(len(cells), -1))
 
     # ----- the obstacle field ----------------------------------------------------------------
     def _obstacles_exact(self, poses: np.ndarray, order: np.ndarray, groups: _Groups) -> np.ndarray:
