@@ -1,4 +1,4 @@
-"""The scenario generator: `tunnelbench generate {drift,network}` (generator version 1).
+"""The scenario generator: `tunnelbench generate {drift,network}` (generator version 2).
 
 Writes N schema-2 scenario files, each with its queries, that pass `check`,
 so that statistics do not hang on a few hand-made queries. Instance k of seed
@@ -28,9 +28,14 @@ defaults are in PARAMETERS and docs/generator.md):
   U[crosscut_angle_min_deg, crosscut_angle_max_deg], with length ~
   U[crosscut_length_min, crosscut_length_max] and width ~ U[width_min, main
   width]; a cross-cut that comes within 5 m (wall to wall) of another drift
-  is redrawn. Each of the two rock corners of a junction gets a chamfer with
-  legs ~ U[chamfer_legs_min, chamfer_legs_max] (none below 0.05 m);
-  junction_margin is written as tunnel.junction_margin.
+  is redrawn. A cross-cut starts on a vertex of the main drift's centre-line
+  (the junction point, written identically into both centre-lines; it goes
+  straight on, so it survives filleting): the two axes meet exactly. Each of
+  the two rock corners of a junction gets a chamfer with
+  legs ~ U[chamfer_legs_min, chamfer_legs_max] (none below 0.05 m); a
+  network whose chamfers cannot all be cut (geometry.tunnel.cut_chamfers) is
+  drawn again, so every chamfer written applies; junction_margin is written
+  as tunnel.junction_margin.
 - obstacles, per drift: parked equipment (boxes against a wall) ~
   Poisson(equipment_per_100m x length / 100), rock piles (polygons against a
   wall) ~ Poisson(piles_per_100m x length / 100), in the order: all
@@ -63,7 +68,7 @@ defaults are in PARAMETERS and docs/generator.md):
   is redrawn whole, at most `attempts` times, then skipped (no file).
 
 Every file records its generator, version, seed, instance and a digest of
-the parameters in metadata.source ("tunnelbench generate drift, version 1,
+the parameters in metadata.source ("tunnelbench generate drift, version 2,
 seed 7, params 1a2b3c4d5e6f, instance 3"); the report groups instances by
 that text without the instance. The comment block at its top lists every
 parameter and what was drawn.
@@ -87,7 +92,9 @@ import shapely.ops
 
 from tunnelbench.bench.errors import UserError, suggest
 
-GENERATOR_VERSION = 1
+# Version 2: cross-cuts start on a vertex of the main centre-line (the axes meet
+# exactly), chamfers are exact cuts and all of them apply (docs/generator.md).
+GENERATOR_VERSION = 2
 SOURCE_PREFIX = "tunnelbench generate"
 KINDS = ("drift", "network")
 # Coordinates and lengths are rounded to this many decimals (0.1 mm) before
@@ -522,7 +529,35 @@ def _network_tunnel(
             if legs >= 0.05:
                 chamfers.append({"corner": [_r(corner[0]), _r(corner[1])], "legs": legs})
                 cc.notes[-1] += f", chamfer {legs:g} m"
+    main.points = _with_junctions(main.points, [d.points[0] for d in drifts[1:]])
     return drifts, chamfers
+
+
+def _with_junctions(points: list[list[float]], junctions: list[list[float]]) -> list[list[float]]:
+    """The centre-line with each junction point inserted as a vertex of the
+    segment it lies on, so that a cross-cut starting there shares it exactly.
+
+    Rounded to 0.1 mm, a junction point lies up to 7e-5 m off its segment: the
+    centre-line turns there by far less than STRAIGHT_TURN, so the fillet keeps
+    it as it is (geometry.scene.Drift). Raises _Redraw when it would not.
+    """
+    from tunnelbench.geometry.tunnel import STRAIGHT_TURN
+
+    line = shapely.LineString(points)
+    ends = np.r_[0.0, np.cumsum(np.hypot(*np.diff(np.asarray(points), axis=0).T))]
+    out = [list(q) for q in points]
+    at = sorted((float(line.project(shapely.Point(j))), j) for j in junctions)
+    for s, j in reversed(at):  # from the far end, so earlier indices stay put
+        k = int(np.searchsorted(ends, s))  # the segment (k - 1, k) holds the point
+        if not 0 < k < len(ends) or min(s - ends[k - 1], ends[k] - s) < 1.0:
+            raise _Redraw("a junction point lies at a vertex of the main drift")
+        a, b = np.asarray(out[k - 1]), np.asarray(out[k])
+        u, v = np.asarray(j) - a, b - np.asarray(j)
+        turn = math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v))
+        if abs(turn) > STRAIGHT_TURN / 10:
+            raise _Redraw(f"a junction point turns the main drift by {turn:.2g} rad")
+        out.insert(k, list(j))
+    return out
 
 
 def _draw_crosscut(
@@ -849,15 +884,34 @@ def _placeholder(data: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _scene(data: Mapping[str, Any]) -> Any:
-    """The scene of scenario data, built exactly as the loader builds it."""
-    from tunnelbench.bench.scenario import ScenarioSpec, build_scene
+    """The scene of scenario data, built exactly as the loader builds it.
 
-    return build_scene(ScenarioSpec.model_validate(_placeholder(data)))
+    Parameters that draw a tunnel beyond check's sane ranges (docs/scenario-format.md)
+    are a user error, named with the first key that breaks them."""
+    from pydantic import ValidationError
+
+    from tunnelbench.bench.scenario import ExtentError, ScenarioSpec, _format_errors, build_scene
+
+    name = data["metadata"]["name"]
+    try:
+        spec = ScenarioSpec.model_validate(_placeholder(data))
+    except ValidationError as exc:
+        first = _format_errors(name, exc)[0]
+        raise UserError(f"generate: --set draws a file that check rejects ({first})") from None
+    try:
+        return build_scene(spec)
+    except ExtentError as exc:
+        key, message = exc.problems[0]
+        raise UserError(
+            f"generate: --set draws a file that check rejects ({name}: {key}: {message})"
+        ) from None
 
 
 def draw_instance(kind: str, params: Mapping[str, float], seed: int, k: int) -> Instance:
     """Instance k of a generator run; its data is empty (and skipped says why)
     when it cannot be drawn in `attempts` tries."""
+    from pydantic import ValidationError
+
     from tunnelbench.bench.scenario import ScenarioSpec, semantic_problems
 
     rng = instance_rng(seed, k)
@@ -902,7 +956,14 @@ def draw_instance(kind: str, params: Mapping[str, float], seed: int, k: int) -> 
             "metrics": dict(METRICS),
             "run": {"repeats": 1},
         }
-        obstacles = _obstacles(rng, params, _scene(data), notes, skipped)
+        try:  # a chamfer that cannot be cut, a bend that no longer fits: draw again
+            bare = _scene(data)
+        except ValidationError:  # the schema rejects the data: a generator bug
+            raise
+        except ValueError as exc:
+            why.append(str(exc))
+            continue
+        obstacles = _obstacles(rng, params, bare, notes, skipped)
         for o in obstacles:
             o.pop("_side")
         data["obstacles"] = obstacles
@@ -950,11 +1011,22 @@ def render_file(kind: str, params: Mapping[str, float], seed: int, k: int, inst:
 
 @dataclass
 class GenerateSummary:
-    """What a generator run wrote; skipped: what it had to skip, and notices."""
+    """What a generator run wrote; skipped: what it had to skip, and notices.
+
+    verdicts: counts of the certified queries by verdict (empty without
+    --certify); dropped: queries dropped by --feasible-only after their tries;
+    redrawn: queries drawn again by --feasible-only.
+    """
 
     files: list[Path]
     skipped: list[str]
     queries: int
+    verdicts: dict[str, int] = field(default_factory=dict)
+    dropped: list[str] = field(default_factory=list)
+    redrawn: int = 0
+
+
+FEASIBLE_TRIES = 3  # draws of a query after its first, under --feasible-only
 
 
 def generate(
@@ -963,9 +1035,20 @@ def generate(
     seed: int,
     out: Path,
     overrides: Mapping[str, Any] | None = None,
+    certify_with: Any | None = None,
+    feasible_only: bool = False,
+    tries: int = FEASIBLE_TRIES,
 ) -> GenerateSummary:
     """Write instances 0 .. count-1 of a generator run into out; each is checked
-    with the loader that `tunnelbench check` uses before the run goes on."""
+    with the loader that `tunnelbench check` uses before the run goes on.
+
+    certify_with (bench.certify.CertifyOptions, its files ignored): certify every
+    query of the written files, their verdicts beside them (DIR/NAME.ref/). With
+    feasible_only, a query that is not certified feasible is drawn again, from
+    its own random stream (instance, query, try), up to `tries` times, and then
+    dropped (a file left without queries is removed); the summary says how
+    many were redrawn and dropped.
+    """
     from tunnelbench.bench.scenario import ScenarioError, load_scenario
 
     params = resolve_parameters(kind, overrides or {})
@@ -1000,4 +1083,123 @@ def generate(
             f"{out} also holds {len(others)} other .toml file(s) (e.g. {others[0].name}) "
             "that `tunnelbench run DIR/*.toml` would run too"
         )
-    return GenerateSummary(files, skipped, n_queries)
+    summary = GenerateSummary(files, skipped, n_queries)
+    if certify_with is not None:
+        _certify_generated(summary, kind, params, seed, certify_with, feasible_only, tries)
+    return summary
+
+
+def _query_rng(seed: int, k: int, query: int, attempt: int) -> np.random.Generator:
+    """The stream of a redrawn query: its own spawn key, so instance k's first draw
+    (and every other file) stays as without --feasible-only."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k, 1, query, attempt)))
+
+
+def _certify_generated(
+    summary: GenerateSummary,
+    kind: str,
+    params: Mapping[str, float],
+    seed: int,
+    opts: Any,
+    feasible_only: bool,
+    tries: int,
+) -> None:
+    """Certify the written files; under feasible_only redraw and drop (see generate)."""
+    import dataclasses
+
+    from tunnelbench.bench.certify import certify, ground_truth
+    from tunnelbench.bench.scenario import load_scenario
+
+    def verdicts() -> dict[Path, dict[str, dict]]:
+        out = {}
+        for path in summary.files:
+            sc = load_scenario(path)
+            truth = ground_truth(path, opts.out)
+            out[path] = {q.name: truth.get((sc.name, q.name), {}) for q in sc.queries}
+        return out
+
+    run = dataclasses.replace(opts, files=[str(p) for p in summary.files])
+    certify(run)
+    attempt = 0
+    while feasible_only and attempt < tries:
+        attempt += 1
+        bad = {
+            p: [q for q, e in v.items() if e.get("verdict") != "feasible"]
+            for p, v in verdicts().items()
+        }
+        bad = {p: qs for p, qs in bad.items() if qs}
+        if not bad:
+            break
+        for path, names in bad.items():
+            summary.redrawn += _redraw(path, names, kind, params, seed, attempt)
+        certify(dataclasses.replace(opts, files=[str(p) for p in bad]))
+    final = verdicts()
+    if feasible_only:
+        for path, v in final.items():
+            bad = [q for q, e in v.items() if e.get("verdict") != "feasible"]
+            if bad:
+                summary.dropped += [f"{path.stem}: {q} ({v[q].get('verdict')})" for q in bad]
+                if len(bad) == len(v):
+                    path.unlink()
+                    summary.files.remove(path)
+                else:
+                    _drop_queries(path, bad)
+        final = verdicts()
+        if summary.dropped:
+            certify(dataclasses.replace(opts, files=[str(p) for p in summary.files]))
+            final = verdicts()
+    counts: dict[str, int] = {}
+    for v in final.values():
+        for e in v.values():
+            counts[e.get("verdict", "unknown")] = counts.get(e.get("verdict", "unknown"), 0) + 1
+    summary.verdicts = counts
+    summary.queries = sum(len(v) for v in final.values())
+
+
+def _instance_of(path: Path) -> tuple[dict[str, Any], int]:
+    data = tomllib.loads(path.read_text(encoding="utf-8"))
+    parsed = parse_source(data["metadata"]["source"])
+    if parsed is None:
+        raise RuntimeError(f"{path.name}: not a generated file (metadata.source)")
+    return data, parsed[1]
+
+
+def _rewrite(path: Path, data: dict[str, Any], note: str) -> None:
+    """Write data back under the file's comment block, with one more note."""
+    text = path.read_text(encoding="utf-8")
+    head, _, _ = text.partition("\nschema_version")
+    lines = head.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("# Robot:"))
+    lines.insert(at, f"#   {note}")
+    body = toml_dumps(data)
+    path.write_text("\n".join(lines) + "\n" + body, encoding="utf-8", newline="\n")
+
+
+def _redraw(
+    path: Path, names: list[str], kind: str, params: Mapping[str, float], seed: int, attempt: int
+) -> int:
+    """Draw the named queries of a generated file again; how many were replaced."""
+    data, k = _instance_of(path)
+    scene = _scene(data)
+    one = {**params, "queries": 1}
+    done = 0
+    for i, q in enumerate(data["queries"]):
+        if q["name"] not in names:
+            continue
+        rng = _query_rng(seed, k, i, attempt)
+        drawn = _queries(rng, one, scene, kind, [], [])
+        if not drawn:
+            continue
+        new = drawn[0]
+        new["name"] = q["name"]
+        data["queries"][i] = new
+        done += 1
+        note = f"--feasible-only: {q['name']} drawn again (try {attempt}): {new['note']}"
+        _rewrite(path, data, note)
+    return done
+
+
+def _drop_queries(path: Path, names: list[str]) -> None:
+    data, _ = _instance_of(path)
+    data["queries"] = [q for q in data["queries"] if q["name"] not in names]
+    _rewrite(path, data, f"--feasible-only: dropped {', '.join(names)} (not certified feasible)")

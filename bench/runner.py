@@ -4,7 +4,10 @@ The matrix is scenarios (sweeps expanded) x queries x planner variants x
 repeats. Every run is a Task: a plain dict that names the scenario by file and
 name and carries the planner, its parameters, its budget and its seed, so that
 a worker on this machine or on a Dask cluster can execute it, and so that one
-recorded run can be replayed alone.
+recorded run can be replayed alone. A task holds the file twice: scenario_path,
+where workers load it, and scenario_file, how the record names it
+(records.portable_path: relative to the working directory, or by name); the
+record keeps only records.TASK_FIELDS, so no absolute path reaches it.
 
 Seeds. One master seed feeds numpy's SeedSequence; a run's seed is drawn from
 SeedSequence(master, spawn_key=words of its key), the key being (scenario,
@@ -68,35 +71,6 @@ STARTUP_TIMEOUT_S = 180.0  # import, scenario loading and warm-up of one worker
 BACKSTOP_S = 10.0  # extra time the driver gives a worker that polices a forked run
 WARMUP_BUDGET_S = 1.0
 DASK_CONNECT_TIMEOUT_S = 20
-TASK_FIELDS = (
-    "scenario",
-    "scenario_file",
-    "scenario_sha256",
-    "sweep",
-    "query",
-    "planner",
-    "variant",
-    "params",
-    "budget_s",
-    "repeat",
-    "seed",
-)
-OUTCOME_KEYS = (
-    "status",
-    "valid",
-    "motion_class",
-    "collides",
-    "not_drivable",
-    "goal_missed",
-    "max_rss_mb",
-    "time_s",
-    "cpu_s",
-    "message",
-    "stats",
-    "metrics",
-    "path",
-)
-
 Task = dict[str, Any]
 Outcome = dict[str, Any]
 OnResult = Callable[[Task, Outcome, str], None]
@@ -122,12 +96,25 @@ def run_seed(master_seed: int, key: Sequence[Any]) -> int:
 # ----- the matrix -------------------------------------------------------------
 @dataclass(frozen=True)
 class Variant:
-    """A planner under a label with its parameters and budget."""
+    """A planner under a label with its parameters; its budget is per query.
+
+    overrides: the variant's own params as declared (budget keys included), for
+    execute.planner_budget; budget_s: --budget-s, which beats every rule.
+    """
 
     label: str
     planner: str
     params: dict[str, Any]
-    budget_s: float
+    overrides: dict[str, Any] = field(default_factory=dict)
+    budget_s: float | None = None
+
+    def budget(self, sc: Any, query: Any) -> Any:
+        """execute.Budget of this variant on one query of sc."""
+        from tunnelbench.bench.execute import Budget, planner_budget
+
+        if self.budget_s is not None:
+            return Budget(float(self.budget_s), f"{self.budget_s:g} s (--budget-s)")
+        return planner_budget(sc, self.planner, self.overrides, query)
 
 
 @dataclass
@@ -163,36 +150,55 @@ def scenario_files(names: Sequence[str]) -> list[Path]:
 
 
 def parse_planners(text: str | None) -> list[str] | None:
-    """--planners a,b,c checked against the registry; None means the default set."""
-    from tunnelbench.planners.base import available
-
+    """--planners a,b,c as a list of names (planners or variant labels, checked by
+    build_matrix against the registry and the scenarios); None means the default set."""
     if text is None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
     if not names:
         raise UserError("--planners: give at least one planner name")
-    known = available()
-    for name in names:
-        if name not in known:
-            raise UserError(f"--planners: unknown planner {name!r}{suggest(name, known)}")
     return list(dict.fromkeys(names))
+
+
+def check_planner_names(names: Sequence[str], scenarios: Sequence[Any]) -> None:
+    """Every name of --planners is a registered planner or a variant label of a scenario."""
+    from tunnelbench.planners.base import available
+
+    known = available()
+    labels = sorted({v.label for sc in scenarios for v in sc.spec.variants})
+    for name in names:
+        if name not in known and name not in labels:
+            raise UserError(
+                f"--planners: unknown planner or variant {name!r}{suggest(name, [*known, *labels])}"
+            )
 
 
 def _variant(
     sc: Any, label: str, planner: str, overrides: dict[str, Any], budget_s: float | None
 ) -> Variant:
-    from tunnelbench.bench.execute import make_planner, planner_settings
+    from tunnelbench.bench.execute import make_planner, planner_params
 
-    params, budget = planner_settings(sc, planner, overrides)
+    params = planner_params(sc, planner, overrides)
     try:
         make_planner(planner, params)  # rejects unknown or bad parameters before any run
     except UserError as exc:
         raise UserError(f"{sc.path.name}: {label}: {exc}") from None
-    return Variant(label, planner, params, float(budget_s) if budget_s is not None else budget)
+    return Variant(label, planner, params, dict(overrides), budget_s)
 
 
-def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | None) -> list[Variant]:
-    """The planner variants of one scenario: selected planners, then its [[variants]]."""
+def scenario_variants(
+    sc: Any,
+    planners: list[str] | None,
+    budget_s: float | None,
+    with_variants: bool = False,
+) -> list[Variant]:
+    """The planner variants of one scenario.
+
+    planners None (the default run): the scenario's run.planners (else every
+    registered planner) and every [[variants]] entry of those planners. Names
+    given: exactly the planners and variant labels named; with_variants adds
+    the [[variants]] of the planners named.
+    """
     from tunnelbench.planners.base import available
 
     known = available()
@@ -205,8 +211,10 @@ def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | Non
                 raise UserError(
                     f"{sc.path.name}: run.planners: unknown planner {name!r}{suggest(name, known)}"
                 )
+        labels: set[str] = set()
     else:
-        chosen = planners
+        chosen = [n for n in planners if n in known]
+        labels = set(planners) - set(chosen)
     out = [_variant(sc, name, name, {}, budget_s) for name in chosen]
     for i, v in enumerate(sc.spec.variants):
         where = f"{sc.path.name}: variants[{i}]"
@@ -216,7 +224,8 @@ def scenario_variants(sc: Any, planners: list[str] | None, budget_s: float | Non
             )
         if v.label in known:
             raise UserError(f"{where}.label: {v.label!r} is a planner's name; choose another label")
-        if v.planner in chosen:
+        of_chosen = v.planner in chosen and (planners is None or with_variants)
+        if of_chosen or v.label in labels:
             out.append(_variant(sc, v.label, v.planner, dict(v.params), budget_s))
     return out
 
@@ -235,12 +244,16 @@ def build_matrix(
     master_seed: int = 0,
     budget_s: float | None = None,
     plugins: Sequence[str] = (),
+    with_variants: bool = False,
 ) -> Matrix:
-    """Every run of the sweep, interleaved, each with its seed."""
+    """Every run of the sweep, interleaved, each with its seed.
+
+    planners: the names of --planners (see scenario_variants), None for the default set.
+    """
     from tunnelbench.bench.scenario import load_scenario_variants
     from tunnelbench.planners.base import available, planner_class
 
-    cells = []  # (scenario, query, variants, repeats)
+    loaded = []
     sha: dict[str, str] = {}
     names: dict[str, Path] = {}
     for path in files:
@@ -251,10 +264,25 @@ def build_matrix(
                 )
             names[sc.name] = path
             sha[str(path)] = sc.sha256
-            variants = scenario_variants(sc, planners, budget_s)
-            n = repeats if repeats is not None else (sc.spec.run.repeats or DEFAULT_REPEATS)
-            if variants:
-                cells.extend((sc, q, variants, n) for q in sc.queries)
+            loaded.append(sc)
+    if planners is not None:
+        check_planner_names(planners, loaded)
+    cells = []  # (scenario, query, variants, repeats)
+    for sc in loaded:
+        variants = scenario_variants(sc, planners, budget_s, with_variants)
+        n = repeats if repeats is not None else (sc.spec.run.repeats or DEFAULT_REPEATS)
+        if variants:
+            cells.extend((sc, q, variants, n) for q in sc.queries)
+    budgets = {}  # (scenario, query, variant) -> execute.Budget, computed once
+    for sc, q, variants, _ in cells:
+        for v in variants:
+            budgets[sc.name, q.name, v.label] = b = v.budget(sc, q)
+            if b.straight_line:
+                print(
+                    f"{sc.path.name}: {sc.name}, query {q.name}: no chain of drift axes joins "
+                    f"start and goal; {v.label}'s budget uses the straight line ({b.rule})",
+                    file=sys.stderr,
+                )
     tasks: list[Task] = []
     for r in range(max((c[3] for c in cells), default=0)):
         for i, (sc, q, variants, n) in enumerate(cells):
@@ -267,14 +295,15 @@ def build_matrix(
                     {
                         "key": list(key),
                         "scenario": sc.name,
-                        "scenario_file": str(sc.path),
+                        "scenario_file": records.portable_path(sc.path),
+                        "scenario_path": str(sc.path),  # where workers load it; not recorded
                         "scenario_sha256": sc.sha256,
                         "sweep": dict(sc.sweep),
                         "query": q.name,
                         "planner": v.planner,
                         "variant": v.label,
                         "params": dict(v.params),
-                        "budget_s": v.budget_s,
+                        "budget_s": budgets[sc.name, q.name, v.label].seconds,
                         "repeat": r,
                         "seed": run_seed(master_seed, key),
                         "fresh": not planner_class(v.planner).deterministic,
@@ -296,11 +325,12 @@ def _warmup_task(tasks: list[Task], cells: list, known: list[str]) -> Task | Non
     sc, q = cells[0][0], cells[0][1]
     for name in known:
         if _builtin_deterministic(name):
-            params, budget = planner_settings(sc, name)
+            params, budget = planner_settings(sc, name, query=q)
             return {
                 "key": ["warm-up"],
                 "scenario": sc.name,
-                "scenario_file": str(sc.path),
+                "scenario_file": records.portable_path(sc.path),
+                "scenario_path": str(sc.path),
                 "scenario_sha256": sc.sha256,
                 "query": q.name,
                 "planner": name,
@@ -318,14 +348,13 @@ def task_key(task: Task) -> tuple:
 
 def make_record(task: Task, result: Outcome, worker: str) -> dict[str, Any]:
     """The run record of a task and its outcome, in the order of records.RUN_KEYS."""
-    rec = {
+    return {
         "type": "run",
-        **{k: task[k] for k in TASK_FIELDS},
-        **{k: result.get(k) for k in OUTCOME_KEYS},
+        **{k: task[k] for k in records.TASK_FIELDS},
+        **{k: result.get(k) for k in records.OUTCOME_FIELDS},
         "worker": worker,
         "finished": records.now(),
     }
-    return {k: rec.get(k) for k in records.RUN_KEYS}
 
 
 # ----- one worker process -----------------------------------------------------
@@ -659,6 +688,7 @@ def run_dask(
 class RunOptions:
     scenarios: list[str] = field(default_factory=list)
     planners: str | None = None
+    with_variants: bool = False
     repeats: int | None = None
     jobs: int = DEFAULT_JOBS
     seed: int = 0
@@ -685,6 +715,8 @@ class RunSummary:
 
 
 def _check_options(opts: RunOptions) -> None:
+    if opts.with_variants and opts.planners is None:
+        raise UserError("--with-variants goes with --planners (the default run has them all)")
     if opts.repeats is not None and opts.repeats < 1:
         raise UserError(f"--repeats must be at least 1 (got {opts.repeats})")
     if opts.jobs < 1:
@@ -750,14 +782,15 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
         "type": "header",
         "format": records.FORMAT,
         "time": records.now(),
-        "argv": list(opts.argv),
+        "argv": records.portable_argv(list(opts.argv)),
         "machine": records.machine_info(),
         "git": records.git_info(),
         "master_seed": opts.seed,
-        "scenario_sha256": dict(matrix.sha256),
+        "scenario_sha256": {records.portable_path(f): s for f, s in matrix.sha256.items()},
         "options": {
-            "scenarios": [str(p) for p in matrix.scenario_files],
+            "scenarios": [records.portable_path(p) for p in matrix.scenario_files],
             "planners": opts.planners,
+            "with_variants": opts.with_variants,
             "repeats": opts.repeats,
             "jobs": opts.jobs,
             "budget_s": opts.budget_s,
@@ -772,17 +805,15 @@ def _header(opts: RunOptions, matrix: Matrix, pending: int) -> dict[str, Any]:
     }
 
 
-def _render_report(out: Path) -> str:
-    """Render DIR's report if bench/report.py exists; a one-line note either way."""
-    try:
-        from tunnelbench.bench.report import render_report
-    except ModuleNotFoundError as exc:
-        if exc.name != "tunnelbench.bench.report":
-            raise
-        return "report: skipped (tunnelbench.bench.report is not installed yet)"
-    except ImportError as exc:
-        return f"report: skipped ({one_line(exc)})"
-    render_report(out)
+def _render_report(out: Path, files: Sequence[Path] = ()) -> str:
+    """Render DIR's report: the running half's one call into the publishing half.
+
+    files: the run's scenario files, where the report finds them first (the
+    records name files outside the working directory by name only).
+    """
+    from tunnelbench.bench.report import render_report
+
+    render_report(out, list(files) or None)
     return f"report: {out / 'report.md'}"
 
 
@@ -798,6 +829,7 @@ def run(opts: RunOptions) -> RunSummary:
         master_seed=opts.seed,
         budget_s=opts.budget_s,
         plugins=opts.plugins,
+        with_variants=opts.with_variants,
     )
     matrix.memory_mb = float(opts.memory_mb)
     out = Path(opts.out)
@@ -848,13 +880,14 @@ def run(opts: RunOptions) -> RunSummary:
         finally:
             bar.close()
     wall = time.perf_counter() - t0
-    note = _render_report(out) if opts.report else "report: not requested"
+    note = _render_report(out, files) if opts.report else "report: not requested"
     return RunSummary(out, len(matrix.tasks), len(matrix.tasks) - len(pending), counts, wall, note)
 
 
 # ----- replay -----------------------------------------------------------------
-def task_from_record(record: dict[str, Any]) -> Task:
-    """The task that produced a run record."""
+def task_from_record(record: dict[str, Any], scenario_files: Sequence[Path] = ()) -> Task:
+    """The task that produced a run record; its scenario file is looked for with
+    locate_scenario_file (scenario_files: where else to look)."""
     from tunnelbench.planners.base import PlannerError, planner_class
 
     if record.get("type") != "run":
@@ -863,23 +896,60 @@ def task_from_record(record: dict[str, Any]) -> Task:
         fresh = not planner_class(record["planner"]).deterministic
     except PlannerError as exc:
         raise UserError(str(exc)) from None
-    missing = [k for k in TASK_FIELDS if k not in record]
+    missing = [k for k in records.TASK_FIELDS if k not in record]
     if missing:
         raise UserError(f"the run record lacks {', '.join(missing)}")
-    task = {k: record[k] for k in TASK_FIELDS}
+    task = {k: record[k] for k in records.TASK_FIELDS}
     task["key"] = list(records.run_key(record))
     task["fresh"] = fresh
+    task["scenario_path"] = locate_scenario_file(
+        str(record["scenario_file"]), record.get("scenario_sha256"), scenario_files
+    )
     return task
 
 
-def replay(record: dict[str, Any], plugins: Sequence[str] = ()) -> Outcome:
+def _sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def locate_scenario_file(
+    recorded: str, sha256: str | None = None, scenario_files: Sequence[Path] = ()
+) -> str:
+    """The file a record names (records.portable_path: relative to the working
+    directory of the run, or by name). Candidates: the recorded path here, the
+    files given, the bundled scenarios of that name; the first with the recorded
+    sha256 wins, else the first that exists (the worker then reports the change)."""
+    from tunnelbench.bench.scenario import bundled_scenarios
+
+    name = Path(recorded).name
+    given = [Path(f) for f in scenario_files]
+    candidates = [Path(recorded), *given, *[b for b in bundled_scenarios() if b.name == name]]
+    found = [c.resolve() for c in dict.fromkeys(candidates) if c.is_file()]
+    for path in found:
+        if sha256 is None or _sha256(path) == sha256:
+            return str(path)
+    if found:
+        return str(found[0])
+    raise UserError(
+        f"{recorded}: no such scenario file here; replay from the run's working "
+        "directory, or name the file: tunnelbench run FILE --replay DIR/runs.jsonl --index K"
+    )
+
+
+def replay(
+    record: dict[str, Any], plugins: Sequence[str] = (), scenario_files: Sequence[Path] = ()
+) -> Outcome:
     """Run one recorded run again, alone, in a fresh worker process.
 
-    The scenario file must be the one recorded (same sha256); the seed,
-    parameters and budget are the record's. Returns run_once's result.
+    The scenario file must be the one recorded (same sha256; see
+    locate_scenario_file); the seed, parameters and budget are the record's.
+    Returns run_once's result.
     """
     import_plugins(plugins)
-    task = task_from_record(record)
+    task = task_from_record(record, scenario_files)
     import tempfile
 
     init = {"plugins": list(plugins), "scenarios": [], "warmup": None}

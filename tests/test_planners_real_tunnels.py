@@ -1,11 +1,10 @@
 """The four search planners in real tunnels: a bend, a T junction, parked equipment, an outline.
 
 Each planner either solves with a path that the validator accepts, or fails
-with a message; never a 'solved' path that is invalid (grid-astar's slides
-aside: it is the holonomic reference, and its finding is that it is not
-drivable). Then what makes each planner local: pf-astar's lattice keeps the
+with a message; never a 'solved' path that is invalid. Then what makes each
+planner local: pf-astar's lattice keeps the
 heading limit about the local axis, grid-astar builds only the tiles it
-reaches, and hybrid-astar's holonomic bound covers only the route corridor.
+reaches, and hybrid-astar's 2-D bound covers only the planning region.
 """
 
 from __future__ import annotations
@@ -28,6 +27,10 @@ HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
 PLANNERS = ["pf-astar", "weighted-astar", "hybrid-astar", "grid-astar"]
 BUDGET_S = 4.0
+# The lattice planners' results do not depend on the machine's speed: a clock budget that
+# never binds, and an expansion budget.
+LATTICE = ("pf-astar", "weighted-astar")
+WORK = {"max_expansions": 20_000}
 
 
 def scenario(tmp_path, tunnel: str, queries: str, obstacles: str = "", name: str = "s"):
@@ -126,7 +129,10 @@ def records(scenes):
     for name, sc in scenes.items():
         for planner in PLANNERS:
             q = sc.queries[0]
-            out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
+            if planner in LATTICE:
+                out[(name, planner)] = run_once(sc, q, planner, WORK, 600.0, seed=0)
+            else:
+                out[(name, planner)] = run_once(sc, q, planner, {}, BUDGET_S, seed=0)
     return out
 
 
@@ -137,13 +143,9 @@ def test_solves_validly_or_fails_with_a_message(records, scene, planner):
     rec = records[(scene, planner)]
     if rec["status"] in ("solved", "invalid"):
         m = rec["metrics"]
-        # A returned path is certified collision-free and reaches the goal...
+        # A returned path is certified collision-free, reaches the goal and is drivable.
         assert m["collision_free"] and m["certified"] and m["goal_reached"], rec["message"]
-        # ... and drivable, except for the sliding grid baseline.
-        if planner != "grid-astar":
-            assert rec["status"] == "solved" and rec["valid"], rec["message"]
-        elif not m["drivable"]:
-            assert rec["status"] == "invalid" and "slip" in rec["message"]
+        assert rec["status"] == "solved" and rec["valid"], rec["message"]
     else:
         assert rec["status"] in ("failed", "timeout"), rec
         assert rec["message"], rec
@@ -156,23 +158,26 @@ def test_the_lattice_planners_solve_every_real_tunnel(records, scene):
         assert rec["status"] == "solved" and rec["valid"], (planner, rec["message"])
 
 
-def test_grid_astar_says_why_it_cannot_turn(records):
-    """Its footprint is fixed at heading 0: the goals facing along the bend's second
-    leg and the cross-cut are blocked under its own model."""
-    for scene in ("bend", "tee"):
-        rec = records[(scene, "grid-astar")]
-        assert rec["status"] == "failed"
-        assert "goal blocked under the grid model" in rec["message"]
-        assert "fixed at heading 0" in rec["message"]
-    assert records[("parked", "grid-astar")]["metrics"]["collision_free"]
+def test_grid_astar_says_why_it_cannot_turn(scenes):
+    """It faces the way it moves on 8 headings: in the bend the axis passes 20-25
+    degrees, more than theta_max from every grid heading, and the failure says so. Its
+    fixed-heading reference cannot face along the cross-cut of the tee at all."""
+    sc = scenes["bend"]
+    rec = run_once(sc, sc.queries[0], "grid-astar", {}, 60.0, seed=0)
+    assert rec["status"] == "failed"
+    assert "no move keeps the heading rule" in rec["message"]
+    sc = scenes["tee"]
+    rec = run_once(sc, sc.queries[0], "grid-astar", {"heading": "fixed"}, 60.0, seed=0)
+    assert rec["status"] == "failed"
+    assert "at the fixed heading (0.0 deg, the start's)" in rec["message"]
 
 
 # ----- pf-astar: the lattice follows the route ------------------------------------------
 def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     for smooth in (False, True):
-        result = make("pf-astar", smooth=smooth).plan(problem)
+        result = make("pf-astar", smooth=smooth, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         path = result.path
         offset = sc.scene.heading_offset(path)
@@ -182,7 +187,7 @@ def test_pf_astar_keeps_the_heading_limit_about_the_local_axis(scenes):
     # Raw lattice: every waypoint lies on the route's frame within the half-width.
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     line = shapely.LineString(route.line)
-    raw = make("pf-astar", smooth=False).plan(problem).path
+    raw = make("pf-astar", smooth=False, **WORK).plan(problem).path
     assert (shapely.distance(shapely.points(raw[:, :2]), line) < 3.0).all()
 
 
@@ -191,19 +196,19 @@ def test_pf_astar_follows_a_bend_row_by_row(scenes):
     search expands about one node per row, as in a straight drift (with the
     Euclidean distance through the rock it expanded thousands)."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
     route = sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2])
     rows = route.length / (sc.scene.map.width / 6)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
+        result = make(planner, **WORK).plan(problem)
         assert result.status is Status.SOLVED, result.message
         assert result.stats["expansions"] <= 1.5 * rows
 
 
 def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     sc = scenes["tee"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     report = validate_path(sc.scene, path, MetricSettings(), problem.start_pose, problem.goal_pose)
     assert report.valid, report.problems
     # The turn happens inside the junction, where the limit is lifted: the poses
@@ -216,13 +221,54 @@ def test_pf_astar_turns_into_a_cross_cut_along_a_rounded_route(scenes):
     assert sc.scene.map.in_junction(path[turning, :2]).all()
 
 
-def test_a_corner_too_close_to_the_start_leaves_the_drift(tmp_path):
+def test_a_corner_close_to_the_start_is_planned_not_refused(tmp_path):
+    """4.5 m short of the junction the route's corner could not be rounded, and the
+    route-frame lattice refused the query ("query leaves its drift"). The world
+    lattice plans it: a valid path within an expansion budget."""
     sc = scenario(tmp_path, TEE, query((0.0, 45.5, 0.0), (25.0, 50.0, -90.0)))
-    problem = build_problem(sc, sc.queries[0], 5.0, 0)
+    problem = build_problem(sc, sc.queries[0], 60.0, 0)
     for planner in ("pf-astar", "weighted-astar"):
-        result = make(planner).plan(problem)
-        assert result.status is Status.FAILED and result.path is None
-        assert result.message.startswith("query leaves its drift: the route turns 90 deg")
+        result = make(planner, max_expansions=5000).plan(problem)
+        assert result.status is Status.SOLVED, result.message
+        report = validate_path(
+            sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+        )
+        assert report.valid, report.problems
+
+
+def test_manoeuvres_back_into_a_cross_cut(tmp_path):
+    """The goal faces out of the cross-cut: the machine must back into it. pf-astar
+    keeps its facing and its direction of travel and exhausts its lattice;
+    pf-astar-manoeuvres (manoeuvres = true) drives past the junction and backs in (a
+    cusp). Both stop on expansion budgets, not on the clock."""
+    sc = scenario(tmp_path, TEE, query((0.0, 30.0, 0.0), (25.0, 50.0, 90.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    paper = make("pf-astar", max_expansions=6000).plan(problem)
+    assert paper.status is Status.FAILED and paper.path is None
+    assert paper.message.startswith("no lattice path: search exhausted after")
+    result = make("pf-astar", manoeuvres=True, max_expansions=6000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert report.metrics["cusps"] >= 1 and report.metrics["reverse_m"] > 0
+
+
+@pytest.mark.parametrize("manoeuvres", [False, True])
+def test_headings_either_side_of_180_degrees(tmp_path, manoeuvres):
+    """Facing down a drift (theta near +-pi): start at 179 deg, goal at -179 deg. The
+    lattice's headings cross +-pi; the path's are continuous and it is valid."""
+    sc = scenario(tmp_path, STRAIGHT, query((0.0, 40.0, 179.0), (0.5, 10.0, -179.0)))
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    result = make("pf-astar", manoeuvres=manoeuvres, max_expansions=2000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    report = validate_path(
+        sc.scene, result.path, MetricSettings(), problem.start_pose, problem.goal_pose
+    )
+    assert report.valid, report.problems
+    assert np.abs(np.diff(result.path[:, 2])).max() < math.pi / 2
+    assert report.metrics["reverse_m"] == 0  # it faces the way it goes
 
 
 def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
@@ -354,75 +400,56 @@ def test_occupancy_tiles_agree_with_a_shapely_oracle(scenes):
     np.testing.assert_array_equal(got, truth)
 
 
-# ----- hybrid-astar: the holonomic bound over the route corridor --------------------------
-def test_hybrid_holonomic_bound_covers_only_the_route_corridor(scenes):
+# ----- hybrid-astar: the planning space, not the mine ------------------------------------
+def test_hybrid_bound_covers_the_planning_region_not_the_mine(scenes):
+    """A side drift off the main drift past the junction: 200 m or 2 km long, the
+    2-D bound has the same cells, and each of them meets the planning region."""
     sc = scenes["tee"]
-    # A long side drift that the route from the main drift into the cross-cut
-    # never uses: it must not add a single cell.
-    side = Drift("side", ((0.0, 70.0), (-2000.0, 70.0)), 6.0)
-    net = dataclasses.replace(sc.scene.tunnel, drifts=(*sc.scene.tunnel.drifts, side))
     cells = []
-    for scene in (sc.scene, dataclasses.replace(sc.scene, tunnel=net)):
-        problem = dataclasses.replace(build_problem(sc, sc.queries[0], 0.5, 0), scene=scene)
-        result = make("hybrid-astar").plan(problem)
+    for length in (200.0, 2000.0):
+        side = Drift("side", ((0.0, 70.0), (-length, 70.0)), 6.0)
+        net = dataclasses.replace(sc.scene.tunnel, drifts=(*sc.scene.tunnel.drifts, side))
+        scene = dataclasses.replace(sc.scene, tunnel=net)
+        problem = dataclasses.replace(build_problem(sc, sc.queries[0], 600.0, 0), scene=scene)
+        result = make("hybrid-astar", max_expansions=1).plan(problem)
         cells.append(result.stats["holonomic_cells"])
     assert cells[0] == cells[1]
-    # Every cell with a bound meets the route's corridor (1 W_b beyond its drifts).
-    from tunnelbench.planners.hybrid_astar import _RouteArea
-
     problem = build_problem(sc, sc.queries[0], 5.0, 0)
     p = make("hybrid-astar").params
-    area = _RouteArea(problem, p)
-    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
+    bound = problem.space.distance_field(p.cell_size_wb * 3.5, p.holonomic_hop)
     ij = np.array(list(bound.values))
     centres = np.column_stack(
         [bound.x0 + (ij[:, 0] + 0.5) * bound.cell, bound.y0 + (ij[:, 1] + 0.5) * bound.cell]
     )
-    d = shapely.distance(shapely.points(centres), area.polygon)
+    d = shapely.distance(shapely.points(centres), problem.space.region)
     assert (d <= bound.cell / math.sqrt(2) + 1e-9).all()
     assert bound.free_cells < 0.8 * bound.cells  # the walls' inradius band is blocked
 
 
-def test_hybrid_holonomic_bound_is_a_lower_bound_in_a_bend(scenes):
+def test_hybrid_bound_is_a_lower_bound_in_a_bend(scenes):
     """Below the length of the lattice planner's valid path from each of its poses."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 10.0, 0)
-    path = make("pf-astar").plan(problem).path
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    path = make("pf-astar", **WORK).plan(problem).path
     rest = np.concatenate([np.cumsum(np.hypot(*np.diff(path[::-1, :2], axis=0).T))[::-1], [0]])
-    from tunnelbench.planners.hybrid_astar import _RouteArea
-
     p = make("hybrid-astar").params
-    area = _RouteArea(problem, p)
-    bound = area.holonomic(sc.scene, problem.goal_pose, p.cell_size_wb * 3.5, p.holonomic_hop)
-    values = np.array([bound(x, y) for x, y in path[:, :2]])
+    bound = problem.space.distance_field(p.cell_size_wb * 3.5, p.holonomic_hop)
+    values = bound.at(path[:, :2])
     assert np.isfinite(values).all()
     assert (values <= rest + 1e-9).all()
     assert values[0] > 0.9 * rest[0]  # and not a trivial one
 
 
-def test_hybrid_primitives_saturate_about_the_local_axis(scenes):
-    """After the bend the axis heads 60 degrees: arcs from a pose on it turn up to
-    60 +- 20 degrees, not to +-20."""
-    from tunnelbench.planners.hybrid_astar import Primitives, _RouteArea
-
+def test_hybrid_keeps_the_heading_rule_about_the_local_axis(scenes):
+    """Through the bend the heading turns with the drift, to 60 degrees and past
+    +-theta_max about +y, and stays within theta_max of the local axis."""
     sc = scenes["bend"]
-    problem = build_problem(sc, sc.queries[0], 5.0, 0)
-    area = _RouteArea(problem, make("hybrid-astar").params)
-    pose = np.array(bend_end(2.0))
-    pose[2] = math.radians(60.0) + math.radians(18.0)
-    axis, limit = area.axis(pose)
-    assert axis == pytest.approx(math.radians(60.0), abs=1e-6)
-    prims = Primitives.build(3.5, levels=2, length=5.0, spacing=0.05)
-    poses, _, direction, _ = prims.expand(pose, limit, axis)
-    rel = poses[..., 2] - axis
-    assert rel.max() == pytest.approx(problem.theta_max)
-    assert rel.min() < 0
-    # Ahead, along the straight leg, every arc keeps the limit; reverse arcs back
-    # into the bend (where the axis turns away) break it and are refused.
-    offset = sc.scene.heading_offset(poses.reshape(-1, 3)).reshape(poses.shape[:2])
-    ahead = direction > 0
-    assert (offset[ahead] <= problem.theta_max + 1e-9).all()
-    ok = area.primitives_ok(poses)
-    inside = shapely.contains_xy(area.polygon, poses[..., 0], poses[..., 1]).all(axis=1)
-    np.testing.assert_array_equal(ok, (offset <= problem.theta_max + 1e-9).all(axis=1) & inside)
-    assert not ok.all()
+    problem = build_problem(sc, sc.queries[0], 600.0, 0)
+    result = make("hybrid-astar", max_expansions=3000).plan(problem)
+    assert result.status is Status.SOLVED, result.message
+    path = result.path
+    offset = sc.scene.heading_offset(path)
+    assert (offset <= problem.theta_max + 1e-9).all()
+    assert np.abs(path[:, 2]).max() > math.radians(50)
+    report = validate_path(sc.scene, path, sc.metrics, problem.start_pose, problem.goal_pose)
+    assert report.valid, report.problems

@@ -23,7 +23,7 @@ from tunnelbench.bench import load_runs, load_scenario
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.records import RecordWriter, git_info, machine_info
 from tunnelbench.bench.report import BELOW_BOUND, render_benchmark_report, render_report
-from tunnelbench.bench.report_paper import PAPER_HEADERS, PIVOT_NOTE
+from tunnelbench.bench.report.paper import PAPER_HEADERS, PIVOT_NOTE
 
 FREE = SCENARIOS / "paper-obstacle-free.toml"
 QUERIES = ("D1->O1", "O1->M")
@@ -41,6 +41,10 @@ RUNS_CSV_COLUMNS = [
     "seed",
     "status",
     "valid",
+    "verdict",
+    "best_known_m",
+    "lower_bound_m",
+    "suboptimality",
     "collision_free",
     "certified",
     "drivable",
@@ -48,6 +52,7 @@ RUNS_CSV_COLUMNS = [
     "collides",
     "not_drivable",
     "goal_missed",
+    "budget_s",
     "time_s",
     "cpu_s",
     "max_rss_mb",

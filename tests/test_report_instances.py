@@ -15,7 +15,7 @@ import pytest
 
 from tunnelbench.bench.cli import main
 from tunnelbench.bench.report import render_report
-from tunnelbench.bench.report_instances import (
+from tunnelbench.bench.report.instances import (
     generator_runs,
     instance_summary,
     instance_table,
@@ -23,9 +23,9 @@ from tunnelbench.bench.report_instances import (
     problem_ranks,
     wilson_interval,
 )
-from tunnelbench.bench.report_sections import ReportContext, draw_deferred
-from tunnelbench.bench.report_sources import find_scenarios
-from tunnelbench.bench.tables import run_frame, summary_table
+from tunnelbench.bench.report.sections import ReportContext, draw_deferred
+from tunnelbench.bench.report.sources import find_scenarios
+from tunnelbench.bench.report.tables import run_frame, summary_table
 from tunnelbench.planners.status import Status
 
 
@@ -214,7 +214,7 @@ def test_instances_section_writes_its_table_and_csv(generated, tmp_path):
     draw_deferred(ctx)()
     text = "\n".join(lines)
     assert lines[0] == "## Generated instances"
-    assert "### tunnelbench generate drift, version 1, seed 7, params" in text
+    assert "### tunnelbench generate drift, version 2, seed 7, params" in text
     assert "2 generated files, 4 problems; solved by no variant: 1 (25%)." in text
     assert "| C | 4 | 25% (1/4) [5%, 70%] | 25% (1) | 2.25 | 0.5 |" in text
     csv = pd.read_csv(tmp_path / "instances.csv")

@@ -91,8 +91,14 @@ planner = "hybrid-astar"
 
 def test_matrix_variants_repeats_order_and_seeds(tmp_path):
     path = one_query(tmp_path, "paper-obstacle-free.toml", VARIANTS)
-    m = runner.build_matrix([path], planners=["grid-astar", "ompl-rrtconnect"], master_seed=7)
-    # planners under their own names, then declared variants whose planner is selected
+    # --planners runs exactly what it names: planners, or variants by their label
+    exact = runner.build_matrix([path], planners=["grid-astar", "hybrid-variant"], repeats=1)
+    assert [t["variant"] for t in exact.tasks] == ["grid-astar", "hybrid-variant"]
+    assert exact.tasks[1]["planner"] == "hybrid-astar"
+    m = runner.build_matrix(
+        [path], planners=["grid-astar", "ompl-rrtconnect"], master_seed=7, with_variants=True
+    )
+    # with_variants: planners under their own names, then declared variants of theirs
     labels = ["grid-astar", "ompl-rrtconnect", "grid-coarse"]
     assert len(m.tasks) == 3 * len(labels)  # [run].repeats = 3, one query
     assert Counter(t["variant"] for t in m.tasks) == dict.fromkeys(labels, 3)
@@ -114,7 +120,7 @@ def test_matrix_variants_repeats_order_and_seeds(tmp_path):
     )
     # --repeats beats [run].repeats; --budget-s beats every budget
     m2 = runner.build_matrix([path], planners=["grid-astar"], repeats=2, budget_s=0.5)
-    assert len(m2.tasks) == 4 and {t["budget_s"] for t in m2.tasks} == {0.5}
+    assert len(m2.tasks) == 2 and {t["budget_s"] for t in m2.tasks} == {0.5}
     assert m.warmup is not None and m.warmup["planner"] == "grid-astar"
     assert not m.warmup["fresh"]
 
@@ -128,8 +134,17 @@ def test_matrix_default_planners_and_errors(tmp_path):
     )
     with pytest.raises(runner.UserError, match=r"run\.planners: unknown planner 'grid-astr'"):
         runner.build_matrix([bad])
-    with pytest.raises(runner.UserError, match="did you mean 'grid-astar'"):
-        runner.parse_planners("grid-astar,grid-astr")
+    with pytest.raises(
+        runner.UserError, match=r"unknown planner or variant 'grid-astr'.*did you mean 'grid-astar'"
+    ):
+        runner.build_matrix([path], planners=runner.parse_planners("grid-astar,grid-astr"))
+    with pytest.raises(runner.UserError, match="did you mean 'grid-coarse'"):
+        runner.build_matrix(
+            [one_query(tmp_path, "paper-obstacle-free.toml", VARIANTS, "v.toml")],
+            planners=["grid-corse"],
+        )
+    with pytest.raises(runner.UserError, match="--with-variants goes with --planners"):
+        runner.run(options([path], tmp_path / "o", with_variants=True))
 
 
 # ----- a real sweep, its records and resume ----------------------------------------
@@ -145,7 +160,9 @@ def test_run_records_header_resume_and_refusal(tmp_path, capsys):
     h = headers[0]
     assert h["master_seed"] == 3 and h["machine"]["cores"] == os.cpu_count()
     assert "commit" in h["git"] and h["format"] == records.FORMAT
-    assert h["scenario_sha256"] == {str(path.resolve()): load_scenario(path).sha256}
+    # named portably: tmp_path lies outside the working directory, so by name
+    assert h["scenario_sha256"] == {records.portable_path(path): load_scenario(path).sha256}
+    assert h["scenario_sha256"] == {path.name: load_scenario(path).sha256}
     for rec in runs:
         assert list(rec) == list(records.RUN_KEYS)
         assert rec["status"] == "solved" and rec["valid"] is True
@@ -350,27 +367,33 @@ params = { simplify = false }
 def test_replay_gives_the_same_path(tmp_path, capsys):
     path = one_query(tmp_path, "paper-obstacles.toml", RAW_RRTC)
     out = tmp_path / "out"
-    # ompl-rrtconnect itself is selected so that its [[variants]] entry runs
-    opts = options([path], out, planners="weighted-astar,ompl-rrtconnect", repeats=2)
+    # the variant is named by its label: it runs alone, without ompl-rrtconnect itself
+    opts = options([path], out, planners="weighted-astar,rrtconnect-raw", repeats=2)
     runner.run(opts)
     runs = run_lines(out)
     raw = [r for r in runs if r["variant"] == "rrtconnect-raw"]
     wa = [r for r in runs if r["variant"] == "weighted-astar"]
-    assert len(raw) == 2 and len(wa) == 2
+    assert len(raw) == 2 and len(wa) == 2 and len(runs) == 4
     assert all(r["status"] == "solved" for r in raw + wa)
     # every seeded run took its own seed, and different seeds gave different paths
     assert all(r["stats"]["seeded"] is True for r in runs if r["planner"] == "ompl-rrtconnect")
     assert raw[0]["seed"] != raw[1]["seed"] and raw[0]["path"] != raw[1]["path"]
+    # the records name the file by name only (it lies outside the working directory),
+    # and the bundled file of that name differs: replay needs to be told where it is
+    assert {r["scenario_file"] for r in runs} == {path.name}
+    with pytest.raises(runner.UserError, match="changed since"):
+        runner.replay(raw[0])
     for rec in [*raw, wa[0]]:
-        again = runner.replay(rec)
+        again = runner.replay(rec, scenario_files=[path])
         assert again["status"] == rec["status"]
         assert again["path"] == rec["path"]  # exactly, float for float
         assert again["metrics"]["length_m"] == rec["metrics"]["length_m"]
     # the CLI form
     index = runs.index(raw[1])
-    assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", str(index)]) == 0
+    replay_argv = ["run", str(path), "--replay", str(out / "runs.jsonl")]
+    assert main([*replay_argv, "--index", str(index)]) == 0
     assert "same path: yes" in capsys.readouterr().out
-    assert main(["run", "--replay", str(out / "runs.jsonl"), "--index", "99"]) == 2
+    assert main([*replay_argv, "--index", "99"]) == 2
 
 
 def test_dask_executor_without_dask_is_one_line(tmp_path, monkeypatch, capsys):
