@@ -13,11 +13,20 @@ divided by U_f (Eqs. 6-9). Two modes:
   (0 reads the closed form at the sample itself). As in the paper, the grid
   holds the composite field (walls and obstacles) at its nodes; it is built
   block by block (64 x 64 nodes) where footprints first reach, from the
-  closed form.
+  closed form, with a bound at each node (the largest value within 8 nodes),
+  so that a run of samples that cannot raise a pose's maximum is skipped
+  unread.
 
 The distances come from compiled loops (geometry/kernels.py) over the walls
-and obstacles of each pose's tile (an STRtree query per tile, cached), so the
-cost per pose depends on what lies near it, not on the size of the mine.
+and obstacles of each pose's tile (an STRtree query per tile, built once and
+found through a hash table), so the cost per pose depends on what lies near
+it, not on the size of the mine. A tile's walls come in chunks of consecutive
+segments with bounding boxes, and its cells (a quarter of its side, out to the
+footprint's reach) know whether they lie wholly free or in the rock, so that
+the cost does not grow with the number of vertices an outline is drawn with:
+what lies far from the outline is skipped by its box, and a point in a known
+cell needs no search. Poses are visited in order of place (by tile or grid
+block), so that the tiles and blocks of a chunk of poses stay in the cache.
 
 The tunnel field. In a version-1 corridor it is Eq. 3 of the lateral
 position, both readings of its left piece included. In any other tunnel it
@@ -35,6 +44,8 @@ start and goal poses are always checked exactly.
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -54,31 +65,196 @@ from tunnelbench.geometry.shapes import Box, Circle, Obstacle
 from tunnelbench.geometry.tunnel import TunnelMap
 
 _CHUNK = 8192  # poses per vectorized block; bounds memory for any N
-_TILES = 4096  # cached local wall sets (LRU-free: bounded by clearing)
+_TILES = 32768  # tiles kept (LRU-free: bounded by clearing; some 2 kB each)
+_CHUNK_WALLS = 8  # consecutive wall segments per chunk (one bounding box) of a tile
+_CELLS = 4  # cells per side of a tile; each known to lie wholly free or in the rock, or not
 _SHIFT = 6
 _BLOCK = 1 << _SHIFT  # grid nodes per side of one cached block of the paper grid
-_BLOCKS = 1024  # cached blocks of the paper grid (32 MB)
+_RADIUS = 8  # nodes: each node's bound is the largest value within this many along both axes
+_BLOCKS = 2730  # cached blocks of the paper grid (128 MB with their bounds: ~13 km of drifts)
+
+
+class _Buffer:
+    """A numpy array that grows by appending rows (capacity doubles); .view is
+    the filled part, valid until the next append."""
+
+    def __init__(self, dtype: type, width: int | None = None, first: list | None = None) -> None:
+        self._data = np.empty((64,) if width is None else (64, width), dtype=dtype)
+        self.size = 0
+        if first is not None:
+            self.append(np.asarray(first, dtype=dtype))
+
+    def append(self, rows: np.ndarray) -> None:
+        n = len(rows)
+        if self.size + n > len(self._data):
+            grown = np.empty((max(2 * len(self._data), self.size + n), *self._data.shape[1:]),
+                             dtype=self._data.dtype)  # fmt: skip
+            grown[: self.size] = self._data[: self.size]
+            self._data = grown
+        self._data[self.size : self.size + n] = rows
+        self.size += n
+
+    @property
+    def view(self) -> np.ndarray:
+        return self._data[: self.size]
+
+
+def wall_chunks(walls: np.ndarray, idx: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split sorted wall indices into chunks of at most size consecutive,
+    connected segments: the chunks' start offsets into idx (C + 1,) and their
+    bounding boxes (C, 4) as (x0, y0, x1, y1)."""
+    n = len(idx)
+    if n == 0:
+        return np.zeros(1, dtype=np.int64), np.zeros((0, 4))
+    seg = walls[idx]
+    joined = (np.diff(idx) == 1) & np.all(seg[:-1, 2:] == seg[1:, :2], axis=1)
+    runs = np.concatenate([[0], np.flatnonzero(~joined) + 1, [n]])
+    starts = np.concatenate(
+        [np.arange(lo, hi, size) for lo, hi in itertools.pairwise(runs.tolist())] + [[n]]
+    ).astype(np.int64)
+    lo = np.minimum(seg[:, :2], seg[:, 2:])
+    hi = np.maximum(seg[:, :2], seg[:, 2:])
+    box = np.column_stack(
+        [np.minimum.reduceat(lo, starts[:-1]), np.maximum.reduceat(hi, starts[:-1])]
+    )
+    return starts, box
+
+
+class _Tiles:
+    """The walls and obstacles near each square tile of the plane, its local
+    width, and its cells, built when a point first lands in it (by
+    `build(i, j)`), held in flat arrays for the kernels (their layout is in
+    geometry/kernels.py) and found through a hash table, so that the lookup
+    costs the same however many tiles a mine has."""
+
+    def __init__(
+        self, size: float, reach: float, walls: np.ndarray, corners: np.ndarray, build
+    ) -> None:
+        self.size = size
+        self.cell = size / _CELLS
+        self.rim = math.ceil(reach / self.cell)  # cells round the tile, out to the reach
+        self.side = _CELLS + 2 * self.rim
+        self._walls = walls
+        self._corners = corners
+        self._build = build
+        self.clear()
+
+    def clear(self) -> None:
+        self.bits = 10
+        self.keys = np.full(1 << self.bits, kernels.EMPTY_KEY, dtype=np.int64)
+        self.ids = np.full(1 << self.bits, -1, dtype=np.int64)
+        self._added = _Buffer(np.int64)
+        self.half_width = _Buffer(float)
+        self.width = _Buffer(float)
+        self.chunks = _Buffer(np.int64, first=[0])  # per tile: its chunks
+        self.cseg = _Buffer(np.int64, first=[0])  # per chunk: its segments in seg
+        self.cbox = _Buffer(float, 4)
+        self.seg = _Buffer(np.int64)
+        self.ob_off = _Buffer(np.int64, first=[0])
+        self.ob = _Buffer(np.int64)
+        self.cell_xy = _Buffer(float, 2)  # per tile: its cells' lower corner
+        self.cell_flag = _Buffer(np.int8)  # per cell: +1 wholly free, -1 wholly rock, 0 neither
+        self.cell_near = _Buffer(np.int64)  # per cell of the tile itself: a wall near it
+
+    @property
+    def count(self) -> int:
+        return self.width.size
+
+    def of(self, xy: np.ndarray) -> np.ndarray:
+        """The tile id of each point (K, 2), building the tiles not seen yet."""
+        key = np.empty(len(xy), dtype=np.int64)
+        tid = np.empty(len(xy), dtype=np.int64)
+        kernels.tile_ids(xy, self.size, self.keys, self.ids, self.bits, key, tid)
+        missing = tid < 0
+        if missing.any():
+            new = np.unique(key[missing])
+            if self.count and self.count + len(new) > _TILES:  # bound the memory: start again
+                self.clear()
+                return self.of(xy)
+            first = self.count
+            for k in new.tolist():
+                self._add(k)
+            self._index(new, first + np.arange(len(new)))
+            tid[missing] = first + np.searchsorted(new, key[missing])
+        return tid
+
+    def _index(self, keys: np.ndarray, ids: np.ndarray) -> None:
+        self._added.append(keys)
+        if 2 * self._added.size > len(self.keys):  # keep the table at most half full
+            while 2 * self._added.size > (1 << self.bits):
+                self.bits += 1
+            self.keys = np.full(1 << self.bits, kernels.EMPTY_KEY, dtype=np.int64)
+            self.ids = np.full(1 << self.bits, -1, dtype=np.int64)
+            keys, ids = self._added.view, np.arange(self._added.size, dtype=np.int64)
+        kernels.tile_insert(self.keys, self.ids, self.bits, keys, ids)
+
+    def _add(self, key: int) -> None:
+        i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
+        j = key - (i << 32)
+        walls, width, obs = self._build(i, j)
+        starts, box = wall_chunks(self._walls, walls, _CHUNK_WALLS)
+        self.cseg.append(self.seg.size + starts[1:])
+        self.cbox.append(box)
+        self.seg.append(walls)
+        self.chunks.append([self.cbox.size])
+        self.width.append([width])
+        self.half_width.append([width / 2])
+        self.ob.append(obs)
+        self.ob_off.append([self.ob.size])
+        self._add_cells(self.count - 1, i * self.size, j * self.size)
+
+    def _add_cells(self, tile: int, x0: float, y0: float) -> None:
+        """The cells round a tile, out to the footprint's reach from it: a cell
+        whose centre lies farther from every wall than its half diagonal holds
+        no wall (the distance is 1-Lipschitz), so it lies wholly on its
+        centre's side. And for the tile's own cells, the wall nearest each
+        centre. (With no wall near, the side reads free, as a search's would.)"""
+        h, rim = self.cell, self.rim
+        k = (np.arange(self.side) - rim + 0.5) * h
+        centres = np.stack(np.meshgrid(x0 + k, y0 + k, indexing="ij"), -1).reshape(-1, 2)
+        nearest = np.empty(len(centres), dtype=np.int64)
+        d = kernels.signed_wall_distance(
+            np.ascontiguousarray(centres),
+            np.full(len(centres), tile, dtype=np.int64),
+            self._walls,
+            self._corners,
+            self.chunks.view,
+            self.cseg.view,
+            self.cbox.view,
+            self.seg.view,
+            nearest,
+        )
+        flag = np.where(np.abs(d) > h * math.sqrt(0.5) * (1 + 1e-9), np.sign(d), 0)
+        self.cell_xy.append([(x0 - rim * h, y0 - rim * h)])
+        self.cell_flag.append(flag.astype(np.int8))
+        inner = nearest.reshape(self.side, self.side)[rim : rim + _CELLS, rim : rim + _CELLS]
+        self.cell_near.append(inner.ravel())
+
+
+def _place_key(xy: np.ndarray, size: float) -> np.ndarray:
+    """A key per point (K, 2) that sorts points square by square (of side size)."""
+    ij = np.floor(xy / size)
+    ij = np.clip(ij, -(2.0**30), 2.0**30).astype(np.int64)  # any pose, however far
+    return (ij[:, 0] << 32) + ij[:, 1]
 
 
 @dataclass(frozen=True)
 class _Groups:
-    """Points grouped by tile: group (N,) into the tiles' width (U,), walls and
-    obstacles in CSR form (kernels' layout)."""
+    """Points' tiles, group (N,), with every tile's width, walls in chunks,
+    obstacles in CSR form and cells (the kernels' layout)."""
 
     group: np.ndarray
     width: np.ndarray
-    wall_off: np.ndarray
-    wall_idx: np.ndarray
+    half_width: np.ndarray
+    chunks: np.ndarray
+    cseg: np.ndarray
+    cbox: np.ndarray
+    seg: np.ndarray
     ob_off: np.ndarray
     ob_idx: np.ndarray
-
-
-def _offsets(parts: list[np.ndarray]) -> np.ndarray:
-    return np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
-
-
-def _joined(parts: list[np.ndarray]) -> np.ndarray:
-    return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, dtype=np.int64)
+    cell_xy: np.ndarray
+    cell_flag: np.ndarray
+    cell_near: np.ndarray
 
 
 class Predictor:
@@ -95,9 +271,10 @@ class Predictor:
         self.tunnel = tunnel
         self.obstacles = obstacles
         self.field = field
-        self._tiles: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
-        self._block_values = np.empty((0, _BLOCK, _BLOCK))
         self._tile = max(footprint.W_b, 1e-3)
+        self._tiles = _Tiles(
+            self._tile, footprint.reach, tunnel.walls, tunnel.wall_corners, self._build_tile
+        )
         self._reach_walls = footprint.reach + tunnel.max_width / 2 + self._tile
         # Obstacles whose field can reach a footprint, its samples snapped by the grid.
         self._reach_obstacles = footprint.reach + field.R_de + field.paper_grid + self._tile
@@ -116,6 +293,20 @@ class Predictor:
     @property
     def _corridor(self) -> bool:
         return self.tunnel.kind == "corridor"
+
+    @cached_property
+    def _obstacle_boxes(self) -> np.ndarray:
+        """Each obstacle's bounding box (O, 4) as (x0, y0, x1, y1)."""
+        kind, circle, _, ring_xy, off = self._obstacle_arrays
+        box = np.zeros((len(kind), 4))
+        for o in range(len(kind)):
+            if kind[o] == kernels.CIRCLE:
+                x, y, r = circle[o]
+                box[o] = (x - r, y - r, x + r, y + r)
+            else:
+                ring = ring_xy[off[o] : off[o + 1]]
+                box[o] = (*ring.min(axis=0), *ring.max(axis=0))
+        return box
 
     @cached_property
     def _obstacle_arrays(self) -> tuple[np.ndarray, ...]:
@@ -140,76 +331,97 @@ class Predictor:
 
     def _groups(self, xy: np.ndarray) -> _Groups:
         """The tile of each point, with its tile's walls, width and obstacles."""
-        keys = np.floor(xy / self._tile).astype(np.int64)
-        flat = (keys[:, 0] << 32) + keys[:, 1]
-        uniq, inverse = np.unique(flat, return_inverse=True)
-        tiles = [self._tile_at(int(k)) for k in uniq.tolist()]
-        walls = [t[0] for t in tiles]
-        obs = [t[2] for t in tiles]
+        group = self._tiles.of(np.ascontiguousarray(xy, dtype=float))
+        t = self._tiles
         return _Groups(
-            group=inverse.reshape(-1).astype(np.int64),
-            width=np.array([t[1] for t in tiles]),
-            wall_off=_offsets(walls),
-            wall_idx=_joined(walls),
-            ob_off=_offsets(obs),
-            ob_idx=_joined(obs),
+            group=group,
+            width=t.width.view,
+            half_width=t.half_width.view,
+            chunks=t.chunks.view,
+            cseg=t.cseg.view,
+            cbox=t.cbox.view,
+            seg=t.seg.view,
+            ob_off=t.ob_off.view,
+            ob_idx=t.ob.view,
+            cell_xy=t.cell_xy.view,
+            cell_flag=t.cell_flag.view,
+            cell_near=t.cell_near.view,
         )
 
-    def _tile_at(self, key: int) -> tuple[np.ndarray, float, np.ndarray]:
-        """The wall segments and obstacles near one tile, and its local width."""
-        hit = self._tiles.get(key)
-        if hit is None:
-            if len(self._tiles) >= _TILES:
-                self._tiles.clear()
-            i = (key + (1 << 31)) >> 32  # key = (i << 32) + j, |j| < 2**31
-            j = key - (i << 32)
-            t = self._tile
-            x0, y0 = i * t, j * t
-            walls = np.zeros(0, dtype=np.int64)
-            width = self.tunnel.max_width
-            if not self._corridor:
-                r = self._reach_walls
-                walls = np.sort(self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r)))
-                width = float(self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))[1][0])
-            obs = np.zeros(0, dtype=np.int64)
-            if self._obstacle_tree is not None:
-                r = self._reach_obstacles
-                box = shapely.box(x0 - r, y0 - r, x0 + t + r, y0 + t + r)
-                obs = np.sort(self._obstacle_tree.query(box)).astype(np.int64)
-            hit = (walls.astype(np.int64), width, obs)
-            self._tiles[key] = hit
-        return hit
+    def _build_tile(self, i: int, j: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """The wall segments (sorted) and obstacles near tile (i, j), and its local width."""
+        t = self._tile
+        x0, y0 = i * t, j * t
+        walls = np.zeros(0, dtype=np.int64)
+        width = self.tunnel.max_width
+        if not self._corridor:
+            r = self._reach_walls
+            walls = np.sort(self.tunnel.walls_in((x0 - r, y0 - r, x0 + t + r, y0 + t + r)))
+            width = float(self.tunnel.axis_at(np.array([[x0 + t / 2, y0 + t / 2]]))[1][0])
+        obs = np.zeros(0, dtype=np.int64)
+        if self._obstacle_tree is not None:
+            r = self._reach_obstacles
+            box = shapely.box(x0 - r, y0 - r, x0 + t + r, y0 + t + r)
+            obs = np.sort(self._obstacle_tree.query(box))
+        return walls.astype(np.int64), width, obs.astype(np.int64)
 
     # ----- the predictor ----------------------------------------------------------------
     def risk(self, poses: np.ndarray, mode: str) -> np.ndarray:
-        """P_U of each pose (N,) as a fraction; 1.0 means U_complex = U_f somewhere."""
+        """P_U of each pose (N,) as a fraction; 1.0 means U_complex = U_f somewhere.
+
+        The compiled loops visit the poses in order of place (tile by tile, or
+        grid block by grid block), so that the tiles and blocks that poses
+        close together share stay in the cache, however the poses come."""
         if mode not in ("exact", "paper"):
             raise ValueError(f"unknown predictor mode {mode!r}")
+        poses = np.ascontiguousarray(poses, dtype=float)
+        u = self._exact(poses) if mode == "exact" else self._paper(poses)
+        return u / self.field.U_f
+
+    @staticmethod
+    def _order(xy: np.ndarray, size: float) -> np.ndarray:
+        """Indices of points (K, 2) square by square (of side size)."""
+        return np.argsort(_place_key(xy, size)).astype(np.int64)
+
+    @staticmethod
+    def _chunked(fn, poses: np.ndarray) -> np.ndarray:
+        """fn over the poses in chunks: bounds the memory of numpy's (N, M) arrays."""
         out = np.empty(len(poses))
         for start in range(0, len(poses), _CHUNK):
-            block = np.ascontiguousarray(poses[start : start + _CHUNK], dtype=float)
-            if mode == "exact":
-                groups = self._groups(block[:, :2])
-                u = np.maximum(
-                    self._walls_exact(block, groups), self._obstacles_exact(block, groups)
-                )
-            else:
-                u = self._paper(block)
-            out[start : start + len(block)] = u
-        return out / self.field.U_f
+            out[start : start + _CHUNK] = fn(poses[start : start + _CHUNK])
+        return out
 
     # ----- the tunnel field, exact -------------------------------------------------------
-    def _walls_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+    def _exact(self, poses: np.ndarray) -> np.ndarray:
+        if self._corridor and not self.obstacles:
+            return self._chunked(self._corridor_exact, poses)
+        groups = self._groups(poses[:, :2])
+        order = self._order(poses[:, :2], self._tile)
         if self._corridor:
-            return self._corridor_exact(poses)
+            walls = self._chunked(self._corridor_exact, poses)
+        else:
+            walls = self._walls_exact(poses, order, groups)
+        return np.maximum(walls, self._obstacles_exact(poses, order, groups))
+
+    def _walls_exact(self, poses: np.ndarray, order: np.ndarray, groups: _Groups) -> np.ndarray:
         gap = kernels.outline_wall_gap(
             poses,
+            order,
             self._body,
             groups.group,
             self.tunnel.walls,
             self.tunnel.wall_corners,
-            groups.wall_off,
-            groups.wall_idx,
+            groups.chunks,
+            groups.cseg,
+            groups.cbox,
+            groups.seg,
+            groups.half_width,
+            groups.cell_xy,
+            self._tiles.cell,
+            self._tiles.side,
+            groups.cell_flag,
+            _CELLS,
+            groups.cell_near,
         )
         return wall_field(gap, groups.width[groups.group], self.field, far="centre")
 
@@ -244,19 +456,25 @@ class Predictor:
         without obstacles, where it has a closed form in x.
         """
         if self.field.paper_grid <= 0:  # the closed form at the samples themselves
-            return self.potential(body_to_world(poses, self._samples)).max(axis=1)
+            return self._chunked(
+                lambda p: self.potential(body_to_world(p, self._samples)).max(axis=1), poses
+            )
         if self._corridor and not self.obstacles:
-            if not tunnel_field_peaks(self.tunnel.width, self.field):
-                # The samples include the key points and snapping is monotone in
-                # x, so the sample nearest to a wall is a snapped key point.
-                half = self.tunnel.width / 2
-                vx = body_to_world(poses, self.footprint.key_points)[..., 0]
-                lo = self._snap(vx.min(axis=1), 0)
-                hi = self._snap(vx.max(axis=1), 0)
-                return wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
-            pts = self._snapped_samples(poses)
-            return tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
+            return self._chunked(self._corridor_paper, poses)
         return self._grid_max(poses)
+
+    def _corridor_paper(self, poses: np.ndarray) -> np.ndarray:
+        """Algorithm 1 in a corridor without obstacles: the closed form in x."""
+        if not tunnel_field_peaks(self.tunnel.width, self.field):
+            # The samples include the key points and snapping is monotone in
+            # x, so the sample nearest to a wall is a snapped key point.
+            half = self.tunnel.width / 2
+            vx = body_to_world(poses, self.footprint.key_points)[..., 0]
+            lo = self._snap(vx.min(axis=1), 0)
+            hi = self._snap(vx.max(axis=1), 0)
+            return wall_field(np.minimum(lo + half, half - hi), self.tunnel.width, self.field)
+        pts = self._snapped_samples(poses)
+        return tunnel_field(pts[..., 0], self.tunnel.width, self.field).max(axis=1)
 
     def _grid_max(self, poses: np.ndarray) -> np.ndarray:
         """The grid's largest value at each pose's snapped samples. A block is
@@ -268,10 +486,9 @@ class Predictor:
         x0, y0 = self.tunnel.bounds[:2]
 
         def lookup(p: np.ndarray) -> np.ndarray:
-            order = np.lexsort(np.floor(p[:, 1::-1] / (g * _BLOCK)).T)  # block by block
             return kernels.grid_max(
-                p, order, edges, counts, g, x0, y0, self._node_pad, _SHIFT, index,
-                self._block_values,
+                p, self._order(p[:, :2], g * _BLOCK), edges, counts, g, x0, y0, self._node_pad,
+                _SHIFT, index, self._blocks.view, _RADIUS, self._bounds.view,
             )  # fmt: skip
 
         u = lookup(poses)
@@ -281,7 +498,9 @@ class Predictor:
             u[missing] = lookup(poses[missing])
             off = np.isnan(u)
             if off.any():
-                u[off] = self.potential(self._snapped_samples(poses[off])).max(axis=1)
+                u[off] = self._chunked(
+                    lambda p: self.potential(self._snapped_samples(p)).max(axis=1), poses[off]
+                )
         return u
 
     @cached_property
@@ -317,8 +536,11 @@ class Predictor:
             groups.group,
             self.tunnel.walls,
             self.tunnel.wall_corners,
-            groups.wall_off,
-            groups.wall_idx,
+            groups.chunks,
+            groups.cseg,
+            groups.cbox,
+            groups.seg,
+            np.empty(len(xy), dtype=np.int64),
         )
         far = np.isinf(d)  # no wall within reach: the region decides the side,
         if far.any():  # and the depth saturates at the reach
@@ -350,9 +572,9 @@ class Predictor:
             return
         cells = np.unique(np.concatenate(need))
         missing = cells[index.reshape(-1)[cells] < 0]
-        if len(self._block_values) + len(missing) > _BLOCKS:  # bound the memory: start again
+        if self._blocks.size + len(missing) > _BLOCKS:  # bound the memory: start again
             index[:] = -1
-            self._block_values = np.empty((0, _BLOCK, _BLOCK))
+            self._clear_blocks()
             missing = cells
         if len(missing):
             self._add_blocks(np.column_stack(np.divmod(missing, nj)))
@@ -364,42 +586,64 @@ class Predictor:
 
     @cached_property
     def _block_index(self) -> np.ndarray:
-        """Slot of each grid block in _block_values (-1: not computed yet)."""
+        """Slot of each grid block in _blocks (-1: not computed yet)."""
         x0, y0, x1, y1 = self.tunnel.bounds
         span = _BLOCK * self.field.paper_grid
         pad = 2 * self._node_pad // _BLOCK
         ni = int(np.ceil((x1 - x0) / span)) + pad + 1
         nj = int(np.ceil((y1 - y0) / span)) + pad + 1
-        self._block_values = np.empty((0, _BLOCK, _BLOCK))
+        self._clear_blocks()
         return np.full((ni, nj), -1, dtype=np.int32)
 
+    def _clear_blocks(self) -> None:
+        self._blocks = _Buffer(float, _BLOCK * _BLOCK)  # per block: its nodes, row-major
+        self._bounds = _Buffer(np.float32, _BLOCK * _BLOCK)  # and their bounds
+
     def _add_blocks(self, cells: np.ndarray) -> None:
-        """Compute the blocks (B, 2) of block indices and give them slots."""
+        """Compute the blocks (B, 2) of block indices and give them slots.
+
+        Each block is computed with a rim of _RADIUS nodes of the next blocks,
+        for each node's bound: the largest value within _RADIUS nodes of it
+        along both axes (a running maximum along each axis in turn), rounded
+        up to float32, which grid_max skips runs of samples by."""
         index = self._block_index
         g = self.field.paper_grid
         x0, y0 = self.tunnel.bounds[:2]
-        step = np.arange(_BLOCK)
-        i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, _BLOCK)
+        side = _BLOCK + 2 * _RADIUS
+        step = np.arange(side) - _RADIUS
+        i = cells[:, 0, None] * _BLOCK + step[None, :] - self._node_pad  # (B, side)
         j = cells[:, 1, None] * _BLOCK + step[None, :] - self._node_pad
-        gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), _BLOCK, _BLOCK))
-        gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), _BLOCK, _BLOCK))
+        gx = np.broadcast_to((x0 + i * g)[:, :, None], (len(cells), side, side))
+        gy = np.broadcast_to((y0 + j * g)[:, None, :], (len(cells), side, side))
         values = self.potential(np.column_stack([gx.ravel(), gy.ravel()]))
-        index[cells[:, 0], cells[:, 1]] = len(self._block_values) + np.arange(len(cells))
-        self._block_values = np.concatenate(
-            [self._block_values, values.reshape(-1, _BLOCK, _BLOCK)]
-        )
+        values = values.reshape(len(cells), side, side)
+        along = values[:, :, :_BLOCK]
+        for k in range(1, 2 * _RADIUS + 1):
+            along = np.maximum(along, values[:, :, k : k + _BLOCK])
+        peak = along[:, :_BLOCK, :]
+        for k in range(1, 2 * _RADIUS + 1):
+            peak = np.maximum(peak, along[:, k : k + _BLOCK, :])
+        bound = peak.astype(np.float32)
+        low = bound < peak
+        bound[low] = np.nextafter(bound[low], np.float32(np.inf))
+        inner = values[:, _RADIUS : _RADIUS + _BLOCK, _RADIUS : _RADIUS + _BLOCK]
+        index[cells[:, 0], cells[:, 1]] = self._blocks.size + np.arange(len(cells))
+        self._blocks.append(inner.reshape(len(cells), -1))
+        self._bounds.append(bound.reshape(len(cells), -1))
 
     # ----- the obstacle field ----------------------------------------------------------------
-    def _obstacles_exact(self, poses: np.ndarray, groups: _Groups) -> np.ndarray:
+    def _obstacles_exact(self, poses: np.ndarray, order: np.ndarray, groups: _Groups) -> np.ndarray:
         if not self.obstacles:
             return np.zeros(len(poses))
         gap = kernels.outline_obstacle_gap(
             poses,
+            order,
             self._body,
             groups.group,
             groups.ob_off,
             groups.ob_idx,
             *self._obstacle_arrays,
+            self._obstacle_boxes,
             self.field.R_de,
         )
         return obstacle_gap_field(np.minimum(gap, 2 * self.field.R_de), self.field)
