@@ -8,32 +8,28 @@ curvature w / v in closed form, or turns it in place when v = 0. KPIECE1
 picks the controls at random and grows a tree of such arcs; it never steers
 to a pose, so it lands near the goal, not on it.
 
-The state space is a RealVectorStateSpace(3) over (x, y, reach * theta), x
-and y bounded as in the geometric planners, theta within +-theta_max. The
-goal is the ball of radius goal_tol around the query's goal in that
-distance, so a state inside it meets both the position tolerance and the
-heading tolerance. KPIECE searches until it reaches that ball, the work
-budget (max_propagations) or the time budget, and its closest approach is
-the path it found. That path is returned when it ends within approach_m of
-the goal, with its goal error in stats (goal_error_m,
-goal_heading_error_deg); the runner counts it solved only when it meets the
-scenario's tolerance. KPIECE's grid is a projection on (x, y), 20 cells
-across each extent (OMPL's default for SE2).
+The state space is a RealVectorStateSpace(3) over (x, y, reach * theta),
+x and y bounded by the box of the planning region (problem.space, the one
+planning space of every planner), theta within a turn either way of the
+start's heading (KPIECE integrates the heading without wrapping it). A
+state is valid when its origin lies in the region and its heading keeps
+the rule about the local axis (lifted in junctions), as the geometric
+planners' states. The goal is the ball of radius goal_tol around the
+query's goal in that distance, so a state inside it meets both the
+position tolerance and the heading tolerance; the goal's heading is taken
+on the branch nearest the start's. KPIECE searches until it reaches that
+ball, the work budget (max_propagations) or the time budget, and its
+closest approach is the path it found. That path is returned when it ends
+within approach_m of the goal, with its goal error in stats (goal_error_m,
+goal_heading_error_deg); the runner counts it solved only when it meets
+the scenario's tolerance. KPIECE's grid is a projection on (x, y), 20
+cells across each extent of the box.
 
-Real tunnels. In a drift network or an outline the state space is the
-world's (x, y, reach * theta) bounded by the box of the route chart's image
-(planners/ompl_planners.RouteChart: the drifts along the route from start to
-goal, nothing else of the network) and by the chart's range of headings; a
-state is valid when its origin lies in that image and its heading keeps the
-limit about the local axis (scene.heading_offset, lifted in junctions). The
-grid's cells are a twentieth of that box. The goal's heading is taken on the
-branch that the start's heading continues.
-
-Collisions. Each propagated state is checked under the collision model
-(CollisionChecker, as in the geometric planners); the returned path, one
-pose per propagation step, is checked over its continuous motion (linear
-interpolation between the poses, as the validator reads it) by the same
-certified clearance walk or sampled check. A path that fails it is not
+Collisions. Each propagation step is checked under the collision model
+(OmplRun.path_free, as in the geometric planners: certified by
+geometry.certify, or sampled); the returned path, one pose per propagation
+step, is checked over its continuous motion (linear interpolation between
+the poses, as the validator reads it) the same way. A path that fails it is not
 returned. Between two poses the heading changes by at most w_max * step_s,
 so a chord of an arc slips by at most half that against the machine's axis
 (0.5 degrees by default).
@@ -53,20 +49,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-import shapely
 
-from tunnelbench.geometry import Tunnel, wrap
-from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status, register
-from tunnelbench.planners.ompl_planners import (
-    ChartError,
-    OmplRun,
-    RouteChart,
-    check_collision_params,
-    post_s,
-    route_chart,
-    timed_out,
-    x_bounds,
-)
+from tunnelbench.geometry import wrap
+from tunnelbench.geometry.space import PlanningSpace
+from tunnelbench.planners.base import Planner, PlanResult, Problem, Status, register
+from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
 
 _CELLS = 20  # KPIECE grid cells across each extent of the (x, y) projection
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
@@ -168,14 +155,10 @@ class OmplControlKPIECE(Planner):
     def plan(self, problem: Problem) -> PlanResult:
         p = self.params
         run = OmplRun.open(problem, p.collision, p.motion_check)
-        # One propagation step is short: check it from its two ends first (the
-        # clearance walk halves it only where their bubbles do not cover it).
-        run.edges.spacing = problem.scene.footprint.length
-        regions: list[_Box | _Band] = []
-        refused = run.refusal(prepare=lambda: _region_refusal(problem, regions))
+        refused = run.refusal()
         if refused:
             return run.result(refused.status, None, refused.message)
-        region = regions[0]
+        region = _Region.of(problem.space)
         fp = problem.scene.footprint
         motion = problem.motion
         model = Unicycle(
@@ -189,7 +172,7 @@ class OmplControlKPIECE(Planner):
         return run.result(status, path, message)
 
     def _solve(
-        self, problem: Problem, model: Unicycle, region: _Box | _Band, run: OmplRun
+        self, problem: Problem, model: Unicycle, region: _Region, run: OmplRun
     ) -> tuple[Status, np.ndarray | None, str]:
         """Everything that touches OMPL objects; they all die when this returns."""
         run.stats["propagations"] = 0
@@ -237,21 +220,8 @@ class OmplControlKPIECE(Planner):
         return result.asString()
 
 
-def _region_refusal(problem: Problem, out: list) -> Refusal | None:
-    """Append the region where states may lie (a corridor's box, or the band along
-    the route of a real tunnel) to out, or a failed Refusal saying why there is none."""
-    if isinstance(problem.scene.tunnel, Tunnel):
-        out.append(_Box(*x_bounds(problem), *problem.scene.tunnel.y_range, problem.theta_max))
-        return None
-    try:
-        out.append(_Band.along(problem, route_chart(problem)))
-    except ChartError as exc:
-        return Refusal(Status.FAILED, str(exc))
-    return None
-
-
 def _control_space(
-    problem: Problem, model: Unicycle, p: KpieceParams, box: _Box | _Band, run: OmplRun
+    problem: Problem, model: Unicycle, p: KpieceParams, box: _Region, run: OmplRun
 ) -> tuple:
     """The control SpaceInformation (bounds, projection, propagator, validity) and to_pose."""
     from ompl import base as ob
@@ -288,47 +258,11 @@ def _control_space(
     return si, to_pose
 
 
-@dataclass(frozen=True)
-class _Box:
-    """The state bounds: x, y and the heading limit."""
-
-    x_lo: float
-    x_hi: float
-    y_lo: float
-    y_hi: float
-    theta_max: float
-
-    @property
-    def theta_lo(self) -> float:
-        return -self.theta_max
-
-    @property
-    def theta_hi(self) -> float:
-        return self.theta_max
-
-    @property
-    def blocked_theta(self) -> float:
-        """A heading that holds() rejects (a propagation step that collided)."""
-        return 2.0 * self.theta_max
-
-    def holds(self, pose: tuple[float, float, float]) -> bool:
-        x, y, theta = pose
-        return (
-            self.x_lo <= x <= self.x_hi
-            and self.y_lo <= y <= self.y_hi
-            and (abs(theta) <= self.theta_max)
-        )
-
-    def goal_heading(self, theta: float) -> float:
-        return theta
-
-
 @dataclass(frozen=True, eq=False)
-class _Band:
-    """The states of a real tunnel: origin inside the route chart's image (the
-    drifts along the route, planners/ompl_planners.RouteChart), heading within the
-    limit about the local axis (scene.heading_offset) and in the chart's range of
-    headings; x, y and theta bounded by the image's box and that range."""
+class _Region:
+    """The states: origin in the planning region, heading within the rule about the
+    local axis (space.heading_ok) and within a turn either way of the start's heading;
+    x, y and theta bounded by the region's box and those headings."""
 
     x_lo: float
     x_hi: float
@@ -336,57 +270,34 @@ class _Band:
     y_hi: float
     theta_lo: float
     theta_hi: float
-    theta_max: float
-    image: Any  # prepared shapely polygon
-    offset: Any  # scene.heading_offset
-    chart: RouteChart
+    space: PlanningSpace
 
     @classmethod
-    def along(cls, problem: Problem, chart: RouteChart) -> _Band:
-        knots = chart.knots
-        sides = [
-            chart.frame.point(knots, bound * chart.lat_gain)
-            for bound in (chart.lower[0], chart.upper[0])
-        ]
-        image = shapely.Polygon(np.vstack([sides[0], sides[1][::-1]]))
-        if not image.is_valid:
-            image = shapely.make_valid(image)
-        shapely.prepare(image)
-        facing = chart.frame.facing_heading(knots)
-        spread = chart.upper[2] * chart.head_gain
-        x0, y0, x1, y1 = image.bounds
-        return cls(
-            float(x0),
-            float(x1),
-            float(y0),
-            float(y1),
-            float((facing - spread).min()),
-            float((facing + spread).max()),
-            problem.theta_max,
-            image,
-            problem.scene.heading_offset,
-            chart,
-        )
+    def of(cls, space: PlanningSpace) -> _Region:
+        x0, y0, x1, y1 = space.bounds
+        theta = float(space.start[2])
+        return cls(x0, x1, y0, y1, theta - 2 * math.pi, theta + 2 * math.pi, space)
 
     @property
     def blocked_theta(self) -> float:
+        """A heading that holds() rejects (a propagation step that collided)."""
         return self.theta_hi + 1.0
 
     def holds(self, pose: tuple[float, float, float]) -> bool:
-        x, y, theta = pose
+        poses = np.asarray(pose, dtype=float).reshape(1, 3)
         return (
-            self.theta_lo <= theta <= self.theta_hi
-            and bool(shapely.contains_xy(self.image, x, y))
-            and float(self.offset(np.array(pose))[0]) <= self.theta_max
+            self.theta_lo <= pose[2] <= self.theta_hi
+            and bool(self.space.inside(poses)[0])
+            and bool(self.space.heading_ok(poses)[0])
         )
 
     def goal_heading(self, theta: float) -> float:
-        """theta on the branch of the chart's headings (the start's)."""
-        facing = float(self.chart.frame.facing_heading(np.array([self.chart.goal[1]]))[0])
-        return facing + float(wrap(theta - facing))
+        """theta on the branch nearest the start's heading."""
+        start = float(self.space.start[2])
+        return start + float(wrap(theta - start))
 
 
-def _propagator(model: Unicycle, box: _Box | _Band, scale: float, run: OmplRun) -> Any:
+def _propagator(model: Unicycle, box: _Region, scale: float, run: OmplRun) -> Any:
     """OMPL's state propagator: one step of the unicycle, and the step's collision check.
 
     OMPL's control planners check only the states at the step ends; the
@@ -395,7 +306,7 @@ def _propagator(model: Unicycle, box: _Box | _Band, scale: float, run: OmplRun) 
     motion check. A blocked step returns a state beyond the heading limit,
     which the validity checker rejects, so the propagation stops before it.
     """
-    stats, edges = run.stats, run.edges
+    stats = run.stats
     blocked = box.blocked_theta * scale
 
     def propagate(start: Any, control: Any, duration: float, result: Any) -> None:
@@ -404,13 +315,13 @@ def _propagator(model: Unicycle, box: _Box | _Band, scale: float, run: OmplRun) 
         x, y, theta = model.move(a, control[0], control[1], duration)
         result[0], result[1], result[2] = x, y, theta * scale
         b = (result[0], result[1], result[2] / scale)  # as the next step and the path read it
-        if not (box.holds(b) and edges.polyline_free(np.array([a, b]))):
+        if not (box.holds(b) and run.path_free(np.array([a, b]))):
             result[2] = blocked
 
     return propagate
 
 
-def _goal_region(si: Any, problem: Problem, box: _Box | _Band, run: OmplRun) -> Any:
+def _goal_region(si: Any, problem: Problem, box: _Region, run: OmplRun) -> Any:
     """The ProblemDefinition: the start, and the goal ball of radius goal_tol.
 
     In the distance sqrt(dx^2 + dy^2 + (reach dtheta)^2) the ball's radius is
@@ -433,7 +344,7 @@ def _goal_region(si: Any, problem: Problem, box: _Box | _Band, run: OmplRun) -> 
 
 
 def _finish(
-    poses: np.ndarray, problem: Problem, p: KpieceParams, box: _Box | _Band, run: OmplRun
+    poses: np.ndarray, problem: Problem, p: KpieceParams, box: _Region, run: OmplRun
 ) -> tuple[Status, np.ndarray | None, str]:
     """The found path with its goal error, if it ends near the goal and is free."""
     stats = run.stats
@@ -449,7 +360,7 @@ def _finish(
     where = f"ends {error:.4f} m and {math.degrees(heading_error):.2f} deg from the goal"
     if error > approach:  # KPIECE spent its time or work budget farther away
         return Status.TIMEOUT, None, f"closest approach {where} (farther than {approach:g} m)"
-    if not run.edges.polyline_free(poses):
+    if not run.path_free(poses):
         return Status.FAILED, None, f"the path found ({where}) collides between its poses"
     if not all(box.holds(tuple(pose)) for pose in poses[1:].tolist()):
         return Status.FAILED, None, f"the path found ({where}) leaves its states' region"

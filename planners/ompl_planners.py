@@ -1,101 +1,100 @@
-"""Six OMPL planners behind the tunnelbench planner contract.
+"""Six OMPL planners behind the tunnelbench planner contract, in the one planning space.
 
 ompl-rrtstar, ompl-rrtconnect, ompl-bitstar, ompl-prmstar,
 ompl-informedrrtstar and ompl-aorrtc share one implementation
 (OmplPlanner); each subclass only names its OMPL class and its defaults.
-The run frame (seeding, start and goal checks, collision checks, stats) is
-shared with the kinodynamic planner of planners/ompl_control.py.
+The run frame (OmplRun: seeding, start and goal checks, the state and
+motion checks through the planning space with their reasons, the work
+budget, stats) is shared with the kinodynamic planner of
+planners/ompl_control.py.
+
+Where states live. Every planner plans in problem.space
+(geometry.space.PlanningSpace): world SE2, x and y bounded by the planning
+region's bounding box, the heading on the whole circle (OMPL's SO2: its
+distance and interpolation turn the short way across +-180 degrees). A
+state is valid when its pose lies in the region, keeps the heading rule
+about the local drift axis (either way along a two-way axis, lifted in
+junctions) and is free under the collision model (space.valid; "exact":
+python-fcl, "predictor": risk > T). Nothing is sized by a route or a
+corridor: a straight corridor is one case of the region.
 
 The configuration space, parameter `space`:
 
 * "tracked" (the default): the machine's own motion. A motion a -> b is
-  turn-drive-turn: pivot at a to the heading of travel, drive straight
-  (forwards when the direction of travel lies within +-theta_max; backwards,
-  facing against the motion, when the motion model allows reversing and the
-  opposite direction lies within the limit), pivot to b's heading. A Python
-  MotionValidator accepts a motion only in that form, and the solution path
-  is returned as exactly those poses. The space is a RealVectorStateSpace(3)
-  over (x, y, yaw_scale_m * theta), not SE2: OMPL's SE2 samples headings
-  over the whole circle (nine in ten samples would break the heading limit),
-  a Python StateSpace's distance and interpolation are ignored by OMPL, and
-  with theta scaled by a length (by default the footprint's reach) the
-  Euclidean distance measures how far the outline moves. x is scaled too
-  (lateral_scale, see OmplParams), so that lateral steps, which the machine
-  can only make slowly, count as long. That distance is what the
-  path-length objective minimizes; it counts a pivot only through the
-  heading difference of the two states, not the pivots' full sweep.
+  turn-drive-turn (space.turn_drive_turn): pivot at a to the heading of
+  travel, drive straight forwards or, where the motion model allows
+  reversing, backwards (whichever needs the smaller pivots, so the machine
+  may face either way along a drift), pivot to b's heading. The state space
+  is OMPL's ReedsSheppStateSpace with a turning radius of yaw_scale_m (by
+  default the footprint's reach), used only for its distance and its
+  interpolation: that distance costs a turn in place of dtheta
+  yaw_scale_m |dtheta| and a step sideways to the heading far more than the
+  same step along it, so the nearest tree node to a sample, or to the goal,
+  is mostly one the machine can drive to (a plain SE2 distance counts a
+  sideways step as cheap as a step ahead, and a tree whose nearest node
+  lies beside the goal tries it again at every goal sample); an extension
+  towards a sample follows the Reeds-Shepp curve, so the new state faces
+  along its way. The Python MotionValidator accepts a motion only as
+  turn-drive-turn, and the solution path is returned as exactly the poses
+  it checked.
 * "reeds-shepp": ReedsSheppStateSpace with the motion model's
-  min_turn_radius, the heading limit enforced by the validity checks. Needs
-  reversing (OMPL's Dubins space cannot reverse and breaks RRT-Connect).
-* "se2": the same RealVectorStateSpace(3) with linear motions in x, y and
-  theta: holonomic, the machine would slide. A reference only; its
-  motion_class() is HOLONOMIC.
+  min_turn_radius; a motion is the Reeds-Shepp curve, checked (and returned)
+  as its poses every interpolate_step of outline motion. Needs reversing
+  (OMPL's Dubins space cannot reverse and breaks RRT-Connect).
+* "se2": SE2StateSpace (distance |dxy| + yaw_scale_m |dtheta|) with linear
+  motions in x, y and theta: holonomic, the machine would slide. A reference
+  only; its motion_class() is HOLONOMIC.
 
-Where states live. In a version-1 corridor the space's bounds are the
-corridor's: x where the footprint fits between the walls (x_bounds), y the
-scenario's planning range, theta within +-theta_max. In a drift network or
-an outline nothing is sized by the network: the space is a chart along the
-route from start to goal (TunnelMap.route; RouteChart, route_chart), with
-coordinates (u, s, v): s the arc length along the route's centre-line
-(planners/frames.py, corners rounded by arcs of 0.6 x the widest drift's
-width), from a machine length before the start to a machine length past the
-goal; u the offset to the right of the machine's facing, bounded as x in a
-corridor of the widest drift's width; v the heading off the route's tangent,
-within +-theta_max. Over a junction (where the centre-line lies in the zone
-where the heading limit is lifted) u widens to the whole half-width and v to
-theta_max plus the route's turn there, so that the machine can turn into a
-cross-cut. Uniform sampling covers the route's drifts only; every state maps
-to a world pose (the start and goal states to the query's poses exactly), and
-everything that is checked is checked in world coordinates: collisions, the
-heading limit about the local axis (scene.heading_offset, lifted in
-junctions) and the motions between the two states' world poses. In the
-tracked space a motion is turn-drive-turn between the world poses, driving
-forwards or backwards whichever needs the smaller pivots, and the heading
-limit is checked at every pose of the returned path (the motion densified to
-interpolate_step, as the path is). The chart's own distance (the space's)
-is what the planners minimize: it measures lateral steps and heading
-changes against the route as the corridor's space does against +y. The
-se2 reference moves linearly between the world poses; reeds-shepp is
-refused in real tunnels (its curves and heading limit are world SE2's). A
-query whose route has no chart (no chain of drifts, a corner too tight to
-round, a start or goal facing the other way along the route) fails with
-the reason. AORRTC's in-solve simplifier can leave waypoints on chart
-segments whose world motions fail; when dropping waypoints does not mend
-the path, the shortest chain of the motions the strict check accepted
-during the search (its trees) is returned instead (tree_path).
+The path-length objective minimizes the space's distance between
+consecutive states (for "tracked" the Reeds-Shepp distance, which counts
+the pivots inside a turn-drive-turn motion only through it).
 
-Collision checking. States are tested by CollisionChecker(scene, collision)
-one at a time (a Python callback per state). Motions go through a Python
-MotionValidator that checks a whole edge in one go:
+Checks. A motion's poses go through OmplRun.motion_ok: the region and the
+heading rule first at poses every metre of outline motion (cheap), then at
+the poses densified to the problem's validate_step (the validator's own
+densification of the same vertices), then collisions: "exact" by the one
+certifier (geometry.certify, with a margin of clearance of validate_step /
+2, smaller if the start or goal is closer), "predictor" at the densified
+poses. Rejected states and motions are counted by reason (region, heading,
+collision) in the stats. Verdicts are remembered per ordered pair of poses,
+so the returned path, built from the remembered poses, is exactly what was
+checked; its heading rule is checked once more over the whole path.
 
-* "certified" (the default with collision = "exact"): exact clearances
-  (python-fcl) at poses along the edge, in batched queries. A pose with
-  clearance c frees every pose whose outline moves less than c from it (a
-  point at distance r <= reach from the origin moves at most
-  |dp| + r |dtheta|), so the motion is accepted once the samples' clearance
-  bubbles cover it, with a margin m (the problem's validate_step / 2, smaller
-  if the start or goal is closer): every pose of an accepted motion keeps a
-  clearance above m, which is what makes the validation of the returned
-  path pass wherever its poses are placed.
-* "sampled": the edge's poses spaced so that no outline point moves more than
-  problem.validate_step, checked in one batched call. The default with
-  collision = "predictor", whose batched risk is cheap.
-
-Every motion of the returned path is checked again after the search. OMPL's
-path simplifier takes the parts of an accepted motion as valid (it inserts
-states on a path's straight segments without asking), which turn-drive-turn
+OMPL's path simplifier takes the parts of an accepted motion as valid (it
+inserts states on a path's segments without asking), which turn-drive-turn
 motions do not satisfy (the machine would pivot at the inserted state), and
-its checkAndRepair() can leave unchecked states behind. The simplified path
-is therefore returned only if every motion passes the validator, else the
-raw one; AORRTC, which simplifies inside solve(), runs with a lenient
-validator there (EdgeChecks.sub_motion) and its path is repaired by dropping
-waypoints if needed (_repair).
+its checkAndRepair() can leave unchecked states behind. Every motion of the
+simplified path is therefore checked again, and the raw path is the
+fallback. AORRTC, which simplifies inside solve(), runs with a lenient
+validator there (Motions.sub_motion); its path is repaired by dropping
+waypoints if needed (_repair), or replaced by the shortest chain of motions
+that the strict check accepted (tree_path).
+
+Sampling. OMPL 2.0.1's Python bindings cannot set a StateSpace's state
+sampler (setStateSamplerAllocator is not bound), so RRT*, RRT-Connect,
+Informed RRT*, AORRTC and BIT* sample SE2 uniformly over the box, whole
+circle of headings, and the validity checker rejects what lies outside the
+region or breaks the heading rule before any collision check; BIT* draws
+its batches larger by the inverse of the share of valid samples
+(region area over box area, times the share of headings the rule leaves),
+so that a batch holds about OMPL's default number of valid ones. A
+ValidStateSampler can be set, and PRM* (the one planner here that draws
+from it) samples with space.sample(): points in the region (a share
+route_share of them near the shortest route), headings within the rule.
+
+Budgets. The time budget stops every search; max_motion_checks, a work
+budget, stops it after that many motion checks (then the seed decides
+where a search stops, not the machine's speed; OMPL's
+IterationTerminationCondition is not in the bindings, and a termination
+condition written in Python deadlocks PRM*, whose solution thread asks it,
+so the motion validator ends the search through a condition of OMPL's own).
 
 Randomness. OMPL has one random generator per process that accepts its seed
 only before the first planner or sampler exists. The first plan() in a
 process seeds it with the problem's seed; later plans continue that stream
 and report stats["seeded"] = False (run seeded OMPL plans in fresh
-processes). OMPL's console output is switched off for every plan.
+processes). PRM*'s sampler draws from a numpy generator seeded with the
+same seed. OMPL's console output is switched off for every plan.
 
 Importing this module does not import OMPL: every OMPL object (the
 MotionValidator subclass included) is made inside a function, so that
@@ -105,23 +104,22 @@ reports such objects as leaked at exit).
 
 from __future__ import annotations
 
-import dataclasses
 import heapq
 import itertools
 import math
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from tunnelbench.geometry import Scene, Tunnel, densify, motion_heading, wrap
+from tunnelbench.geometry.space import PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
     COLLISION_MODELS,
     HOLONOMIC,
     MACHINE,
-    CollisionChecker,
     Deadline,
     Planner,
     PlanResult,
@@ -132,34 +130,30 @@ from tunnelbench.planners.base import (
     collision_model_problem,
     register,
 )
-from tunnelbench.planners.frames import FrameError, RouteFrame
 
 SPACES = ("tracked", "reeds-shepp", "se2")
-# The grid model has no clearances for the certified walk and ignores headings.
+# The grid model has no clearances for the certifier and ignores headings.
 OMPL_COLLISION_MODELS = tuple(m for m in COLLISION_MODELS if m != "grid")
-MOTION_CHECKS = ("auto", "certified", "sampled")
+MOTION_CHECKS = ("auto", "certified", "sampled")  # the run frame's; KPIECE offers them
+REASONS = ("region", "heading", "collision")  # why a state or motion is rejected
 
 _QUARTER = math.pi / 2
-_BUBBLE = 0.95  # share of two clearance bubbles that may be needed to cover their gap
-_MAX_ROUNDS = 40  # halvings of an uncovered stretch before a motion counts as blocked
-_RS_HEADING_STEP = math.radians(0.5)  # heading change between heading samples on an RS curve
-_POST_FRACTION = 0.05  # share of the budget kept for re-checks and interpolation at the end
+_TAU = 2 * math.pi
+_COARSE_STEP_M = 1.0  # outline motion between the poses of a motion's first rule test
+_POST_FRACTION = 0.05  # share of the budget kept for re-checks at the end
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
-_MAX_CACHE = 200_000  # motion results remembered per plan
+_MAX_CACHE = 200_000  # motion verdicts remembered per plan
 _MAX_STRICT = 50_000  # strictly accepted motions remembered for tree_path (AORRTC)
-_SPACING = 0.25  # first clearance samples along a motion, as a share of the body width
-# A motion whose translation is below this share of the machine length is a
-# pivot only; it is 10x below geometry.motion's "still" tolerance, so that
-# what is a pivot here is a turn in place for the validator too.
-_STILL_FRACTION = 1e-7
-_SAME_HEADING = 1e-12  # rad: a smaller heading change needs no pivot
-_RAY_TOL = 1e-9  # relative tolerance of "on a shortest start-goal path" (AORRTC)
-_LATERAL = 10.0  # default lateral_scale x tan(theta_max)
+_GEODESIC_TOL = 1e-9  # relative tolerance of "on a shortest path" in the space's distance
 _MAX_REPEATS = 1000  # the same motion asked this often in a row is refused (AORRTC's loop)
-_ON_SEGMENT = 1e-9  # relative tolerance of "lies on an accepted motion's segment"
-_FIRST_CHUNK = 64  # first clearance samples of a long motion measured this many at a time
-_COARSE_LIMIT_M = 1.0  # spacing (outline motion, m) of the heading limit's first test
+_BITSTAR_BATCH = 100  # OMPL's default samples per batch of BIT*
+_MAX_BATCH = 20_000  # the most samples per batch that BIT* is given
+_SAMPLER_CHUNK = 256  # poses drawn from the space at a time by PRM*'s sampler
+_SAMPLER_TRIES = 100  # draws per valid sample before PRM*'s sampler gives up once
+_CURVE_PIVOT = math.radians(0.5)  # most a pivot turns in a curve's turn-drive-turn steps
+_SAME_HEADING = 1e-12  # rad: a smaller heading change is none (space.turn_drive_turn's)
+_COLLINEAR = 1e-9  # relative cross product below which two drives continue one line
 
 
 # ----- the process-wide OMPL seed ---------------------------------------------
@@ -198,7 +192,7 @@ def seed_process(seed: int) -> tuple[bool, str]:
 
 
 # ----- parameters -------------------------------------------------------------
-def check_collision_params(collision: str, motion_check: str) -> str:
+def check_collision_params(collision: str, motion_check: str = "auto") -> str:
     """'' when the collision model and motion check go together, else the message."""
     problem = collision_model_problem(collision, OMPL_COLLISION_MODELS)
     if problem:
@@ -218,60 +212,63 @@ class OmplParams:
     space ["tracked"]: "tracked" (turn-drive-turn motions of the tracked
         machine), "reeds-shepp" (Reeds-Shepp curves of the motion model's
         min_turn_radius) or "se2" (linear motions: holonomic, a reference).
-    collision ["exact"]: "exact" (python-fcl) or "predictor" (risk > T).
-    motion_check ["auto"]: "certified" (clearance walk, exact only), "sampled"
-        (batched poses at validate_step) or "auto" (certified for exact,
-        sampled for predictor).
-    yaw_scale_m [0]: metres per radian of heading in the distance of the
-        tracked and se2 spaces; 0 means the footprint's reach.
-    lateral_scale [0]: factor on lateral (x) displacement in the distance of
-        the tracked space; 0 means 10 / tan(theta_max) (27.5 at 20 degrees).
-        The machine drives only within theta_max of the tunnel axis, so a
-        sideways step costs it pivots and 1 / tan(theta_max) metres of travel
-        per metre. With x scaled by k the drivable directions fill a double
-        cone of half-angle atan(k tan(theta_max)) (84 degrees by default, 20
-        unscaled), so the nearest tree node to a sample, or to the goal, is
-        mostly one the machine can drive to (a tree whose nearest node lies
-        beside the goal tries that node again at every goal sample). Measured
-        with RRT* and Informed RRT*, the single-tree planners (the other four
-        solved every paper run at 3 / tan and at 10 / tan): on the eight paper
-        queries, 3 seeds, 28 of 48 runs solved unscaled, 41 at 1 / tan, 47 at
-        3 / tan, 48 at 10 / tan, 43 at 30 / tan (lab runs lost); in the
-        narrowing sweep (3 seeds) RRT* solved every run down to 4.6 m at
-        3 / tan and down to 4.2 m at 10 / tan, Informed RRT* missed runs from
-        5.5 m down at 3 / tan and none down to 4.2 m at 10 / tan.
+    collision ["exact"]: "exact" (python-fcl; motions certified by
+        geometry.certify) or "predictor" (risk > T at poses every
+        validate_step).
+    yaw_scale_m [0]: metres per radian of heading in the space's distance;
+        0 means the footprint's reach. tracked: the turning radius of the
+        Reeds-Shepp distance and interpolation the space measures with (a
+        turn in place of dtheta costs yaw_scale_m |dtheta|, a sideways step
+        costs more than the same step ahead: 7.9 m for 1 m at the
+        roadheader's 8.0 m); se2: the weight of the heading in |dxy| +
+        yaw_scale_m |dtheta|; reeds-shepp: unused (its radius is the motion
+        model's min_turn_radius).
+    follow_curves [true]: tracked: a motion that the direct turn-drive-turn
+        cannot make may follow the Reeds-Shepp curve of radius yaw_scale_m
+        between the two states (forwards only, the Dubins curve, where the
+        model forbids reversing), driven as short turn-drive-turn steps whose
+        pivots turn at most 0.5 degrees, as a tracked machine follows a
+        curve; false: turn-drive-turn only.
     simplify [true]: run OMPL's PathSimplifier on the solution.
     simplify_time_s [0.5]: most time the simplifier may take (it also stays
         within the budget).
-    interpolate_step [0]: most an outline point moves between consecutive
-        poses of the returned path (m); 0 means 1% of the machine's length.
+    interpolate_step [0]: reeds-shepp only: most an outline point moves
+        between consecutive poses of a curve, as checked and returned (m); 0
+        means 1% of the machine's length. The tracked and se2 paths are their
+        motions' own vertices.
+    max_motion_checks [0]: work budget: stop the search after this many
+        motion checks (0: only the time budget). A seed then stops at the same
+        place on any machine, except PRM*, which alternates growing and
+        expanding its roadmap by the clock.
     """
 
     space: str = "tracked"
     collision: str = "exact"
-    motion_check: str = "auto"
     yaw_scale_m: float = 0.0
-    lateral_scale: float = 0.0
+    follow_curves: bool = True
     simplify: bool = True
     simplify_time_s: float = 0.5
     interpolate_step: float = 0.0
+    max_motion_checks: int = 0
 
     def check(self) -> str:
         if self.space not in SPACES:
             return f"space must be one of {', '.join(SPACES)} (got {self.space!r})"
-        problem = check_collision_params(self.collision, self.motion_check)
+        problem = check_collision_params(self.collision)
         if problem:
             return problem
-        for name in ("yaw_scale_m", "lateral_scale", "simplify_time_s", "interpolate_step"):
+        for name in ("yaw_scale_m", "simplify_time_s", "interpolate_step", "max_motion_checks"):
             if getattr(self, name) < 0:
                 return f"{name} must be >= 0 (got {getattr(self, name)})"
+        if not isinstance(self.max_motion_checks, int):
+            return f"max_motion_checks must be a whole number (got {self.max_motion_checks})"
         return ""
 
 
 @dataclass(frozen=True)
 class OmplTreeParams(OmplParams):
-    """range_m [0]: longest edge a tree extension adds, in space units; 0 means
-    OMPL's default (a fifth of the space's extent)."""
+    """range_m [0]: longest edge a tree extension adds, in the space's distance;
+    0 means OMPL's default (a fifth of the space's extent)."""
 
     range_m: float = 0.0
 
@@ -309,645 +306,43 @@ class OmplOptimizingTreeParams(OmplTreeParams):
         return _check_factor(self.cost_threshold_factor) or super().check()
 
 
-# ----- the tracked machine's motions (plain Python) -------------------------------
-def drive_heading(
-    a: np.ndarray, b: np.ndarray, theta_max: float, reverse: bool
-) -> tuple[float, int] | None:
-    """The heading the machine drives a -> b with, and +1 (forwards) or -1 (backwards).
-
-    Forwards when the direction of travel lies within +-theta_max; backwards
-    (facing against the motion) when reverse is allowed and the opposite
-    direction does; None when neither (at most one of them can hold while
-    theta_max < 90 degrees).
-    """
-    phi = float(motion_heading(np.asarray(b[:2], float) - np.asarray(a[:2], float)))
-    if abs(phi) <= theta_max:
-        return phi, 1
-    back = float(wrap(phi + math.pi))
-    if reverse and abs(back) <= theta_max:
-        return back, -1
-    return None
-
-
-def turn_drive_turn(
-    a: np.ndarray, b: np.ndarray, theta_max: float, reverse: bool, still: float
-) -> np.ndarray | None:
-    """The poses of the motion a -> b as the tracked machine drives it, or None.
-
-    [a, (a.xy, psi), (b.xy, psi), b]: pivot at a to the drive heading psi,
-    drive straight, pivot to b's heading. A pivot smaller than 1e-12 rad is
-    left out; when the translation is at most `still` (m) the motion is the
-    pivot [a, b]. None when the drive heading would break the heading limit
-    or needs reversing that is not allowed. Linear interpolation between
-    these poses is the motion: the drive has no slip, the pivots no
-    translation.
-    """
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    if math.hypot(b[0] - a[0], b[1] - a[1]) <= still:
-        return np.stack([a, b])
-    drive = drive_heading(a, b, theta_max, reverse)
-    if drive is None:
-        return None
-    psi = drive[0]
-    return _pivot_drive_pivot(a, b, psi)
-
-
-def _pivot_drive_pivot(a: np.ndarray, b: np.ndarray, psi: float) -> np.ndarray:
-    """a, a turned in place to heading psi, b at psi, b: the pivots that turn by
-    nothing are left out."""
-    out = [a]
-    if abs(a[2] - psi) > _SAME_HEADING:
-        out.append(np.array([a[0], a[1], psi]))
-    if abs(b[2] - psi) > _SAME_HEADING:
-        out.append(np.array([b[0], b[1], psi]))
-    out.append(b)
-    return np.stack(out)
-
-
-def turn_drive_turn_free(
-    a: np.ndarray, b: np.ndarray, reverse: bool, still: float
-) -> np.ndarray | None:
-    """turn_drive_turn() for a heading limit about a local axis (real tunnels).
-
-    The drive heading is the direction of travel (forwards) or, when
-    reversing is allowed, its opposite (backwards), whichever needs the
-    smaller of the two pivots; the pivots turn the short way. The caller
-    checks the heading limit along the poses (EdgeChecks.keeps_limit). None
-    when a pivot would turn by more than half a turn.
-    """
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    if math.hypot(b[0] - a[0], b[1] - a[1]) <= still:
-        return np.stack([a, b])
-    phi = float(motion_heading(b[:2] - a[:2]))
-    best = None
-    for psi in (phi, phi + math.pi) if reverse else (phi,):
-        psi = a[2] + float(wrap(psi - a[2]))  # unwrapped next to a's heading
-        worst = max(abs(psi - a[2]), abs(b[2] - psi))
-        if best is None or worst < best[0]:
-            best = (worst, psi)
-    worst, psi = best
-    if worst >= math.pi:
-        return None
-    return _pivot_drive_pivot(a, b, psi)
-
-
-def tracked_path(
-    waypoints: np.ndarray,
-    theta_max: float,
-    reverse: bool,
-    still: float,
-    drive: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
-) -> np.ndarray:
-    """The turn-drive-turn poses through every waypoint, shared ends kept once.
-
-    drive(a, b) gives a motion's poses (EdgeChecks.motion_poses); by default
-    turn_drive_turn() about +y. Raises ValueError if a motion is not
-    turn-drive-turn drivable (the validator never accepts one).
-    """
-    waypoints = np.asarray(waypoints, dtype=float).reshape(-1, 3)
-    out = [waypoints[:1]]
-    for i, (a, b) in enumerate(itertools.pairwise(waypoints)):
-        if drive is None:
-            poses = turn_drive_turn(a, b, theta_max, reverse, still)
-        else:
-            poses = drive(a, b)
-        if poses is None:
-            raise ValueError(f"motion {i} -> {i + 1} is not turn-drive-turn drivable")
-        out.append(poses[1:])
-    return np.concatenate(out)
-
-
-def _polyline_at(
-    poses: np.ndarray, reach: float
-) -> tuple[Callable[[np.ndarray], np.ndarray], float]:
-    """poses_at(u) along a polyline parametrized by the outline's motion bound, and its total.
-
-    u grows by |dp| + reach |dtheta| per segment, so no outline point moves
-    more than |u1 - u2| between the poses at u1 and u2. The vertices come out
-    exactly (so that their clearances are measured once).
-    """
-    delta = np.diff(poses, axis=0)
-    wrapped = np.abs(delta[:, 2]) >= math.pi  # turn the short way round
-    delta[wrapped, 2] = wrap(delta[wrapped, 2])
-    bound = np.hypot(delta[:, 0], delta[:, 1]) + reach * np.abs(delta[:, 2])
-    u = np.concatenate([[0.0], np.cumsum(bound)])
-    ends = poses[1:].copy()  # each segment's end, its heading unwrapped from the start's
-    ends[wrapped, 2] = poses[:-1][wrapped, 2] + delta[wrapped, 2]
-
-    def poses_at(s: np.ndarray) -> np.ndarray:
-        j = np.clip(np.searchsorted(u, s, side="right") - 1, 0, len(bound) - 1)
-        span = bound[j]
-        t = np.where(span > 0, (s - u[j]) / np.where(span > 0, span, 1.0), 0.0)
-        t = np.clip(t, 0.0, 1.0)[:, None]
-        return (1.0 - t) * poses[j] + t * ends[j]
-
-    return poses_at, float(u[-1])
-
-
-def _on_segment(p: np.ndarray, u: np.ndarray, v: np.ndarray) -> bool:
-    """Whether p lies on the straight segment u -> v (up to a relative 1e-9)."""
-    d, w = v - u, p - u
-    dd = float(d @ d)
-    if dd == 0.0:
-        return bool(np.abs(w).max() == 0.0)
-    t = float(w @ d) / dd
-    tol = _ON_SEGMENT * (1.0 + math.sqrt(dd))
-    return -1e-12 <= t <= 1.0 + 1e-12 and float(np.linalg.norm(w - t * d)) <= tol
-
-
-# ----- real tunnels: a chart along the route ------------------------------------------
-_CORNER_RADIUS = 0.6  # route corners are rounded with this x the widest drift's width
-_SHARP_TURN = math.radians(10.0)  # route corners that turn by more are rounded
-_KNOT_SPACING = 0.25  # m between the knots of the junction gains
-_INVERSE_STEPS = 12  # refinements of the arc length of a pose's foot point
-
-
-class ChartError(ValueError):
-    """The query has no chart: no chain of drifts, or a route the frame cannot follow."""
-
-
-@dataclass(frozen=True, eq=False)
-class RouteChart:
-    """Chart coordinates c = (u, s, v) along the route from start to goal.
-
-    s is the arc length along the route's centre-line (planners/frames.py:
-    corners sharper than 10 degrees rounded by arcs of 0.6 x the widest
-    drift's width), l = u * lat_gain(s) the offset to the right of the
-    machine's facing, and the heading theta = facing_heading(s) + v *
-    head_gain(s). Both gains are 1 along plain drift, so there u and v are
-    the lateral offset and the heading off the route's tangent; over a
-    junction stretch (where the centre-line lies in the junction zone, with
-    a ramp of half a width on either side) they widen the chart to the
-    whole width and to theta_max plus the route's turn there, because the
-    heading limit is lifted in a junction. lower and upper bound c (they
-    hold the start's and the goal's coordinates).
-    """
-
-    frame: RouteFrame
-    lower: tuple[float, float, float]
-    upper: tuple[float, float, float]
-    knots: np.ndarray
-    lat_gain: np.ndarray
-    head_gain: np.ndarray
-    start: tuple[float, float, float]  # chart coordinates of the start and the goal
-    goal: tuple[float, float, float]
-
-    def world(self, c: tuple[float, float, float]) -> tuple[float, float, float]:
-        """The world pose at chart coordinates c."""
-        u, s, v = c
-        at = np.array([s])
-        lat = u * float(np.interp(s, self.knots, self.lat_gain))
-        xy = self.frame.point(at, np.array([lat]))[0]
-        theta = float(self.frame.facing_heading(at)[0]) + v * float(
-            np.interp(s, self.knots, self.head_gain)
-        )
-        return (float(xy[0]), float(xy[1]), theta)
-
-    def coordinates(self, pose: np.ndarray, near_s: float) -> tuple[float, float, float]:
-        """Chart coordinates of a world pose whose foot point lies near arc length near_s."""
-        pose = np.asarray(pose, dtype=float)
-        s = near_s
-        for _ in range(_INVERSE_STEPS):
-            s_next, lat = self.frame.coordinates(pose[:2], s)
-            if abs(s_next - s) <= 1e-12 * max(1.0, abs(s)):
-                break
-            s = s_next
-        s, lat = s_next, self.frame.coordinates(pose[:2], s_next)[1]
-        rel = float(self.frame.relative_heading(np.array([pose[2]]), np.array([s]))[0])
-        u = lat / float(np.interp(s, self.knots, self.lat_gain))
-        return (u, s, rel / float(np.interp(s, self.knots, self.head_gain)))
-
-
-def route_chart(problem: Problem) -> RouteChart:
-    """The chart of a query in a drift network or outline; raises ChartError."""
-    scene, start, goal = problem.scene, problem.start_pose, problem.goal_pose
-    tmap, fp = scene.map, scene.footprint
-    try:
-        route = tmap.route(start[:2], goal[:2])
-    except ValueError as exc:
-        raise ChartError(f"no route: {exc}") from None
-    width = max(tmap.axes[a].width for a in route.axes)
-    half = width / 2
-    line = _route_line(route.line, start, tmap, fp.length)
-    first = line[1] - line[0]
-    facing = 1.0 if abs(float(wrap(start[2] - motion_heading(first)))) <= _QUARTER else -1.0
-    try:
-        frame = RouteFrame.build(
-            line, facing, _CORNER_RADIUS * width, _SHARP_TURN, half, 0.02 * width
-        )
-    except FrameError as exc:
-        raise ChartError(f"no chart along the route: {exc}") from None
-    turns = round((start[2] - float(frame.facing_heading(np.array([0.0]))[0])) / math.tau)
-    if turns:
-        frame = dataclasses.replace(frame, psi=frame.psi + turns * math.tau)
-    ext = fp.length
-    n = max(2, math.ceil((frame.length + 2 * ext) / _KNOT_SPACING) + 1)
-    knots = np.linspace(-ext, frame.length + ext, n)
-    band = lateral_band(fp, problem.theta_max, half)
-    lat_gain, head_gain = _junction_gains(
-        frame, knots, tmap, half / max(-band[0], band[1]), problem.theta_max, half
-    )
-    chart = RouteChart(
-        frame,
-        (band[0], -ext, -problem.theta_max),
-        (band[1], frame.length + ext, problem.theta_max),
-        knots,
-        lat_gain,
-        head_gain,
-        (0.0, 0.0, 0.0),
-        (0.0, 0.0, 0.0),
-    )
-    c_start = chart.coordinates(start, 0.0)
-    c_goal = chart.coordinates(goal, frame.length)
-    _check_chart_ends(chart, c_start, c_goal)
-    lower = tuple(min(b, p, q) for b, p, q in zip(chart.lower, c_start, c_goal, strict=True))
-    upper = tuple(max(b, p, q) for b, p, q in zip(chart.upper, c_start, c_goal, strict=True))
-    return dataclasses.replace(chart, lower=lower, upper=upper, start=c_start, goal=c_goal)
-
-
-def _route_line(line: np.ndarray, start: np.ndarray, tmap: Any, length: float) -> np.ndarray:
-    """The route's centre-line; for a start and goal on one point of an axis, a
-    piece of that axis of the machine's length through it."""
-    if len(line) >= 2 and float(np.hypot(*(line[-1] - line[0]))) > 1e-9:
-        return line
-    heading = float(tmap.axis_at(start[None, :2])[0][0])
-    along = np.array([-math.sin(heading), math.cos(heading)]) * length / 2
-    return np.array([line[0] - along, line[0] + along])
-
-
-def _junction_gains(
-    frame: RouteFrame, knots: np.ndarray, tmap: Any, lat_max: float, theta_max: float, ramp: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """lat_gain and head_gain at the knots: 1 off junctions; over each stretch where
-    the centre-line lies in a junction zone, lat_max and 1 + turn / theta_max (turn:
-    how far the route's tangent turns there), ramped down over `ramp` metres."""
-    inside = tmap.in_junction(frame.point(knots, np.zeros_like(knots)))
-    lat_gain, head_gain = np.ones_like(knots), np.ones_like(knots)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
-    for i0, i1 in zip(edges[::2], edges[1::2] - 1, strict=True):
-        s0, s1 = knots[i0], knots[i1]
-        psi = frame.facing_heading(np.array([s0, s1]))
-        turn = abs(float(psi[1] - psi[0]))
-        gap = np.maximum(np.maximum(s0 - knots, knots - s1), 0.0)
-        weight = np.clip(1.0 - gap / ramp, 0.0, 1.0)
-        lat_gain = np.maximum(lat_gain, 1.0 + (max(lat_max, 1.0) - 1.0) * weight)
-        head_gain = np.maximum(head_gain, 1.0 + turn / theta_max * weight)
-    return lat_gain, head_gain
-
-
-def _check_chart_ends(
-    chart: RouteChart, c_start: tuple[float, ...], c_goal: tuple[float, ...]
-) -> None:
-    """ChartError when the start or goal faces the other way along the route (more
-    than 90 degrees off the chart's facing direction at its place)."""
-    for name, c in (("start", c_start), ("goal", c_goal)):
-        gain = float(np.interp(c[1], chart.knots, chart.head_gain))
-        if abs(c[2]) * gain > _QUARTER:
-            raise ChartError(
-                f"the {name} faces the other way along the route ({math.degrees(c[2] * gain):.0f}"
-                " deg off the facing direction at its place); a chart keeps the machine's facing"
-            )
-
-
-# ----- edge checks in Python (no OMPL objects) ----------------------------------
-@dataclass
-class EdgeChecks:
-    """The collision checks of one plan, in plain Python, and their counters.
-
-    Shared by the geometric planners (motions between two states) and the
-    kinodynamic one (its propagated states and its final path).
-    """
-
-    scene: Scene
-    checker: CollisionChecker
-    certified: bool
-    reach: float
-    theta_max: float
-    step: float  # validate_step: most an outline point moves between sampled poses
-    margin: float  # certified motions keep every pose's clearance above this
-    spacing: float  # first spacing of clearance samples along a certified motion (m)
-    reverse: bool = True  # the motion model allows driving backwards
-    still: float = 0.0  # a translation up to this (m) is a pivot
-    # Real tunnels: scene.heading_offset, checked at the poses of the returned
-    # path (motions densified to dense_step); None in a corridor (|theta| about +y).
-    offsets: Callable[[np.ndarray], np.ndarray] | None = None
-    dense_step: float = 0.0
-    clearance_queries: int = 0
-    motion_checks: int = 0
-    state_checks: int = 0
-    heading_refusals: int = 0  # tracked motions whose drive heading breaks the limit
-    refuse_after: float = math.inf  # perf_counter() time after which motions are refused
-    refused: int = 0
-    goal_ray: Callable[[np.ndarray, np.ndarray], bool] | None = None  # see OmplAORRTC
-    ray_refusals: int = 0
-    repeat_refusals: int = 0
-    _last: tuple[tuple[float, ...], int] = ((), 0)  # the last motion asked, and its repeats
-    lenient: bool = False  # accept sub-motions of accepted motions (see sub_motion)
-    lenient_accepts: int = 0
-    _parents: dict[tuple[float, ...], list[tuple[np.ndarray, np.ndarray]]] = field(
-        default_factory=dict
-    )
-    # Motions the strict check accepted in lenient mode: (chart a, chart b, pose a, pose b).
-    strict: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = field(
-        default_factory=list
-    )
-    _motions: dict[tuple[tuple[float, ...], tuple[float, ...]], bool] = field(default_factory=dict)
-    _clearance: dict[tuple[float, ...], float] = field(default_factory=dict)
-
-    def clearances(self, poses: np.ndarray) -> np.ndarray:
-        """Exact clearances, each pose measured once per plan (motions share their ends)."""
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        keys = [tuple(p) for p in poses.tolist()]
-        known = self._clearance
-        out = np.array([known.get(k, math.nan) for k in keys])
-        todo = np.flatnonzero(np.isnan(out))
-        if len(todo):
-            self.clearance_queries += len(todo)
-            out[todo] = self.scene.clearance(poses[todo])
-            if len(known) + len(todo) > _MAX_CACHE:
-                known.clear()
-            known.update(
-                (keys[i], c) for i, c in zip(todo.tolist(), out[todo].tolist(), strict=True)
-            )
-        return out
-
-    def state_free(self, pose: tuple[float, float, float]) -> bool:
-        self.state_checks += 1
-        return not bool(self.checker.blocked(np.array(pose))[0])
-
-    def refusing(self) -> bool:
-        """True past refuse_after: the motion is then reported blocked, unchecked."""
-        if self.refuse_after < math.inf and time.perf_counter() > self.refuse_after:
-            self.refused += 1
-            return True
-        return False
-
-    def spinning(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """True (and counted) once the same motion is asked _MAX_REPEATS times in a row.
-
-        OMPL 2.0.1's AORRTC can loop in its connect step, which never looks at
-        the termination condition: once its best cost equals the start-goal
-        distance, it extends from the tree's root to the same state again and
-        again (measured on D1->O1: 8 of 24 seeds hung past a 1 s budget).
-        Refusing the repeated motion traps that connect and ends the loop; no
-        planner asks one motion a thousand times in a row otherwise.
-        """
-        key = (*a.tolist(), *b.tolist())
-        last, repeats = self._last
-        repeats = repeats + 1 if key == last else 0
-        self._last = (key, repeats)
-        if repeats < _MAX_REPEATS:
-            return False
-        self.repeat_refusals += 1
-        return True
-
-    def accepted(
-        self,
-        a: np.ndarray,
-        b: np.ndarray,
-        parent: tuple | None = None,
-        poses: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> None:
-        """Remember that a -> b was accepted, as a part of the segment parent (or itself);
-        poses: the world poses of a strictly accepted motion (kept for tree_path)."""
-        if poses is not None and len(self.strict) < _MAX_STRICT:
-            self.strict.append((a, b, *poses))
-        parent = parent or (a, b)
-        for end in (a, b):
-            self._parents.setdefault(tuple(end.tolist()), []).append(parent)
-
-    def sub_motion(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether a and b both lie on the straight segment of an accepted motion.
-
-        OMPL's path simplifier (subdivision, partial shortcuts) inserts states
-        on a path's segments and takes the motions between them as valid
-        without asking, which holds for straight-line motions but not for
-        turn-drive-turn (the machine would pivot at the new state). When it
-        then re-checks them and a check fails, checkAndRepair() overwrites
-        states with unchecked samples. In lenient mode (AORRTC, which
-        simplifies inside solve()) such sub-motions are accepted and counted;
-        the path that comes back is re-checked strictly and repaired.
-        """
-        for end in (a, b):
-            for u, v in self._parents.get(tuple(end.tolist()), ()):
-                if _on_segment(a, u, v) and _on_segment(b, u, v):
-                    self.lenient_accepts += 1
-                    self.accepted(a, b, (u, v))
-                    return True
-        return False
-
-    def on_goal_ray(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """True (and counted) when goal_ray is set and refuses the motion a -> b."""
-        if self.goal_ray is None or not self.goal_ray(a, b):
-            return False
-        self.ray_refusals += 1
-        return True
-
-    def certify(
-        self, poses_at: Callable[[np.ndarray], np.ndarray], length: float, k: float
-    ) -> bool:
-        """Whether every pose of a motion keeps a clearance above the margin.
-
-        poses_at(s) gives the poses at parameters s in [0, length]; no outline
-        point moves more than k * |s1 - s2| between s1 and s2. A pose with
-        clearance c frees every pose whose outline moves less than c - m from it
-        (a point at distance r <= reach from the origin moves at most |dp| +
-        r |dtheta|), so two samples with clearances c1, c2 cover the stretch
-        between them if k * gap < c1 + c2 - 2 m. Samples start `spacing` apart
-        and uncovered stretches are halved, each round in one batched query.
-        """
-        n = max(1, math.ceil(k * length / self.spacing))
-        s = np.linspace(0.0, length, n + 1)
-        c = self._first_clearances(poses_at, s)
-        if c is None:
-            return False
-        for _ in range(_MAX_ROUNDS):
-            if (c < 2 * self.margin).any():
-                return False
-            open_ = k * np.diff(s) >= _BUBBLE * (c[:-1] + c[1:] - 2 * self.margin)
-            if not open_.any():
-                return True
-            mid = (s[:-1][open_] + s[1:][open_]) / 2
-            cm = self.clearances(poses_at(mid))
-            order = np.argsort(np.concatenate([s, mid]), kind="stable")
-            s = np.concatenate([s, mid])[order]
-            c = np.concatenate([c, cm])[order]
-        return False
-
-    def _first_clearances(
-        self, poses_at: Callable[[np.ndarray], np.ndarray], s: np.ndarray
-    ) -> np.ndarray | None:
-        """Clearances at the first samples s of a motion, or None as soon as one is
-        below twice the margin (the motion is then blocked whatever the rest reads).
-
-        A long motion (a real tunnel's chart spans hundreds of metres) is measured
-        in chunks from its start, so that a blocked one stops at its first
-        blocked chunk; a short one in one batched query, as before.
-        """
-        if len(s) <= _FIRST_CHUNK:
-            return self.clearances(poses_at(s))
-        out = []
-        for i in range(0, len(s), _FIRST_CHUNK):
-            c = self.clearances(poses_at(s[i : i + _FIRST_CHUNK]))
-            if (c < 2 * self.margin).any():
-                return None
-            out.append(c)
-        return np.concatenate(out)
-
-    def polyline_free(self, poses: np.ndarray) -> bool:
-        """Whether the motion along poses (linear interpolation) is free.
-
-        Certified: the clearance walk with the margin. Sampled: the poses that
-        the checker's densification at validate_step places, in one call.
-        """
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        if len(poses) < 2:
-            return self.state_free(tuple(poses[0]))
-        if self.certified:
-            poses_at, total = _polyline_at(poses, self.reach)
-            return self.certify(poses_at, total, 1.0)
-        return bool(self.checker.polylines_free(poses[None], self.step)[0])
-
-    def _cached(self, a: np.ndarray, b: np.ndarray, check: Callable[[], bool]) -> bool:
-        """check() for the motion a -> b, remembered for both directions.
-
-        The motion b -> a sweeps the same poses in reverse order, so its
-        collision verdict is the same.
-        """
-        ka, kb = tuple(a.tolist()), tuple(b.tolist())
-        key = (ka, kb) if ka <= kb else (kb, ka)
-        known = self._motions.get(key)
-        if known is not None:
-            return known
-        if self.refusing():
-            return False
-        free = check()
-        if len(self._motions) >= _MAX_CACHE:
-            self._motions.clear()
-        self._motions[key] = free
-        return free
-
-    def keeps_limit(self, poses: np.ndarray, coarse: bool = False) -> bool:
-        """Whether the motion along poses keeps the heading limit about the local axis
-        at every pose of the returned path (the poses densified to dense_step, as
-        _returned_poses does; the validator reads the limit at those poses).
-
-        coarse: at the poses and every _COARSE_LIMIT_M along the motion only, a
-        cheap first test before the collision check (the full one follows for
-        the motions that pass it)."""
-        offsets = self.offsets
-        if offsets is None:
-            return True
-        if (offsets(poses) > self.theta_max).any():
-            return False
-        step = _COARSE_LIMIT_M if coarse else self.dense_step
-        return not bool((offsets(densify(poses, self.reach, step)) > self.theta_max).any())
-
-    def line_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the straight (linearly interpolated) motion a -> b is free."""
-        self.motion_checks += 1
-        poses = np.stack([a, b])
-        if not self.keeps_limit(poses, coarse=True):
-            self.heading_refusals += 1
-            return False
-        return self._limited(a, b, poses)
-
-    def motion_poses(self, a: np.ndarray, b: np.ndarray, coarse: bool = False) -> np.ndarray | None:
-        """The turn-drive-turn poses of a -> b, or None when they break the heading
-        limit (coarse: its first test only, see keeps_limit)."""
-        if self.offsets is None:
-            return turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
-        poses = turn_drive_turn_free(a, b, self.reverse, self.still)
-        if poses is None or not self.keeps_limit(poses, coarse=True):
-            return None
-        return poses if coarse or self.keeps_limit(poses) else None
-
-    def tracked_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the machine can drive a -> b as turn-drive-turn, free of collision."""
-        self.motion_checks += 1
-        poses = self.motion_poses(a, b, coarse=True)
-        if poses is None:
-            self.heading_refusals += 1
-            return False
-        return self._limited(a, b, poses)
-
-    def _limited(self, a: np.ndarray, b: np.ndarray, poses: np.ndarray) -> bool:
-        """The collision check of the motion along poses (which passed the first
-        test of the heading limit), then in a real tunnel the limit at every pose
-        of the returned path: the dense test runs for free motions only."""
-        if not self._cached(a, b, lambda: self.polyline_free(poses)):
-            return False
-        if self.offsets is not None and not self.keeps_limit(poses):
-            self.heading_refusals += 1
-            return False
-        return True
-
-    def curve_free(self, length: float, radius: float, poses_at: Callable) -> bool:
-        """Whether a curve of arc length `length` is free and within the heading limit.
-
-        poses_at(s) gives the poses at arc lengths s; along a curve of radius R
-        the outline moves at most 1 + reach / R per metre of arc. Headings are
-        sampled every radius * _RS_HEADING_STEP and must stay
-        _RS_HEADING_STEP / 2 inside the limit, so the curve between samples
-        cannot cross it.
-        """
-        self.motion_checks += 1
-        if self.refusing():
-            return False
-        if length <= 0:
-            return True
-        k = 1.0 + self.reach / radius
-        n = max(1, math.ceil(length / (radius * _RS_HEADING_STEP)))
-        heading = poses_at(np.linspace(0.0, length, n + 1))[1:-1, 2]
-        if (np.abs(heading) > self.theta_max - _RS_HEADING_STEP / 2).any():
-            return False
-        if self.certified:
-            return self.certify(poses_at, length, k)
-        n = max(1, math.ceil(k * length / self.step))
-        return not bool(self.checker.blocked(poses_at(np.linspace(0.0, length, n + 1))).any())
-
-
 # ----- the run frame shared by every OMPL planner -----------------------------------
 @dataclass
 class OmplRun:
-    """One plan's bookkeeping: deadline, checks, stats and notes.
+    """One plan's bookkeeping and its checks through the planning space.
 
     open() builds it, refusal() runs the start/goal checks and seeds OMPL,
-    result() packs the PlanResult with the counters in the stats.
+    state_ok() / motion_ok() / path_free() check poses (counted, with the
+    reason of each rejection), termination() gives the OMPL termination
+    condition of the time and work budgets, result() packs the PlanResult
+    with the counters in the stats. It holds no OMPL object beyond the
+    termination condition of the search in progress.
     """
 
     problem: Problem
+    space: PlanningSpace
+    checker: SpaceChecker
     deadline: Deadline
-    checker: CollisionChecker
-    edges: EdgeChecks
+    certified: bool  # exact collisions by the certifier (else at densified poses)
     stats: dict[str, Any]
     notes: list[str] = field(default_factory=list)
+    margin: float = 0.0  # certified motions keep every pose's clearance above this
+    state_checks: int = 0
+    motion_checks: int = 0
+    rejected: Counter = field(default_factory=Counter)  # ("state" | "motion", reason)
+    work_limit: int = 0  # motion checks after which the search stops (0: none)
+    refuse_after: float = math.inf  # perf_counter() time after which motions are refused
+    _stop: Any = None  # the OMPL termination condition that the work budget ends
 
     @classmethod
-    def open(cls, problem: Problem, collision: str, motion_check: str) -> OmplRun:
+    def open(cls, problem: Problem, collision: str, motion_check: str = "auto") -> OmplRun:
         """Start the clock, switch OMPL's console output off, set up the checks."""
         from ompl import util as ou
 
         deadline = Deadline(problem.time_budget_s)
         ou.setLogLevel(ou.LOG_NONE)
-        scene = problem.scene
-        fp = scene.footprint
-        checker = CollisionChecker(scene, collision)
+        space = problem.space
         certified = motion_check == "certified" or (motion_check == "auto" and collision == "exact")
-        edges = EdgeChecks(
-            scene=scene,
-            checker=checker,
-            certified=certified,
-            reach=fp.reach,
-            theta_max=problem.theta_max,
-            step=problem.validate_step,
-            margin=problem.validate_step / 2,
-            spacing=_SPACING * fp.W_b,
-            reverse=problem.motion.reverse,
-            still=_STILL_FRACTION * fp.length,
-        )
         stats: dict[str, Any] = {
             "expansions": 0,
             "collision_checks": 0,
@@ -956,7 +351,10 @@ class OmplRun:
             "seeded": False,
             "ompl_seed": ompl_seed(problem.seed),
         }
-        return cls(problem, deadline, checker, edges, stats)
+        checker = space.checker(collision)
+        return cls(
+            problem, space, checker, deadline, certified, stats, margin=problem.validate_step / 2
+        )
 
     def refusal(
         self,
@@ -965,19 +363,23 @@ class OmplRun:
     ) -> Refusal | None:
         """Why the query is not planned, or None; then OMPL is seeded and the margin set.
 
-        A query the exact checks reject is refused as such before any
+        A query the exact checks reject is refused as such, then one whose
+        start or goal lies outside the planning region, before any
         planner_refusal (what the planner cannot do with this motion model),
-        and that before prepare() (which builds what the plan needs, such as
-        the route chart of a real tunnel, and says why it cannot). Seeded
-        here, after those checks and before any OMPL planner exists.
+        and that before prepare() (what the plan needs beyond the space, and
+        why it cannot have it). Seeded here, after those checks and before
+        any OMPL planner exists.
         """
         problem = self.problem
         refused = check_start_goal(problem, self.checker)
         if refused:
             return refused
-        outside = _outside(problem) if isinstance(problem.scene.tunnel, Tunnel) else ""
+        ends = np.array([problem.start, problem.goal])
+        inside = self.space.inside(ends)
+        outside = [n for n, i in zip(("start", "goal"), inside, strict=True) if not i]
         if outside:
-            return Refusal(Status.INVALID_QUERY, outside)
+            where = " and ".join(outside)
+            return Refusal(Status.INVALID_QUERY, f"the {where} lies outside the planning region")
         if planner_refusal:
             return planner_refusal
         refused = prepare() if prepare is not None else None
@@ -986,25 +388,112 @@ class OmplRun:
         self.stats["seeded"], note = seed_process(problem.seed)
         if note:
             self.notes.append(note)
-        edges = self.edges
-        if edges.certified:
-            ends = edges.clearances(np.array([problem.start, problem.goal]))
-            edges.margin = min(edges.margin, float(ends.min()) / 2.5)
-        self.stats["margin_m"] = edges.margin if edges.certified else 0.0
+        if self.certified:
+            clearance = self.space.clearance(ends)
+            self.margin = min(self.margin, float(clearance.min()) / 2.5)
+        self.stats["margin_m"] = self.margin if self.certified else 0.0
         return None
 
+    # --- checks -------------------------------------------------------------------
+    def reject(self, what: str, reason: str) -> bool:
+        """Count a rejection of a state or motion by reason; False."""
+        self.rejected[(what, reason)] += 1
+        return False
+
+    def state_ok(self, pose: np.ndarray) -> bool:
+        """Whether a pose is a valid state: in the region, within the heading rule, free
+        (space.valid, with the reason of a rejection counted)."""
+        self.state_checks += 1
+        poses = np.asarray(pose, dtype=float).reshape(1, 3)
+        space = self.space
+        if not space.inside(poses)[0]:
+            return self.reject("state", "region")
+        if not space.heading_ok(poses)[0]:
+            return self.reject("state", "heading")
+        if self.checker.blocked(poses)[0]:
+            return self.reject("state", "collision")
+        return True
+
+    def rule_problem(self, poses: np.ndarray, step: float) -> str:
+        """'' when a motion (linear interpolation between poses) stays in the region and
+        keeps the heading rule at its poses densified to step (space.rule_ok), else
+        "region" or "heading"."""
+        dense = self.space.dense(poses, step)
+        if not self.space.inside(dense).all():
+            return "region"
+        if not self.space.heading_ok(dense).all():
+            return "heading"
+        return ""
+
+    def path_free(self, poses: np.ndarray) -> bool:
+        """Whether the motion along poses is free under the collision model: certified
+        with the margin (exact), or at the poses densified to validate_step."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        step = self.problem.validate_step
+        if self.certified or self.checker.model == "predictor":
+            margin = self.margin if self.certified else 0.0
+            return self.space.collision_free(poses, self.checker, step, margin)
+        return not bool(self.checker.blocked(self.space.dense(poses, step)).any())
+
+    def refusing(self) -> bool:
+        """True (and counted) when motions are refused unchecked: past refuse_after
+        (the simplifier's cap) or once the work budget is spent (which ends the search)."""
+        if self.work_limit and self.motion_checks >= self.work_limit:
+            if self._stop is not None:
+                self._stop.terminate()
+            self.rejected[("motion", "work budget")] += 1
+            return True
+        if self.refuse_after < math.inf and time.perf_counter() > self.refuse_after:
+            self.rejected[("motion", "time cap")] += 1
+            return True
+        return False
+
+    def motion_ok(self, poses: np.ndarray) -> bool:
+        """Whether the machine may make the motion along poses: the region and the
+        heading rule every metre of outline motion, then at the validator's
+        densification (validate_step), then free under the collision model."""
+        self.motion_checks += 1
+        for step in (_COARSE_STEP_M, self.problem.validate_step):
+            reason = self.rule_problem(poses, step)
+            if reason:
+                return self.reject("motion", reason)
+        if not self.path_free(poses):
+            return self.reject("motion", "collision")
+        return True
+
+    # --- budgets and results --------------------------------------------------------
+    def termination(self, seconds: float, work_limit: int = 0) -> Any:
+        """OMPL's termination condition of the search: the time budget, which the work
+        budget (motion checks) ends early through refusing()."""
+        from ompl import base as ob
+
+        ptc = ob.timedPlannerTerminationCondition(seconds)
+        self.work_limit = work_limit + self.motion_checks if work_limit else 0
+        self._stop = ptc if work_limit else None
+        return ptc
+
+    def end_search(self) -> bool:
+        """Release the search's termination condition; True if the work budget ended it."""
+        spent = bool(self.work_limit) and self.motion_checks >= self.work_limit
+        self._stop, self.work_limit = None, 0
+        return spent
+
     def result(self, status: Status, path: np.ndarray | None, message: str = "") -> PlanResult:
-        edges = self.edges
-        self.stats["collision_checks"] = self.checker.checks + edges.clearance_queries
-        self.stats["clearance_queries"] = edges.clearance_queries
-        self.stats["motion_checks"] = edges.motion_checks
-        self.stats["state_checks"] = edges.state_checks
+        stats = self.stats
+        stats["collision_checks"] = self.checker.checks
+        stats["motion_checks"] = self.motion_checks
+        stats["state_checks"] = self.state_checks
+        for what in ("state", "motion"):
+            for reason in (*REASONS, "work budget", "time cap"):
+                count = self.rejected.get((what, reason), 0)
+                if count or reason in REASONS:
+                    stats[f"{what}s_rejected_{reason.replace(' ', '_')}"] = count
         text = "; ".join([m for m in (message, *self.notes) if m])
-        return PlanResult(status, path, dict(self.stats), text)
+        return PlanResult(status, path, dict(stats), text)
 
 
 def post_s(budget_s: float) -> float:
-    """Time kept for the final re-check and interpolation of a path."""
+    """Time kept for the final re-check of a path."""
     return min(0.25 * budget_s, _POST_S + _POST_FRACTION * budget_s)
 
 
@@ -1013,17 +502,6 @@ def timed_out(status_text: str, deadline: Deadline, reserve: float) -> bool:
     return status_text in ("Timeout", "Approximate solution") or (
         deadline.remaining() <= reserve + 1e-3
     )
-
-
-def _outside(problem: Problem) -> str:
-    """Why the start or goal lies outside the planning bounds, or ''."""
-    half = problem.scene.tunnel.width / 2
-    lo, hi = problem.scene.tunnel.y_range
-    out = []
-    for name, pose in (("start", problem.start), ("goal", problem.goal)):
-        if not (abs(pose[0]) < half and lo <= pose[1] <= hi):
-            out.append(f"{name} lies outside the planning range")
-    return "; ".join(out)
 
 
 def _model_refusal(space: str, problem: Problem) -> Refusal | None:
@@ -1044,273 +522,192 @@ def _model_refusal(space: str, problem: Problem) -> Refusal | None:
     return None
 
 
-def _chart_refusal(space: str, problem: Problem, out: list[RouteChart]) -> Refusal | None:
-    """In a real tunnel: append the route chart to out, or a failed Refusal saying why
-    there is none (a version-1 corridor needs none)."""
-    if isinstance(problem.scene.tunnel, Tunnel):
+# ----- the motions of one plan (plain Python) --------------------------------------
+Key = tuple[float, float, float]
+
+
+def _key(pose: np.ndarray) -> Key:
+    return (float(pose[0]), float(pose[1]), float(pose[2]))
+
+
+class Way(NamedTuple):
+    """One way to make a motion a -> b: its poses (None: not this way), and optionally
+    a few of its poses for a cheap first rule test (a long curve's, say)."""
+
+    poses: Callable[[np.ndarray, np.ndarray], np.ndarray | None]
+    preview: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+
+
+@dataclass
+class Motions:
+    """The motions of one plan: their poses, their remembered verdicts, and the guards
+    that AORRTC needs (see OmplAORRTC).
+
+    ways are tried in order for a motion a -> b (tracked: the direct
+    turn-drive-turn, then the curve driven in turn-drive-turn steps; se2: the
+    line; reeds-shepp: the curve's poses); the first whose poses pass
+    OmplRun.motion_ok is the motion. check(a, b) is the validator's verdict,
+    remembered per ordered pair with the poses, so that path() builds the
+    returned path from exactly the checked poses. distance is the space's own
+    distance (for the geodesic tests of the guards).
+    """
+
+    run: OmplRun
+    ways: tuple[Way, ...]
+    distance: Callable[[np.ndarray, np.ndarray], float]
+    _known: dict[tuple[Key, Key], np.ndarray | None] = field(default_factory=dict)
+    # AORRTC's guards
+    goal_ray: bool = False  # refuse motions into the goal from a shortest start-goal path
+    ray_refusals: int = 0
+    repeat_refusals: int = 0
+    _last: tuple[tuple[Key, Key] | None, int] = (None, 0)
+    lenient: bool = False  # accept sub-motions of accepted motions (see sub_motion)
+    lenient_accepts: int = 0
+    _parents: dict[Key, list[tuple[np.ndarray, np.ndarray]]] = field(default_factory=dict)
+    strict: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    accepted_by: Counter = field(default_factory=Counter)  # motions accepted per way
+
+    def check(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the machine may make the motion a -> b (remembered)."""
+        key = (_key(a), _key(b))
+        if key in self._known:
+            return self._known[key] is not None
+        run = self.run
+        if run.refusing():
+            return False
+        poses = self._checked_poses(a, b)
+        if len(self._known) >= _MAX_CACHE:
+            self._known.clear()
+        self._known[key] = poses
+        return poses is not None
+
+    def _checked_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The poses of the first way that passes the checks, or None."""
+        run = self.run
+        for k, way in enumerate(self.ways):
+            if way.preview is not None:  # a first rule test on a few poses of a long curve
+                reason = run.rule_problem(way.preview(a, b), _COARSE_STEP_M)
+                if reason:
+                    run.motion_checks += 1
+                    run.reject("motion", reason)
+                    continue
+            poses = way.poses(a, b)
+            if poses is not None and run.motion_ok(poses):
+                self.accepted_by[k] += 1
+                return poses
         return None
-    if space == "reeds-shepp":
-        return Refusal(
-            Status.FAILED,
-            "space 'reeds-shepp' plans in world SE2 with the heading limit about +y, a "
-            "straight corridor's; in drift networks and outlines use space 'tracked'",
-        )
-    try:
-        out.append(route_chart(problem))
-    except ChartError as exc:
-        return Refusal(Status.FAILED, str(exc))
-    return None
+
+    def poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The checked poses of an accepted motion a -> b."""
+        key = (_key(a), _key(b))
+        poses = self._known.get(key)
+        if poses is None and not self.check(a, b):
+            raise ValueError("the motion was not accepted")
+        return self._known[key]
+
+    def path(self, waypoints: np.ndarray) -> np.ndarray:
+        """The poses of every motion between the waypoints, shared ends kept once."""
+        out = [np.asarray(waypoints[:1], dtype=float)]
+        for a, b in itertools.pairwise(np.asarray(waypoints, dtype=float)):
+            out.append(self.poses(a, b)[1:])
+        return np.concatenate(out)
+
+    # --- the validator's test during solve(), with AORRTC's guards -----------------
+    def validate(self, a: np.ndarray, b: np.ndarray, start: np.ndarray, goal: np.ndarray) -> bool:
+        """checkMotion(a, b) as the planner sees it: the guards, then check()."""
+        if self.spinning(a, b) or (self.goal_ray and self.on_goal_ray(a, b, start, goal)):
+            return False
+        if self.check(a, b):
+            if self.lenient:
+                self.accepted(a, b, strict=True)
+            return True
+        return self.lenient and self.sub_motion(a, b)
+
+    def spinning(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """True (and counted) once the same motion is asked _MAX_REPEATS times in a row.
+
+        OMPL 2.0.1's AORRTC can loop in its connect step, which never looks at
+        the termination condition: once its best cost equals the start-goal
+        distance, it extends from the tree's root to the same state again and
+        again (measured on D1->O1: 8 of 24 seeds hung past a 1 s budget).
+        Refusing the repeated motion traps that connect and ends the loop; no
+        planner asks one motion a thousand times in a row otherwise.
+        """
+        key = (_key(a), _key(b))
+        last, repeats = self._last
+        repeats = repeats + 1 if key == last else 0
+        self._last = (key, repeats)
+        if repeats < _MAX_REPEATS:
+            return False
+        self.repeat_refusals += 1
+        return True
+
+    def on_geodesic(self, p: np.ndarray, u: np.ndarray, v: np.ndarray) -> bool:
+        """Whether p lies on a shortest way from u to v in the space's distance."""
+        whole = self.distance(u, v)
+        tol = _GEODESIC_TOL * (1.0 + whole)
+        return self.distance(u, p) + self.distance(p, v) <= whole + tol
+
+    def on_goal_ray(
+        self, a: np.ndarray, b: np.ndarray, start: np.ndarray, goal: np.ndarray
+    ) -> bool:
+        """True (and counted) when b is the goal and a lies on a shortest way from the
+        goal to the start (see OmplAORRTC)."""
+        if self.distance(b, goal) > _GEODESIC_TOL * (1.0 + self.distance(start, goal)):
+            return False
+        if not self.on_geodesic(a, goal, start):
+            return False
+        self.ray_refusals += 1
+        return True
+
+    def accepted(self, a: np.ndarray, b: np.ndarray, strict: bool, parent=None) -> None:
+        """Remember that a -> b was accepted, as a part of the motion parent (or itself);
+        strictly accepted motions are kept for tree_path."""
+        if strict and len(self.strict) < _MAX_STRICT:
+            self.strict.append((a, b))
+        parent = parent or (a, b)
+        for end in (a, b):
+            self._parents.setdefault(_key(end), []).append(parent)
+
+    def sub_motion(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether a and b both lie on the way (the space's interpolation) of an
+        accepted motion that one of them ends or was inserted on.
+
+        OMPL's path simplifier (subdivision, partial shortcuts) inserts states
+        on a path's motions and takes the motions between them as valid
+        without asking, which holds for the space's own interpolation but not
+        for turn-drive-turn (the machine would pivot at the new state). When it
+        then re-checks them and a check fails, checkAndRepair() overwrites
+        states with unchecked samples. In lenient mode (AORRTC, which
+        simplifies inside solve()) such sub-motions are accepted and counted;
+        the path that comes back is re-checked strictly and repaired.
+        """
+        for end in (a, b):
+            for u, v in self._parents.get(_key(end), ()):
+                if self.on_geodesic(a, u, v) and self.on_geodesic(b, u, v):
+                    self.lenient_accepts += 1
+                    self.accepted(a, b, strict=False, parent=(u, v))
+                    return True
+        return False
 
 
-# ----- the shared implementation ------------------------------------------------
-@dataclass(frozen=True)
-class _Setup:
-    """Per-problem constants derived from the parameters."""
-
-    space: str
-    yaw_scale: float
-    lateral_scale: float  # 1 except in the tracked space
-    radius: float
-    interpolate_step: float
-    budget_s: float
-    chart: RouteChart | None = None  # real tunnels: the chart along the route
-
-
-class _Space(NamedTuple):
-    """The OMPL objects of one plan and the converters between states and poses.
-
-    to_pose gives a state's world pose, to_chart its chart coordinates (the
-    space's coordinates unscaled: the world pose itself in a corridor).
-    """
-
-    si: Any
-    to_pose: Callable[[Any], tuple[float, float, float]]
-    set_state: Callable[[Any, tuple[float, float, float]], None]
-    motion: Callable[[Any, Any], bool]  # the validator's test of a -> b
-    rs_helper: Any  # _RSHelper for Reeds-Shepp interpolation and distances, else None
-    to_chart: Callable[[Any], tuple[float, float, float]] | None = None
-
-
-class OmplPlanner(Planner):
-    """Base of the six OMPL planners (not registered itself).
-
-    A subclass names ompl_class (the og planner), its Params and its
-    default_budget_s; the hooks configure(), cost_factor() and expansions()
-    cover what differs between OMPL's planners.
-    """
-
-    deterministic: ClassVar[bool] = False
-    default_budget_s: ClassVar[float] = 2.0
-    ompl_class: ClassVar[str] = ""
-    # Share of the budget kept back from solve() for work the OMPL planner does
-    # after its termination condition has fired.
-    overrun_fraction: ClassVar[float] = 0.0
-    # Refuse, during solve(), motions into the goal from a state on a shortest
-    # start-goal path (AORRTC, see OmplAORRTC).
-    refuse_goal_ray: ClassVar[bool] = False
-    # The planner runs OMPL's path simplifier inside solve() (AORRTC): the
-    # tracked validator is lenient there (EdgeChecks.sub_motion).
-    simplifies_in_solve: ClassVar[bool] = False
-
-    Params = OmplParams
-
-    def motion_class(self) -> str:
-        """HOLONOMIC for the se2 reference (it slides), MACHINE otherwise."""
-        return HOLONOMIC if self.params.space == "se2" else MACHINE
-
-    # --- hooks ---------------------------------------------------------------
-    def configure(self, planner: Any) -> None:
-        """Apply planner-specific parameters to the OMPL planner object."""
-        range_m = getattr(self.params, "range_m", 0.0)
-        if range_m > 0:
-            planner.setRange(range_m)
-
-    def cost_factor(self) -> float:
-        return getattr(self.params, "cost_threshold_factor", 0.0)
-
-    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
-        """Vertices (tree nodes or milestones) in the planner's data."""
-        from ompl import base as ob
-
-        data = ob.PlannerData(si)
-        planner.getPlannerData(data)
-        return int(data.numVertices())
-
-    # --- plan ------------------------------------------------------------------
-    def plan(self, problem: Problem) -> PlanResult:
-        p = self.params
-        run = OmplRun.open(problem, p.collision, p.motion_check)
-        charts: list[RouteChart] = []
-        refused = run.refusal(
-            _model_refusal(p.space, problem), lambda: _chart_refusal(p.space, problem, charts)
-        )
-        if refused:
-            return run.result(refused.status, None, refused.message)
-        fp = problem.scene.footprint
-        setup = _Setup(
-            space=p.space,
-            yaw_scale=p.yaw_scale_m or fp.reach,
-            lateral_scale=(p.lateral_scale or _LATERAL / math.tan(problem.theta_max))
-            if p.space == "tracked"
-            else 1.0,
-            radius=problem.motion.min_turn_radius,
-            interpolate_step=p.interpolate_step or 0.01 * fp.length,
-            budget_s=problem.time_budget_s,
-            chart=charts[0] if charts else None,
-        )
-        if setup.chart is not None:
-            run.edges.offsets = problem.scene.heading_offset
-            run.edges.dense_step = setup.interpolate_step
-            run.stats["chart_length_m"] = setup.chart.frame.length
-        status, path, message = self._solve(problem, setup, run)
-        return run.result(status, path, message)
-
-    def _reserve(self, budget_s: float) -> float:
-        """Time kept back from solve(): the simplification of an optimizing
-        planner's path (RRT-Connect stops at its first path, so it may search
-        on and leave the simplifier whatever remains), or (when longer) what
-        the OMPL planner itself may run past its termination condition."""
-        p = self.params
-        optimizing = hasattr(p, "cost_threshold_factor")
-        simplify_s = min(p.simplify_time_s, 0.25 * budget_s) if p.simplify and optimizing else 0.0
-        return max(simplify_s, self.overrun_fraction * budget_s) + post_s(budget_s)
-
-    def _solve(
-        self, problem: Problem, setup: _Setup, run: OmplRun
-    ) -> tuple[Status, np.ndarray | None, str]:
-        """Everything that touches OMPL objects; they all die when this returns."""
-        sp = _space_information(problem, setup, run.edges)
-        pdef, threshold = _problem_definition(sp, problem, self.cost_factor(), run.stats)
-        reserve = self._reserve(setup.budget_s)
-        t0 = time.perf_counter()
-        status_text, exact = self._search(sp, pdef, threshold, reserve, setup, run)
-        run.stats["search_time_s"] = time.perf_counter() - t0
-        run.stats["planner_status"] = status_text
-        run.stats["approximate"] = bool(not exact and pdef.hasApproximateSolution())
-        if not exact:
-            status = (
-                Status.TIMEOUT if timed_out(status_text, run.deadline, reserve) else Status.FAILED
-            )
-            return status, None, f"OMPL: {status_text} (no exact solution)"
-        chosen = self._checked_solution(sp, pdef, setup, run)
-        if chosen is None:
-            return Status.FAILED, None, "the solution path failed its re-check"
-        return _finish(_returned_poses(chosen, sp, problem, setup, run), run.edges)
-
-    def _search(
-        self, sp: _Space, pdef: Any, threshold: float, reserve: float, setup: _Setup, run: OmplRun
-    ) -> tuple[str, bool]:
-        """Run the OMPL planner; (its status text, whether it found an exact solution)."""
-        from ompl import base as ob
-        from ompl import geometric as og
-
-        planner = getattr(og, self.ompl_class)(sp.si)
-        self.configure(planner)
-        planner.setProblemDefinition(pdef)
-        planner.setup()
-        solve_s = run.deadline.remaining() - reserve
-        if solve_s <= 0:
-            return "no time left to solve", False
-        ptc = ob.timedPlannerTerminationCondition(solve_s)
-        if self.ompl_class == "AORRTC" and threshold > 0:
-            # AORRTC overwrites the objective's threshold with its own best
-            # cost, so stop it from outside.
-            def good_enough() -> bool:
-                return pdef.hasExactSolution() and pdef.getSolutionPath().length() <= threshold
-
-            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(good_enough))
-        edges = run.edges
-        if self.refuse_goal_ray:
-            edges.goal_ray = _goal_ray_test(run.problem, setup, sp.rs_helper)
-        edges.lenient = self.simplifies_in_solve and setup.space == "tracked"
-        try:
-            result = planner.solve(ptc)
-        finally:
-            edges.goal_ray = None
-            edges.lenient = False
-        del ptc
-        run.stats["repeat_refusals"] = edges.repeat_refusals
-        if self.simplifies_in_solve:
-            run.stats["lenient_accepts"] = edges.lenient_accepts
-        if self.refuse_goal_ray:
-            run.stats["goal_ray_refusals"] = edges.ray_refusals
-        run.stats["expansions"] = self.expansions(planner, sp.si, edges)
-        if hasattr(planner, "numIterations"):
-            run.stats["iterations"] = planner.numIterations()
-        status_text = result.asString()
-        exact = result == ob.PlannerStatus.EXACT_SOLUTION and pdef.hasExactSolution()
-        return status_text, bool(exact)
-
-    def _checked_solution(
-        self, sp: _Space, pdef: Any, setup: _Setup, run: OmplRun
-    ) -> _Chosen | None:
-        """The simplified solution, else the raw one, whichever passes a re-check of
-        every motion with the validator; in the tracked space the raw one repaired
-        (_repair) when neither does; None if nothing passes."""
-        from ompl import geometric as og
-
-        p, stats = self.params, run.stats
-        raw_path = og.PathGeometric(pdef.getSolutionPath())
-        stats["solution_cost"] = raw_path.length()
-        stats["raw_waypoints"] = raw_path.getStateCount()
-        candidates = [("raw", raw_path)]
-        t1 = time.perf_counter()
-        if p.simplify and raw_path.getStateCount() > 2:
-            cap = min(p.simplify_time_s, run.deadline.remaining() - post_s(setup.budget_s))
-            if cap > 0:
-                path = og.PathGeometric(raw_path)
-                _simplify(path, sp.si, run.edges, cap)
-                candidates.insert(0, ("simplified", path))
-        stats["smoothing_time_s"] = time.perf_counter() - t1
-        stats["refused_motions"] = run.edges.refused
-        for label, path in candidates:
-            if all(sp.motion(a, b) for a, b in itertools.pairwise(path.getStates())):
-                stats["returned"] = label
-                stats["simplified_cost"] = path.length()
-                return _Chosen(path, _waypoints(path, sp))
-        if setup.space != "tracked":
-            return None
-        repaired = _repair(_waypoints(raw_path, sp), run.edges)
-        stats["returned"] = "repaired"
-        if repaired is None and run.edges.strict:
-            ends = raw_path.getStates()
-            repaired = tree_path(run.edges, sp.to_chart(ends[0]), sp.to_chart(ends[-1]))
-            stats["returned"] = "tree"
-        if repaired is None:
-            stats["returned"] = "none"
-            return None
-        return _Chosen(None, repaired)
-
-
-class _Chosen(NamedTuple):
-    """The returned solution: the OMPL path (None when repaired) and its waypoints."""
-
-    path: Any
-    waypoints: np.ndarray
-
-
-def _waypoints(path: Any, sp: _Space) -> np.ndarray:
-    return np.array([sp.to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
-
-
-def _repair(waypoints: np.ndarray, edges: EdgeChecks) -> np.ndarray | None:
+def _repair(waypoints: np.ndarray, motions: Motions) -> np.ndarray | None:
     """The waypoints with those removed that the strict validator refuses, or None.
 
-    A waypoint left behind by OMPL's simplifier on an accepted motion's
-    segment (see EdgeChecks.sub_motion) can need a pivot that collides. The
-    first refused motion is bridged by dropping the waypoint after it, else
-    the one before it, each bridge checked by the validator (tracked_free);
-    None when neither bridge is free.
+    A waypoint left behind by OMPL's simplifier on an accepted motion (see
+    Motions.sub_motion) can need a pivot that collides. The first refused
+    motion is bridged by dropping the waypoint after it, else the one before
+    it, each bridge checked; None when neither bridge is accepted.
     """
-    points = list(waypoints)
+    points = list(np.asarray(waypoints, dtype=float))
     i = 0
     while i < len(points) - 1:
-        if edges.tracked_free(points[i], points[i + 1]):
+        if motions.check(points[i], points[i + 1]):
             i += 1
             continue
-        if i + 2 < len(points) and edges.tracked_free(points[i], points[i + 2]):
+        if i + 2 < len(points) and motions.check(points[i], points[i + 2]):
             del points[i + 1]
-        elif i >= 1 and edges.tracked_free(points[i - 1], points[i + 1]):
+        elif i >= 1 and motions.check(points[i - 1], points[i + 1]):
             del points[i]
             i -= 1
         else:
@@ -1318,45 +715,32 @@ def _repair(waypoints: np.ndarray, edges: EdgeChecks) -> np.ndarray | None:
     return np.array(points)
 
 
-def tree_path(
-    edges: EdgeChecks, start: tuple[float, ...], goal: tuple[float, ...]
-) -> np.ndarray | None:
-    """World waypoints of the shortest chain of strictly accepted motions from start
-    to goal (chart coordinates), each re-checked; None when there is none.
+def tree_path(motions: Motions, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+    """Waypoints of the shortest chain (in the space's distance) of strictly accepted
+    motions from start to goal; None when there is none.
 
-    In a real tunnel AORRTC's in-solve simplifier can leave a path whose
-    waypoints lie on chart segments of accepted motions but whose world
-    motions between them fail (a chart segment is not a world segment), and
-    dropping waypoints (_repair) may not mend it. The motions the strict
-    check accepted during solve() include the planner's trees, so they chain
-    the start to the goal; the chain's length counts how far the outline
-    moves (|dp| + reach |dtheta|).
+    AORRTC's in-solve simplifier can leave a path whose waypoints lie on
+    accepted motions but whose own motions fail, and dropping waypoints
+    (_repair) may not mend it. The motions the strict check accepted during
+    solve() include the planner's trees, so they chain the start to the goal.
     """
-    index: dict[tuple[float, ...], int] = {}
+    index: dict[Key, int] = {}
     poses: list[np.ndarray] = []
     adjacency: dict[int, list[tuple[int, float]]] = {}
-    for ca, cb, pa, pb in edges.strict:
+    for a, b in motions.strict:
         ends = []
-        for c, pose in ((ca, pa), (cb, pb)):
-            key = tuple(c.tolist())
+        for pose in (a, b):
+            key = _key(pose)
             if key not in index:
                 index[key] = len(poses)
                 poses.append(pose)
             ends.append(index[key])
-        d = pb - pa
-        weight = math.hypot(d[0], d[1]) + edges.reach * abs(float(wrap(d[2])))
-        adjacency.setdefault(ends[0], []).append((ends[1], weight))
-        adjacency.setdefault(ends[1], []).append((ends[0], weight))
-    source, target = index.get(tuple(start)), index.get(tuple(goal))
+        adjacency.setdefault(ends[0], []).append((ends[1], motions.distance(a, b)))
+    source, target = index.get(_key(start)), index.get(_key(goal))
     if source is None or target is None:
         return None
     chain = _shortest_chain(adjacency, source, target)
-    if chain is None:
-        return None
-    waypoints = np.array([poses[k] for k in chain])
-    if not all(edges.tracked_free(a, b) for a, b in itertools.pairwise(waypoints)):
-        return None
-    return waypoints
+    return None if chain is None else np.array([poses[k] for k in chain])
 
 
 def _shortest_chain(
@@ -1381,7 +765,234 @@ def _shortest_chain(
     return None
 
 
+# ----- the shared implementation ------------------------------------------------
+@dataclass(frozen=True)
+class _Setup:
+    """Per-problem constants derived from the parameters."""
+
+    space: str
+    radius: float  # the Reeds-Shepp radius of the space (tracked: yaw_scale; reeds-shepp)
+    yaw_scale: float
+    curve_step: float  # reeds-shepp: arc length between a curve's checked poses (m)
+    follow_curves: bool  # tracked: also the curve driven in turn-drive-turn steps
+    budget_s: float
+    work_limit: int
+
+
+class OmplPlanner(Planner):
+    """Base of the six OMPL planners (not registered itself).
+
+    A subclass names ompl_class (the og planner), its Params and its
+    default_budget_s; the hooks configure(), cost_factor() and expansions()
+    cover what differs between OMPL's planners.
+    """
+
+    deterministic: ClassVar[bool] = False
+    default_budget_s: ClassVar[float] = 2.0
+    ompl_class: ClassVar[str] = ""
+    # Share of the budget kept back from solve() for work the OMPL planner does
+    # after its termination condition has fired.
+    overrun_fraction: ClassVar[float] = 0.0
+    # Refuse, during solve(), motions into the goal from a state on a shortest
+    # start-goal path (AORRTC, see OmplAORRTC).
+    refuse_goal_ray: ClassVar[bool] = False
+    # The planner runs OMPL's path simplifier inside solve() (AORRTC): the
+    # tracked validator is lenient there (Motions.sub_motion).
+    simplifies_in_solve: ClassVar[bool] = False
+    # The planner draws its samples from the ValidStateSampler (PRM*).
+    valid_sampler: ClassVar[bool] = False
+
+    Params = OmplParams
+
+    def motion_class(self) -> str:
+        """HOLONOMIC for the se2 reference (it slides), MACHINE otherwise."""
+        return HOLONOMIC if self.params.space == "se2" else MACHINE
+
+    # --- hooks ---------------------------------------------------------------
+    def configure(self, planner: Any, sp: _Space) -> None:
+        """Apply planner-specific parameters to the OMPL planner object."""
+        range_m = getattr(self.params, "range_m", 0.0)
+        if range_m > 0:
+            planner.setRange(range_m)
+
+    def cost_factor(self) -> float:
+        return getattr(self.params, "cost_threshold_factor", 0.0)
+
+    def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
+        """Vertices (tree nodes or milestones) in the planner's data."""
+        from ompl import base as ob
+
+        data = ob.PlannerData(si)
+        planner.getPlannerData(data)
+        return int(data.numVertices())
+
+    # --- plan ------------------------------------------------------------------
+    def plan(self, problem: Problem) -> PlanResult:
+        p = self.params
+        run = OmplRun.open(problem, p.collision)
+        refused = run.refusal(_model_refusal(p.space, problem))
+        if refused:
+            return run.result(refused.status, None, refused.message)
+        fp = problem.scene.footprint
+        yaw_scale = p.yaw_scale_m or fp.reach
+        radius = problem.motion.min_turn_radius if p.space == "reeds-shepp" else yaw_scale
+        step = p.interpolate_step or 0.01 * fp.length
+        slip = math.radians(problem.motion.max_slip_deg)  # a chord slips by half its turn
+        setup = _Setup(
+            space=p.space,
+            radius=radius,
+            yaw_scale=yaw_scale,
+            curve_step=min(step / (1.0 + fp.reach / radius), radius * slip),
+            follow_curves=p.follow_curves,
+            budget_s=problem.time_budget_s,
+            work_limit=p.max_motion_checks,
+        )
+        status, path, message = self._solve(problem, setup, run)
+        return run.result(status, path, message)
+
+    def _reserve(self, budget_s: float) -> float:
+        """Time kept back from solve(): the simplification of an optimizing
+        planner's path (RRT-Connect stops at its first path, so it may search
+        on and leave the simplifier whatever remains), or (when longer) what
+        the OMPL planner itself may run past its termination condition."""
+        p = self.params
+        optimizing = hasattr(p, "cost_threshold_factor")
+        simplify_s = min(p.simplify_time_s, 0.25 * budget_s) if p.simplify and optimizing else 0.0
+        return max(simplify_s, self.overrun_fraction * budget_s) + post_s(budget_s)
+
+    def _solve(
+        self, problem: Problem, setup: _Setup, run: OmplRun
+    ) -> tuple[Status, np.ndarray | None, str]:
+        """Everything that touches OMPL objects; they all die when this returns."""
+        sp = _space_information(problem, setup, run, self.valid_sampler)
+        pdef, threshold = _problem_definition(sp, problem, self.cost_factor(), run.stats)
+        reserve = self._reserve(setup.budget_s)
+        t0 = time.perf_counter()
+        status_text, exact, spent = self._search(sp, pdef, threshold, reserve, setup, run)
+        run.stats["search_time_s"] = time.perf_counter() - t0
+        run.stats["planner_status"] = status_text
+        run.stats["approximate"] = bool(not exact and pdef.hasApproximateSolution())
+        if not exact:
+            if spent:
+                why = f"no exact solution within {setup.work_limit} motion checks"
+            elif timed_out(status_text, run.deadline, reserve):
+                why = "no exact solution within the time budget"
+            else:
+                return Status.FAILED, None, f"no exact solution (OMPL: {status_text})"
+            return Status.TIMEOUT, None, f"{why} (OMPL: {status_text})"
+        waypoints = self._checked_solution(sp, pdef, run)
+        if waypoints is None:
+            return Status.FAILED, None, "the solution path failed its re-check"
+        path = sp.motions.path(waypoints)
+        run.stats["waypoints"] = len(waypoints)
+        run.stats["path_poses"] = len(path)
+        if setup.space == "reeds-shepp":
+            run.stats["turn_radius_m"] = setup.radius
+        if run.rule_problem(path, problem.validate_step):  # built from checked motions
+            return Status.FAILED, None, "the returned path breaks the heading rule between poses"
+        return Status.SOLVED, path, ""
+
+    def _search(
+        self, sp: _Space, pdef: Any, threshold: float, reserve: float, setup: _Setup, run: OmplRun
+    ) -> tuple[str, bool, bool]:
+        """Run the OMPL planner; (its status text, whether it found an exact solution,
+        whether the work budget ended it)."""
+        from ompl import base as ob
+        from ompl import geometric as og
+
+        planner = getattr(og, self.ompl_class)(sp.si)
+        self.configure(planner, sp)
+        planner.setProblemDefinition(pdef)
+        planner.setup()
+        solve_s = run.deadline.remaining() - reserve
+        if solve_s <= 0:
+            return "no time left to solve", False, False
+        ptc = run.termination(solve_s, setup.work_limit)
+        if self.ompl_class == "AORRTC" and threshold > 0:
+            # AORRTC overwrites the objective's threshold with its own best
+            # cost, so stop it from outside.
+            def good_enough() -> bool:
+                return pdef.hasExactSolution() and pdef.getSolutionPath().length() <= threshold
+
+            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(good_enough))
+        motions = sp.motions
+        motions.goal_ray = self.refuse_goal_ray
+        motions.lenient = self.simplifies_in_solve and setup.space == "tracked"
+        try:
+            result = planner.solve(ptc)
+        finally:
+            motions.goal_ray = motions.lenient = False
+            spent = run.end_search()
+        del ptc
+        stats = run.stats
+        if self.simplifies_in_solve:
+            stats["lenient_accepts"] = motions.lenient_accepts
+            stats["repeat_refusals"] = motions.repeat_refusals
+        if self.refuse_goal_ray:
+            stats["goal_ray_refusals"] = motions.ray_refusals
+        stats["expansions"] = self.expansions(planner, sp.si, run)
+        if hasattr(planner, "numIterations"):
+            stats["iterations"] = planner.numIterations()
+        status_text = result.asString()
+        exact = result == ob.PlannerStatus.EXACT_SOLUTION and pdef.hasExactSolution()
+        return status_text, bool(exact), spent
+
+    def _checked_solution(self, sp: _Space, pdef: Any, run: OmplRun) -> np.ndarray | None:
+        """The waypoints of the simplified solution, else the raw one, whichever passes a
+        re-check of every motion; in the tracked space the raw one repaired (_repair),
+        or the chain of the strictly accepted motions (tree_path), when neither does;
+        None if nothing passes."""
+        from ompl import geometric as og
+
+        p, stats = self.params, run.stats
+        raw_path = og.PathGeometric(pdef.getSolutionPath())
+        stats["solution_cost"] = raw_path.length()
+        stats["raw_waypoints"] = raw_path.getStateCount()
+        candidates = [("raw", raw_path)]
+        t1 = time.perf_counter()
+        if p.simplify and raw_path.getStateCount() > 2:
+            cap = min(
+                p.simplify_time_s, run.deadline.remaining() - post_s(run.problem.time_budget_s)
+            )
+            if cap > 0:
+                path = og.PathGeometric(raw_path)
+                _simplify(path, sp.si, run, cap, smooth=p.space == "se2")
+                candidates.insert(0, ("simplified", path))
+        stats["smoothing_time_s"] = time.perf_counter() - t1
+        motions = sp.motions
+        for label, path in candidates:
+            waypoints = sp.waypoints(path)
+            if all(motions.check(a, b) for a, b in itertools.pairwise(waypoints)):
+                stats["returned"] = label
+                stats["simplified_cost"] = path.length()
+                return waypoints
+        if self.params.space != "tracked":
+            return None
+        raw = sp.waypoints(raw_path)
+        repaired = _repair(raw, motions)
+        stats["returned"] = "repaired"
+        if repaired is None and motions.strict:
+            repaired = tree_path(motions, raw[0], raw[-1])
+            stats["returned"] = "tree"
+        if repaired is None:
+            stats["returned"] = "none"
+        return repaired
+
+
 # ----- OMPL space helpers ---------------------------------------------------------
+class _Space(NamedTuple):
+    """The OMPL objects of one plan and the converters between states and poses."""
+
+    si: Any
+    to_pose: Callable[[Any], np.ndarray]
+    set_state: Callable[[Any, np.ndarray], None]
+    motions: Motions
+    helpers: Any  # the _Curves of the validator (kept alive with the plan)
+
+    def waypoints(self, path: Any) -> np.ndarray:
+        return np.array([self.to_pose(s) for s in path.getStates()], dtype=float).reshape(-1, 3)
+
+
 def _validator_class() -> type:
     """The Python MotionValidator: checkMotion delegates to a function of two states.
 
@@ -1402,133 +1013,198 @@ def _validator_class() -> type:
     return _MotionValidator
 
 
-def _space_information(problem: Problem, setup: _Setup, edges: EdgeChecks) -> _Space:
-    """The SpaceInformation with its validity checker and motion validator."""
+def _sampler_class() -> type:
+    """The Python ValidStateSampler of PRM*: poses from space.sample(), valid ones only."""
     from ompl import base as ob
 
-    if setup.chart is None:
-        space, to_pose, set_state = _make_space(problem, setup)
-        to_chart = to_pose
+    class _SpaceSampler(ob.ValidStateSampler):
+        def __init__(
+            self,
+            si: Any,
+            draw: Callable[[], np.ndarray],
+            valid: Callable[[np.ndarray], bool],
+            set_state: Callable,
+        ) -> None:
+            super().__init__(si)
+            self._draw, self._valid, self._set = draw, valid, set_state
+            self._queue: list[np.ndarray] = []
 
-        def valid(state: Any) -> bool:
-            pose = to_pose(state)
-            if abs(pose[2]) > edges.theta_max:
-                return False
-            return edges.state_free(pose)
+        def sample(self, state: Any) -> bool:
+            for _ in range(_SAMPLER_TRIES):
+                if not self._queue:
+                    self._queue = list(self._draw())
+                pose = self._queue.pop()
+                if self._valid(pose):
+                    self._set(state, pose)
+                    return True
+            return False
+
+        def sampleNear(self, state: Any, near: Any, distance: float) -> bool:
+            return self.sample(state)
+
+    return _SpaceSampler
+
+
+def _state_space(kind: str, radius: float, yaw_scale: float, bounds=None) -> Any:
+    """An OMPL state space: "rs" Reeds-Shepp or "dubins" of radius, "se2" with the
+    heading weighed by yaw_scale; x and y bounded by bounds (xmin, ymin, xmax, ymax)."""
+    from ompl import base as ob
+
+    if kind == "se2":
+        space = ob.SE2StateSpace()
+        space.setSubspaceWeight(1, yaw_scale)
+    elif kind == "dubins":
+        space = ob.DubinsStateSpace(radius)
     else:
-        space, to_pose, set_state, to_chart = _chart_space(problem, setup)
-        offset = problem.scene.heading_offset
+        space = ob.ReedsSheppStateSpace(radius)
+    if bounds is not None:
+        box = ob.RealVectorBounds(2)
+        box.setLow(0, bounds[0])
+        box.setHigh(0, bounds[2])
+        box.setLow(1, bounds[1])
+        box.setHigh(1, bounds[3])
+        space.setBounds(box)
+    return space
 
-        def valid(state: Any) -> bool:
-            pose = to_pose(state)
-            if offset(np.array(pose))[0] > edges.theta_max:
-                return False
-            return edges.state_free(pose)
 
-    si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(valid)
-    rs_helper = None
-    if setup.space == "reeds-shepp":
-        # A second Reeds-Shepp space for interpolation and distances in the
-        # validator: one that the validator may hold without holding si.
-        helper_space = ob.ReedsSheppStateSpace(setup.radius)
-        helper_si = ob.SpaceInformation(helper_space)
-        rs_helper = _RSHelper(helper_space, *(helper_si.allocState() for _ in range(3)))
-        motion = _rs_motion(rs_helper, to_pose, setup.radius, edges)
+def _set_yaw(state: Any, pose: np.ndarray) -> None:
+    """OMPL's yaw is the heading from +x; ours is from +y (forward = -sin, cos)."""
+    state.setX(float(pose[0]))
+    state.setY(float(pose[1]))
+    state.setYaw((float(pose[2]) + _QUARTER + math.pi) % _TAU - math.pi)
+
+
+def _pose_of(state: Any) -> np.ndarray:
+    return np.array(
+        [state.getX(), state.getY(), (state.getYaw() - _QUARTER + math.pi) % _TAU - math.pi]
+    )
+
+
+class _Curves:
+    """Distances and curves of one OMPL space kept apart from the plan's
+    SpaceInformation (the validator may hold it without holding si)."""
+
+    def __init__(self, kind: str, radius: float, yaw_scale: float) -> None:
+        from ompl import base as ob
+
+        self.space = _state_space(kind, radius, yaw_scale)
+        self._si = ob.SpaceInformation(self.space)
+        self._p, self._q, self._scratch = (self._si.allocState() for _ in range(3))
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> float:
+        _set_yaw(self._p, a)
+        _set_yaw(self._q, b)
+        return float(self.space.distance(self._p, self._q))
+
+    def poses(self, a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
+        """Poses at most `step` apart along the space's curve a -> b (its interpolation),
+        a and b exactly at the ends."""
+        p, q, scratch = self._p, self._q, self._scratch
+        _set_yaw(p, a)
+        _set_yaw(q, b)
+        n = max(1, math.ceil(self.space.distance(p, q) / step))
+        out = np.empty((n + 1, 3))
+        out[0], out[n] = a, b
+        for i in range(1, n):
+            self.space.interpolate(p, q, i / n, scratch)
+            out[i] = _pose_of(scratch)
+        return out
+
+
+def stepped(space: PlanningSpace, samples: np.ndarray) -> np.ndarray | None:
+    """The motion through samples (poses along a curve) as turn-drive-turn steps
+    between consecutive ones, a drive that continues a drive along the same line
+    taken as one; None if a step needs a pivot the model forbids."""
+    out = [samples[:1]]
+    for u, v in itertools.pairwise(samples):
+        step = space.turn_drive_turn(u, v)
+        if step is None:
+            return None
+        out.append(step[1:])
+    poses = np.concatenate(out)
+    if len(poses) < 3:
+        return poses
+    d1, d2 = np.diff(poses[:-1, :2], axis=0), np.diff(poses[1:, :2], axis=0)
+    same = (np.abs(_wrap(np.diff(poses[:, 2]))) <= _SAME_HEADING)[:-1]
+    same &= np.abs(_wrap(poses[2:, 2] - poses[:-2, 2])) <= _SAME_HEADING
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    dot = (d1 * d2).sum(axis=1)
+    scale = np.hypot(*d1.T) * np.hypot(*d2.T)
+    through = same & (dot > 0) & (np.abs(cross) <= _COLLINEAR * scale) & (scale > 0)
+    keep = np.concatenate([[True], ~through, [True]])
+    return poses[keep]
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + math.pi) % _TAU - math.pi
+
+
+def _space_information(
+    problem: Problem, setup: _Setup, run: OmplRun, valid_sampler: bool
+) -> _Space:
+    """The SpaceInformation with its validity checker, motion validator and sampler."""
+    from ompl import base as ob
+
+    kind = "se2" if setup.space == "se2" else "rs"
+    si = ob.SpaceInformation(_state_space(kind, setup.radius, setup.yaw_scale, run.space.bounds))
+    metric = _Curves(kind, setup.radius, setup.yaw_scale)
+    region = run.space
+    if setup.space == "tracked":
+        ways = [Way(region.turn_drive_turn)]
+        curves = metric
+        if setup.follow_curves:
+            if not problem.motion.reverse:  # forwards only: Dubins curves
+                curves = _Curves("dubins", setup.radius, setup.yaw_scale)
+            step = 2 * setup.radius * _CURVE_PIVOT  # arc between steps: pivots of _CURVE_PIVOT
+            ways.append(
+                Way(
+                    lambda a, b: stepped(region, curves.poses(a, b, step)),
+                    lambda a, b: curves.poses(a, b, 0.5 * _COARSE_STEP_M),
+                )
+            )
+    elif setup.space == "se2":
+        curves, ways = metric, [Way(lambda a, b: np.stack([a, b]))]
     else:
-        free = edges.tracked_free if setup.space == "tracked" else edges.line_free
+        curves, fine = metric, setup.curve_step
+        ways = [
+            Way(
+                lambda a, b: metric.poses(a, b, fine),
+                lambda a, b: metric.poses(a, b, 0.5 * _COARSE_STEP_M),
+            )
+        ]
+    motions = Motions(run, tuple(ways), metric.distance)
 
-        identity = to_chart is to_pose
+    # The start and goal states map to the query's poses exactly.
+    pinned: dict[Key, np.ndarray] = {}
+    probe = si.allocState()
+    for pose in (problem.start_pose, problem.goal_pose):
+        _set_yaw(probe, pose)
+        pinned[(probe.getX(), probe.getY(), probe.getYaw())] = pose
 
-        def motion(a: Any, b: Any) -> bool:
-            # The repeat guard, the goal ray and the lenient sub-motions live in
-            # the space's (chart) coordinates, the collision and heading checks
-            # in the world poses of the two states.
-            ca, cb = np.array(to_chart(a)), np.array(to_chart(b))
-            if edges.spinning(ca, cb) or edges.on_goal_ray(ca, cb):
-                return False
-            pa, pb = (ca, cb) if identity else (np.array(to_pose(a)), np.array(to_pose(b)))
-            if free(pa, pb):
-                if edges.lenient:
-                    edges.accepted(ca, cb, poses=None if identity else (pa, pb))
-                return True
-            return edges.lenient and edges.sub_motion(ca, cb)
+    def to_pose(state: Any) -> np.ndarray:
+        exact = pinned.get((state.getX(), state.getY(), state.getYaw()))
+        return exact.copy() if exact is not None else _pose_of(state)
 
-    si.setMotionValidator(_validator_class()(si, motion))
-    extent = space.getMaximumExtent()
-    si.setStateValidityCheckingResolution(min(0.01, problem.validate_step / extent))
-    si.setup()
-    return _Space(si, to_pose, set_state, motion, rs_helper, to_chart)
-
-
-class _RSHelper(NamedTuple):
-    """A Reeds-Shepp space apart from the plan's SpaceInformation, and scratch states."""
-
-    space: Any
-    scratch: Any
-    p: Any
-    q: Any
-
-
-def _rs_motion(
-    rs: _RSHelper, to_pose: Callable, radius: float, edges: EdgeChecks
-) -> Callable[[Any, Any], bool]:
-    """The validator's test of a Reeds-Shepp curve between two states."""
-    helper_space, scratch = rs.space, rs.scratch
+    start, goal = problem.start_pose, problem.goal_pose
 
     def motion(a: Any, b: Any) -> bool:
-        pa, pb = np.array(to_pose(a)), np.array(to_pose(b))
-        if edges.spinning(pa, pb) or edges.on_goal_ray(pa, pb):
-            return False
-        length = helper_space.distance(a, b)
+        return motions.validate(to_pose(a), to_pose(b), start, goal)
 
-        def poses_at(s: np.ndarray) -> np.ndarray:
-            out = np.empty((len(s), 3))
-            for i, arc in enumerate(s.tolist()):
-                helper_space.interpolate(a, b, min(1.0, arc / length), scratch)
-                out[i] = to_pose(scratch)
-            return out
+    si.setStateValidityChecker(lambda state: run.state_ok(to_pose(state)))
+    si.setMotionValidator(_validator_class()(si, motion))
+    if valid_sampler:
+        rng = np.random.default_rng(ompl_seed(problem.seed))
 
-        return edges.curve_free(length, radius, poses_at)
+        def draw() -> np.ndarray:
+            return region.sample(_SAMPLER_CHUNK, rng, route_share=_ROUTE_SHARE)
 
-    return motion
+        sampler = _sampler_class()
+        si.setValidStateSamplerAllocator(lambda si_: sampler(si_, draw, run.state_ok, _set_yaw))
+    si.setup()
+    return _Space(si, to_pose, _set_yaw, motions, (metric, curves))
 
 
-def _goal_ray_test(
-    problem: Problem, setup: _Setup, rs: _RSHelper | None
-) -> Callable[[np.ndarray, np.ndarray], bool]:
-    """Whether a motion a -> b runs into the goal from a state on a shortest start-goal path.
-
-    In the space's own distance d: b is the goal and d(g, a) + d(a, s) =
-    d(g, s), up to a relative 1e-9. The straight (or Reeds-Shepp) connection
-    from the goal towards the start makes such motions; see OmplAORRTC.
-    """
-    start, goal = np.asarray(problem.start, float), np.asarray(problem.goal, float)
-    if setup.chart is not None:  # the space's distance is the chart's
-        start, goal = np.asarray(setup.chart.start), np.asarray(setup.chart.goal)
-    if rs is None:
-        weight = np.array([setup.lateral_scale, 1.0, setup.yaw_scale])
-
-        def dist(p: np.ndarray, q: np.ndarray) -> float:
-            return float(np.linalg.norm((q - p) * weight))
-    else:
-
-        def dist(p: np.ndarray, q: np.ndarray) -> float:
-            for state, pose in ((rs.p, p), (rs.q, q)):
-                state.setX(float(pose[0]))
-                state.setY(float(pose[1]))
-                state.setYaw(float(wrap(pose[2] + _QUARTER)))
-            return float(rs.space.distance(rs.p, rs.q))
-
-    whole = dist(goal, start)
-    tol = _RAY_TOL * max(whole, 1.0)
-
-    def on_ray(a: np.ndarray, b: np.ndarray) -> bool:
-        if dist(b, goal) > tol:
-            return False
-        return dist(goal, a) + dist(a, start) <= whole + tol
-
-    return on_ray
+_ROUTE_SHARE = 0.5  # share of PRM*'s samples drawn near the shortest route
 
 
 def _problem_definition(
@@ -1539,8 +1215,8 @@ def _problem_definition(
 
     si = sp.si
     start, goal = si.allocState(), si.allocState()
-    sp.set_state(start, problem.start)
-    sp.set_state(goal, problem.goal)
+    sp.set_state(start, problem.start_pose)
+    sp.set_state(goal, problem.goal_pose)
     pdef = ob.ProblemDefinition(si)
     pdef.setStartAndGoalStates(start, goal, 1e-9 * si.getMaximumExtent())
     objective = ob.PathLengthOptimizationObjective(si)
@@ -1554,133 +1230,8 @@ def _problem_definition(
     return pdef, threshold
 
 
-def x_bounds(problem: Problem) -> tuple[float, float]:
-    """The lateral range of poses whose footprint fits between the walls at some heading.
-
-    At heading theta the outline reaches L(theta) towards the left wall and
-    R(theta) towards the right one; a free pose has -W/2 + L < x < W/2 - R, so
-    x lies in [-W/2 + min L, W/2 - min R] over |theta| <= theta_max. The
-    minima come from a fine grid of headings, widened by the most the extents
-    can change between grid points (reach x grid step), so no free pose is
-    left out. Samples outside this band would all be invalid.
-    """
-    return lateral_band(problem.scene.footprint, problem.theta_max, problem.scene.tunnel.width / 2)
-
-
-def lateral_band(fp: Any, theta_max: float, half: float) -> tuple[float, float]:
-    """x_bounds() for walls at -half and +half and headings within +-theta_max of the axis.
-
-    x is the offset to the right of the machine's facing (the world x of a
-    corridor facing +y).
-    """
-    theta = np.linspace(-theta_max, theta_max, 721)
-    fwd, left = fp.key_points[:, 0], fp.key_points[:, 1]
-    x_off = -np.sin(theta)[:, None] * fwd - np.cos(theta)[:, None] * left  # (T, 9)
-    slack = fp.reach * (theta[1] - theta[0])
-    lo = -half + float((-x_off).max(axis=1).min()) - slack
-    hi = half - float(x_off.max(axis=1).min()) + slack
-    if lo >= hi:  # the machine does not fit: the start check refuses the query
-        return -half, half
-    return max(lo, -half), min(hi, half)
-
-
-def _make_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callable]:
-    """The OMPL state space of a version-1 corridor with its bounds, and state <-> pose
-    converters (real tunnels: _chart_space).
-
-    x is bounded by x_bounds() (where the footprint fits between the walls),
-    y by the scenario's planning range, theta by the heading limit.
-    """
-    from ompl import base as ob
-
-    x_lo, x_hi = x_bounds(problem)
-    lo, hi = problem.scene.tunnel.y_range
-    if setup.space == "reeds-shepp":
-        space = ob.ReedsSheppStateSpace(setup.radius)
-        bounds = ob.RealVectorBounds(2)
-        bounds.setLow(0, x_lo)
-        bounds.setHigh(0, x_hi)
-        bounds.setLow(1, lo)
-        bounds.setHigh(1, hi)
-        space.setBounds(bounds)
-
-        # OMPL's yaw is the heading from +x; ours is from +y (forward = -sin, cos).
-        def to_pose(s: Any) -> tuple[float, float, float]:
-            return (s.getX(), s.getY(), float(wrap(s.getYaw() - _QUARTER)))
-
-        def set_state(s: Any, pose: tuple[float, float, float]) -> None:
-            s.setX(float(pose[0]))
-            s.setY(float(pose[1]))
-            s.setYaw(float(wrap(pose[2] + _QUARTER)))
-
-        return space, to_pose, set_state
-    k, scale = setup.lateral_scale, setup.yaw_scale
-    yaw = problem.theta_max * scale
-    space = ob.RealVectorStateSpace(3)
-    bounds = ob.RealVectorBounds(3)
-    for i, (low, high) in enumerate(((k * x_lo, k * x_hi), (lo, hi), (-yaw, yaw))):
-        bounds.setLow(i, low)
-        bounds.setHigh(i, high)
-    space.setBounds(bounds)
-
-    def to_pose_rv(s: Any) -> tuple[float, float, float]:
-        return (s[0] / k, s[1], s[2] / scale)
-
-    def set_state_rv(s: Any, pose: tuple[float, float, float]) -> None:
-        s[0] = float(pose[0]) * k
-        s[1] = float(pose[1])
-        s[2] = float(pose[2]) * scale
-
-    return space, to_pose_rv, set_state_rv
-
-
-def _chart_space(problem: Problem, setup: _Setup) -> tuple[Any, Callable, Callable, Callable]:
-    """The RealVectorStateSpace(3) over the route chart, and its converters.
-
-    A state holds (lateral_scale u, s, yaw_scale v) of chart coordinates (u,
-    s, v), so that the space's distance measures lateral steps and heading
-    changes as the corridor's space does. The start and goal states map to
-    the query's poses exactly (pinned), every other state through
-    RouteChart.world().
-    """
-    from ompl import base as ob
-
-    chart = setup.chart
-    k, scale = setup.lateral_scale, setup.yaw_scale
-    space = ob.RealVectorStateSpace(3)
-    bounds = ob.RealVectorBounds(3)
-    for i, f in enumerate((k, 1.0, scale)):
-        bounds.setLow(i, chart.lower[i] * f)
-        bounds.setHigh(i, chart.upper[i] * f)
-    space.setBounds(bounds)
-    pinned: dict[tuple[float, ...], tuple[float, float, float]] = {}
-    raw_of: dict[tuple[float, ...], tuple[float, float, float]] = {}
-    for c, pose in ((chart.start, problem.start), (chart.goal, problem.goal)):
-        raw = (float(c[0]) * k, float(c[1]), float(c[2]) * scale)
-        pose = tuple(float(x) for x in pose)
-        pinned[raw], raw_of[pose] = pose, raw
-
-    def to_chart(s: Any) -> tuple[float, float, float]:
-        return (s[0] / k, s[1], s[2] / scale)
-
-    def to_pose(s: Any) -> tuple[float, float, float]:
-        pose = pinned.get((s[0], s[1], s[2]))
-        return pose if pose is not None else chart.world(to_chart(s))
-
-    def set_state(s: Any, pose: tuple[float, float, float]) -> None:
-        raw = raw_of.get(tuple(float(x) for x in pose))
-        if raw is None:
-            centre = chart.frame.point(chart.knots, np.zeros_like(chart.knots))
-            near = float(chart.knots[np.argmin(np.hypot(*(centre - pose[:2]).T))])
-            c = chart.coordinates(np.asarray(pose, dtype=float), near)
-            raw = (c[0] * k, c[1], c[2] * scale)
-        s[0], s[1], s[2] = raw
-
-    return space, to_pose, set_state, to_chart
-
-
-def _simplify(path: Any, si: Any, edges: EdgeChecks, seconds: float) -> None:
-    """Shorten and smooth path in place with OMPL's PathSimplifier, for at most seconds.
+def _simplify(path: Any, si: Any, run: OmplRun, seconds: float, smooth: bool) -> None:
+    """Shorten (and smooth) path in place with OMPL's PathSimplifier, for at most seconds.
 
     The steps of PathSimplifier.simplify (shortcuts, B-spline smoothing, vertex
     reduction and collapsing), called from here so that the deadline can stop a
@@ -1688,111 +1239,46 @@ def _simplify(path: Any, si: Any, edges: EdgeChecks, seconds: float) -> None:
     "leave the path as it is". simplify() itself looks at its deadline only
     between steps (one step can take longer than the whole cap), and its final
     checkAndRepair() would overwrite states with unchecked samples if a check
-    were refused.
+    were refused. smooth: the B-spline step, which subdivides the path's
+    motions as straight lines in the state space; only se2's motions are, and
+    for turn-drive-turn every new waypoint is two more pivots.
     """
     from ompl import geometric as og
 
     simplifier = og.PathSimplifier(si)
-    edges.refuse_after = time.perf_counter() + seconds
+    run.refuse_after = time.perf_counter() + seconds
     try:
         for _ in range(_SIMPLIFY_ROUNDS):
             for _ in range(6):
-                if not simplifier.partialShortcutPath(path) or edges.refusing():
+                if not simplifier.partialShortcutPath(path) or run.refusing():
                     break
-            simplifier.smoothBSpline(path, 3, path.length() / 100.0)
+            if smooth:
+                simplifier.smoothBSpline(path, 3, path.length() / 100.0)
             more = simplifier.reduceVertices(path)
             simplifier.collapseCloseVertices(path)
             for _ in range(5):
                 if not more:
                     break
                 more = simplifier.reduceVertices(path)
-            if not more or edges.refusing():
+            if not more or run.refusing():
                 break
     finally:
-        edges.refuse_after = math.inf
+        run.refuse_after = math.inf
 
 
-class _Returned(NamedTuple):
-    dense: np.ndarray  # the returned path
-    corners: np.ndarray  # the poses the validator checked (before subdivision)
-    subdivided: bool  # dense subdivides corners linearly (the same motion)
+def valid_share(space: PlanningSpace) -> float:
+    """The share of uniform SE2 samples over the region's box that lie in the region
+    and keep the heading rule (estimated: area share times the rule's heading share)."""
+    x0, y0, x1, y1 = space.bounds
+    box = max((x1 - x0) * (y1 - y0), 1e-12)
+    heading = min(1.0, 2 * space.theta_max / _TAU * (2 if _two_way(space) else 1))
+    return max(space.area_m2 / box, 1e-6) * heading
 
 
-def _returned_poses(
-    chosen: _Chosen, sp: _Space, problem: Problem, setup: _Setup, run: OmplRun
-) -> _Returned:
-    """The poses of the checked solution, as the validator accepted its motions.
-
-    tracked: the turn-drive-turn poses of every motion; se2: the waypoints;
-    both subdivided linearly (the same motion) to interpolate_step.
-    reeds-shepp: poses along the curves.
-    """
-    edges = run.edges
-    waypoints = chosen.waypoints
-    run.stats["waypoints"] = len(waypoints)
-    if setup.space == "reeds-shepp":
-        run.stats["turn_radius_m"] = setup.radius
-        dense = _rs_interpolate(chosen.path, sp.rs_helper, sp.to_pose, setup, edges)
-        dense[0], dense[-1] = problem.start, problem.goal
-        return _Returned(dense, waypoints, False)
-    corners = waypoints
-    if setup.space == "tracked" and edges.offsets is not None:
-        corners = tracked_path(
-            waypoints, edges.theta_max, edges.reverse, edges.still, edges.motion_poses
-        )
-        run.stats["turn_drive_turn_poses"] = len(corners)
-    elif setup.space == "tracked":
-        corners = tracked_path(waypoints, edges.theta_max, edges.reverse, edges.still)
-        run.stats["turn_drive_turn_poses"] = len(corners)
-    corners[0], corners[-1] = problem.start, problem.goal
-    dense = densify(corners, edges.reach, setup.interpolate_step)
-    return _Returned(dense, corners, True)
-
-
-def _finish(returned: _Returned, edges: EdgeChecks) -> tuple[Status, np.ndarray | None, str]:
-    """The returned path, checked where its construction does not prove it valid.
-
-    The motions have just been checked. Certified motions keep a margin of
-    clearance that covers the linear subdivision and the chords of
-    Reeds-Shepp curves; sampled ones were checked at the very poses the
-    validator densifies the corners to, so a subdivided path is re-checked
-    and the corners themselves are the fallback.
-    """
-    dense = returned.dense
-    if edges.certified:
-        return Status.SOLVED, dense, ""
-    if bool(edges.checker.motions_free(dense[:-1], dense[1:], edges.step).all()):
-        return Status.SOLVED, dense, ""
-    if returned.subdivided:
-        return Status.SOLVED, returned.corners, "subdivided path failed its check; the corners"
-    return Status.FAILED, None, "the interpolated Reeds-Shepp path failed its check"
-
-
-def _rs_interpolate(
-    path: Any, rs_helper: Any, to_pose: Callable, setup: _Setup, edges: EdgeChecks
-) -> np.ndarray:
-    """Poses along the path's Reeds-Shepp curves, close enough for their chords.
-
-    Between two poses ds apart on a curve of radius R, a chord pose differs from
-    the curve pose by at most ds^2 / (8 R) in position and ds / (2 R) in heading,
-    so the outline moves at most ds^2 / (8 R) + reach ds / (2 R); the spacing
-    keeps that below the margin that certified motions keep free around the
-    curve, and the outline's step below interpolate_step. A chord slips by
-    ds / (2 R) against the machine's axis, under a degree at this spacing.
-    """
-    space, scratch = rs_helper.space, rs_helper.scratch
-    r = setup.radius
-    ds = setup.interpolate_step / (1.0 + edges.reach / r)
-    if edges.certified:
-        ds = min(ds, edges.margin * r / (edges.reach + 0.25 * edges.margin))
-    states = path.getStates()
-    out = [to_pose(states[0])]
-    for a, b in itertools.pairwise(states):
-        n = max(1, math.ceil(space.distance(a, b) / ds))
-        for i in range(1, n + 1):
-            space.interpolate(a, b, i / n, scratch)
-            out.append(to_pose(scratch))
-    return np.array(out, dtype=float)
+def _two_way(space: PlanningSpace) -> bool:
+    """Whether the axes near the start are two-way (the heading rule holds either way)."""
+    _, two_way, _ = space.local_axis(space.start[None, :2])
+    return bool(two_way[0])
 
 
 # ----- the six registered planners ------------------------------------------------
@@ -1800,10 +1286,8 @@ def _rs_interpolate(
 class OmplRRTstar(OmplPlanner):
     """OMPL RRT* (asymptotically optimal tree), stops at a cost threshold.
 
-    Defaults: budget 2.5 s (a single tree reaches the lab's goal slowest of
-    the six: 1 of 10 lab runs missed it at 1.5 s on a loaded machine),
-    cost_threshold_factor 1.1, range_m 0 (OMPL's); the other parameters are
-    those of OmplParams.
+    Defaults: budget 2.5 s, cost_threshold_factor 1.1, range_m 0 (OMPL's);
+    the other parameters are those of OmplParams.
     """
 
     ompl_class = "RRTstar"
@@ -1834,14 +1318,21 @@ class OmplRRTConnect(OmplPlanner):
 class OmplBITstar(OmplPlanner):
     """OMPL BIT* (batch informed trees), stops at a cost threshold.
 
-    Defaults: budget 2 s, cost_threshold_factor 1.1; OMPL's batch settings;
-    the other parameters are those of OmplParams.
+    Defaults: budget 2 s, cost_threshold_factor 1.1; batches of OMPL's 100
+    samples divided by the share of uniform samples that can be valid
+    (valid_share: the region's share of its box, times the heading rule's
+    share of the circle), at most 20000; the other parameters are those of
+    OmplParams.
     """
 
     ompl_class = "BITstar"
     default_budget_s = 2.0
 
-    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
+    def configure(self, planner: Any, sp: _Space) -> None:
+        share = valid_share(sp.motions.run.space)
+        planner.setSamplesPerBatch(int(min(_MAX_BATCH, math.ceil(_BITSTAR_BATCH / share))))
+
+    def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
         """BIT*'s iterations: its getPlannerData leaks the SpaceInformation in OMPL
         2.0.1 (a C++ reference cycle that nanobind reports at exit)."""
         return int(planner.numIterations())
@@ -1855,16 +1346,17 @@ class OmplBITstar(OmplPlanner):
 class OmplPRMstar(OmplPlanner):
     """OMPL PRM* (asymptotically optimal roadmap), stops at a cost threshold.
 
-    Defaults: budget 3 s (it is the slowest of the six to a first solution
-    among obstacles), cost_threshold_factor 1.1; the other parameters are
-    those of OmplParams. The roadmap is undirected: it assumes that a motion
-    can be driven both ways, which holds while the motion model allows
-    reversing (without it, the re-check of the solution in its own direction
-    rejects a path that needs a motion backwards).
+    Defaults: budget 3 s, cost_threshold_factor 1.1; its samples come from
+    space.sample() (half of them near the shortest route); the other
+    parameters are those of OmplParams. The roadmap is undirected: it
+    assumes that a motion can be driven both ways, which holds while the
+    motion model allows reversing (without it, the re-check of the solution
+    in its own direction rejects a path that needs a motion backwards).
     """
 
     ompl_class = "PRMstar"
     default_budget_s = 3.0
+    valid_sampler = True
 
     @dataclass(frozen=True)
     class Params(OmplOptimizingParams):
@@ -1902,14 +1394,14 @@ class OmplAORRTC(OmplPlanner):
     connect from the goal tree towards the start, and when that connect
     reaches the start it builds the path from the goal to itself (zero
     length, INVALID_GOAL). During solve() the validator therefore refuses
-    motions into the goal from a state on a shortest start-goal path (the
-    straight line, or the Reeds-Shepp curve): that connect is trapped at its
+    motions into the goal from a state on a shortest start-goal way in the
+    space's distance (Motions.on_goal_ray): that connect is trapped at its
     first step and the search goes on as usual (stats["goal_ray_refusals"]
-    counts them). A sampled state lies on that path with probability zero,
-    so no other motion is refused; the straight start-goal motion itself
-    can still be reached by the simplification after solve(), where the
-    refusal is off. Its connect step can also loop forever once its best cost
-    equals the start-goal distance; EdgeChecks.spinning() ends that loop
+    counts them). A sampled state lies on that way with probability zero,
+    so no other motion is refused; the direct start-goal motion itself can
+    still be reached by the simplification after solve(), where the refusal
+    is off. Its connect step can also loop forever once its best cost equals
+    the start-goal distance; Motions.spinning() ends that loop
     (stats["repeat_refusals"]).
     """
 
@@ -1921,9 +1413,9 @@ class OmplAORRTC(OmplPlanner):
     refuse_goal_ray = True
     simplifies_in_solve = True
 
-    def expansions(self, planner: Any, si: Any, edges: EdgeChecks) -> int:
+    def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
         """States AORRTC generated and checked: it exposes no planner data."""
-        return edges.state_checks
+        return run.state_checks
 
     @dataclass(frozen=True)
     class Params(OmplOptimizingTreeParams):
