@@ -114,7 +114,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+import shapely
 
+from tunnelbench.geometry.motion import motion_heading
 from tunnelbench.geometry.space import PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
     COLLISION_MODELS,
@@ -139,7 +141,7 @@ REASONS = ("region", "heading", "collision")  # why a state or motion is rejecte
 
 _QUARTER = math.pi / 2
 _TAU = 2 * math.pi
-_COARSE_STEP_M = 1.0  # outline motion between the poses of a motion's first rule test
+_COARSE_SHARE = 0.1  # machine lengths of outline motion between a first rule test's poses
 _POST_FRACTION = 0.05  # share of the budget kept for re-checks at the end
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
@@ -151,7 +153,10 @@ _BITSTAR_BATCH = 100  # OMPL's default samples per batch of BIT*
 _MAX_BATCH = 20_000  # the most samples per batch that BIT* is given
 _SAMPLER_CHUNK = 256  # poses drawn from the space at a time by PRM*'s sampler
 _SAMPLER_TRIES = 100  # draws per valid sample before PRM*'s sampler gives up once
-_CURVE_PIVOT = math.radians(0.5)  # most a pivot turns in a curve's turn-drive-turn steps
+_CURVE_TURN = math.radians(1.0)  # about the most a pivot turns along a followed curve
+_CUSP_SLIP = 3.0  # a chord slipping by more than this x _CURVE_TURN crosses a cusp
+_CUSP_ROUNDS = 30  # ternary-search rounds that place a cusp (to 1e-5 of its chord)
+_SAME_FRACTION = 1e-12  # curve fractions closer than this are one pose
 _SAME_HEADING = 1e-12  # rad: a smaller heading change is none (space.turn_drive_turn's)
 _COLLINEAR = 1e-9  # relative cross product below which two drives continue one line
 
@@ -226,9 +231,10 @@ class OmplParams:
     follow_curves [true]: tracked: a motion that the direct turn-drive-turn
         cannot make may follow the Reeds-Shepp curve of radius yaw_scale_m
         between the two states (forwards only, the Dubins curve, where the
-        model forbids reversing), driven as short turn-drive-turn steps whose
-        pivots turn at most 0.5 degrees, as a tracked machine follows a
-        curve; false: turn-drive-turn only.
+        model forbids reversing): the machine drives the polyline through
+        points along it, pivoting at each (about 1 degree a pivot; a point at
+        each cusp), as a tracked machine follows a curve; false:
+        turn-drive-turn only.
     simplify [true]: run OMPL's PathSimplifier on the solution.
     simplify_time_s [0.5]: most time the simplifier may take (it also stays
         within the budget).
@@ -268,7 +274,11 @@ class OmplParams:
 @dataclass(frozen=True)
 class OmplTreeParams(OmplParams):
     """range_m [0]: longest edge a tree extension adds, in the space's distance;
-    0 means OMPL's default (a fifth of the space's extent)."""
+    0 means 2 theta_max yaw_scale_m (5.6 m for the roadheader, 0.16 m for the lab
+    robot): the length of the space's curve that turns by twice the heading limit,
+    so that an extension towards a sample can keep within the rule. OMPL's own
+    default, a fifth of the space's extent, grows with the region's box (17 m
+    for a 60 degree bend), and then most extensions leave the region."""
 
     range_m: float = 0.0
 
@@ -297,8 +307,8 @@ class OmplOptimizingParams(OmplParams):
 
 @dataclass(frozen=True)
 class OmplOptimizingTreeParams(OmplTreeParams):
-    """range_m as in OmplTreeParams; cost_threshold_factor as in
-    OmplOptimizingParams."""
+    """cost_threshold_factor [1.1]: stop once a path costs at most this factor
+    times the start-goal distance in the space; 0 runs the whole budget."""
 
     cost_threshold_factor: float = 1.1
 
@@ -327,6 +337,7 @@ class OmplRun:
     stats: dict[str, Any]
     notes: list[str] = field(default_factory=list)
     margin: float = 0.0  # certified motions keep every pose's clearance above this
+    coarse_m: float = 1.0  # outline motion between the poses of a motion's first rule test
     state_checks: int = 0
     motion_checks: int = 0
     rejected: Counter = field(default_factory=Counter)  # ("state" | "motion", reason)
@@ -427,17 +438,23 @@ class OmplRun:
 
     def path_free(self, poses: np.ndarray) -> bool:
         """Whether the motion along poses is free under the collision model: certified
-        with the margin (exact), or at the poses densified to validate_step."""
+        with the margin by the one certifier (exact; the verdict only: no refinement
+        for the accuracy of the minimum clearance, which the validator reports), or
+        at the poses densified to validate_step."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         step = self.problem.validate_step
-        if self.certified or self.checker.model == "predictor":
-            margin = self.margin if self.certified else 0.0
-            return self.space.collision_free(poses, self.checker, step, margin)
+        if self.certified:
+            cert = self.space.certify(poses, self.margin, tolerance=math.inf)
+            self.checker.checks += cert.samples
+            return cert.collision_free
+        if self.checker.model == "predictor":
+            return self.space.collision_free(poses, self.checker, step)
         return not bool(self.checker.blocked(self.space.dense(poses, step)).any())
 
     def refusing(self) -> bool:
         """True (and counted) when motions are refused unchecked: past refuse_after
-        (the simplifier's cap) or once the work budget is spent (which ends the search)."""
+        (the search's time budget, the simplifier's cap) or once the work budget is
+        spent (which ends the search)."""
         if self.work_limit and self.motion_checks >= self.work_limit:
             if self._stop is not None:
                 self._stop.terminate()
@@ -449,33 +466,43 @@ class OmplRun:
         return False
 
     def motion_ok(self, poses: np.ndarray) -> bool:
-        """Whether the machine may make the motion along poses: the region and the
-        heading rule every metre of outline motion, then at the validator's
-        densification (validate_step), then free under the collision model."""
+        """Whether the machine may make the motion along poses (space.motion_ok, its
+        cheap tests first): the region and the heading rule every metre of outline
+        motion and every space.settings.heading_step_m, then free under the collision
+        model, then the rule at the validator's own densification (validate_step) of
+        the same poses, which only the motions free of collision need."""
         self.motion_checks += 1
-        for step in (_COARSE_STEP_M, self.problem.validate_step):
+        fine = self.problem.validate_step
+        for step in (self.coarse_m, max(self.space.settings.heading_step_m, fine)):
             reason = self.rule_problem(poses, step)
             if reason:
                 return self.reject("motion", reason)
         if not self.path_free(poses):
             return self.reject("motion", "collision")
+        if fine < self.space.settings.heading_step_m:
+            reason = self.rule_problem(poses, fine)
+            if reason:
+                return self.reject("motion", reason)
         return True
 
     # --- budgets and results --------------------------------------------------------
     def termination(self, seconds: float, work_limit: int = 0) -> Any:
         """OMPL's termination condition of the search: the time budget, which the work
-        budget (motion checks) ends early through refusing()."""
+        budget (motion checks) ends early through refusing(). Past the time budget
+        motions are refused unchecked too, so that a planner that looks at the
+        condition only between long steps (BIT* between batches) stops soon."""
         from ompl import base as ob
 
         ptc = ob.timedPlannerTerminationCondition(seconds)
         self.work_limit = work_limit + self.motion_checks if work_limit else 0
         self._stop = ptc if work_limit else None
+        self.refuse_after = time.perf_counter() + seconds
         return ptc
 
     def end_search(self) -> bool:
         """Release the search's termination condition; True if the work budget ended it."""
         spent = bool(self.work_limit) and self.motion_checks >= self.work_limit
-        self._stop, self.work_limit = None, 0
+        self._stop, self.work_limit, self.refuse_after = None, 0, math.inf
         return spent
 
     def result(self, status: Status, path: np.ndarray | None, message: str = "") -> PlanResult:
@@ -530,12 +557,9 @@ def _key(pose: np.ndarray) -> Key:
     return (float(pose[0]), float(pose[1]), float(pose[2]))
 
 
-class Way(NamedTuple):
-    """One way to make a motion a -> b: its poses (None: not this way), and optionally
-    a few of its poses for a cheap first rule test (a long curve's, say)."""
-
-    poses: Callable[[np.ndarray, np.ndarray], np.ndarray | None]
-    preview: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+# One way to make a motion a -> b: its poses, or why not (a reason of REASONS, from a
+# cheap first test of a long curve, say).
+Way = Callable[[np.ndarray, np.ndarray], "np.ndarray | str"]
 
 
 @dataclass
@@ -585,14 +609,11 @@ class Motions:
         """The poses of the first way that passes the checks, or None."""
         run = self.run
         for k, way in enumerate(self.ways):
-            if way.preview is not None:  # a first rule test on a few poses of a long curve
-                reason = run.rule_problem(way.preview(a, b), _COARSE_STEP_M)
-                if reason:
-                    run.motion_checks += 1
-                    run.reject("motion", reason)
-                    continue
-            poses = way.poses(a, b)
-            if poses is not None and run.motion_ok(poses):
+            poses = way(a, b)
+            if isinstance(poses, str):
+                run.motion_checks += 1
+                run.reject("motion", poses)
+            elif run.motion_ok(poses):
                 self.accepted_by[k] += 1
                 return poses
         return None
@@ -775,6 +796,8 @@ class _Setup:
     yaw_scale: float
     curve_step: float  # reeds-shepp: arc length between a curve's checked poses (m)
     follow_curves: bool  # tracked: also the curve driven in turn-drive-turn steps
+    curve_radius: float  # tracked: the radius of the curves followed
+    range_m: float  # tree planners: the longest extension (0: not a tree planner)
     budget_s: float
     work_limit: int
 
@@ -801,6 +824,11 @@ class OmplPlanner(Planner):
     simplifies_in_solve: ClassVar[bool] = False
     # The planner draws its samples from the ValidStateSampler (PRM*).
     valid_sampler: ClassVar[bool] = False
+    # stats["first_solution_s"] from the planner's bestCost(), asked by a Python
+    # termination condition: not for PRM* (a Python condition deadlocks it), AORRTC
+    # (it keeps the condition, and the condition would keep the planner: a reference
+    # cycle through C++) or RRT-Connect (its first solution ends the search).
+    watch_first_solution: ClassVar[bool] = False
 
     Params = OmplParams
 
@@ -809,11 +837,10 @@ class OmplPlanner(Planner):
         return HOLONOMIC if self.params.space == "se2" else MACHINE
 
     # --- hooks ---------------------------------------------------------------
-    def configure(self, planner: Any, sp: _Space) -> None:
+    def configure(self, planner: Any, sp: _Space, setup: _Setup) -> None:
         """Apply planner-specific parameters to the OMPL planner object."""
-        range_m = getattr(self.params, "range_m", 0.0)
-        if range_m > 0:
-            planner.setRange(range_m)
+        if setup.range_m > 0:
+            planner.setRange(setup.range_m)
 
     def cost_factor(self) -> float:
         return getattr(self.params, "cost_threshold_factor", 0.0)
@@ -833,22 +860,30 @@ class OmplPlanner(Planner):
         refused = run.refusal(_model_refusal(p.space, problem))
         if refused:
             return run.result(refused.status, None, refused.message)
+        status, path, message = self._solve(problem, self.setup(problem), run)
+        return run.result(status, path, message)
+
+    def setup(self, problem: Problem) -> _Setup:
+        """The per-problem constants of the parameters."""
+        p = self.params
         fp = problem.scene.footprint
         yaw_scale = p.yaw_scale_m or fp.reach
         radius = problem.motion.min_turn_radius if p.space == "reeds-shepp" else yaw_scale
         step = p.interpolate_step or 0.01 * fp.length
         slip = math.radians(problem.motion.max_slip_deg)  # a chord slips by half its turn
-        setup = _Setup(
+        return _Setup(
             space=p.space,
             radius=radius,
             yaw_scale=yaw_scale,
             curve_step=min(step / (1.0 + fp.reach / radius), radius * slip),
             follow_curves=p.follow_curves,
+            curve_radius=radius,
+            range_m=(p.range_m or 2 * problem.theta_max * yaw_scale)
+            if hasattr(p, "range_m")
+            else 0.0,
             budget_s=problem.time_budget_s,
             work_limit=p.max_motion_checks,
         )
-        status, path, message = self._solve(problem, setup, run)
-        return run.result(status, path, message)
 
     def _reserve(self, budget_s: float) -> float:
         """Time kept back from solve(): the simplification of an optimizing
@@ -901,7 +936,7 @@ class OmplPlanner(Planner):
         from ompl import geometric as og
 
         planner = getattr(og, self.ompl_class)(sp.si)
-        self.configure(planner, sp)
+        self.configure(planner, sp, setup)
         planner.setProblemDefinition(pdef)
         planner.setup()
         solve_s = run.deadline.remaining() - reserve
@@ -918,13 +953,15 @@ class OmplPlanner(Planner):
         motions = sp.motions
         motions.goal_ray = self.refuse_goal_ray
         motions.lenient = self.simplifies_in_solve and setup.space == "tracked"
+        stats = run.stats
+        if self.watch_first_solution:
+            ptc = ob.plannerOrTerminationCondition(ptc, _first_solution_watch(planner, stats))
         try:
             result = planner.solve(ptc)
         finally:
             motions.goal_ray = motions.lenient = False
             spent = run.end_search()
         del ptc
-        stats = run.stats
         if self.simplifies_in_solve:
             stats["lenient_accepts"] = motions.lenient_accepts
             stats["repeat_refusals"] = motions.repeat_refusals
@@ -1097,46 +1134,165 @@ class _Curves:
         return float(self.space.distance(self._p, self._q))
 
     def poses(self, a: np.ndarray, b: np.ndarray, step: float) -> np.ndarray:
-        """Poses at most `step` apart along the space's curve a -> b (its interpolation),
-        a and b exactly at the ends."""
-        p, q, scratch = self._p, self._q, self._scratch
-        _set_yaw(p, a)
-        _set_yaw(q, b)
-        n = max(1, math.ceil(self.space.distance(p, q) / step))
-        out = np.empty((n + 1, 3))
-        out[0], out[n] = a, b
-        for i in range(1, n):
-            self.space.interpolate(p, q, i / n, scratch)
-            out[i] = _pose_of(scratch)
+        """Poses along the space's curve a -> b (its interpolation) at most `step` of
+        curve apart, a and b exactly at the ends."""
+        return self.sampled(a, b, step)[1]
+
+    def sampled(self, a: np.ndarray, b: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """The fractions of the curve a -> b at most `step` of curve apart, and the poses
+        there (a and b exactly)."""
+        _set_yaw(self._p, a)
+        _set_yaw(self._q, b)
+        n = max(1, math.ceil(self.space.distance(self._p, self._q) / step))
+        t = np.linspace(0.0, 1.0, n + 1)
+        return t, self._at(a, b, t)
+
+    def refined(
+        self, a: np.ndarray, b: np.ndarray, t: np.ndarray, out: np.ndarray, turn: float
+    ) -> np.ndarray:
+        """The poses out at fractions t of the curve a -> b (from sampled()), with more
+        where needed for consecutive headings to differ by at most about turn (rad)
+        and a pose at each cusp (where the curve turns from forwards to backwards or
+        back)."""
+        _set_yaw(self._p, a)
+        _set_yaw(self._q, b)
+        k = np.ceil(np.abs(_wrap(np.diff(out[:, 2]))) / turn).astype(int)
+        more = [t[i] + (t[i + 1] - t[i]) * np.arange(1, k[i]) / k[i] for i in np.flatnonzero(k > 1)]
+        if more:
+            t, out = self._with(a, b, t, out, np.concatenate(more))
+        cusps = [
+            self._cusp(t[i], t[i + 1], out[i])
+            for i in np.flatnonzero(chord_slip(out) > _CUSP_SLIP * turn)
+        ]
+        if cusps:
+            t, out = self._with(a, b, t, out, np.array(cusps))
         return out
 
+    def _at(self, a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Poses at fractions t of the curve between the states p and q (a, b at 0, 1)."""
+        out = np.empty((len(t), 3))
+        for i, ti in enumerate(t.tolist()):
+            if ti <= 0.0:
+                out[i] = a
+            elif ti >= 1.0:
+                out[i] = b
+            else:
+                self.space.interpolate(self._p, self._q, ti, self._scratch)
+                out[i] = _pose_of(self._scratch)
+        return out
 
-def stepped(space: PlanningSpace, samples: np.ndarray) -> np.ndarray | None:
-    """The motion through samples (poses along a curve) as turn-drive-turn steps
-    between consecutive ones, a drive that continues a drive along the same line
-    taken as one; None if a step needs a pivot the model forbids."""
-    out = [samples[:1]]
-    for u, v in itertools.pairwise(samples):
-        step = space.turn_drive_turn(u, v)
-        if step is None:
-            return None
-        out.append(step[1:])
-    poses = np.concatenate(out)
+    def _with(self, a, b, t: np.ndarray, out: np.ndarray, extra: np.ndarray):
+        """t and out with the poses at the fractions extra merged in, in order."""
+        extra = extra[(extra > 0.0) & (extra < 1.0)]
+        t_all = np.concatenate([t, extra])
+        order = np.argsort(t_all, kind="stable")
+        t_all, out_all = t_all[order], np.concatenate([out, self._at(a, b, extra)])[order]
+        keep = np.concatenate([[True], np.diff(t_all) > _SAME_FRACTION])
+        return t_all[keep], out_all[keep]
+
+    def _cusp(self, t0: float, t1: float, start: np.ndarray) -> float:
+        """The fraction in [t0, t1] where the curve gets farthest from start along
+        start's axis: its cusp, where it turns from forwards to backwards or back."""
+        axis = np.array([-math.sin(start[2]), math.cos(start[2])])
+
+        def reach(t: float) -> float:
+            self.space.interpolate(self._p, self._q, t, self._scratch)
+            return abs(float((_pose_of(self._scratch)[:2] - start[:2]) @ axis))
+
+        lo, hi = t0, t1
+        for _ in range(_CUSP_ROUNDS):
+            m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+            if reach(m1) < reach(m2):
+                lo = m1
+            else:
+                hi = m2
+        return (lo + hi) / 2
+
+
+def chord_slip(poses: np.ndarray) -> np.ndarray:
+    """Each chord's angle between its direction and its mean heading, modulo pi (rad):
+    about half its turn along a curve, more across a cusp; 0 for a chord of no length."""
+    d = np.diff(poses[:, :2], axis=0)
+    mid = poses[:-1, 2] + _wrap(np.diff(poses[:, 2])) / 2
+    off = np.abs(_wrap(2 * (motion_heading(d) - mid))) / 2
+    return np.where(np.hypot(d[:, 0], d[:, 1]) > 0, off, 0.0)
+
+
+def drive_polyline(samples: np.ndarray, reverse: bool, still: float) -> np.ndarray:
+    """The tracked machine along the polyline through the samples' points (poses along
+    a curve): from the first sample, a pivot at each vertex to the next chord's heading
+    of travel, each chord driven straight (backwards where the curve backs along it and
+    reversing is allowed), a pivot to the last sample's heading. Pivots that turn by
+    nothing are left out and drives that continue one line are one drive; a curve of
+    no length is the pivot [first, last]."""
+    xy = samples[:, :2]
+    d = np.diff(xy, axis=0)
+    if float(np.hypot(*d.T).sum()) <= still:
+        return samples[[0, -1]]
+    psi = motion_heading(d)
+    if reverse:
+        theta = samples[:, 2]
+        mid = theta[:-1] + _wrap(theta[1:] - theta[:-1]) / 2
+        back = _wrap(psi + math.pi)
+        psi = np.where(np.abs(_wrap(back - mid)) < np.abs(_wrap(psi - mid)), back, psi)
+    n = len(d)
+    out = np.empty((2 * n + 2, 3))
+    out[0], out[-1] = samples[0], samples[-1]
+    out[1:-1:2, :2], out[2:-1:2, :2] = xy[:-1], xy[1:]
+    out[1:-1:2, 2] = out[2:-1:2, 2] = psi
+    return _merge_drives(out)
+
+
+def _merge_drives(poses: np.ndarray) -> np.ndarray:
+    """poses without the pivots that turn by nothing and with the drives that continue
+    one line taken as one (the first and last pose kept exactly)."""
+    same_xy = (np.diff(poses[:, :2], axis=0) == 0).all(axis=1)
+    same_heading = np.abs(_wrap(np.diff(poses[:, 2]))) <= _SAME_HEADING
+    idle = np.concatenate([[False], same_xy & same_heading])
+    if idle[-1]:  # keep the last pose itself, drop the one before it
+        idle[-1] = False
+        idle[np.flatnonzero(~idle[:-1])[-1]] = True
+    poses = poses[~idle]
     if len(poses) < 3:
         return poses
     d1, d2 = np.diff(poses[:-1, :2], axis=0), np.diff(poses[1:, :2], axis=0)
-    same = (np.abs(_wrap(np.diff(poses[:, 2]))) <= _SAME_HEADING)[:-1]
-    same &= np.abs(_wrap(poses[2:, 2] - poses[:-2, 2])) <= _SAME_HEADING
+    level = np.abs(_wrap(poses[1:-1, 2] - poses[:-2, 2])) <= _SAME_HEADING
+    level &= np.abs(_wrap(poses[2:, 2] - poses[1:-1, 2])) <= _SAME_HEADING
     cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-    dot = (d1 * d2).sum(axis=1)
     scale = np.hypot(*d1.T) * np.hypot(*d2.T)
-    through = same & (dot > 0) & (np.abs(cross) <= _COLLINEAR * scale) & (scale > 0)
-    keep = np.concatenate([[True], ~through, [True]])
-    return poses[keep]
+    through = level & ((d1 * d2).sum(axis=1) > 0) & (np.abs(cross) <= _COLLINEAR * scale)
+    return poses[np.concatenate([[True], ~(through & (scale > 0)), [True]])]
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
     return (np.asarray(angle) + math.pi) % _TAU - math.pi
+
+
+def _followed(curves: _Curves, run: OmplRun, reverse: bool) -> Way:
+    """The Way that follows the curves' curve a -> b (tracked): a first rule test on
+    its poses every coarse_m of curve, then drive_polyline() through its poses refined
+    to _CURVE_TURN of heading between them."""
+    still = run.space.still
+
+    def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
+        t, coarse = curves.sampled(a, b, run.coarse_m)
+        reason = run.rule_problem(coarse, run.coarse_m)
+        if reason:
+            return reason
+        return drive_polyline(curves.refined(a, b, t, coarse, _CURVE_TURN), reverse, still)
+
+    return way
+
+
+def _curve_way(curves: _Curves, run: OmplRun, step: float) -> Way:
+    """The Way of the Reeds-Shepp space: a first rule test on the curve's poses every
+    coarse_m of curve, then its poses every `step` of curve (the chords driven)."""
+
+    def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
+        reason = run.rule_problem(curves.poses(a, b, run.coarse_m), run.coarse_m)
+        return reason or _merge_drives(curves.poses(a, b, step))
+
+    return way
 
 
 def _space_information(
@@ -1148,30 +1304,20 @@ def _space_information(
     kind = "se2" if setup.space == "se2" else "rs"
     si = ob.SpaceInformation(_state_space(kind, setup.radius, setup.yaw_scale, run.space.bounds))
     metric = _Curves(kind, setup.radius, setup.yaw_scale)
-    region = run.space
+    region, curves = run.space, metric
     if setup.space == "tracked":
-        ways = [Way(region.turn_drive_turn)]
-        curves = metric
+        ways: list[Way] = [region.turn_drive_turn]
         if setup.follow_curves:
-            if not problem.motion.reverse:  # forwards only: Dubins curves
-                curves = _Curves("dubins", setup.radius, setup.yaw_scale)
-            step = 2 * setup.radius * _CURVE_PIVOT  # arc between steps: pivots of _CURVE_PIVOT
-            ways.append(
-                Way(
-                    lambda a, b: stepped(region, curves.poses(a, b, step)),
-                    lambda a, b: curves.poses(a, b, 0.5 * _COARSE_STEP_M),
-                )
-            )
+            reverse = problem.motion.reverse
+            if not reverse or setup.curve_radius != setup.radius:  # forwards only: Dubins
+                kind_c = "rs" if reverse else "dubins"
+                curves = _Curves(kind_c, setup.curve_radius, setup.yaw_scale)
+
+            ways.append(_followed(curves, run, reverse))
     elif setup.space == "se2":
-        curves, ways = metric, [Way(lambda a, b: np.stack([a, b]))]
+        ways = [lambda a, b: np.stack([a, b])]
     else:
-        curves, fine = metric, setup.curve_step
-        ways = [
-            Way(
-                lambda a, b: metric.poses(a, b, fine),
-                lambda a, b: metric.poses(a, b, 0.5 * _COARSE_STEP_M),
-            )
-        ]
+        ways = [_curve_way(metric, run, setup.curve_step)]
     motions = Motions(run, tuple(ways), metric.distance)
 
     # The start and goal states map to the query's poses exactly.
@@ -1196,7 +1342,7 @@ def _space_information(
         rng = np.random.default_rng(ompl_seed(problem.seed))
 
         def draw() -> np.ndarray:
-            return region.sample(_SAMPLER_CHUNK, rng, route_share=_ROUTE_SHARE)
+            return sample_poses(region, _SAMPLER_CHUNK, rng)
 
         sampler = _sampler_class()
         si.setValidStateSamplerAllocator(lambda si_: sampler(si_, draw, run.state_ok, _set_yaw))
@@ -1204,7 +1350,64 @@ def _space_information(
     return _Space(si, to_pose, _set_yaw, motions, (metric, curves))
 
 
-_ROUTE_SHARE = 0.5  # share of PRM*'s samples drawn near the shortest route
+def sample_poses(space: PlanningSpace, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n poses for PRM*'s roadmap, in a shuffled mix of thirds: space.sample() over the
+    region, space.sample() near the shortest route (headings within the rule about
+    the local axis, any heading in a junction), and route_poses() (near the route,
+    facing along it, so that they turn round its corners as a path along it does)."""
+    k = n // 3
+    poses = np.vstack(
+        [
+            space.sample(k, rng),
+            space.sample(k, rng, route_share=1.0),
+            route_poses(space, n - 2 * k, rng),
+        ]
+    )
+    return poses[rng.permutation(len(poses))]
+
+
+def route_poses(space: PlanningSpace, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n poses near the shortest route (space.sample_route_points), each heading along
+    the route's chord over a machine length about the point's projection on it,
+    within theta_max of that, either way where the local axis is two-way or in a
+    junction. Where there is no route, space.sample()."""
+    route = space.route
+    if route is None or len(route.line) < 2 or route.length <= 0:
+        return space.sample(n, rng)
+    points = space.sample_route_points(n, rng)
+    line = shapely.LineString(route.line)
+    s = shapely.line_locate_point(line, shapely.points(points))
+    half = space.scene.footprint.length / 2
+    ends = [
+        shapely.get_coordinates(
+            shapely.line_interpolate_point(line, np.clip(s + d, 0, line.length))
+        )
+        for d in (-half, half)
+    ]
+    along = motion_heading(ends[1] - ends[0])
+    _, two_way, junction = space.local_axis(points)
+    flip = (two_way | junction) & (rng.random(n) < 0.5)
+    theta = along + np.where(flip, math.pi, 0.0) + (2 * rng.random(n) - 1) * space.theta_max
+    return np.column_stack([points, _wrap(theta)])
+
+
+def _first_solution_watch(planner: Any, stats: dict[str, Any]) -> Any:
+    """A termination condition that never fires and records in stats when the
+    planner's best cost first became finite (first_solution_s, first_solution_cost);
+    OMPL's intermediate-solution callback cannot be set from Python."""
+    from ompl import base as ob
+
+    t0 = time.perf_counter()
+
+    def watch() -> bool:
+        if "first_solution_s" not in stats:
+            cost = planner.bestCost().value()
+            if math.isfinite(cost):
+                stats["first_solution_s"] = time.perf_counter() - t0
+                stats["first_solution_cost"] = cost
+        return False
+
+    return ob.PlannerTerminationCondition(watch)
 
 
 def _problem_definition(
@@ -1291,6 +1494,7 @@ class OmplRRTstar(OmplPlanner):
     """
 
     ompl_class = "RRTstar"
+    watch_first_solution = True
     default_budget_s = 2.5
 
     @dataclass(frozen=True)
@@ -1326,9 +1530,10 @@ class OmplBITstar(OmplPlanner):
     """
 
     ompl_class = "BITstar"
+    watch_first_solution = True
     default_budget_s = 2.0
 
-    def configure(self, planner: Any, sp: _Space) -> None:
+    def configure(self, planner: Any, sp: _Space, setup: _Setup) -> None:
         share = valid_share(sp.motions.run.space)
         planner.setSamplesPerBatch(int(min(_MAX_BATCH, math.ceil(_BITSTAR_BATCH / share))))
 
@@ -1372,6 +1577,7 @@ class OmplInformedRRTstar(OmplPlanner):
     """
 
     ompl_class = "InformedRRTstar"
+    watch_first_solution = True
     default_budget_s = 2.5
 
     @dataclass(frozen=True)

@@ -1,5 +1,9 @@
-"""The six OMPL planners: the tracked motion, the spaces, exact validity, seeding,
-exit hygiene, failures, budgets."""
+"""The six OMPL planners: the state space, the tracked motions, exact validity, the
+heading across +-180 degrees, seeding, exit hygiene, failures, budgets.
+
+Tests that assert what a planner finds stop it on a work budget (max_motion_checks)
+under a generous time budget, so that a loaded machine does not change them.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +21,8 @@ import numpy as np
 import pytest
 
 from tunnelbench.bench.execute import build_problem, run_once
-from tunnelbench.geometry import Circle, Drift, DriftNetwork, densify, validate_path
+from tunnelbench.geometry import Circle, Drift, DriftNetwork, validate_path
+from tunnelbench.geometry.motion import segments
 from tunnelbench.planners import ompl_planners as op
 from tunnelbench.planners.base import (
     HOLONOMIC,
@@ -41,17 +46,18 @@ OMPL = (
 )
 OPTIMIZING = tuple(n for n in OMPL if n != "ompl-rrtconnect")
 SLACK_S = 0.3  # what a plan may run past its budget (OMPL checks its deadline between steps)
+WORK = {"max_motion_checks": 4000}  # the work budget of the tests that assert a result
+ROOMY_S = 60.0  # their time budget: far above what the work takes on a loaded machine
 TWENTY = math.radians(20.0)
 
 
-def _run(scenario, query, planner, params=None, budget=None, seed=0):
-    cls = planner_class(planner)
+def _run(scenario, query, planner, params=None, budget=ROOMY_S, seed=0):
     return run_once(
-        scenario, scenario.query(query), planner, params or {}, budget or cls.default_budget_s, seed
+        scenario, scenario.query(query), planner, {**WORK, **(params or {})}, budget, seed
     )
 
 
-def _python(code: str, timeout: float = 60) -> subprocess.CompletedProcess:
+def _python(code: str, timeout: float = 120) -> subprocess.CompletedProcess:
     """Run code in a fresh interpreter (OMPL's seed and leak report are per process)."""
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
@@ -70,7 +76,7 @@ def _validate(scene, scenario, problem, path):
     return validate_path(scene, path, scenario.metrics, problem.start_pose, problem.goal_pose)
 
 
-def _problem(scenario, query, budget=1.0, seed=0, scene=None):
+def _problem(scenario, query, budget=ROOMY_S, seed=0, scene=None):
     problem = build_problem(scenario, scenario.query(query), budget, seed)
     return problem if scene is None else dataclasses.replace(problem, scene=scene)
 
@@ -96,154 +102,187 @@ def test_importing_the_modules_does_not_import_ompl():
     assert proc.returncode == 0, proc.stderr
 
 
-# ----- the tracked machine's motion -------------------------------------------------
-def test_turn_drive_turn_forwards_within_the_limit():
-    a, b = np.array([0.0, 6.0, 0.0]), np.array([0.5, 9.0, 0.1])
-    poses = op.turn_drive_turn(a, b, TWENTY, reverse=True, still=1e-6)
-    psi = math.atan2(-0.5, 3.0)  # the direction of travel, our heading convention
-    expected = [a, (0.0, 6.0, psi), (0.5, 9.0, psi), b]
-    assert np.allclose(poses, expected)
-    assert op.drive_heading(a, b, TWENTY, reverse=True) == pytest.approx((psi, 1))
+# ----- the state space and the motions ----------------------------------------------
+def _validator(problem, planner="ompl-rrtconnect", **params):
+    """The run frame and the OMPL space of a plan, as plan() builds them."""
+    p = make(planner, **params)
+    run = op.OmplRun.open(problem, p.params.collision)
+    assert run.refusal() is None
+    return run, op._space_information(problem, p.setup(problem), run, p.valid_sampler)
 
 
-def test_turn_drive_turn_refuses_a_drive_heading_beyond_the_limit():
-    a = np.array([0.0, 6.0, 0.0])
-    for b in ([1.2, 7.0, 0.0], [0.5, 6.0, 0.0], [-2.0, 5.0, 0.2]):  # 50, 90, 63 degrees off axis
-        assert op.turn_drive_turn(a, np.array(b), TWENTY, reverse=True, still=1e-6) is None
-    # 19.8 degrees off the axis is drivable, 20.2 is not
-    ok = np.array([-math.tan(math.radians(19.8)), 7.0, 0.0])
-    bad = np.array([-math.tan(math.radians(20.2)), 7.0, 0.0])
-    assert op.turn_drive_turn(a, ok, TWENTY, True, 1e-6) is not None
-    assert op.turn_drive_turn(a, bad, TWENTY, True, 1e-6) is None
-
-
-def test_turn_drive_turn_backwards_only_when_reversing_is_allowed():
-    a, b = np.array([0.0, 8.0, 0.0]), np.array([0.5, 6.0, 0.1])
-    poses = op.turn_drive_turn(a, b, TWENTY, reverse=True, still=1e-6)
-    psi = math.atan2(0.5, 2.0)  # facing +y while moving towards -y
-    assert np.allclose(poses, [a, (0.0, 8.0, psi), (0.5, 6.0, psi), b])
-    assert op.drive_heading(a, b, TWENTY, reverse=True)[1] == -1
-    assert op.turn_drive_turn(a, b, TWENTY, reverse=False, still=1e-6) is None
-
-
-def test_turn_drive_turn_in_place_is_one_pivot_and_needless_pivots_are_left_out():
-    a, turned = np.array([0.0, 6.0, 0.0]), np.array([0.0, 6.0, 0.3])
-    assert np.array_equal(op.turn_drive_turn(a, turned, TWENTY, True, 1e-6), [a, turned])
-    straight = op.turn_drive_turn(a, np.array([0.0, 9.0, 0.0]), TWENTY, True, 1e-6)
-    assert len(straight) == 2
-
-
-def _tracked_verdicts(problem, motions):
-    """checkMotion of the tracked space's MotionValidator for (pose, pose) pairs."""
-    fp = problem.scene.footprint
-    run = op.OmplRun.open(problem, "exact", "auto")
-    setup = op._Setup(
-        space="tracked",
-        yaw_scale=fp.reach,
-        lateral_scale=10.0 / math.tan(problem.theta_max),
-        radius=problem.motion.min_turn_radius,
-        interpolate_step=0.01 * fp.length,
-        budget_s=problem.time_budget_s,
-    )
-    sp = op._space_information(problem, setup, run.edges)
+def _verdicts(sp, motions):
+    """checkMotion of the space's MotionValidator for (pose, pose) pairs."""
     a, b = sp.si.allocState(), sp.si.allocState()
     out = []
     for pa, pb in motions:
-        sp.set_state(a, pa)
-        sp.set_state(b, pb)
+        sp.set_state(a, np.array(pa, dtype=float))
+        sp.set_state(b, np.array(pb, dtype=float))
         out.append(bool(sp.si.checkMotion(a, b)))
-    return out, run.edges
+    return out
+
+
+def test_the_state_space_is_world_se2_over_the_regions_box(roadheader, tmp_path):
+    problem = _problem(roadheader, "M->O2")
+    _, sp = _validator(problem)
+    space = sp.si.getStateSpace()
+    bounds = space.getBounds()
+    x0, y0, x1, y1 = problem.space.bounds
+    assert (bounds.low[0], bounds.low[1], bounds.high[0], bounds.high[1]) == (x0, y0, x1, y1)
+    # the start and goal states are the query's poses exactly
+    state = sp.si.allocState()
+    for pose in (problem.start_pose, problem.goal_pose):
+        sp.set_state(state, pose)
+        assert np.array_equal(sp.to_pose(state), pose)
+    # headings wrap: 178 and -178 degrees are 4 degrees apart, whichever way round
+    metric = sp.helpers[0]
+    a, b = np.array([0.0, 8.0, math.radians(178)]), np.array([0.0, 8.0, math.radians(-178)])
+    reach = roadheader.scene.footprint.reach
+    assert metric.distance(a, b) == pytest.approx(reach * math.radians(4), rel=1e-6)
+    assert metric.distance(b, a) == pytest.approx(metric.distance(a, b))
+
+
+def test_the_distance_makes_a_sideways_step_dear(roadheader):
+    """The Reeds-Shepp distance of the tracked space: a turn in place costs yaw_scale_m
+    per radian, a step sideways far more than the same step ahead."""
+    _, sp = _validator(_problem(roadheader, "M->O2"))
+    d = sp.helpers[0].distance
+    a = np.array([0.0, 8.0, 0.0])
+    step = np.eye(3)  # one metre across, one ahead, one radian
+    ahead, aside = d(a, a + step[1]), d(a, a + step[0])
+    assert ahead == pytest.approx(1.0) and aside > 5 * ahead
+    turn = d(a, a + 0.3 * step[2])
+    assert turn == pytest.approx(0.3 * roadheader.scene.footprint.reach)
 
 
 @pytest.mark.parametrize("reverse", [True, False])
 def test_the_tracked_motion_validator(reverse, roadheader):
     scene = with_motion(roadheader.scene, reverse=reverse)
     problem = _problem(roadheader, "M->O2", scene=scene)
+    run, sp = _validator(problem)
     motions = [
         ((0.0, 6.0, 0.0), (0.5, 9.0, 0.1)),  # forwards, 9.5 degrees off the axis
-        ((0.0, 6.0, 0.0), (1.2, 7.0, 0.0)),  # 50 degrees off the axis: no drive heading
+        ((0.0, 6.0, 0.0), (1.2, 7.0, 0.0)),  # 50 degrees off the axis: no way within the rule
         ((0.0, 8.0, 0.0), (0.5, 6.0, 0.1)),  # backwards, 14 degrees off the axis
         ((0.0, 6.0, 0.0), (0.0, 6.0, 0.3)),  # a pivot
     ]
-    verdicts, edges = _tracked_verdicts(problem, motions)
-    assert verdicts == [True, False, reverse, True]
-    assert edges.heading_refusals == (1 if reverse else 2)
+    assert _verdicts(sp, motions) == [True, False, reverse, True]
+    assert run.rejected[("motion", "heading")] >= 1
 
 
-def test_the_returned_path_is_the_validated_turn_drive_turn_poses(lab, monkeypatch):
-    """Every motion between the solution's waypoints was accepted by the validator,
-    and the path is exactly their turn-drive-turn poses (subdivided on the same lines)."""
-    accepted = {}
-    tracked_free = op.EdgeChecks.tracked_free
+def test_turn_drive_turn_first_then_the_curve(roadheader):
+    """A motion is the direct turn-drive-turn where that passes, else the Reeds-Shepp
+    curve driven as short pivots and drives; with follow_curves off, never a curve."""
+    problem = _problem(roadheader, "M->O2")
+    a, b = np.array([0.5, 6.0, 0.0]), np.array([0.5, 9.0, 0.0])  # straight ahead
+    _, sp = _validator(problem)
+    assert sp.motions.check(a, b) and np.array_equal(sp.motions.poses(a, b), [a, b])
+    c = np.array([-0.5, 10.0, 0.0])  # 1 m across in 4 m: pivots of 14 degrees
+    assert sp.motions.check(a, c) and len(sp.motions.poses(a, c)) == 4
+    assert sp.motions.accepted_by == {0: 2}
+    # 0.75 m across in 3.8 m, ending at 14 degrees: the direct motion's pivot at the end
+    # sweeps the body's front into the wall; the curve does not
+    e, f = np.array([0.0, 3.5, 0.0]), np.array([0.75, 7.3, 0.24])
+    assert sp.motions.check(e, f)
+    poses = sp.motions.poses(e, f)
+    assert len(poses) > 20 and sp.motions.accepted_by[1] == 1
+    seg = segments(poses, roadheader.scene.footprint.length)
+    assert seg.slip_deg.max() < 1e-6  # pivots and straight drives only
+    assert np.abs(seg.dtheta[seg.pivot]).max() <= math.radians(3.0)
+    _, plain = _validator(problem, follow_curves=False)
+    assert not plain.motions.check(e, f)
+
+
+def test_drive_polyline_pivots_at_its_vertices_and_merges_straight_drives():
+    points = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 2.0, 0.0], [-1.0, 3.0, 0.5]])
+    poses = op.drive_polyline(points, reverse=True, still=1e-7)
+    # straight ahead to (0, 2), a pivot there to the last chord's heading, the chord, a pivot
+    psi = math.atan2(1.0, 1.0)
+    assert np.allclose(poses, [[0, 0, 0], [0, 2, 0], [0, 2, psi], [-1, 3, psi], [-1, 3, 0.5]])
+    seg = segments(poses, 9.375)
+    assert seg.slip_deg.max() < 1e-9
+    # the same points the other way, facing as before: driven backwards, unless the
+    # model forbids it (then forwards, pivoting round at both vertices)
+    back = op.drive_polyline(points[::-1].copy(), reverse=True, still=1e-7)
+    assert np.allclose(back[[0, -1]], points[[-1, 0]])
+    seg = segments(back, 9.375)
+    assert seg.reverse.sum() == 2 and seg.slip_deg.max() < 1e-9
+    ahead = segments(op.drive_polyline(points[::-1].copy(), reverse=False, still=1e-7), 9.375)
+    assert ahead.reverse.sum() == 0 and np.abs(ahead.dtheta[ahead.pivot]).max() > 3.0
+    # no length: one pivot
+    still = op.drive_polyline(np.array([[1.0, 1.0, 0.0], [1.0, 1.0, 0.2]]), True, 1e-7)
+    assert np.array_equal(still, [[1.0, 1.0, 0.0], [1.0, 1.0, 0.2]])
+
+
+def test_the_returned_path_is_the_checked_motions_poses(lab, monkeypatch):
+    """The path is exactly the concatenated poses of the motions the validator
+    accepted between the solution's waypoints, so the validator densifies it as the
+    checks did."""
+    accepted, built = {}, []
+    checked, path_of = op.Motions._checked_poses, op.Motions.path
 
     def spy(self, a, b):
-        free = tracked_free(self, a, b)
-        if free:
-            key = (tuple(a.tolist()), tuple(b.tolist()))
-            accepted[key] = op.turn_drive_turn(a, b, self.theta_max, self.reverse, self.still)
-        return free
-
-    built = []
-    tracked_path = op.tracked_path
-
-    def spy_path(waypoints, *args):
-        poses = tracked_path(waypoints, *args)
-        built.append((waypoints.copy(), poses.copy()))
+        poses = checked(self, a, b)
+        if poses is not None:
+            accepted[(op._key(a), op._key(b))] = poses.copy()
         return poses
 
-    monkeypatch.setattr(op.EdgeChecks, "tracked_free", spy)
-    monkeypatch.setattr(op, "tracked_path", spy_path)
-    problem = _problem(lab, "S1->G", budget=2.0)
-    result = make("ompl-rrtconnect").plan(problem)
+    def spy_path(self, waypoints):
+        built.append(np.array(waypoints))
+        return path_of(self, waypoints)
+
+    monkeypatch.setattr(op.Motions, "_checked_poses", spy)
+    monkeypatch.setattr(op.Motions, "path", spy_path)
+    problem = _problem(lab, "S1->G")
+    result = make("ompl-rrtconnect", **WORK).plan(problem)
     assert result.status == Status.SOLVED, result.message
-    ((waypoints, _),) = built
+    ((waypoints,),) = [built]
     assert len(waypoints) >= 3  # obstacle B blocks the straight line
-    pieces = [accepted[(tuple(a), tuple(b))] for a, b in itertools.pairwise(waypoints.tolist())]
-    corners = np.concatenate([pieces[0][:1], *(p[1:] for p in pieces)])
-    corners[0], corners[-1] = problem.start, problem.goal
-    fp = lab.scene.footprint
-    assert np.array_equal(result.path, densify(corners, fp.reach, 0.01 * fp.length))
-    assert result.stats["turn_drive_turn_poses"] == len(corners)
+    pieces = [accepted[(op._key(a), op._key(b))] for a, b in itertools.pairwise(waypoints)]
+    expected = np.concatenate([pieces[0][:1], *(p[1:] for p in pieces)])
+    assert np.array_equal(result.path, expected)
+    assert np.array_equal(expected[0], problem.start_pose)
+    assert np.array_equal(expected[-1], problem.goal_pose)
     report = _validate(lab.scene, lab, problem, result.path)
     assert report.valid, report.problems
     assert report.metrics["max_slip_deg"] < 1e-6  # pivots and straight drives only
 
 
-def _edges(scenario, query="M->O2"):
-    return op.OmplRun.open(_problem(scenario, query), "exact", "auto").edges
-
-
 def test_sub_motions_of_accepted_motions_pass_only_in_lenient_mode(roadheader):
-    """OMPL's simplifier takes parts of accepted motions as valid; so does the
-    lenient mode that AORRTC's solve() runs in, and nothing else does."""
-    edges = _edges(roadheader)
+    """OMPL's simplifier takes parts of accepted motions as valid; so does the lenient
+    mode that AORRTC's solve() runs in: states on the space's curve of an accepted
+    motion, in the space's own distance."""
+    _, sp = _validator(_problem(roadheader, "M->O2"))
+    motions, metric = sp.motions, sp.helpers[0]
     a, b = np.array([0.0, 6.0, 0.0]), np.array([0.5, 9.0, 0.1])
-    edges.accepted(a, b)
-    mid, quarter = a + 0.5 * (b - a), a + 0.25 * (b - a)
-    assert edges.sub_motion(a, mid) and edges.sub_motion(mid, b)
-    assert edges.sub_motion(quarter, mid)  # both inside, a state inserted on an inserted one
-    assert not edges.sub_motion(a, mid + np.array([0.01, 0.0, 0.0]))  # off the segment
-    assert not edges.sub_motion(a, b + (b - a))  # beyond its end
-    assert edges.lenient_accepts == 3
+    motions.accepted(a, b, strict=True)
+    on = metric.poses(a, b, 0.5)
+    mid, quarter = on[len(on) // 2], on[len(on) // 4]
+    assert motions.sub_motion(a, mid) and motions.sub_motion(mid, b)
+    assert motions.sub_motion(quarter, mid)  # a state inserted on an inserted one
+    assert not motions.sub_motion(a, mid + np.array([0.01, 0.0, 0.0]))  # off the curve
+    assert not motions.sub_motion(a, np.array([0.0, 12.0, 0.0]))  # beyond its end
+    assert motions.lenient_accepts == 3
+    assert len(motions.strict) == 1
 
 
-def test_repair_drops_a_waypoint_whose_pivot_collides(roadheader):
-    edges = _edges(roadheader)
+def test_repair_drops_a_waypoint_the_strict_check_refuses(roadheader):
+    _, sp = _validator(_problem(roadheader, "M->O2"), follow_curves=False)
     start, goal = np.array([0.0, 6.0, 0.0]), np.array([0.0, 11.0, 0.0])
     bad = np.array([1.2, 8.5, 0.0])  # 50 degrees off the axis from both ends
-    repaired = op._repair(np.stack([start, bad, goal]), edges)
-    assert np.array_equal(repaired, [start, goal])
-    beside = np.array([2.0, 6.0, 0.0])  # beside the start: no drive heading reaches it
-    assert op._repair(np.stack([start, beside]), edges) is None
+    assert np.array_equal(op._repair(np.stack([start, bad, goal]), sp.motions), [start, goal])
+    beside = np.array([2.0, 6.0, 0.0])  # beside the start, against the wall
+    assert op._repair(np.stack([start, beside]), sp.motions) is None
 
 
 def test_a_motion_asked_again_and_again_is_refused_at_last(roadheader):
-    edges = _edges(roadheader)
+    _, sp = _validator(_problem(roadheader, "M->O2"))
+    motions = sp.motions
     a, b = np.array([0.0, 6.0, 0.0]), np.array([0.0, 7.0, 0.0])
-    asked = [edges.spinning(a, b) for _ in range(op._MAX_REPEATS + 2)]
+    asked = [motions.spinning(a, b) for _ in range(op._MAX_REPEATS + 2)]
     assert not any(asked[: op._MAX_REPEATS]) and all(asked[op._MAX_REPEATS :])
-    assert not edges.spinning(b, a)  # another motion starts the count again
-    assert edges.repeat_refusals == 2
+    assert not motions.spinning(b, a)  # another motion starts the count again
+    assert motions.repeat_refusals == 2
 
 
 # ----- the planners in the machine's motion ---------------------------------------
@@ -257,16 +296,48 @@ def test_solves_bundled_query_with_exactly_valid_path(planner, scenario, query, 
     path = np.array(rec["path"])
     q = sc.query(query)
     assert np.allclose(path[0], q.start) and np.allclose(path[-1], q.goal)
-    # consecutive poses are close: at most interpolate_step (1% of the length) of outline motion
-    step = np.hypot(*np.diff(path[:, :2], axis=0).T)
-    assert step.max() <= 0.011 * sc.scene.footprint.length
     stats = rec["stats"]
-    assert stats["collision_checks"] > 0
+    assert stats["collision_checks"] > 0 and stats["motion_checks"] <= WORK["max_motion_checks"]
     assert stats["search_time_s"] >= 0 and stats["smoothing_time_s"] >= 0
     assert "expansions" in stats and stats["approximate"] is False
+    assert stats["path_poses"] == len(path)
     metrics = rec["metrics"]
     assert metrics["max_heading_deg"] <= 20 + 1e-6
     assert metrics["drivable"] and metrics["max_slip_deg"] < 1e-6
+
+
+# The drift of mine-junction.toml, facing -y (180 degrees) on both sides of the
+# wrap: 34 m straight ahead, and the same 34 m backwards.
+ACROSS_PI = {
+    "forwards": ((0.0, 95.0, 178.0), (0.0, 61.0, -178.0)),
+    "backwards": ((0.0, 61.0, 178.0), (0.0, 95.0, -178.0)),
+}
+
+
+@pytest.fixture(scope="module")
+def junction():
+    from tunnelbench.bench.scenario import load_scenario
+
+    return load_scenario(SCENARIOS / "mine-junction.toml")
+
+
+@pytest.mark.parametrize("planner", OMPL)
+@pytest.mark.parametrize("way", list(ACROSS_PI))
+def test_headings_either_side_of_pi(planner, way, junction):
+    """178 to -178 degrees is a 4 degree turn: a straight 34 m drive, solved within a
+    small work budget by every planner (not lost at the wrap of the heading)."""
+    (x0, y0, t0), (x1, y1, t1) = ACROSS_PI[way]
+    q = dataclasses.replace(
+        junction.query("turn-right"),
+        start=(x0, y0, math.radians(t0)),
+        goal=(x1, y1, math.radians(t1)),
+    )
+    rec = run_once(junction, q, planner, {"max_motion_checks": 400}, ROOMY_S, 0)
+    assert rec["status"] == "solved" and rec["valid"], rec["message"]
+    assert rec["stats"]["motion_checks"] <= 400
+    assert rec["metrics"]["length_m"] <= 34.0 * 1.05
+    reverse_m = rec["metrics"]["reverse_m"]
+    assert reverse_m > 30.0 if way == "backwards" else reverse_m < 4.0
 
 
 def test_aorrtc_runs_when_the_straight_line_is_free(roadheader):
@@ -274,7 +345,6 @@ def test_aorrtc_runs_when_the_straight_line_is_free(roadheader):
     rec = _run(roadheader, "D1->O1", "ompl-aorrtc")
     assert rec["valid"], rec["message"]
     stats = rec["stats"]
-    assert "shortcut" not in stats
     assert stats["planner_status"] == "Exact solution"
     assert stats["goal_ray_refusals"] >= 1  # its opening connect was trapped
     assert stats["lenient_accepts"] >= 0 and stats["repeat_refusals"] >= 0
@@ -297,7 +367,7 @@ def test_se2_is_the_holonomic_reference(roadheader):
 @pytest.mark.parametrize(("scenario", "query"), [("roadheader", "O1->M"), ("lab", "S1->G")])
 def test_reeds_shepp_space(scenario, query, request):
     sc = request.getfixturevalue(scenario)
-    rec = _run(sc, query, "ompl-rrtconnect", {"space": "reeds-shepp"}, budget=4.0)
+    rec = _run(sc, query, "ompl-rrtconnect", {"space": "reeds-shepp"})
     assert rec["status"] == "solved" and rec["valid"], rec["message"]
     assert rec["stats"]["turn_radius_m"] == sc.scene.motion.min_turn_radius
     # Reeds-Shepp curves drive along the machine's axis (forwards or backwards):
@@ -310,8 +380,8 @@ def test_reeds_shepp_radius_is_the_motion_models(roadheader):
     """A no-pivot model with a wider radius: the validator checks the curvature
     bound 1 / R, and the path meets it because the planner used R."""
     scene = with_motion(roadheader.scene, pivot=False, min_turn_radius=4.0)
-    problem = _problem(roadheader, "M->O1", budget=4.0, scene=scene)
-    result = make("ompl-rrtconnect", space="reeds-shepp").plan(problem)
+    problem = _problem(roadheader, "M->O1", scene=scene)
+    result = make("ompl-rrtconnect", space="reeds-shepp", **WORK).plan(problem)
     assert result.status == Status.SOLVED, result.message
     assert result.stats["turn_radius_m"] == 4.0
     report = _validate(scene, roadheader, problem, result.path)
@@ -344,17 +414,10 @@ def test_no_reversing_means_no_way_back(roadheader):
 
 
 def test_predictor_collision_model(lab):
-    # RRT-Connect stops at its first solution; the budget only matters on a loaded machine
-    rec = _run(lab, "S1->G", "ompl-rrtconnect", {"collision": "predictor"}, budget=15.0)
+    rec = _run(lab, "S2->G", "ompl-rrtconnect", {"collision": "predictor"})
     assert rec["status"] == "solved" and rec["valid"], rec["message"]
-    # sampled at validate_step under the predictor, so the densified path stays below T
+    # checked at validate_step under the predictor, so the densified path stays below T
     assert rec["metrics"]["max_risk"] <= lab.scene.field.T + 1e-9
-
-
-def test_sampled_exact_motion_check(roadheader):
-    rec = _run(roadheader, "M->O1", "ompl-rrtstar", {"motion_check": "sampled"})
-    assert rec["status"] == "solved" and rec["valid"], rec["message"]
-    assert rec["stats"]["clearance_queries"] == 0
 
 
 def _blocked_lab(lab):
@@ -374,11 +437,23 @@ def test_infeasible_problem_fails_within_budget(planner, lab):
     assert wall <= 0.5 + SLACK_S
 
 
+@pytest.mark.parametrize("planner", OMPL)
+def test_the_work_budget_ends_the_search(planner, lab):
+    """max_motion_checks stops a search that cannot succeed, whatever the clock says,
+    and the message says which budget ran out."""
+    problem = _problem(lab, "S1->G", scene=_blocked_lab(lab))
+    result = make(planner, max_motion_checks=60).plan(problem)
+    assert result.status == Status.TIMEOUT and result.path is None, result.message
+    assert "within 60 motion checks" in result.message
+    assert 60 <= result.stats["motion_checks"] <= 62
+    assert result.stats["search_time_s"] < 0.5 * ROOMY_S
+
+
 @pytest.mark.parametrize("planner", OPTIMIZING)
 def test_full_budget_is_respected(planner, lab):
     """cost_threshold_factor = 0 runs the whole budget, and no longer."""
     budget = 1.0
-    rec = _run(lab, "S1->G", planner, {"cost_threshold_factor": 0.0}, budget=budget)
+    rec = run_once(lab, lab.query("S2->G"), planner, {"cost_threshold_factor": 0.0}, budget, 0)
     assert rec["time_s"] <= budget + SLACK_S
     assert rec["status"] in ("solved", "timeout"), rec["message"]
     assert rec["valid"] == (rec["status"] == "solved"), rec["message"]
@@ -391,7 +466,8 @@ def test_aorrtc_with_a_free_straight_line_ends_within_its_budget(roadheader):
     step (which never looks at the deadline), asking one motion again and
     again; refusing a motion asked a thousand times in a row ends it."""
     budget = 1.0
-    rec = _run(roadheader, "D1->O1", "ompl-aorrtc", {"cost_threshold_factor": 0.0}, budget=budget)
+    q = roadheader.query("D1->O1")
+    rec = run_once(roadheader, q, "ompl-aorrtc", {"cost_threshold_factor": 0.0}, budget, 0)
     assert rec["time_s"] <= budget + SLACK_S
     assert rec["status"] == "solved" and rec["valid"], rec["message"]
 
@@ -401,6 +477,14 @@ def test_invalid_query(lab):
     result = make("ompl-rrtconnect").plan(problem)
     assert result.status == Status.INVALID_QUERY and result.path is None
     assert "start" in result.message
+
+
+def test_a_start_outside_the_planning_region_is_an_invalid_query(roadheader):
+    """The corridor's planning range is part of the scenario: a start below it."""
+    problem = dataclasses.replace(_problem(roadheader, "M->O2"), start=(0.0, 1.0, 0.0))
+    result = make("ompl-rrtconnect").plan(problem)
+    assert result.status == Status.INVALID_QUERY, result.message
+    assert "start lies outside the planning region" in result.message
 
 
 def test_problem_is_not_mutated(roadheader):
@@ -417,17 +501,30 @@ def test_problem_is_not_mutated(roadheader):
         ("ompl-rrtstar", {"space": "bounded-se2"}, "space"),
         ("ompl-rrtstar", {"collision": "grid"}, "collision"),
         ("ompl-prmstar", {"cost_threshold_factor": 0.5}, "cost_threshold_factor"),
-        ("ompl-aorrtc", {"collision": "predictor", "motion_check": "certified"}, "certified"),
+        ("ompl-aorrtc", {"motion_check": "certified"}, "unknown parameter"),
         ("ompl-rrtconnect", {"cost_threshold_factor": 1.1}, "unknown parameter"),
         ("ompl-rrtconnect", {"turning_radius_m": 3.0}, "unknown parameter"),
+        ("ompl-rrtconnect", {"lateral_scale": 3.0}, "unknown parameter"),
         ("ompl-bitstar", {"range_m": 1.0}, "unknown parameter"),
         ("ompl-informedrrtstar", {"interpolate_step": -1.0}, "interpolate_step"),
-        ("ompl-rrtstar", {"lateral_scale": -1.0}, "lateral_scale"),
+        ("ompl-rrtstar", {"yaw_scale_m": -1.0}, "yaw_scale_m"),
+        ("ompl-rrtstar", {"max_motion_checks": -1}, "max_motion_checks"),
+        ("ompl-rrtstar", {"max_motion_checks": 2.5}, "whole number"),
     ],
 )
 def test_bad_parameters_are_rejected(planner, params, fragment):
     with pytest.raises(PlannerError, match=fragment):
         make(planner, **params)
+
+
+def test_the_parameter_docs_name_every_parameter():
+    """`tunnelbench list ompl-...` prints these docs: each field is described."""
+    for name in OMPL:
+        cls = planner_class(name)
+        docs = "\n".join(c.__doc__ or "" for c in cls.Params.__mro__)
+        for f in dataclasses.fields(cls.Params):
+            assert f"{f.name} [" in docs, (name, f.name)
+        assert "lateral_scale" not in docs and "chart" not in docs
 
 
 # ----- seeds and a quiet exit ----------------------------------------------------------
@@ -442,20 +539,24 @@ def _plan_cli(seed: int, out: Path) -> subprocess.CompletedProcess:
             "plan",
             str(SCENARIOS / "paper-obstacles.toml"),
             "--query",
-            "S1->G",
+            "S2->G",
             "--planner",
             "ompl-rrtconnect",
             "--seed",
             str(seed),
+            "--budget-s",
+            str(ROOMY_S),
             "--set",
             "simplify=false",
+            "--set",
+            "max_motion_checks=4000",
             "--out",
             str(out),
             "--json",
         ],
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=120,
         cwd=ROOT,
     )
 
@@ -493,12 +594,13 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
                  (free, "M->O1", "ompl-rrtconnect", {"space": "se2"})]
         out = []
         for sc, q, name, params in runs:
-            rec = run_once(sc, sc.query(q), name, params, 1.5, 5)
+            params = {"max_motion_checks": 4000, **params}
+            rec = run_once(sc, sc.query(q), name, params, 60.0, 5)
             ok = rec["valid"] or (params.get("space") == "se2" and not rec["collides"])
             out.append((ok, rec["stats"]["seeded"], rec["message"]))
         print("RESULT " + json.dumps(out))
         """,
-        timeout=90,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
     assert "leaked" not in proc.stderr
@@ -511,14 +613,14 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
     assert "earlier plan in this process" in results[1][2]
 
 
-def test_a_tunnel_network_is_planned_along_its_route(roadheader):
-    """A one-drift network holding the paper's query: planned in the route chart
-    (tests/test_ompl_real_tunnels.py), with a path the validator accepts."""
+def test_a_tunnel_network_is_planned_in_the_same_space(roadheader):
+    """A one-drift network holding the paper's query: the same world SE2 space (the
+    region's box), with a path the validator accepts."""
     drift = Drift("a", ((0.0, 0.0), (0.0, 20.0)), 6.0)
     scene = dataclasses.replace(roadheader.scene, tunnel=DriftNetwork((drift,)))
-    problem = _problem(roadheader, "M->O2", budget=2.0, scene=scene)
-    result = make("ompl-rrtconnect").plan(problem)
+    problem = _problem(roadheader, "M->O2", scene=scene)
+    result = make("ompl-rrtconnect", **WORK).plan(problem)
     assert result.status == Status.SOLVED, result.message
-    assert result.stats["chart_length_m"] == pytest.approx(11.2 - 6.0)  # along the axis
     report = _validate(scene, roadheader, problem, result.path)
     assert report.valid, report.problems
+    assert not any("chart" in k for k in result.stats)

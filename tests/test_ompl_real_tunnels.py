@@ -1,9 +1,12 @@
-"""The OMPL planners in real tunnels: the route chart, the heading limit about the
-local axis, a bend and a T junction, sampling that stays on the route, and the
-version-1 corridor's code path unchanged.
+"""The OMPL planners in real tunnels: the one planning space (no chart, no route
+frame), the heading rule about the local axis, a bend and a T junction, either
+facing along a drift, Reeds-Shepp curves, the bundled mine scenarios, an outline,
+and the witnessed problems that every planner once failed.
 
-Each planner either solves with a path that the validator accepts or fails
-with a message; never a 'solved' path that is invalid.
+Each planner either solves with a path that the validator accepts or fails with a
+message of its own; never a 'solved' path that is invalid. Runs that assert a
+result stop on a work budget (max_motion_checks; KPIECE's max_propagations) under
+a generous time budget, so that a loaded machine does not change them.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from tunnelbench.planners import ompl_planners as op
 from tunnelbench.planners.base import HOLONOMIC, Status, make
 
 ROOT = Path(__file__).resolve().parents[1]
+WITNESSES = Path(__file__).parent / "data" / "witnesses-v1"
 HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
 GEOMETRIC = (
@@ -39,8 +43,9 @@ GEOMETRIC = (
     "ompl-aorrtc",
 )
 KPIECE = "ompl-control-kpiece"
-BUDGET_S = 5.0
-TWENTY = math.radians(20.0)
+BUDGET_S = 60.0  # far above what the work budgets take on a loaded machine
+WORK = {"max_motion_checks": 3000}
+KPIECE_WORK = {"max_propagations": 3000}
 
 # A 60 degree bend of 30 m radius; the query runs through the arc.
 BEND = """[tunnel]
@@ -84,12 +89,12 @@ def query(start, goal, name="q"):
     return f'[[queries]]\nname = "{name}"\nstart = {list(start)}\ngoal = {list(goal)}\n'
 
 
-def bend_end(distance: float) -> tuple[float, float, float]:
-    """The pose on the bend's axis `distance` metres past the arc's end, facing along it."""
+def bend_end(distance: float, facing: float = 60.0) -> tuple[float, float, float]:
+    """The pose on the bend's axis `distance` metres past the arc's end."""
     pts = np.array([[0.0, 0.0], [0.0, 60.0], [-51.96152422706632, 90.0]])
     corner, out = pts[1], (pts[2] - pts[1]) / np.hypot(*(pts[2] - pts[1]))
     p = corner + out * (30.0 * math.tan(math.radians(30)) + distance)
-    return (float(p[0]), float(p[1]), 60.0)
+    return (float(p[0]), float(p[1]), facing)
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +106,8 @@ def scenes(tmp_path_factory):
     }
 
 
-def _problem(sc, budget=BUDGET_S, seed=0):
-    return build_problem(sc, sc.queries[0], budget, seed)
+def _problem(sc, budget=BUDGET_S, seed=0, index=0):
+    return build_problem(sc, sc.queries[index], budget, seed)
 
 
 @pytest.fixture(scope="module")
@@ -111,12 +116,23 @@ def records(scenes):
     through the runner's own code (validate_path decides 'solved')."""
     out = {}
     for name, sc in scenes.items():
-        for planner in (*GEOMETRIC, KPIECE):
-            out[(name, planner)] = run_once(sc, sc.queries[0], planner, {}, BUDGET_S, seed=0)
+        q = sc.queries[0]
+        for planner in GEOMETRIC:
+            out[(name, planner)] = run_once(sc, q, planner, WORK, BUDGET_S, seed=0)
+        out[(name, KPIECE)] = run_once(sc, q, KPIECE, KPIECE_WORK, BUDGET_S, seed=0)
         out[(name, "se2")] = run_once(
-            sc, sc.queries[0], "ompl-rrtconnect", {"space": "se2"}, BUDGET_S, seed=0
+            sc, q, "ompl-rrtconnect", {"space": "se2", **WORK}, BUDGET_S, seed=0
         )
     return out
+
+
+def _own_message(rec) -> None:
+    """A run that is not solved says why, in the planner's words: never invalid (a
+    KPIECE path may miss the goal only), never a refusal of the harness's."""
+    assert rec["message"], rec["status"]
+    assert "chart" not in rec["message"] and "no route" not in rec["message"]
+    if rec["status"] == "invalid":
+        assert goal_missed_only(rec), rec["message"]
 
 
 # ----- solved means valid; otherwise a message ------------------------------------------
@@ -130,20 +146,18 @@ def test_solves_validly_or_fails_with_a_message(records, scenes, scene, planner)
         path = np.array(rec["path"])
         q = scenes[scene].queries[0]
         assert np.allclose(path[0], q.start) and np.allclose(path[-1], q.goal, atol=0.01)
+    elif planner == "se2":
+        assert rec["status"] != "invalid" or not rec["collides"], rec["message"]
+    elif planner == KPIECE:
+        assert rec["status"] != "invalid" or goal_missed_only(rec), rec["message"]
     else:
-        assert rec["message"], rec["status"]
-        if planner == KPIECE and rec["status"] == "invalid":
-            # KPIECE may return an approximate path near the goal: invalid for the
-            # goal only, never for a collision or the motion model.
-            assert goal_missed_only(rec), rec["message"]
-        else:
-            assert rec["status"] != "invalid" or planner == "se2", rec["message"]
+        _own_message(rec)
 
 
 @pytest.mark.parametrize("scene", ["bend", "tee"])
 def test_the_tracked_planners_solve_the_bend_and_the_turn(records, scene):
     """The bend and a turn into a 6 m chamfered cross-cut are within every geometric
-    planner's reach in a few seconds; the holonomic reference is collision-free."""
+    planner's reach on a small work budget; the holonomic reference is collision-free."""
     failed = {p: records[(scene, p)]["message"] for p in GEOMETRIC}
     failed = {p: m for p, m in failed.items() if records[(scene, p)]["status"] != "solved"}
     assert not failed, failed
@@ -162,240 +176,189 @@ def test_kpiece_lands_near_or_says_how_far_it_got(records):
         assert rec["stats"]["goal_error_m"] <= 0.25 * 9.375
 
 
-# ----- the chart --------------------------------------------------------------------------
-def test_the_chart_maps_the_start_and_goal_and_round_trips(scenes):
-    for sc in scenes.values():
-        problem = _problem(sc)
-        chart = op.route_chart(problem)
-        for c, pose in ((chart.start, problem.start), (chart.goal, problem.goal)):
-            back = chart.world(c)
-            assert np.allclose(back[:2], pose[:2], atol=1e-6)
-            assert abs(float(op.wrap(back[2] - pose[2]))) < 1e-6
-        # any chart point maps back to itself
-        rng = np.random.default_rng(1)
-        lo, hi = np.array(chart.lower), np.array(chart.upper)
-        for c in rng.uniform(lo, hi, (20, 3)):
-            pose = np.array(chart.world(tuple(c)))
-            again = chart.coordinates(pose, float(c[1]))
-            assert np.allclose(again, c, atol=1e-6)
+# ----- the space ----------------------------------------------------------------------------
+def test_states_live_in_the_planning_regions_box(scenes, monkeypatch):
+    """Every state a planner asks about lies in the region's bounding box (the state
+    space's bounds), and every motion it accepts stays in the region."""
+    asked, kept = [], []
+    state_ok, motion_ok = op.OmplRun.state_ok, op.OmplRun.motion_ok
 
+    def spy_state(self, pose):
+        asked.append(np.array(pose))
+        return state_ok(self, pose)
 
-def test_along_a_straight_drift_the_chart_is_the_corridor_shifted(tmp_path):
-    straight = '[tunnel]\n[[tunnel.drifts]]\nname = "d"\ncentreline = [[0.0, -20.0], [0.0, 80.0]]\n'
-    sc = scenario(
-        tmp_path, straight + "width = 6.0\n", query((0.5, 10.0, 0.1), (0.0, 40.0, 0.0)), "s"
-    )
+    def spy_motion(self, poses):
+        ok = motion_ok(self, poses)
+        if ok:
+            kept.append(np.array(poses))
+        return ok
+
+    monkeypatch.setattr(op.OmplRun, "state_ok", spy_state)
+    monkeypatch.setattr(op.OmplRun, "motion_ok", spy_motion)
+    sc = scenes["tee"]
     problem = _problem(sc)
-    chart = op.route_chart(problem)
-    c = (0.7, 12.0, -0.2)
-    assert np.allclose(chart.world(c), (0.7, 10.0 + 12.0, -0.2))
-    # the lateral band and heading bounds are the corridor's
-    corridor = load_scenario(SCENARIOS / "paper-obstacle-free.toml")
-    band = op.x_bounds(build_problem(corridor, corridor.queries[0], 1.0, 0))
-    assert chart.lower[0] == pytest.approx(band[0]) and chart.upper[0] == pytest.approx(band[1])
-    assert chart.upper[2] == pytest.approx(problem.theta_max)
-    # s covers the route plus a machine length at either end, nothing of the rest
-    fp = sc.scene.footprint
-    assert chart.lower[1] == pytest.approx(-fp.length)
-    assert chart.upper[1] == pytest.approx(30.0 + fp.length, abs=1e-6)
+    result = make("ompl-bitstar", **WORK).plan(problem)
+    assert result.status == Status.SOLVED, result.message
+    space = problem.space
+    x0, y0, x1, y1 = space.bounds
+    xy = np.array(asked)[:, :2]
+    assert ((xy >= [x0, y0]) & (xy <= [x1, y1])).all()
+    assert all(space.inside(space.dense(p, 0.1)).all() for p in kept)
 
 
-def test_the_chart_widens_over_a_junction_only(scenes):
-    problem = _problem(scenes["tee"])
-    chart = op.route_chart(problem)
-    tmap = scenes["tee"].scene.map
-    centre = chart.frame.point(chart.knots, np.zeros_like(chart.knots))
-    inside = tmap.in_junction(centre)
-    assert inside.any() and (chart.head_gain[inside] > 1).all()
-    # the turn is 90 degrees: theta_max + 90 degrees of heading in the junction
-    assert chart.head_gain.max() * TWENTY == pytest.approx(TWENTY + math.pi / 2, rel=0.05)
-    far = np.abs(chart.knots - chart.knots[inside].mean()) > 15.0
-    assert (chart.head_gain[far] == 1).all() and (chart.lat_gain[far] == 1).all()
-
-
-def test_a_query_with_no_route_or_facing_back_fails_with_a_message(roadheader):
-    apart = DriftNetwork(
-        (
-            Drift("a", ((0.0, 0.0), (0.0, 20.0)), 6.0),
-            Drift("b", ((50.0, 0.0), (50.0, 20.0)), 6.0),
-        )
-    )
-    scene = dataclasses.replace(roadheader.scene, tunnel=apart)
+def test_space_bounds_follow_the_routes_not_the_network(roadheader):
+    """A 2 km side drift changes nothing in the state space of a 20 m query far from it."""
+    main = Drift("main", ((0.0, 0.0), (0.0, 300.0)), 6.0)
+    side = Drift("side", ((0.0, 250.0), (2000.0, 250.0)), 6.0)
     base = build_problem(roadheader, roadheader.query("M->O2"), 2.0, 0)
-    far = dataclasses.replace(base, scene=scene, goal=(50.0, 10.0, 0.0))
-    result = make("ompl-rrtconnect").plan(far)
-    assert result.status == Status.FAILED and "no route" in result.message
-    one = dataclasses.replace(scene, tunnel=DriftNetwork(apart.drifts[:1]))
-    back = dataclasses.replace(base, scene=one, goal=(0.0, 11.0, math.pi))
-    for name in ("ompl-rrtconnect", KPIECE):
-        result = make(name).plan(back)
-        assert result.status == Status.FAILED and "faces the other way" in result.message
-    result = make("ompl-rrtconnect", space="reeds-shepp").plan(dataclasses.replace(base, scene=one))
-    assert result.status == Status.FAILED and "reeds-shepp" in result.message
+    base = dataclasses.replace(base, start=(0.0, 20.0, 0.0), goal=(0.0, 40.0, 0.0))
+    bounds = []
+    for drifts in ((main,), (main, side)):
+        scene = dataclasses.replace(roadheader.scene, tunnel=DriftNetwork(drifts))
+        bounds.append(dataclasses.replace(base, scene=scene).space.bounds)
+    assert bounds[0] == pytest.approx(bounds[1])
+    assert bounds[1][2] - bounds[1][0] < 20.0
 
 
-# ----- the motion in a real tunnel ----------------------------------------------------------
-def test_turn_drive_turn_about_any_axis_takes_the_smaller_pivots():
-    a = np.array([0.0, 0.0, math.pi])  # facing -y
-    ahead = op.turn_drive_turn_free(a, np.array([0.0, -5.0, math.pi]), True, 1e-6)
-    assert len(ahead) == 2 and np.allclose(ahead[:, 2], math.pi)  # forwards, no pivot
-    behind = op.turn_drive_turn_free(a, np.array([0.0, 5.0, math.pi]), True, 1e-6)
-    assert len(behind) == 2  # backwards, still facing -y
-    # forwards only, the goal behind: a half-turn pivot, refused
-    assert op.turn_drive_turn_free(a, np.array([0.0, 5.0, math.pi]), False, 1e-6) is None
-    # across a drift's axis and a little back: the smaller pivots decide the direction
-    side = op.turn_drive_turn_free(a, np.array([1.0, 0.5, math.pi]), True, 1e-6)
-    assert len(side) == 4 and abs(float(op.wrap(side[1, 2] - math.pi))) < math.pi / 2
-
-
-def test_the_heading_limit_is_checked_about_the_local_axis(scenes):
-    problem = _problem(scenes["bend"])
-    run = op.OmplRun.open(problem, "exact", "auto")
-    edges = run.edges
-    edges.offsets, edges.dense_step = problem.scene.heading_offset, 0.094
+def test_the_heading_rule_is_checked_about_the_local_axis(scenes):
+    _, sp = _validator(_problem(scenes["bend"]))
+    motions, run = sp.motions, sp.motions.run
     # before the arc the axis is +y; after it, 60 degrees to the left
     along = (np.array([0.0, 30.0, 0.0]), np.array([0.3, 40.0, 0.0]))
     across = (np.array([0.0, 30.0, 0.0]), np.array([-3.0, 36.0, 0.4]))  # 27 deg off +y
-    after = bend_end(3.0)
     later = np.array(bend_end(12.0))
     later[2] = math.radians(later[2])
-    beyond = np.array([*after[:2], math.radians(60.0)])
-    assert edges.tracked_free(*along)
-    assert not edges.tracked_free(*across) and edges.heading_refusals == 1
-    assert edges.tracked_free(beyond, later)
-    assert not edges.tracked_free(np.array([*after[:2], 0.0]), later)  # facing +y there
+    beyond = np.array([*bend_end(3.0)[:2], math.radians(60.0)])
+    assert motions.check(*along)
+    assert not motions.check(*across) and run.rejected[("motion", "heading")] >= 1
+    assert motions.check(beyond, later)
+    assert not motions.check(np.array([*bend_end(3.0)[:2], 0.0]), later)  # facing +y there
 
 
-# ----- sampling stays on the route --------------------------------------------------------
-def _route_band(sc, problem):
-    """The route's centre-line, extended a machine length past both ends, grown by
-    half the widest drift plus the rounding of its corners: where the chart lies."""
-    tmap = sc.scene.map
-    route = tmap.route(problem.start_pose[:2], problem.goal_pose[:2])
-    line = route.line.copy()
-    ext = sc.scene.footprint.length
-    for end, nxt in ((0, 1), (-1, -2)):
-        d = line[end] - line[nxt]
-        line[end] = line[end] + d / np.hypot(*d) * ext
-    width = max(tmap.axes[a].width for a in route.axes)
-    corner = op._CORNER_RADIUS * width * (1 - math.cos(math.pi / 4))  # 90 degree turn
-    return shapely.LineString(line).buffer(width / 2 + corner + 1e-6)
+def _validator(problem, planner="ompl-rrtconnect", **params):
+    p = make(planner, **params)
+    run = op.OmplRun.open(problem, p.params.collision)
+    assert run.refusal() is None
+    return run, op._space_information(problem, p.setup(problem), run, p.valid_sampler)
 
 
-@pytest.mark.parametrize("planner", ["ompl-rrtconnect", "ompl-bitstar", "ompl-prmstar"])
-def test_every_state_lies_on_the_route(scenes, planner, monkeypatch):
-    """Every state the planner asks about (sampled, interpolated, simplified) maps to
-    a pose within the route's drifts, not elsewhere in the network."""
-    poses = []
-    world = op.RouteChart.world
-
-    def spy(self, c):
-        pose = world(self, c)
-        poses.append(pose)
-        return pose
-
-    monkeypatch.setattr(op.RouteChart, "world", spy)
-    sc = scenes["tee"]
-    problem = _problem(sc)
-    result = make(planner).plan(problem)
-    assert result.status == Status.SOLVED, result.message
-    band = _route_band(sc, problem)
-    xy = np.array(poses)[:, :2]
-    outside = ~shapely.contains_xy(band, xy[:, 0], xy[:, 1])
-    # A lucky first sample can solve the turn (start, one pose in the junction,
-    # goal), so the count is not asserted beyond "some".
-    assert len(xy) >= 1 and int(outside.sum()) == 0
+# ----- either facing, Reeds-Shepp, no way through ------------------------------------------
+def test_the_machine_may_face_either_way_along_a_drift(tmp_path):
+    """Facing back along the bend (the chart refused it): backing through the arc."""
+    start, goal = (0.0, 35.0, 180.0), bend_end(5.0, facing=60.0 - 180.0)
+    sc = scenario(tmp_path, BEND, query(start, goal), "bend-back")
+    rec = run_once(sc, sc.queries[0], "ompl-rrtconnect", WORK, BUDGET_S, 0)
+    assert rec["status"] == "solved" and rec["valid"], rec["message"]
+    assert rec["metrics"]["reverse_m"] > 0.8 * rec["metrics"]["length_m"]
 
 
-def test_the_whole_chart_maps_onto_the_route(scenes):
-    """Any chart coordinate within the chart's bounds (where the sampler draws)
-    maps to a pose within the route's drifts, and the chart spans the route."""
-    sc = scenes["tee"]
-    problem = _problem(sc)
-    chart = op.route_chart(problem)
-    rng = np.random.default_rng(7)
-    c = rng.uniform(chart.lower, chart.upper, size=(2000, 3))
-    xy = np.array([chart.world(tuple(row)) for row in c])[:, :2]
-    band = _route_band(sc, problem)
-    assert int((~shapely.contains_xy(band, xy[:, 0], xy[:, 1])).sum()) == 0
-    assert np.ptp(xy[:, 0]) > 15 and np.ptp(xy[:, 1]) > 15
+def test_reeds_shepp_curves_in_a_real_tunnel(scenes):
+    sc = scenes["bend"]
+    rec = run_once(sc, sc.queries[0], "ompl-rrtconnect", {"space": "reeds-shepp", **WORK}, 60, 0)
+    assert rec["status"] == "solved" and rec["valid"], rec["message"]
+    assert rec["metrics"]["max_slip_deg"] < 1.0
 
 
-def test_space_bounds_follow_the_route_not_the_network(roadheader):
-    """A 2 km side drift changes nothing in the chart of a 20 m query."""
-    main = Drift("main", ((0.0, 0.0), (0.0, 100.0)), 6.0)
-    side = Drift("side", ((0.0, 80.0), (2000.0, 80.0)), 6.0)
-    base = build_problem(roadheader, roadheader.query("M->O2"), 2.0, 0)
-    base = dataclasses.replace(base, start=(0.0, 20.0, 0.0), goal=(0.0, 40.0, 0.0))
-    charts = []
-    for drifts in ((main,), (main, side)):
-        scene = dataclasses.replace(roadheader.scene, tunnel=DriftNetwork(drifts))
-        charts.append(op.route_chart(dataclasses.replace(base, scene=scene)))
-    assert charts[0].lower == charts[1].lower and charts[0].upper == charts[1].upper
-    assert charts[1].upper[1] - charts[1].lower[1] < 20.0 + 2 * 9.5
+def test_no_way_through_fails_with_the_planners_own_message(roadheader):
+    apart = DriftNetwork(
+        (
+            Drift("a", ((0.0, 0.0), (0.0, 20.0)), 6.0),
+            Drift("b", ((12.0, 0.0), (12.0, 20.0)), 6.0),
+        )
+    )
+    scene = dataclasses.replace(roadheader.scene, tunnel=apart)
+    base = build_problem(roadheader, roadheader.query("M->O2"), BUDGET_S, 0)
+    far = dataclasses.replace(base, scene=scene, goal=(12.0, 10.0, 0.0))
+    result = make("ompl-rrtconnect", max_motion_checks=300).plan(far)
+    assert result.status == Status.TIMEOUT and result.path is None
+    assert "no exact solution within 300 motion checks" in result.message
 
 
-# ----- the corridor's code path is unchanged -------------------------------------------------
-# sha256 of the path (float64 bytes) that each run returned before the real-tunnel
-# charts landed (commit b7a55c3), in a fresh process with the given seed; runs that
-# stop at a first solution or a work budget, so that the machine's load does not
-# change them.
-BEFORE = {
-    ("paper-obstacles", "S2->G", "ompl-rrtconnect", 3, '{"simplify": false}'): (
-        "65bfa43cb8a83a5c3dda79730ab9e4e9fba01695973dbf3f08ed748bc2325b55"
-    ),
-    ("paper-obstacle-free", "O2->M", "ompl-rrtconnect", 3, '{"simplify": false}'): (
-        "2b4c6fee420a5eeab52ef3c5ec5a6abc65d7b312a76203e5a427420dc2be5fd8"
-    ),
-    ("paper-obstacle-free", "M->O1", "ompl-rrtconnect", 3, '{"simplify": false, "space": "se2"}'): (
-        "479f46708b43c2a12fd495bc33650ec3695164beeae6e9b3d3ea8961bc26963a"
-    ),
-    ("paper-obstacle-free", "D1->O1", KPIECE, 7, '{"max_propagations": 2000}'): (
-        "64264659980e372464dcdb077090fbe2f9654d2d176f711ef737c6834f80fea2"
-    ),
-}
+# ----- the bundled mine scenarios and an outline ------------------------------------------
+PANEL_WKT = (
+    "POLYGON ((-3 0, 3 0, 3 40, 9 40, 9 60, 3 60, 3 100, -3 100, -3 0), "
+    "(4 45, 7 45, 7 55, 4 55, 4 45))"
+)
 
-_DIGEST = """
-import hashlib, json, sys
-import numpy as np
-from tunnelbench.bench.execute import build_problem
+
+@pytest.fixture(scope="module")
+def panel(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("panel")
+    (tmp / "panel.wkt").write_text(PANEL_WKT)
+    tunnel = '[tunnel]\noutline = "panel.wkt"\n'
+    return scenario(tmp, tunnel, query((0.0, 10.0, 0.0), (0.0, 90.0, 0.0), "through"), "panel")
+
+
+BUNDLED = [
+    ("mine-curve", "through"),
+    ("mine-curve", "back"),
+    ("mine-junction", "turn-right"),  # the unchamfered corner: no way round (README)
+    ("mine-network", "into-xc1"),
+    ("mine-network", "belt-reverse"),
+]
+
+
+@pytest.mark.parametrize("planner", GEOMETRIC)
+@pytest.mark.parametrize(("name", "q"), BUNDLED)
+def test_bundled_mine_scenarios_valid_or_the_planners_own_message(planner, name, q):
+    sc = load_scenario(SCENARIOS / f"{name}.toml")
+    rec = run_once(sc, sc.query(q), planner, {"max_motion_checks": 600}, BUDGET_S, 0)
+    if rec["status"] == "solved":
+        assert rec["valid"], rec["message"]
+    else:
+        assert rec["status"] in ("failed", "timeout"), rec["message"]
+        _own_message(rec)
+
+
+@pytest.mark.parametrize("planner", GEOMETRIC)
+def test_an_outline_is_planned_like_any_tunnel(planner, panel):
+    rec = run_once(panel, panel.queries[0], planner, WORK, BUDGET_S, 0)
+    assert rec["status"] == "solved" and rec["valid"], rec["message"]
+
+
+# ----- the witnessed problems ------------------------------------------------------------
+# Problems that every planner failed when the OMPL planners planned in a route chart
+# (tests/data/witnesses-v1). Each run is a fresh process with its own seed, stopped
+# by its work budget: the same path on any machine.
+WITNESSED = [
+    ("gen-network-s1-0046", "turn-2", "ompl-rrtconnect", {"range_m": 6.0}, 1),
+    ("mine-junction-chamfer-2", "back-out", "ompl-rrtconnect", {"range_m": 6.0}, 1),
+]
+
+_PLAN = """
+import json, sys
+from tunnelbench.bench.execute import run_once
 from tunnelbench.bench.scenario import load_scenario
-from tunnelbench.planners.base import make
-scenario, query, planner, seed, params = json.loads(sys.argv[1])
-sc = load_scenario(f"scenarios/{scenario}.toml")
-result = make(planner, **json.loads(params)).plan(build_problem(sc, sc.query(query), 8.0, seed))
-path = np.ascontiguousarray(result.path, dtype=float)
-print(hashlib.sha256(path.tobytes()).hexdigest())
+path, q, planner, params, seed = json.loads(sys.argv[1])
+sc = load_scenario(path)
+rec = run_once(sc, sc.query(q), planner, params, 120.0, seed)
+print(json.dumps({k: rec[k] for k in ("status", "valid", "message")}))
 """
 
 
-def test_corridor_paths_are_those_of_before_the_charts():
-    procs = {
-        case: subprocess.Popen(
-            [sys.executable, "-c", textwrap.dedent(_DIGEST), json.dumps(case)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            cwd=ROOT,
-        )
-        for case in BEFORE
-    }
-    for case, proc in procs.items():
-        out, err = proc.communicate(timeout=120)
-        assert proc.returncode == 0, err
-        assert out.strip() == BEFORE[case], case
+@pytest.mark.parametrize(("name", "q", "planner", "params", "seed"), WITNESSED)
+def test_witnessed_problems_are_solved(name, q, planner, params, seed):
+    case = [str(WITNESSES / f"{name}.toml"), q, planner, {**params, **WORK}, seed]
+    proc = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(_PLAN), json.dumps(case)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rec = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert rec["status"] == "solved" and rec["valid"], rec["message"]
 
 
 def test_a_solved_bend_path_is_what_the_validator_accepts(scenes):
     """The planner's own result, validated directly: the returned poses are the
-    world poses of the turn-drive-turn motions the validator accepted."""
+    world poses of the motions the validator accepted."""
     sc = scenes["bend"]
     problem = _problem(sc, seed=4)
-    result = make("ompl-rrtconnect").plan(problem)
+    result = make("ompl-rrtconnect", **WORK).plan(problem)
     assert result.status == Status.SOLVED, result.message
     report = validate_path(sc.scene, result.path, sc.metrics, problem.start_pose, problem.goal_pose)
     assert report.valid, report.problems
     assert report.metrics["max_slip_deg"] < 1e-6
-    assert result.stats["chart_length_m"] == pytest.approx(
-        sc.scene.map.route(problem.start_pose[:2], problem.goal_pose[:2]).length, rel=0.01
-    )
+    assert shapely.LineString(result.path[:, :2]).length >= 0.99 * problem.space.route_length_m
