@@ -337,7 +337,7 @@ class OmplRun:
     stats: dict[str, Any]
     notes: list[str] = field(default_factory=list)
     margin: float = 0.0  # certified motions keep every pose's clearance above this
-    coarse_m: float = 1.0  # outline motion between the poses of a motion's first rule test
+    coarse_m: float = 1.0  # outline motion between the poses of a first rule test (m)
     state_checks: int = 0
     motion_checks: int = 0
     rejected: Counter = field(default_factory=Counter)  # ("state" | "motion", reason)
@@ -364,7 +364,14 @@ class OmplRun:
         }
         checker = space.checker(collision)
         return cls(
-            problem, space, checker, deadline, certified, stats, margin=problem.validate_step / 2
+            problem,
+            space,
+            checker,
+            deadline,
+            certified,
+            stats,
+            margin=problem.validate_step / 2,
+            coarse_m=_COARSE_SHARE * problem.scene.footprint.length,
         )
 
     def refusal(
@@ -467,7 +474,7 @@ class OmplRun:
 
     def motion_ok(self, poses: np.ndarray) -> bool:
         """Whether the machine may make the motion along poses (space.motion_ok, its
-        cheap tests first): the region and the heading rule every metre of outline
+        cheap tests first): the region and the heading rule every coarse_m of outline
         motion and every space.settings.heading_step_m, then free under the collision
         model, then the rule at the validator's own densification (validate_step) of
         the same poses, which only the motions free of collision need."""
@@ -579,6 +586,7 @@ class Motions:
     run: OmplRun
     ways: tuple[Way, ...]
     distance: Callable[[np.ndarray, np.ndarray], float]
+    symmetric: bool = False  # b -> a is a -> b backwards (the machine may reverse)
     _known: dict[tuple[Key, Key], np.ndarray | None] = field(default_factory=dict)
     # AORRTC's guards
     goal_ray: bool = False  # refuse motions into the goal from a shortest start-goal path
@@ -592,17 +600,32 @@ class Motions:
     accepted_by: Counter = field(default_factory=Counter)  # motions accepted per way
 
     def check(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether the machine may make the motion a -> b (remembered)."""
+        """Whether the machine may make the motion a -> b (remembered).
+
+        Where the motions are symmetric (the machine may reverse), b -> a once
+        known gives a -> b: its poses reversed, which sweep the same poses (the
+        certificate holds), with the heading rule checked again at the validator's
+        densification of the reversed poses. A roadmap (PRM*) checks an edge one
+        way and drives it either way.
+        """
+        known = self._known
         key = (_key(a), _key(b))
-        if key in self._known:
-            return self._known[key] is not None
-        run = self.run
-        if run.refusing():
+        if key in known:
+            return known[key] is not None
+        back = (key[1], key[0])
+        if self.symmetric and back in known:
+            poses = known[back]
+            if poses is not None:
+                poses = poses[::-1].copy()
+                if self.run.rule_problem(poses, self.run.problem.validate_step):
+                    poses = None
+        elif self.run.refusing():
             return False
-        poses = self._checked_poses(a, b)
-        if len(self._known) >= _MAX_CACHE:
-            self._known.clear()
-        self._known[key] = poses
+        else:
+            poses = self._checked_poses(a, b)
+        if len(known) >= _MAX_CACHE:
+            known.clear()
+        known[key] = poses
         return poses is not None
 
     def _checked_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
@@ -1318,7 +1341,8 @@ def _space_information(
         ways = [lambda a, b: np.stack([a, b])]
     else:
         ways = [_curve_way(metric, run, setup.curve_step)]
-    motions = Motions(run, tuple(ways), metric.distance)
+    symmetric = setup.space == "se2" or problem.motion.reverse
+    motions = Motions(run, tuple(ways), metric.distance, symmetric)
 
     # The start and goal states map to the query's poses exactly.
     pinned: dict[Key, np.ndarray] = {}

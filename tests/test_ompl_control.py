@@ -111,7 +111,8 @@ def _check_found_path(sc, query, problem, result):
 
 
 def test_reports_its_goal_error_and_returns_a_drivable_free_path(roadheader):
-    problem = _problem(roadheader, "O1->M")
+    # a time budget far above the work budget's needs: the work budget ends the search
+    problem = _problem(roadheader, "O1->M", budget=60.0)
     result = make(NAME, **SHORT).plan(problem)
     assert result.status == Status.SOLVED, result.message  # within approach_m (2.3 m)
     stats = result.stats
