@@ -48,8 +48,20 @@ def cmd_check(args: argparse.Namespace) -> int:
                 print(line, file=sys.stderr)
             status = 2
         else:
-            print(f"{Path(name).name}: ok ({len(sc.queries)} queries)")
+            print(f"{Path(name).name}: ok ({len(sc.queries)} queries){_certificate_note(sc)}")
     return status
+
+
+def _certificate_note(sc: object) -> str:
+    """'; certificate stale (N entries)' when the file's NAME.ref/ certificate was made
+    for another version of it (tunnelbench certify makes it again)."""
+    from tunnelbench.bench.certify import stale_entries
+
+    stale = stale_entries(sc.path)
+    if not stale:
+        return ""
+    entries = "entry" if stale == 1 else "entries"
+    return f"; certificate stale ({stale} {entries}: run tunnelbench certify)"
 
 
 # ----- evaluate ---------------------------------------------------------------
@@ -133,17 +145,19 @@ def parse_set(items: Sequence[str]) -> dict[str, Any]:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from tunnelbench.bench.execute import planner_settings, run_once, warm_up
+    from tunnelbench.bench.execute import planner_budget, planner_settings, run_once, warm_up
     from tunnelbench.bench.pathio import write_path_csv
     from tunnelbench.bench.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     query = sc.query(args.query)
-    params, budget = planner_settings(sc, args.planner, parse_set(args.set))
+    overrides = parse_set(args.set)
+    params, budget = planner_settings(sc, args.planner, overrides, query)
+    rule = planner_budget(sc, args.planner, overrides, query).rule
     if args.budget_s is not None:
         if not args.budget_s > 0:
             raise UserError(f"--budget-s must be > 0 (got {args.budget_s})")
-        budget = args.budget_s
+        budget, rule = args.budget_s, f"{args.budget_s:g} s (--budget-s)"
     warm_up(sc)  # the run's time is the planner's, not the first use of the models
     rec = run_once(sc, query, args.planner, params, budget, args.seed)
     if args.out and rec["path"] is not None:
@@ -154,6 +168,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         "planner": args.planner,
         "seed": args.seed,
         "budget_s": budget,
+        "budget_rule": rule,
         "status": rec["status"],
         "valid": rec["valid"],
         "motion_class": rec["motion_class"],
@@ -192,7 +207,16 @@ def describe_planner(name: str) -> str:
     lines.append("Parameters (--set key=value, or [planners.NAME] in a scenario):")
     for field in dataclasses.fields(cls.Params):
         lines.append(f"  {field.name} = {getattr(planner.params, field.name)!r}")
-    lines.append(f"default budget: {cls.default_budget_s:g} s")
+    lines.append(f"default budget: {cls.default_budget_s:g} s per run")
+    lines.append(
+        "  a scenario's [planners.NAME] table may set budget_s (seconds), or budget_s_min and "
+        "budget_s_per_m:"
+    )
+    lines.append(
+        "  budget = budget_s_min + budget_s_per_m x route length (m), the query's route along "
+        "the drift axes"
+    )
+    lines.append("  (the straight line when no chain of axes joins start and goal)")
     lines.append(f"motion class (default parameters): {planner.motion_class()}")
     lines.append(f"deterministic: {'yes' if cls.deterministic else 'no (seeded)'}")
     return "\n".join(lines)
@@ -230,6 +254,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     opts = runner.RunOptions(
         scenarios=list(args.scenarios),
         planners=args.planners,
+        with_variants=args.with_variants,
         repeats=args.repeats,
         jobs=args.jobs,
         seed=args.seed,
@@ -265,7 +290,8 @@ def _replay(args: argparse.Namespace) -> int:
         raise UserError("--replay needs --index K (the K-th run record, from 0)")
     runner.import_plugins(args.plugin)
     record = runner.read_run_record(Path(args.replay), args.index)
-    result = runner.replay(record, plugins=args.plugin)
+    given = [Path(f) for f in args.scenarios]  # where else to look for the recorded file
+    result = runner.replay(record, plugins=args.plugin, scenario_files=given)
     old, new = record.get("path"), result["path"]
     if old is None or new is None:
         same = old is None and new is None
@@ -289,13 +315,43 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from tunnelbench.bench.generate import generate
 
     t0 = time.perf_counter()
-    summary = generate(args.kind, args.count, args.seed, Path(args.out), parse_set(args.set))
+    certify_with = None
+    if args.certify or args.feasible_only:
+        from tunnelbench.bench.certify import CertifyOptions
+
+        certify_with = CertifyOptions(
+            budget_s=args.budget_s,
+            jobs=args.jobs,
+            executor=args.executor,
+            scheduler=args.scheduler,
+            planner=args.planner,
+        )
+    summary = generate(
+        args.kind,
+        args.count,
+        args.seed,
+        Path(args.out),
+        parse_set(args.set),
+        certify_with=certify_with,
+        feasible_only=args.feasible_only,
+        tries=args.tries,
+    )
     for line in summary.skipped:
         print(f"generate: {line}", file=sys.stderr)
     print(
         f"wrote {len(summary.files)} of {args.count} {args.kind} scenario files "
         f"({summary.queries} queries) to {args.out} in {time.perf_counter() - t0:.1f} s"
     )
+    if summary.verdicts:
+        counts = ", ".join(f"{n} {v}" for v, n in sorted(summary.verdicts.items()))
+        print(f"certified: {counts}")
+    if args.feasible_only:
+        print(
+            f"--feasible-only: {summary.redrawn} queries drawn again, "
+            f"{len(summary.dropped)} dropped after {args.tries} tries"
+        )
+        for line in summary.dropped:
+            print(f"generate: dropped {line}", file=sys.stderr)
     return 0
 
 
@@ -307,6 +363,27 @@ def cmd_report(args: argparse.Namespace) -> int:
     written = render_report(Path(args.dir), files or None, predictor_poses=args.predictor_poses)
     for path in written.values():
         print(path)
+    return 0
+
+
+# ----- certify -----------------------------------------------------------------
+def cmd_certify(args: argparse.Namespace) -> int:
+    from tunnelbench.bench.certify import CertifyOptions, certify, summary_lines
+
+    opts = CertifyOptions(
+        files=list(args.files),
+        budget_s=args.budget_s,
+        out=Path(args.out) if args.out else None,
+        jobs=args.jobs,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        planner=args.planner,
+        params=parse_set(args.set),
+        force=args.force,
+        from_runs=[Path(d) for d in args.from_runs],
+    )
+    for line in summary_lines(certify(opts)):
+        print(line)
     return 0
 
 
@@ -344,8 +421,22 @@ def build_parser() -> argparse.ArgumentParser:
     ls.set_defaults(func=cmd_list)
 
     r = sub.add_parser("run", help="run the benchmark matrix and record every run")
-    r.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="default: all bundled")
-    r.add_argument("--planners", metavar="A,B,...", help="default: all registered")
+    r.add_argument(
+        "scenarios",
+        nargs="*",
+        metavar="SCENARIO",
+        help="default: all bundled; with --replay: where to look for the recorded file",
+    )
+    r.add_argument(
+        "--planners",
+        metavar="A,B,...",
+        help="exactly these planners and variant labels (default: every planner and variant)",
+    )
+    r.add_argument(
+        "--with-variants",
+        action="store_true",
+        help="with --planners: add the scenarios' [[variants]] of the planners named",
+    )
     r.add_argument("--repeats", type=int, help="default: the scenario's run.repeats, else 10")
     r.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     r.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
@@ -389,7 +480,42 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="a distribution parameter (docs/generator.md)",
     )
+    g.add_argument("--certify", action="store_true", help="certify every query (DIR/NAME.ref/)")
+    g.add_argument(
+        "--feasible-only",
+        action="store_true",
+        help="draw a query again until it is certified feasible (implies --certify)",
+    )
+    g.add_argument("--tries", type=int, default=3, help="redraws per query (--feasible-only)")
+    g.add_argument("--budget-s", type=float, default=60.0, help="the reference's time per query")
+    g.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    g.add_argument("--executor", choices=["local", "dask"], default="local")
+    g.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
+    g.add_argument("--planner", default="lattice-tracked", help="the reference planner")
     g.set_defaults(func=cmd_generate)
+
+    ce = sub.add_parser(
+        "certify", help="a verdict, a witness and a lower bound for every query of FILE..."
+    )
+    ce.add_argument("files", nargs="*", metavar="FILE", help="default: all bundled")
+    ce.add_argument(
+        "--budget-s", type=float, default=60.0, help="the reference's time per query (default 60)"
+    )
+    ce.add_argument("--out", metavar="DIR", help="where NAME.ref/ goes (default: beside FILE)")
+    ce.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    ce.add_argument("--executor", choices=["local", "dask"], default="local")
+    ce.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (--executor dask)")
+    ce.add_argument("--planner", default="lattice-tracked", help="the reference planner")
+    ce.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ce.add_argument("--force", action="store_true", help="certify fresh entries again too")
+    ce.add_argument(
+        "--from-runs",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="lower best-known costs with the shortest valid paths of DIR/runs.jsonl",
+    )
+    ce.set_defaults(func=cmd_certify)
 
     s = sub.add_parser("study", help="studies of the collision models")
     ss = s.add_subparsers(dest="study", required=True, parser_class=_Parser)

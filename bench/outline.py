@@ -11,8 +11,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import shapely
 from shapely.geometry import shape
+
+from tunnelbench.bench.limits import MAX_COORD_M, MAX_OUTLINE_BYTES
 
 
 class OutlineError(ValueError):
@@ -23,6 +26,9 @@ def read_outline(path: Path) -> shapely.Geometry:
     """The outline polygon (or multipolygon) of a WKT, GeoJSON or DXF file."""
     if not path.is_file():
         raise OutlineError(f"no such file {path}")
+    size = path.stat().st_size
+    if size > MAX_OUTLINE_BYTES:
+        raise OutlineError(f"{path.name}: {size / 1e6:.3g} MB is too large (at most 2 MB)")
     suffix = path.suffix.lower()
     try:
         if suffix == ".dxf":
@@ -45,6 +51,13 @@ def read_outline(path: Path) -> shapely.Geometry:
 def _checked(geom: shapely.Geometry, name: str) -> shapely.Geometry:
     if not isinstance(geom, shapely.Polygon | shapely.MultiPolygon) or geom.is_empty:
         raise OutlineError(f"{name}: holds a {geom.geom_type}, not a polygon")
+    coords = shapely.get_coordinates(geom)
+    bad = np.flatnonzero(~(np.abs(coords) <= MAX_COORD_M).all(axis=1))  # NaN is bad too
+    if len(bad):
+        k = int(bad[0])
+        axis = "x" if not abs(coords[k, 0]) <= MAX_COORD_M else "y"
+        value = coords[k, 0 if axis == "x" else 1]
+        raise OutlineError(f"{name}: vertex {k}: |{axis}| must be <= 1e6 m (got {value:g})")
     if not geom.is_valid:
         reason = shapely.is_valid_reason(geom)
         raise OutlineError(f"{name}: the outline is not a simple polygon ({reason})")

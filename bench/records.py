@@ -5,6 +5,9 @@ Two record types share the file:
 - ``{"type": "header", ...}`` once per `tunnelbench run` invocation: format
   version, time, argv, machine info, git commit, master seed, and the sha256
   of every scenario file.
+
+Files are named portably (portable_path, portable_argv): relative to the working
+directory, or by name when outside it, never by this machine's absolute path.
 - ``{"type": "run", ...}`` once per finished run (see RUN_KEYS): identity
   (scenario, query, planner, variant, repeat), its seed and parameters, the
   status, validity, times, planner stats, every metric of the core, and the
@@ -26,9 +29,10 @@ import sys
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    import pandas as pd
 
 FORMAT = 1
 RUNS_FILE = "runs.jsonl"
@@ -36,19 +40,23 @@ RUNS_FILE = "runs.jsonl"
 # Identity of a run; --resume skips a run whose key is already recorded.
 KEY_FIELDS = ("scenario", "query", "variant", "repeat")
 
-RUN_KEYS = (
-    "type",
+# The fields of a run record, defined here once. A task (runner.Task) carries
+# TASK_FIELDS (what to run); an outcome (execute.run_once, worker.outcome) carries
+# OUTCOME_FIELDS (what happened); the record is both, between its type and the worker.
+TASK_FIELDS = (
     "scenario",  # scenario name (sweep variants: name[key=value])
-    "scenario_file",
+    "scenario_file",  # relative to the working directory, or the file's name (see portable_path)
     "scenario_sha256",
     "sweep",  # {dotted key: value} or {}
     "query",
     "planner",  # registered planner name
     "variant",  # label: the planner name, or a declared variant's label
     "params",  # the hyperparameters actually passed
-    "budget_s",
+    "budget_s",  # the time budget actually given to the run
     "repeat",
     "seed",
+)
+OUTCOME_FIELDS = (
     "status",  # solved | failed | timeout | invalid_query | invalid | crashed
     "valid",  # collision-free (certified), drivable and at the goal
     "motion_class",  # machine (drives like the motion model) | holonomic (a reference)
@@ -62,9 +70,39 @@ RUN_KEYS = (
     "stats",
     "metrics",
     "path",
-    "worker",
-    "finished",
 )
+RUN_KEYS = ("type", *TASK_FIELDS, *OUTCOME_FIELDS, "worker", "finished")
+
+
+def portable_path(path: str | Path, cwd: str | Path | None = None) -> str:
+    """A file as records and reports name it: relative to the working directory
+    (cwd) when it lies inside, else by its name alone (its sha256, recorded beside
+    it, says which file it was). Never this machine's absolute path."""
+    p = Path(path)
+    if not p.is_absolute():
+        return p.as_posix()
+    base = Path(cwd if cwd is not None else os.getcwd()).resolve()
+    try:
+        return p.resolve().relative_to(base).as_posix()
+    except ValueError:
+        return p.name
+
+
+def portable_argv(argv: list[str], cwd: str | Path | None = None) -> list[str]:
+    """A command line without this machine's absolute paths: the program as
+    `tunnelbench`, every absolute path (also in --key=PATH) as portable_path."""
+    out = []
+    for i, arg in enumerate(map(str, argv)):
+        key, eq, value = arg.partition("=")
+        if i == 0:
+            out.append("tunnelbench")
+        elif eq and key.startswith("--") and os.path.isabs(value):
+            out.append(f"{key}={portable_path(value, cwd)}")
+        elif os.path.isabs(arg):
+            out.append(portable_path(arg, cwd))
+        else:
+            out.append(arg)
+    return out
 
 
 def run_key(record: dict[str, Any]) -> tuple:
@@ -212,6 +250,8 @@ def load_runs(directory: str | Path) -> pd.DataFrame:
     prefixed by nothing when they do not clash with a metric (expansions,
     collision_checks, ...) and by "stat_" when they do. The path stays a list.
     """
+    import pandas as pd
+
     _, runs = read_runs(Path(directory))
     rows = []
     for rec in runs:

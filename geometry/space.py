@@ -41,7 +41,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 import shapely
@@ -53,6 +53,7 @@ from tunnelbench.geometry.distance import DistanceField, inradius
 from tunnelbench.geometry.footprint import as_poses
 from tunnelbench.geometry.metrics import densify
 from tunnelbench.geometry.motion import motion_heading, wrap
+from tunnelbench.geometry.tunnel import axis_offset
 
 if TYPE_CHECKING:
     from tunnelbench.geometry.scene import Scene
@@ -129,6 +130,42 @@ class SpaceChecker:
         poses = as_poses(poses)
         self.checks += len(poses)
         return np.asarray(self._blocked(poses), dtype=bool)
+
+
+class AxisFrame(NamedTuple):
+    """The local axis at N points (PlanningSpace.axis_frame): axis index, arc length
+    along it (m), signed lateral offset to the right of its direction (m), its
+    heading (rad), whether the heading rule holds either way along it, and whether
+    the point lies in a junction (rule lifted)."""
+
+    axis: np.ndarray
+    s: np.ndarray
+    l: np.ndarray
+    heading: np.ndarray
+    two_way: np.ndarray
+    junction: np.ndarray
+
+    def heading_offset(self, theta: np.ndarray) -> np.ndarray:
+        """The offset of headings theta (one per point, or (N, K) for K headings at
+        each point) off these points' local axes: TunnelMap.heading_offset's rule for
+        poses whose axis is known (rad; 0 in a junction)."""
+        theta = np.asarray(theta, dtype=float)
+        shape = (-1,) + (1,) * (theta.ndim - 1)
+        return axis_offset(
+            theta,
+            self.heading.reshape(shape),
+            self.two_way.reshape(shape),
+            self.junction.reshape(shape),
+        )
+
+
+@dataclass(frozen=True)
+class _WallsOnly:
+    """What DistanceField.build reads of a scene, without its obstacles."""
+
+    map: object
+    footprint: object
+    obstacles: tuple = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,6 +247,65 @@ class PlanningSpace:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         heading, _, two_way = self.scene.map.axis_at(xy)
         return heading, two_way, self.scene.map.in_junction(xy)
+
+    def rule_at(
+        self, theta: np.ndarray, axis: np.ndarray, two_way: np.ndarray, junction: np.ndarray
+    ) -> np.ndarray:
+        """The heading rule for headings theta about axes already looked up with
+        local_axis() (broadcast: one lookup serves many headings)."""
+        return axis_offset(theta, axis, two_way, junction) <= self.theta_max + _HEADING_EPS
+
+    def heading_ok_in(self, frame: AxisFrame, theta: np.ndarray) -> np.ndarray:
+        """heading_ok() for headings theta at points whose axis_frame() is known (no
+        lookup): one heading per point, or (N, K) for K headings at each point."""
+        return frame.heading_offset(theta) <= self.theta_max + _HEADING_EPS
+
+    def axis_frame(self, xy: np.ndarray) -> AxisFrame:
+        """The local axis at points (N, 2) with curvilinear coordinates along it: the
+        nearest axis segment's axis index, the arc length s of the point's foot on that
+        segment along its axis, the signed offset l to the right of the axis's
+        direction (m), and the local_axis() values. One nearest-segment query for all."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        tmap = self.scene.map
+        seg = tmap.nearest_axis(xy)
+        segs, heading, _, two_way = tmap._axis_segments
+        a, b = segs[seg, :2], segs[seg, 2:]
+        d = b - a
+        length = np.hypot(d[:, 0], d[:, 1])
+        u = d / length[:, None]
+        rel = xy - a
+        along = np.clip(rel[:, 0] * u[:, 0] + rel[:, 1] * u[:, 1], 0.0, length)
+        s = self._segment_arc_start[seg] + along
+        lateral = rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0]
+        return AxisFrame(
+            tmap._axis_owner[seg], s, lateral, heading[seg], two_way[seg], tmap.in_junction(xy)
+        )
+
+    def axis_point(self, axis: int, s: np.ndarray, l: np.ndarray) -> np.ndarray:
+        """The inverse of axis_frame() on one axis: the points (N, 2) at arc lengths s
+        along it and offsets l to the right of it (on the segment that holds s; the
+        first or last segment, extended, beyond the axis's ends)."""
+        s = np.asarray(s, dtype=float).reshape(-1)
+        l = np.asarray(l, dtype=float).reshape(-1)
+        segs = self.scene.map._axis_segments[0]
+        mine = np.flatnonzero(self.scene.map._axis_owner == axis)
+        starts = self._segment_arc_start[mine]
+        k = mine[np.clip(np.searchsorted(starts, s, side="right") - 1, 0, len(mine) - 1)]
+        a, b = segs[k, :2], segs[k, 2:]
+        d = b - a
+        u = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+        along = (s - self._segment_arc_start[k])[:, None]
+        return a + along * u + l[:, None] * np.column_stack([u[:, 1], -u[:, 0]])
+
+    @cached_property
+    def _segment_arc_start(self) -> np.ndarray:
+        """The arc length along its axis at which each axis segment starts."""
+        segs, _, _, _ = self.scene.map._axis_segments
+        owner = self.scene.map._axis_owner
+        length = np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1])
+        end = np.cumsum(length)
+        first = np.searchsorted(owner, owner, side="left")  # owner is sorted by axis
+        return end - length - (end[first] - length[first])
 
     def allowed_headings(self, xy: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """The heading nearest to theta that keeps the rule at each point (N,):
@@ -415,6 +511,19 @@ class PlanningSpace:
             margin=margin,
         )
 
+    def wall_solids(self, near: shapely.Geometry) -> shapely.Geometry:
+        """The exact checker's wall slabs that meet `near`, each as the convex hull of
+        its vertices (as python-fcl takes a convex piece), in one geometry: rock as the
+        certifier sees it. A slab may reach into the tunnel's free region where a wall
+        turns sharply; a planner that rasterises rock must count it too."""
+        solids = self.scene._solids
+        tree = solids._tree
+        idx = np.sort(tree.query(near))
+        hulls = [
+            shapely.convex_hull(tree.geometries[k]) for k in idx if solids._solids[k].kind == "slab"
+        ]
+        return shapely.union_all(hulls) if hulls else shapely.Polygon()
+
     def collision_free(
         self, poses: np.ndarray, checker: SpaceChecker, step: float, margin: float = 0.0
     ) -> bool:
@@ -452,6 +561,18 @@ class PlanningSpace:
             )
         return self._cache[key]
 
+    def drift_distance_field(self, cell: float, hop: int = 4) -> DistanceField:
+        """distance_field() over the walls alone, the obstacles left out: a lower bound
+        on the length along the drifts (in a straight corridor it never exceeds the
+        Euclidean distance from a point whose origin is free)."""
+        key = ("drift-distance", float(cell), int(hop))
+        if key not in self._cache:
+            walls_only = _WallsOnly(self.scene.map, self.scene.footprint)
+            self._cache[key] = DistanceField.build(
+                walls_only, self.region, self.goal[:2], cell, hop
+            )
+        return self._cache[key]
+
     @property
     def inradius(self) -> float:
         """The footprint's inscribed radius about the pose's origin (m)."""
@@ -485,7 +606,7 @@ def _planning_region(
     else:
         direct = float(np.hypot(*(goal - start)))
         limit = settings.detour * direct + settings.slack_m + 2 * around
-        near = shapely.union_all([_ellipse(start, goal, limit), *discs])
+        near = shapely.union_all([ellipse(start, goal, limit), *discs])
     region = shapely.intersection(tmap.region, near)
     planning_range = getattr(scene.tunnel, "y_range", None)
     if planning_range is not None:  # a version-1 corridor's range
@@ -498,7 +619,7 @@ def _planning_region(
     return polygonal, route, float(limit)
 
 
-def _ellipse(a: np.ndarray, b: np.ndarray, total: float) -> shapely.Geometry:
+def ellipse(a: np.ndarray, b: np.ndarray, total: float) -> shapely.Geometry:
     """Points whose distances to a and b sum to at most total."""
     c = (a + b) / 2
     d = float(np.hypot(*(b - a)))
