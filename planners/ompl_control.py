@@ -1,50 +1,68 @@
-"""ompl-control-kpiece: a kinodynamic baseline, OMPL's control-based KPIECE1.
+"""ompl-control-kpiece and ompl-control-rrt: kinodynamic baselines, OMPL's control-based
+KPIECE1 and RRT with the tracked machine's controls.
 
 The machine is a tracked vehicle (a unicycle): the controls are the speed v
 in [-v_max, v_max] (v >= 0 when the motion model forbids reversing) and the
 turn rate w in [-w_max, w_max] (|w| <= |v| / min_turn_radius when it forbids
 pivots). A control held for a time t moves the pose along an arc of
-curvature w / v in closed form, or turns it in place when v = 0. KPIECE1
-picks the controls at random and grows a tree of such arcs; it never steers
-to a pose, so it lands near the goal, not on it.
+curvature w / v in closed form, or turns it in place when v = 0. Both
+planners pick controls at random and grow a tree of such arcs; neither
+steers to a pose, so the tree reaches a goal region, and an exact
+turn-drive-turn (pivot, straight drive, pivot: space.turn_drive_turn) joins
+the reached state to the goal.
 
-The state space is a RealVectorStateSpace(3) over (x, y, reach * theta),
-x and y bounded by the box of the planning region (problem.space, the one
+The state space is a RealVectorStateSpace(3) over (x, y, reach * theta), x
+and y bounded by the box of the planning region (problem.space, the one
 planning space of every planner), theta within a turn either way of the
-start's heading (KPIECE integrates the heading without wrapping it). A
-state is valid when its origin lies in the region and its heading keeps
-the rule about the local axis (lifted in junctions), as the geometric
-planners' states. The goal is the ball of radius goal_tol around the
-query's goal in that distance, so a state inside it meets both the
-position tolerance and the heading tolerance; the goal's heading is taken
-on the branch nearest the start's. KPIECE searches until it reaches that
-ball, the work budget (max_propagations) or the time budget, and its
-closest approach is the path it found. That path is returned when it ends
-within approach_m of the goal, with its goal error in stats (goal_error_m,
-goal_heading_error_deg); the runner counts it solved only when it meets
-the scenario's tolerance. KPIECE's grid is a projection on (x, y), 20
-cells across each extent of the box.
+start's heading (the planners integrate the heading without wrapping it). A
+state is valid when its origin lies in the region and its heading keeps the
+rule about the local axis (lifted in junctions), as the geometric planners'
+states.
+
+The goal region (a GoalSampleableRegion): the states whose origin lies within
+goal_reach_m of the goal's and from which the turn-drive-turn to the goal is
+a motion the machine may make (run.motion_ok: the region and the heading rule
+along it, collisions by the one certifier). Its distance to a state is the
+origin's distance to the goal's, held at the threshold for a state inside the
+ball that cannot be joined, so that the search goes on. RRT samples the goal
+state with probability goal_bias; KPIECE1 extends from its states nearest the
+goal 5% of the time (OMPL's default; the bindings do not reach its
+parameters). The returned path is the tree's path to the reached state (one
+pose per propagation step) and the joining motion, so it ends on the goal.
+
+What the bindings (OMPL 2.0.1's nanobind module) do not allow, tried here:
+a DirectedControlSampler cannot be subclassed from Python ("no constructor
+defined") and SimpleDirectedControlSampler has no constructor, so RRT
+extends with OMPL's default directed sampler, one random control (k = 1)
+held for a random duration; KPIECE1's goal bias and border fraction cannot
+be set (its ParamSet does not convert). The tree reaches the goal region by
+the planners' own bias; the exact connection closes the gap.
+
+KPIECE's grid is a projection on (x, y) with square cells of cell_m (a tenth
+of the machine's length by default: 0.94 m for the roadheader).
 
 Collisions. Each propagation step is checked under the collision model
 (OmplRun.path_free, as in the geometric planners: certified by
-geometry.certify, or sampled); the returned path, one pose per propagation
-step, is checked over its continuous motion (linear interpolation between
-the poses, as the validator reads it) the same way. A path that fails it is not
-returned. Between two poses the heading changes by at most w_max * step_s,
-so a chord of an arc slips by at most half that against the machine's axis
-(0.5 degrees by default).
+geometry.certify, or sampled); the returned path is checked again, over its
+continuous motion (linear interpolation between the poses, as the validator
+reads it), with the region and the heading rule along it (run.motion_ok).
+A path that fails it is not returned. Between two poses the heading changes
+by at most w_max * step_s, so a chord of an arc slips by at most half that
+against the machine's axis (0.5 degrees by default).
 
 Seeding, start and goal checks, the deadline and the stats are those of
 planners/ompl_planners.py (OmplRun). The work budget makes a seed
-reproducible on any machine: KPIECE stops after max_propagations
-propagation steps (each one state propagated and checked) unless the time
-budget stops it first.
+reproducible on any machine: the search stops after max_propagations
+propagation steps (each one state propagated and checked; by default a
+number that grows with the route's length in machine lengths) unless the
+goal region is reached or the time budget stops it first.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -52,37 +70,38 @@ import numpy as np
 
 from tunnelbench.geometry import wrap
 from tunnelbench.geometry.space import PlanningSpace
-from tunnelbench.planners.base import Planner, PlanResult, Problem, Status, register
+from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status, register
 from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
 
-_CELLS = 20  # KPIECE grid cells across each extent of the (x, y) projection
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
 
 
 @dataclass(frozen=True)
-class KpieceParams:
-    """Parameters of ompl-control-kpiece (the defaults in brackets).
+class ControlParams:
+    """Parameters of the OMPL control planners (the defaults in brackets).
 
     The defaults scale with the machine: at full speed and turn rate one
     propagation step moves the pose by 5% of the machine's length and turns
     it by 1 degree (0.47 m for the 9.4 m roadheader, 1.8 cm for the 0.37 m
     lab robot), and a control is held for up to one machine length. Time
     here parametrizes the motion; it is not a schedule. The heading change
-    per step bounds the slip of the returned path's chords (half of it),
-    the distance per step only how far KPIECE reaches with its work budget:
-    at 1% of the length per step it did not get past the lab's obstacles in
-    16000 steps.
+    per step bounds the slip of the returned path's chords (half of it).
 
     collision ["exact"], motion_check ["auto"]: as for the geometric OMPL
-        planners; motion_check applies to the returned path.
+        planners; motion_check applies to each propagation step and to the
+        returned path.
     v_max_m_s [0]: top speed; 0 means half the machine's length per second.
     w_max_deg_s [10]: top turn rate (degrees per second).
     step_s [0.1]: propagation step (s).
-    min_steps [1], max_steps [20]: how long KPIECE holds a control, in steps.
-    max_propagations [6000]: work budget, in propagation steps; 0 means only
-        the time budget (then a seed does not reproduce across machines).
-    approach_m [0]: the path is returned only if it ends this close to the
-        goal; 0 means a quarter of the machine's length.
+    min_steps [1], max_steps [20]: how long a control is held, in steps.
+    max_propagations [0]: work budget, in propagation steps; 0 means
+        propagations_per_length x (1 + the route's length in machine lengths).
+    propagations_per_length [2000]: the work budget per machine length of
+        route when max_propagations is 0 (3100 steps for the roadheader's 5.2 m
+        paper queries, 30000 for mine-curve's 134 m, 12500 for the lab's 2 m).
+    goal_reach_m [0]: radius of the goal region about the goal's origin, from
+        which the exact turn-drive-turn joins the goal; 0 means a quarter of
+        the machine's length (2.3 m for the roadheader, 9 cm for the lab robot).
     """
 
     collision: str = "exact"
@@ -92,22 +111,50 @@ class KpieceParams:
     step_s: float = 0.1
     min_steps: int = 1
     max_steps: int = 20
-    max_propagations: int = 6000
-    approach_m: float = 0.0
+    max_propagations: int = 0
+    propagations_per_length: int = 2000
+    goal_reach_m: float = 0.0
 
     def check(self) -> str:
         problem = check_collision_params(self.collision, self.motion_check)
         if problem:
             return problem
-        for name in ("v_max_m_s", "approach_m", "max_propagations"):
+        for name in ("v_max_m_s", "goal_reach_m", "max_propagations"):
             if getattr(self, name) < 0:
                 return f"{name} must be >= 0 (got {getattr(self, name)})"
-        for name in ("w_max_deg_s", "step_s"):
+        for name in ("w_max_deg_s", "step_s", "propagations_per_length"):
             if not getattr(self, name) > 0:
                 return f"{name} must be > 0 (got {getattr(self, name)})"
         if not 1 <= self.min_steps <= self.max_steps:
             return f"need 1 <= min_steps <= max_steps (got {self.min_steps}, {self.max_steps})"
         return ""
+
+
+@dataclass(frozen=True)
+class KpieceParams(ControlParams):
+    """cell_m [0]: side of KPIECE's projection cells on (x, y), in metres; 0 means a
+    tenth of the machine's length (0.94 m for the roadheader, 3.7 cm for the lab
+    robot)."""
+
+    cell_m: float = 0.0
+
+    def check(self) -> str:
+        if self.cell_m < 0:
+            return f"cell_m must be >= 0 (got {self.cell_m})"
+        return super().check()
+
+
+@dataclass(frozen=True)
+class RrtParams(ControlParams):
+    """goal_bias [0.1]: share of RRT's extensions aimed at the goal state (0.05-0.2
+    is the usual range; OMPL's default is 0.05)."""
+
+    goal_bias: float = 0.1
+
+    def check(self) -> str:
+        if not 0 <= self.goal_bias <= 1:
+            return f"goal_bias must be in [0, 1] (got {self.goal_bias})"
+        return super().check()
 
 
 @dataclass(frozen=True)
@@ -138,24 +185,24 @@ class Unicycle:
         return (x - chord * math.sin(mid), y + chord * math.cos(mid), theta + turn)
 
 
-@register("ompl-control-kpiece")
-class OmplControlKPIECE(Planner):
-    """OMPL control-based KPIECE1 with a tracked-vehicle model (kinodynamic; lands near the goal).
-
-    Defaults: budget 5 s, 6000 propagation steps (1.4 s on a quiet machine
-    here, up to 2.6 s at a load of 3 on 2 cores: the budget leaves room for
-    the work budget to stop the search, so that a seed reproduces); the
-    other parameters are those of KpieceParams.
-    """
+class _OmplControlPlanner(Planner):
+    """The shared plan() of the control planners; subclasses make the OMPL planner."""
 
     deterministic: ClassVar[bool] = False
-    default_budget_s: ClassVar[float] = 5.0
-    Params = KpieceParams
+    default_budget_s: ClassVar[float] = 10.0
+    Params = ControlParams
+
+    def make_planner(self, si: Any) -> Any:
+        raise NotImplementedError
+
+    def projection_cell(self, problem: Problem) -> float:
+        """Side of the projection cells (m) when the planner uses a projection, else 0."""
+        return 0.0
 
     def plan(self, problem: Problem) -> PlanResult:
         p = self.params
         run = OmplRun.open(problem, p.collision, p.motion_check)
-        refused = run.refusal()
+        refused = run.refusal(_pivot_refusal(problem))
         if refused:
             return run.result(refused.status, None, refused.message)
         region = _Region.of(problem.space)
@@ -171,57 +218,122 @@ class OmplControlKPIECE(Planner):
         status, path, message = self._solve(problem, model, region, run)
         return run.result(status, path, message)
 
+    def work_budget(self, problem: Problem) -> int:
+        """max_propagations, or the default that grows with the route's length."""
+        p = self.params
+        if p.max_propagations:
+            return p.max_propagations
+        lengths = problem.space.route_length_m / problem.scene.footprint.length
+        return math.ceil(p.propagations_per_length * (1.0 + lengths))
+
     def _solve(
         self, problem: Problem, model: Unicycle, region: _Region, run: OmplRun
     ) -> tuple[Status, np.ndarray | None, str]:
         """Everything that touches OMPL objects; they all die when this returns."""
-        run.stats["propagations"] = 0
-        si, to_pose = _control_space(problem, model, self.params, region, run)
-        pdef = _goal_region(si, problem, region, run)
+        stats = run.stats
+        stats["propagations"] = 0
+        cap = self.work_budget(problem)
+        stats["max_propagations"] = cap
+        si, to_pose = _control_space(
+            problem, model, self.params, region, run, self.projection_cell(problem)
+        )
+        reach = self.params.goal_reach_m or 0.25 * problem.scene.footprint.length
+        joins = _Joins(problem, run, reach)
+        pdef = _problem_definition(si, problem, region, joins, to_pose)
         reserve = post_s(problem.time_budget_s) + _CERTIFY_FRACTION * problem.time_budget_s
         t0 = time.perf_counter()
-        status_text = self._search(si, pdef, reserve, run)
-        run.stats["search_time_s"] = time.perf_counter() - t0
-        run.stats["planner_status"] = status_text
+        status_text = self._search(si, pdef, reserve, run, cap)
+        stats["search_time_s"] = time.perf_counter() - t0
+        stats["planner_status"] = status_text
+        stats["goal_region_m"] = reach
+        stats["join_checks"] = joins.checks
         if not pdef.hasSolution():
             late = timed_out(status_text, run.deadline, reserve)
             return Status.TIMEOUT if late else Status.FAILED, None, f"OMPL: {status_text}"
         path = pdef.getSolutionPath()
-        run.stats["controls"] = path.getControlCount()
-        run.stats["duration_s"] = float(sum(path.getControlDurations()))
+        stats["controls"] = path.getControlCount()
+        stats["duration_s"] = float(sum(path.getControlDurations()))
         path.interpolate()  # one state per propagation step (propagated again)
-        run.stats["propagations"] = run.stats["expansions"]
+        stats["propagations"] = stats["expansions"]
         poses = np.array([to_pose(s) for s in path.getStates()], dtype=float)
-        return _finish(poses, problem, self.params, region, run)
+        return _finish(poses, problem, region, joins, run)
 
-    def _search(self, si: Any, pdef: Any, reserve: float, run: OmplRun) -> str:
-        """Run KPIECE1 until the goal ball, the work budget or the deadline; its status."""
+    def _search(self, si: Any, pdef: Any, reserve: float, run: OmplRun, cap: int) -> str:
+        """Run the planner until the goal region, the work budget or the deadline; its status."""
         from ompl import base as ob
-        from ompl import control as oc
 
-        planner = oc.KPIECE1(si)
+        planner = self.make_planner(si)
         planner.setProblemDefinition(pdef)
         planner.setup()
         solve_s = run.deadline.remaining() - reserve
         if solve_s <= 0:
             return "no time left to solve"
-        ptc = ob.timedPlannerTerminationCondition(solve_s)
-        cap = self.params.max_propagations
-        if cap > 0:
-            stats = run.stats
+        stats = run.stats
 
-            def worked() -> bool:
-                return stats["propagations"] >= cap
+        def worked() -> bool:
+            return stats["propagations"] >= cap
 
-            ptc = ob.plannerOrTerminationCondition(ptc, ob.PlannerTerminationCondition(worked))
+        ptc = ob.plannerOrTerminationCondition(
+            ob.timedPlannerTerminationCondition(solve_s), ob.PlannerTerminationCondition(worked)
+        )
         result = planner.solve(ptc)
         del ptc
-        run.stats["expansions"] = run.stats["propagations"]
+        stats["expansions"] = stats["propagations"]
         return result.asString()
 
 
+@register("ompl-control-kpiece")
+class OmplControlKPIECE(_OmplControlPlanner):
+    """OMPL control-based KPIECE1 with a tracked-vehicle model (kinodynamic), joined to
+    the goal by an exact pivot-drive-pivot.
+
+    Defaults: budget 10 s; the work budget and the other parameters are those
+    of KpieceParams.
+    """
+
+    Params = KpieceParams
+
+    def projection_cell(self, problem: Problem) -> float:
+        return self.params.cell_m or 0.1 * problem.scene.footprint.length
+
+    def make_planner(self, si: Any) -> Any:
+        from ompl import control as oc
+
+        return oc.KPIECE1(si)
+
+
+@register("ompl-control-rrt")
+class OmplControlRRT(_OmplControlPlanner):
+    """OMPL control-based RRT with a tracked-vehicle model (kinodynamic), joined to the
+    goal by an exact pivot-drive-pivot.
+
+    Defaults: budget 10 s; the work budget and the other parameters are those
+    of RrtParams.
+    """
+
+    Params = RrtParams
+
+    def make_planner(self, si: Any) -> Any:
+        from ompl import control as oc
+
+        planner = oc.RRT(si)
+        planner.setGoalBias(self.params.goal_bias)
+        return planner
+
+
+def _pivot_refusal(problem: Problem) -> Refusal | None:
+    """failed when the motion model forbids pivots: the exact join to the goal pivots."""
+    if problem.motion.pivot:
+        return None
+    return Refusal(
+        Status.FAILED,
+        "the join from the goal region to the goal pivots (turn-drive-turn) and the motion "
+        "model forbids pivots",
+    )
+
+
 def _control_space(
-    problem: Problem, model: Unicycle, p: KpieceParams, box: _Region, run: OmplRun
+    problem: Problem, model: Unicycle, p: ControlParams, box: _Region, run: OmplRun, cell: float
 ) -> tuple:
     """The control SpaceInformation (bounds, projection, propagator, validity) and to_pose."""
     from ompl import base as ob
@@ -235,9 +347,9 @@ def _control_space(
         bounds.setLow(i, low)
         bounds.setHigh(i, high)
     space.setBounds(bounds)
-    cells = [(box.x_hi - box.x_lo) / _CELLS, (box.y_hi - box.y_lo) / _CELLS]
-    projection = ob.RealVectorOrthogonalProjectionEvaluator(space, cells, [0, 1])
-    space.registerDefaultProjection(projection)
+    if cell > 0:
+        projection = ob.RealVectorOrthogonalProjectionEvaluator(space, [cell, cell], [0, 1])
+        space.registerDefaultProjection(projection)
     controls = oc.RealVectorControlSpace(space, 2)
     cbounds = ob.RealVectorBounds(2)
     cbounds.setLow(0, -model.v_max if model.reverse else 0.0)
@@ -321,47 +433,116 @@ def _propagator(model: Unicycle, box: _Region, scale: float, run: OmplRun) -> An
     return propagate
 
 
-def _goal_region(si: Any, problem: Problem, box: _Region, run: OmplRun) -> Any:
-    """The ProblemDefinition: the start, and the goal ball of radius goal_tol.
+class _Joins:
+    """The exact join from a reached state to the goal: space.turn_drive_turn, allowed
+    when run.motion_ok accepts it (region, heading rule, one certifier). Cached by
+    pose; counts the joins it checked."""
 
-    In the distance sqrt(dx^2 + dy^2 + (reach dtheta)^2) the ball's radius is
-    at most goal_tol and at most reach x goal_heading_tol, so a state inside
-    it meets both tolerances. The goal's heading is taken on the branch that
-    the start's heading continues (the same angle up to turns).
+    def __init__(self, problem: Problem, run: OmplRun, reach: float) -> None:
+        self.space = problem.space
+        self.goal = problem.goal_pose
+        self.run = run
+        self.reach = reach
+        self.checks = 0
+        self._known: dict[tuple[float, float, float], np.ndarray | None] = {}
+
+    def distance(self, pose: tuple[float, float, float]) -> float:
+        """The origin's distance to the goal's (m)."""
+        return math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1])
+
+    def way(self, pose: tuple[float, float, float]) -> np.ndarray | None:
+        """The joining motion's poses from pose to the goal, or None when it is not allowed."""
+        key = (float(pose[0]), float(pose[1]), float(pose[2]))
+        if key in self._known:
+            return self._known[key]
+        self.checks += 1
+        start = np.array([key[0], key[1], float(wrap(key[2]))])
+        poses = self.space.turn_drive_turn(start, self.goal)
+        if poses is not None and not self.run.motion_ok(poses):
+            poses = None
+        self._known[key] = poses
+        return poses
+
+
+def _goal_class() -> type:
+    """The Python GoalSampleableRegion: the goal ball of radius reach, the joinable part.
+
+    Made here, not at import, so that importing this module does not import OMPL.
     """
     from ompl import base as ob
 
+    class _JoinableGoal(ob.GoalSampleableRegion):
+        def __init__(
+            self,
+            si: Any,
+            joins: _Joins,
+            to_pose: Callable[[Any], tuple],
+            set_goal: Callable[[Any], None],
+        ) -> None:
+            super().__init__(si)
+            self.setThreshold(joins.reach)
+            self._joins, self._to_pose, self._set_goal = joins, to_pose, set_goal
+
+        def distanceGoal(self, state: Any) -> float:
+            pose = self._to_pose(state)
+            d = self._joins.distance(pose)
+            if d >= self._joins.reach:
+                return d
+            return d if self._joins.way(pose) is not None else self._joins.reach
+
+        def sampleGoal(self, state: Any) -> None:
+            self._set_goal(state)
+
+        def maxSampleCount(self) -> int:
+            return 1
+
+    return _JoinableGoal
+
+
+def _problem_definition(
+    si: Any, problem: Problem, box: _Region, joins: _Joins, to_pose: Callable[[Any], tuple]
+) -> Any:
+    """The ProblemDefinition: the start, and the joinable goal region."""
+    from ompl import base as ob
+
     scale = problem.scene.footprint.reach
-    start, goal = si.allocState(), si.allocState()
     goal_pose = (*problem.goal[:2], box.goal_heading(problem.goal[2]))
-    for state, pose in ((start, problem.start), (goal, goal_pose)):
+
+    def set_state(state: Any, pose: tuple) -> None:
         state[0], state[1], state[2] = float(pose[0]), float(pose[1]), float(pose[2]) * scale
-    radius = min(problem.goal_tol, scale * problem.goal_heading_tol)
+
+    start = si.allocState()
+    set_state(start, problem.start)
     pdef = ob.ProblemDefinition(si)
-    pdef.setStartAndGoalStates(start, goal, radius)
-    run.stats["goal_region_m"] = radius
+    pdef.addStartState(start)
+    pdef.setGoal(_goal_class()(si, joins, to_pose, lambda s: set_state(s, goal_pose)))
     return pdef
 
 
 def _finish(
-    poses: np.ndarray, problem: Problem, p: KpieceParams, box: _Region, run: OmplRun
+    poses: np.ndarray, problem: Problem, box: _Region, joins: _Joins, run: OmplRun
 ) -> tuple[Status, np.ndarray | None, str]:
-    """The found path with its goal error, if it ends near the goal and is free."""
+    """The tree's path joined to the goal, if a state on it joins and the whole is free.
+
+    The planner stops at the first state it finds in the goal region; the path
+    is cut at the last of its poses that joins (that state, or one before it).
+    """
     stats = run.stats
-    end, goal = poses[-1], problem.goal_pose
-    error = float(np.hypot(*(end[:2] - goal[:2])))
-    heading_error = float(abs(wrap(end[2] - goal[2])))
-    stats["goal_error_m"] = error
-    stats["goal_heading_error_deg"] = math.degrees(heading_error)
-    reached = error <= problem.goal_tol and heading_error <= problem.goal_heading_tol
-    stats["approximate"] = not reached
     poses[0] = problem.start
-    approach = p.approach_m or 0.25 * problem.scene.footprint.length
-    where = f"ends {error:.4f} m and {math.degrees(heading_error):.2f} deg from the goal"
-    if error > approach:  # KPIECE spent its time or work budget farther away
-        return Status.TIMEOUT, None, f"closest approach {where} (farther than {approach:g} m)"
-    if not run.path_free(poses):
-        return Status.FAILED, None, f"the path found ({where}) collides between its poses"
-    if not all(box.holds(tuple(pose)) for pose in poses[1:].tolist()):
-        return Status.FAILED, None, f"the path found ({where}) leaves its states' region"
-    return Status.SOLVED, poses, "" if reached else f"approximate: {where}"
+    for k in range(len(poses) - 1, -1, -1):
+        if joins.distance(poses[k]) < joins.reach:
+            way = joins.way(tuple(poses[k]))
+            if way is not None:
+                break
+    else:
+        end, goal = poses[-1], problem.goal_pose
+        error = float(np.hypot(*(end[:2] - goal[:2])))
+        stats["goal_error_m"] = error
+        return Status.FAILED, None, f"no pose of the path found joins the goal ({error:.3g} m off)"
+    path = np.vstack([poses[:k], way])
+    path[:, 2] = wrap(path[:, 2])
+    stats["joined_from_m"] = joins.distance(poses[k])
+    stats["goal_error_m"] = float(np.hypot(*(path[-1, :2] - problem.goal_pose[:2])))
+    if not run.motion_ok(path):
+        return Status.FAILED, None, "the path found fails its check over its continuous motion"
+    return Status.SOLVED, path, ""
