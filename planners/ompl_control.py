@@ -102,6 +102,12 @@ class ControlParams:
     goal_reach_m [0]: radius of the goal region about the goal's origin, from
         which the exact turn-drive-turn joins the goal; 0 means a quarter of
         the machine's length (2.3 m for the roadheader, 9 cm for the lab robot).
+    yaw_scale_m [0]: metres per radian of the heading coordinate, which weighs
+        the heading in the state space's distance (RRT's nearest state to a
+        sample); 0 means a tenth of the machine's length (0.94 m for the
+        roadheader: 20 degrees weigh 0.33 m). The states' headings span two
+        turns, so a heavier weight lets the headings of RRT's samples, not
+        their positions, pick the state to extend.
     """
 
     collision: str = "exact"
@@ -114,12 +120,13 @@ class ControlParams:
     max_propagations: int = 0
     propagations_per_length: int = 2000
     goal_reach_m: float = 0.0
+    yaw_scale_m: float = 0.0
 
     def check(self) -> str:
         problem = check_collision_params(self.collision, self.motion_check)
         if problem:
             return problem
-        for name in ("v_max_m_s", "goal_reach_m", "max_propagations"):
+        for name in ("v_max_m_s", "goal_reach_m", "max_propagations", "yaw_scale_m"):
             if getattr(self, name) < 0:
                 return f"{name} must be >= 0 (got {getattr(self, name)})"
         for name in ("w_max_deg_s", "step_s", "propagations_per_length"):
@@ -239,7 +246,7 @@ class _OmplControlPlanner(Planner):
         )
         reach = self.params.goal_reach_m or 0.25 * problem.scene.footprint.length
         joins = _Joins(problem, run, reach)
-        pdef = _problem_definition(si, problem, region, joins, to_pose)
+        pdef = _problem_definition(si, problem, self.params, region, joins, to_pose)
         reserve = post_s(problem.time_budget_s) + _CERTIFY_FRACTION * problem.time_budget_s
         t0 = time.perf_counter()
         status_text = self._search(si, pdef, reserve, run, cap)
@@ -247,9 +254,8 @@ class _OmplControlPlanner(Planner):
         stats["planner_status"] = status_text
         stats["goal_region_m"] = reach
         stats["join_checks"] = joins.checks
-        if not pdef.hasSolution():
-            late = timed_out(status_text, run.deadline, reserve)
-            return Status.TIMEOUT if late else Status.FAILED, None, f"OMPL: {status_text}"
+        if not pdef.hasExactSolution():
+            return self._closest(pdef, status_text, reserve, run, cap, to_pose)
         path = pdef.getSolutionPath()
         stats["controls"] = path.getControlCount()
         stats["duration_s"] = float(sum(path.getControlDurations()))
@@ -257,6 +263,30 @@ class _OmplControlPlanner(Planner):
         stats["propagations"] = stats["expansions"]
         poses = np.array([to_pose(s) for s in path.getStates()], dtype=float)
         return _finish(poses, problem, region, joins, run)
+
+    def _closest(
+        self,
+        pdef: Any,
+        status_text: str,
+        reserve: float,
+        run: OmplRun,
+        cap: int,
+        to_pose: Callable[[Any], tuple],
+    ) -> tuple[Status, None, str]:
+        """No state joined the goal: the closest approach, failed on the work budget,
+        timeout on the clock."""
+        stats = run.stats
+        where = ""
+        if pdef.hasSolution():
+            end = to_pose(pdef.getSolutionPath().getStates()[-1])
+            stats["goal_error_m"] = float(
+                np.hypot(*(np.asarray(end[:2]) - run.problem.goal_pose[:2]))
+            )
+            where = f"; its closest approach ends {stats['goal_error_m']:.3g} m from the goal"
+        if stats["propagations"] >= cap:
+            return Status.FAILED, None, f"work budget spent ({cap} propagation steps){where}"
+        late = timed_out(status_text, run.deadline, reserve)
+        return (Status.TIMEOUT if late else Status.FAILED), None, f"OMPL: {status_text}{where}"
 
     def _search(self, si: Any, pdef: Any, reserve: float, run: OmplRun, cap: int) -> str:
         """Run the planner until the goal region, the work budget or the deadline; its status."""
@@ -332,6 +362,11 @@ def _pivot_refusal(problem: Problem) -> Refusal | None:
     )
 
 
+def yaw_scale(problem: Problem, p: ControlParams) -> float:
+    """Metres per radian of the states' heading coordinate (yaw_scale_m or its default)."""
+    return p.yaw_scale_m or 0.1 * problem.scene.footprint.length
+
+
 def _control_space(
     problem: Problem, model: Unicycle, p: ControlParams, box: _Region, run: OmplRun, cell: float
 ) -> tuple:
@@ -339,7 +374,7 @@ def _control_space(
     from ompl import base as ob
     from ompl import control as oc
 
-    scale = problem.scene.footprint.reach
+    scale = yaw_scale(problem, p)
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
     yaw_lo, yaw_hi = box.theta_lo * scale, box.theta_hi * scale
@@ -500,12 +535,17 @@ def _goal_class() -> type:
 
 
 def _problem_definition(
-    si: Any, problem: Problem, box: _Region, joins: _Joins, to_pose: Callable[[Any], tuple]
+    si: Any,
+    problem: Problem,
+    p: ControlParams,
+    box: _Region,
+    joins: _Joins,
+    to_pose: Callable[[Any], tuple],
 ) -> Any:
     """The ProblemDefinition: the start, and the joinable goal region."""
     from ompl import base as ob
 
-    scale = problem.scene.footprint.reach
+    scale = yaw_scale(problem, p)
     goal_pose = (*problem.goal[:2], box.goal_heading(problem.goal[2]))
 
     def set_state(state: Any, pose: tuple) -> None:
