@@ -582,6 +582,7 @@ def _finish(
     path = np.vstack([poses[:k], way])
     path[:, 2] = wrap(path[:, 2])
     stats["joined_from_m"] = joins.distance(poses[k])
+    stats["join_poses"] = len(way)
     stats["goal_error_m"] = float(np.hypot(*(path[-1, :2] - problem.goal_pose[:2])))
     if not run.motion_ok(path):
         return Status.FAILED, None, "the path found fails its check over its continuous motion"

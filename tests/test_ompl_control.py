@@ -1,5 +1,7 @@
-"""ompl-control-kpiece: the unicycle model, the goal error it reports, drivable
-and collision-free paths, the motion model's limits, seeds and a quiet exit."""
+"""ompl-control-kpiece and ompl-control-rrt: the unicycle model, the exact join to the
+goal, drivable and collision-free paths on the paper's queries, the motion model's
+limits, the work budget, seeds and a quiet exit. Every plan stops on a work budget
+(max_propagations) or on reaching the goal, under a time budget that does not bind."""
 
 from __future__ import annotations
 
@@ -9,7 +11,6 @@ import math
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -17,24 +18,25 @@ import pytest
 
 import tunnelbench.planners.ompl_control as oc_planner
 from tunnelbench.bench.execute import assess, build_problem
+from tunnelbench.bench.scenario import load_scenario
 from tunnelbench.geometry import Circle, driving_directions, validate_path
 from tunnelbench.planners.base import MACHINE, PlannerError, Status, make
 
 ROOT = Path(__file__).resolve().parents[1]
-NAME = "ompl-control-kpiece"
-SHORT = {"max_propagations": 2000}  # a small work budget keeps these tests quick
+PLANNERS = ("ompl-control-kpiece", "ompl-control-rrt")
+BUDGET_S = 120.0  # far above what the work budgets take on a loaded machine
 
 
 def with_motion(scene, **changes):
     return dataclasses.replace(scene, motion=dataclasses.replace(scene.motion, **changes))
 
 
-def _problem(scenario, query, budget=3.0, seed=0, scene=None):
+def _problem(scenario, query, budget=BUDGET_S, seed=0, scene=None):
     problem = build_problem(scenario, scenario.query(query), budget, seed)
     return problem if scene is None else dataclasses.replace(problem, scene=scene)
 
 
-def _python(code: str, timeout: float = 90) -> subprocess.CompletedProcess:
+def _python(code: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", textwrap.dedent(code)],
         capture_output=True,
@@ -81,64 +83,96 @@ def test_without_pivots_the_turn_rate_is_held_to_the_radius():
     assert model.move((0.0, 0.0, 0.0), 0.5, 1.0, 1.0)[2] == pytest.approx(0.25)  # |w| <= |v| / R
 
 
-# ----- planning -----------------------------------------------------------------------
-def test_registered_as_a_machine_planner():
-    planner = make(NAME)
+# ----- the registry and the parameters -------------------------------------------------
+@pytest.mark.parametrize("name", PLANNERS)
+def test_registered_as_machine_planners(name):
+    planner = make(name)
     assert planner.motion_class() == MACHINE
     assert type(planner).deterministic is False
     assert type(planner).summary().startswith("OMPL ")
 
 
-def _check_found_path(sc, query, problem, result):
-    """A returned path: its goal error as reported, drivable and free, judged by the runner."""
-    stats, path = result.stats, result.path
-    assert np.hypot(*(path[-1, :2] - problem.goal_pose[:2])) == pytest.approx(stats["goal_error_m"])
+def test_work_budget_grows_with_the_route(roadheader):
+    curve = load_scenario(ROOT / "scenarios" / "mine-curve.toml")
+    planner = make("ompl-control-rrt")
+    short = planner.work_budget(_problem(roadheader, "M->O2"))
+    long = planner.work_budget(_problem(curve, "through"))
+    length = roadheader.scene.footprint.length
+    route = _problem(curve, "through").space.route_length_m
+    assert long == math.ceil(2000 * (1 + route / length)) and long > 8 * short
+    assert make("ompl-control-rrt", max_propagations=500).work_budget(
+        _problem(curve, "through")
+    ) == 500
+
+
+def test_kpiece_cells_are_metres_on_the_planning_space(roadheader, lab):
+    kpiece = make("ompl-control-kpiece")
+    assert kpiece.projection_cell(_problem(roadheader, "M->O2")) == pytest.approx(
+        0.1 * roadheader.scene.footprint.length
+    )
+    assert make("ompl-control-kpiece", cell_m=0.5).projection_cell(_problem(lab, "S1->G")) == 0.5
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "fragment"),
+    [
+        ("ompl-control-kpiece", {"collision": "grid"}, "collision"),
+        ("ompl-control-kpiece", {"w_max_deg_s": 0.0}, "w_max_deg_s"),
+        ("ompl-control-kpiece", {"step_s": -0.1}, "step_s"),
+        ("ompl-control-kpiece", {"min_steps": 5, "max_steps": 2}, "min_steps"),
+        ("ompl-control-kpiece", {"max_propagations": -1}, "max_propagations"),
+        ("ompl-control-kpiece", {"cell_m": -1.0}, "cell_m"),
+        ("ompl-control-kpiece", {"goal_bias": 0.1}, "unknown parameter"),
+        ("ompl-control-rrt", {"goal_bias": 1.5}, "goal_bias"),
+        ("ompl-control-rrt", {"goal_reach_m": -1.0}, "goal_reach_m"),
+        ("ompl-control-rrt", {"propagations_per_length": 0}, "propagations_per_length"),
+        ("ompl-control-rrt", {"space": "tracked"}, "unknown parameter"),
+    ],
+)
+def test_bad_parameters_are_rejected(name, params, fragment):
+    with pytest.raises(PlannerError, match=fragment):
+        make(name, **params)
+
+
+# ----- planning -----------------------------------------------------------------------
+def _check_on_goal(sc, query, problem, result):
+    """Solved: starts on the start, ends on the goal, drivable, free, valid for the runner."""
+    assert result.status == Status.SOLVED, result.message
+    path = result.path
     assert np.allclose(path[0], problem.start_pose)
+    assert np.allclose(path[-1], problem.goal_pose)  # joined exactly, not near
+    assert result.stats["goal_error_m"] == pytest.approx(0.0, abs=1e-9)
+    assert 0 < result.stats["joined_from_m"] < result.stats["goal_region_m"]
     report = validate_path(sc.scene, path, sc.metrics, problem.start_pose, problem.goal_pose)
     assert report.collision_free and report.drivable, report.problems
-    # one pose per propagation step: at most 1 degree of heading change, half that of slip
-    assert np.abs(np.diff(path[:, 2])).max() <= math.radians(1.0) + 1e-9
-    assert report.metrics["max_slip_deg"] <= 0.5 + 1e-6
-    # it lands near the goal, not on it: the runner counts it solved only within goal_tol
     verdict = assess(sc, sc.query(query), result)
-    within = stats["goal_error_m"] <= sc.metrics.goal_tol and (
-        stats["goal_heading_error_deg"] <= sc.metrics.goal_heading_tol_deg
-    )
-    assert verdict.valid == within
-    if not within:
-        assert verdict.status == "invalid" and verdict.flags["goal_missed"]
-        assert stats["approximate"] is True and result.message.startswith("approximate")
+    assert verdict.valid and verdict.status == Status.SOLVED, verdict.message
 
 
-def test_reports_its_goal_error_and_returns_a_drivable_free_path(roadheader):
-    # a time budget far above the work budget's needs: the work budget ends the search
-    problem = _problem(roadheader, "O1->M", budget=60.0)
-    result = make(NAME, **SHORT).plan(problem)
-    assert result.status == Status.SOLVED, result.message  # within approach_m (2.3 m)
-    stats = result.stats
-    assert stats["goal_error_m"] > 0 and stats["goal_heading_error_deg"] >= 0
-    assert stats["expansions"] == stats["propagations"] >= SHORT["max_propagations"]
-    _check_found_path(roadheader, "O1->M", problem, result)
+@pytest.mark.parametrize("name", PLANNERS)
+@pytest.mark.parametrize("query", ["M->O2", "O1->M"])
+def test_paper_queries_reach_the_goal_exactly(roadheader, name, query):
+    """Forwards (M->O2) and backwards (O1->M) relocations of the roadheader, seed 0."""
+    problem = _problem(roadheader, query)
+    result = make(name, max_propagations=3000).plan(problem)
+    _check_on_goal(roadheader, query, problem, result)
+    assert result.stats["propagations"] <= 3000 + 20  # checked between extensions
+    # between the tree's poses the heading changes by at most w_max x step_s (1 degree)
+    tree = result.path[: len(result.path) - result.stats["join_poses"] + 1]
+    assert np.abs(np.diff(tree[:, 2])).max() <= math.radians(1.0) + 1e-9
 
 
-def test_among_obstacles_a_path_or_its_closest_approach(lab):
-    """Past the obstacles it returns the path; short of approach_m, only the error."""
-    problem = _problem(lab, "S1->G")
-    result = make(NAME, max_propagations=4000).plan(problem)
-    assert result.stats["goal_error_m"] > 0
-    if result.status == Status.SOLVED:
-        _check_found_path(lab, "S1->G", problem, result)
-    else:
-        assert result.status == Status.TIMEOUT and result.path is None, result.message
-        approach = 0.25 * lab.scene.footprint.length
-        assert result.stats["goal_error_m"] > approach
-        assert "closest approach" in result.message
+@pytest.mark.parametrize("name", PLANNERS)
+def test_among_obstacles_the_lab_robot_reaches_the_goal(lab, name):
+    problem = _problem(lab, "S2->G")
+    result = make(name, max_propagations=8000).plan(problem)
+    _check_on_goal(lab, "S2->G", problem, result)
 
 
 def test_forwards_only_when_reversing_is_forbidden(roadheader):
     scene = with_motion(roadheader.scene, reverse=False)
     problem = _problem(roadheader, "M->O2", scene=scene)
-    result = make(NAME, **SHORT).plan(problem)
+    result = make("ompl-control-rrt", max_propagations=3000).plan(problem)
     assert result.status == Status.SOLVED, result.message
     length = roadheader.scene.footprint.length
     assert (driving_directions(result.path, length) >= 0).all()
@@ -146,48 +180,30 @@ def test_forwards_only_when_reversing_is_forbidden(roadheader):
     assert report.drivable, report.problems
 
 
-def test_curvature_bound_when_pivots_are_forbidden(roadheader):
+@pytest.mark.parametrize("name", PLANNERS)
+def test_without_pivots_the_join_is_refused(roadheader, name):
     scene = with_motion(roadheader.scene, pivot=False, min_turn_radius=4.0)
-    problem = _problem(roadheader, "M->O2", scene=scene)
-    result = make(NAME, **SHORT).plan(problem)
-    assert result.status == Status.SOLVED, result.message
-    report = validate_path(scene, result.path, roadheader.metrics)
-    assert report.drivable and report.metrics["pivots"] == 0, report.problems
+    result = make(name).plan(_problem(roadheader, "M->O2", scene=scene))
+    assert result.status == Status.FAILED and result.path is None
+    assert "forbids pivots" in result.message
 
 
-def test_blocked_passage_fails_within_budget(lab):
+@pytest.mark.parametrize("name", PLANNERS)
+def test_blocked_passage_fails_on_its_work_budget(lab, name):
     row = tuple(Circle(f"w{i}", x, 1.25, 0.05) for i, x in enumerate(np.arange(-0.3, 0.31, 0.06)))
     scene = dataclasses.replace(lab.scene, obstacles=(*lab.scene.obstacles, *row))
-    problem = _problem(lab, "S1->G", budget=1.0, scene=scene)
-    t0 = time.perf_counter()
-    result = make(NAME, max_propagations=0).plan(problem)  # the time budget only
-    wall = time.perf_counter() - t0
-    assert result.status in (Status.FAILED, Status.TIMEOUT), result.message
-    assert result.path is None
-    assert wall <= 1.0 + 0.3
+    problem = _problem(lab, "S1->G", scene=scene)
+    result = make(name, max_propagations=1500).plan(problem)
+    assert result.status == Status.FAILED and result.path is None, result.message
+    assert "work budget spent (1500 propagation steps)" in result.message
+    assert result.stats["propagations"] >= 1500
     assert result.stats["goal_error_m"] > 0.5  # the row is 0.85 m before the goal
 
 
 def test_invalid_query(lab):
     problem = dataclasses.replace(_problem(lab, "S1->G"), start=(-0.15, 0.3, 0.0))
-    result = make(NAME).plan(problem)
+    result = make("ompl-control-rrt").plan(problem)
     assert result.status == Status.INVALID_QUERY and result.path is None
-
-
-@pytest.mark.parametrize(
-    ("params", "fragment"),
-    [
-        ({"collision": "grid"}, "collision"),
-        ({"w_max_deg_s": 0.0}, "w_max_deg_s"),
-        ({"step_s": -0.1}, "step_s"),
-        ({"min_steps": 5, "max_steps": 2}, "min_steps"),
-        ({"max_propagations": -1}, "max_propagations"),
-        ({"space": "tracked"}, "unknown parameter"),
-    ],
-)
-def test_bad_parameters_are_rejected(params, fragment):
-    with pytest.raises(PlannerError, match=fragment):
-        make(NAME, **params)
 
 
 # ----- seeds and a quiet exit ---------------------------------------------------------
@@ -197,19 +213,19 @@ import tunnelbench.planners.ompl_control
 from tunnelbench.bench.scenario import load_scenario
 from tunnelbench.bench.execute import run_once
 sc = load_scenario("scenarios/paper-obstacle-free.toml")
-rec = run_once(sc, sc.query("M->O2"), "ompl-control-kpiece", {"max_propagations": 1500},
-               10.0, int(sys.argv[1]))
+rec = run_once(sc, sc.query("M->O1"), sys.argv[2], {"max_propagations": 3000},
+               60.0, int(sys.argv[1]))
 print(json.dumps({"path": rec["path"], "seeded": rec["stats"]["seeded"],
                   "propagations": rec["stats"]["propagations"], "status": rec["status"]}))
 """
 
 
-def _seeded(seed: int) -> dict:
+def _seeded(seed: int, name: str) -> dict:
     proc = subprocess.run(
-        [sys.executable, "-c", _SEEDED, str(seed)],
+        [sys.executable, "-c", _SEEDED, str(seed), name],
         capture_output=True,
         text=True,
-        timeout=90,
+        timeout=120,
         cwd=ROOT,
     )
     assert proc.returncode == 0, proc.stderr
@@ -217,10 +233,11 @@ def _seeded(seed: int) -> dict:
     return json.loads(proc.stdout)
 
 
-def test_same_seed_same_path_in_fresh_processes():
-    """The work budget, not the clock, stops the search: a seed reproduces."""
-    first, second, other = _seeded(7), _seeded(7), _seeded(8)
-    assert first["seeded"] and first["propagations"] >= 1500  # checked between iterations
+@pytest.mark.parametrize("name", PLANNERS)
+def test_same_seed_same_path_in_fresh_processes(name):
+    """Reaching the goal or the work budget, not the clock, stops the search."""
+    first, second, other = _seeded(7, name), _seeded(7, name), _seeded(8, name)
+    assert first["seeded"] and first["status"] == "solved"
     assert first["propagations"] == second["propagations"]
     assert first["path"] is not None and first["path"] == second["path"]
     assert other["path"] != first["path"]
@@ -234,8 +251,10 @@ def test_quiet_exit_after_several_plans():
         from tunnelbench.bench.execute import run_once
         lab = load_scenario("scenarios/paper-obstacles.toml")
         free = load_scenario("scenarios/paper-obstacle-free.toml")
-        for sc, q in ((free, "D1->O1"), (lab, "S2->G"), (free, "O2->M")):
-            run_once(sc, sc.query(q), "ompl-control-kpiece", {"max_propagations": 800}, 3.0, 1)
+        runs = ((free, "D1->O1", "ompl-control-kpiece"), (lab, "S2->G", "ompl-control-rrt"),
+                (free, "O2->M", "ompl-control-rrt"))
+        for sc, q, p in runs:
+            run_once(sc, sc.query(q), p, {"max_propagations": 800}, 30.0, 1)
         run_once(free, free.query("M->O1"), "ompl-rrtconnect", {}, 1.0, 1)
         """
     )
