@@ -100,9 +100,10 @@ def test_work_budget_grows_with_the_route(roadheader):
     length = roadheader.scene.footprint.length
     route = _problem(curve, "through").space.route_length_m
     assert long == math.ceil(2000 * (1 + route / length)) and long > 8 * short
-    assert make("ompl-control-rrt", max_propagations=500).work_budget(
-        _problem(curve, "through")
-    ) == 500
+    assert (
+        make("ompl-control-rrt", max_propagations=500).work_budget(_problem(curve, "through"))
+        == 500
+    )
 
 
 def test_kpiece_cells_are_metres_on_the_planning_space(roadheader, lab):
