@@ -30,17 +30,6 @@ PLANNERS = available()
 # (planner, check) -> why the planner cannot meet it, as measured.
 KNOWN_EXCEPTIONS = {
     (DEMO_PLANNER, "lab"): "a straight line from S1 to G runs through obstacle B",
-    # KPIECE picks random controls and never steers to a pose. Measured with the
-    # defaults (6000 propagation steps, 5 seeds per paper query): it ends 3.3-34 cm
-    # from the roadheader's goals (goal_tol 1 cm); on the lab, 0.9-3.5 cm from the
-    # goal in 4 of 10 runs (goal_tol 1 mm), 0.33-1.26 m short of it in the others.
-    # With 30 s and no work budget: 14.5-18.8 cm off D1->O1's goal, and 4.3 mm and
-    # 5 degrees off S1->G's (2 seeds each). Its paths are drivable and certified
-    # collision-free; they miss the goal.
-    ("ompl-control-kpiece", "roadheader"): "lands near the goal, not on it: 3.3-34 cm off, "
-    "the tolerance is 1 cm",
-    ("ompl-control-kpiece", "lab"): "lands near the goal, not on it: 0.9-3.5 cm off or short "
-    "of the obstacles, the tolerance is 1 mm",
     # The paper's "before" keeps heading 0 on its 0.1 m grid, anchored at S1 (x = 0.07 +
     # 0.1 k): at y = 0.45, between obstacles A and B, the predictor blocks all six columns
     # (measured). S2's grid, 5 cm over, passes; so does a 5 cm step from S1.
