@@ -35,8 +35,11 @@ a DirectedControlSampler cannot be subclassed from Python ("no constructor
 defined") and SimpleDirectedControlSampler has no constructor, so RRT
 extends with OMPL's default directed sampler, one random control (k = 1)
 held for a random duration; KPIECE1's goal bias and border fraction cannot
-be set (its ParamSet does not convert). The tree reaches the goal region by
-the planners' own bias; the exact connection closes the gap.
+be set (its ParamSet does not convert). Nor can RRT's state sampler be
+replaced: StateSpace has no setStateSamplerAllocator, and a Python subclass's
+allocDefaultStateSampler is never called, so RRT samples the region's box
+uniformly, mostly rock in a bend. The tree reaches the goal region by the
+planners' own bias; the exact connection closes the gap.
 
 KPIECE's grid is a projection on (x, y) with square cells of cell_m (a tenth
 of the machine's length by default: 0.94 m for the roadheader).
@@ -48,7 +51,7 @@ continuous motion (linear interpolation between the poses, as the validator
 reads it), with the region and the heading rule along it (run.motion_ok).
 A path that fails it is not returned. Between two poses the heading changes
 by at most w_max * step_s, so a chord of an arc slips by at most half that
-against the machine's axis (0.5 degrees by default).
+against the machine's axis (1 degree by default).
 
 Seeding, start and goal checks, the deadline and the stats are those of
 planners/ompl_planners.py (OmplRun). The work budget makes a seed
@@ -67,6 +70,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
+import shapely
 
 from tunnelbench.geometry import wrap
 from tunnelbench.geometry.space import PlanningSpace
@@ -82,16 +86,20 @@ class ControlParams:
 
     The defaults scale with the machine: at full speed and turn rate one
     propagation step moves the pose by 5% of the machine's length and turns
-    it by 1 degree (0.47 m for the 9.4 m roadheader, 1.8 cm for the 0.37 m
+    it by 2 degrees (0.47 m for the 9.4 m roadheader, 1.8 cm for the 0.37 m
     lab robot), and a control is held for up to one machine length. Time
     here parametrizes the motion; it is not a schedule. The heading change
-    per step bounds the slip of the returned path's chords (half of it).
+    per step bounds the slip of the returned path's chords (half of it: 1
+    degree, the motion model allows 2 by default).
 
     collision ["exact"], motion_check ["auto"]: as for the geometric OMPL
         planners; motion_check applies to each propagation step and to the
         returned path.
     v_max_m_s [0]: top speed; 0 means half the machine's length per second.
-    w_max_deg_s [10]: top turn rate (degrees per second).
+    w_max_deg_s [20]: top turn rate (degrees per second). At full speed the
+        roadheader then turns on a 13.5 m radius; at 10 deg/s (27 m) only the
+        slower controls followed mine-curve's 30 m bend, and RRT's tree backing
+        through it was 70 m from the goal after 8000 steps (22 m at 20 deg/s).
     step_s [0.1]: propagation step (s).
     min_steps [1], max_steps [20]: how long a control is held, in steps.
     max_propagations [0]: work budget, in propagation steps; 0 means
@@ -108,12 +116,16 @@ class ControlParams:
         roadheader: 20 degrees weigh 0.33 m). The states' headings span two
         turns, so a heavier weight lets the headings of RRT's samples, not
         their positions, pick the state to extend.
+    aligned_box [true]: state coordinates in a frame aligned with the planning
+        region's smallest enclosing rectangle (a rigid rotation; RRT samples that
+        box uniformly, and in a bend it holds less rock than the axis-parallel
+        one); false: world x and y over the region's bounding box.
     """
 
     collision: str = "exact"
     motion_check: str = "auto"
     v_max_m_s: float = 0.0
-    w_max_deg_s: float = 10.0
+    w_max_deg_s: float = 20.0
     step_s: float = 0.1
     min_steps: int = 1
     max_steps: int = 20
@@ -121,6 +133,7 @@ class ControlParams:
     propagations_per_length: int = 2000
     goal_reach_m: float = 0.0
     yaw_scale_m: float = 0.0
+    aligned_box: bool = True
 
     def check(self) -> str:
         problem = check_collision_params(self.collision, self.motion_check)
@@ -157,6 +170,7 @@ class RrtParams(ControlParams):
     is the usual range; OMPL's default is 0.05)."""
 
     goal_bias: float = 0.1
+    intermediate_states: bool = False
 
     def check(self) -> str:
         if not 0 <= self.goal_bias <= 1:
@@ -212,7 +226,7 @@ class _OmplControlPlanner(Planner):
         refused = run.refusal(_pivot_refusal(problem))
         if refused:
             return run.result(refused.status, None, refused.message)
-        region = _Region.of(problem.space)
+        region = _Region.of(problem.space, yaw_scale(problem, p), p.aligned_box)
         fp = problem.scene.footprint
         motion = problem.motion
         model = Unicycle(
@@ -246,7 +260,7 @@ class _OmplControlPlanner(Planner):
         )
         reach = self.params.goal_reach_m or 0.25 * problem.scene.footprint.length
         joins = _Joins(problem, run, reach)
-        pdef = _problem_definition(si, problem, self.params, region, joins, to_pose)
+        pdef = _problem_definition(si, problem, region, joins, to_pose)
         reserve = post_s(problem.time_budget_s) + _CERTIFY_FRACTION * problem.time_budget_s
         t0 = time.perf_counter()
         status_text = self._search(si, pdef, reserve, run, cap)
@@ -348,6 +362,7 @@ class OmplControlRRT(_OmplControlPlanner):
 
         planner = oc.RRT(si)
         planner.setGoalBias(self.params.goal_bias)
+        planner.setIntermediateStates(self.params.intermediate_states)
         return planner
 
 
@@ -374,11 +389,10 @@ def _control_space(
     from ompl import base as ob
     from ompl import control as oc
 
-    scale = yaw_scale(problem, p)
     space = ob.RealVectorStateSpace(3)
     bounds = ob.RealVectorBounds(3)
-    yaw_lo, yaw_hi = box.theta_lo * scale, box.theta_hi * scale
-    for i, (low, high) in enumerate(((box.x_lo, box.x_hi), (box.y_lo, box.y_hi), (yaw_lo, yaw_hi))):
+    yaw_lo, yaw_hi = box.theta_lo * box.scale, box.theta_hi * box.scale
+    for i, (low, high) in enumerate(((box.u_lo, box.u_hi), (box.v_lo, box.v_hi), (yaw_lo, yaw_hi))):
         bounds.setLow(i, low)
         bounds.setHigh(i, high)
     space.setBounds(bounds)
@@ -394,10 +408,8 @@ def _control_space(
     controls.setBounds(cbounds)
     si = oc.SpaceInformation(space, controls)
 
-    def to_pose(s: Any) -> tuple[float, float, float]:
-        return (s[0], s[1], s[2] / scale)
-
-    si.setStatePropagator(_propagator(model, box, scale, run))
+    to_pose = box.pose
+    si.setStatePropagator(_propagator(model, box, run))
     si.setStateValidityChecker(lambda s: box.holds(to_pose(s)))
     si.setPropagationStepSize(p.step_s)
     si.setMinMaxControlDuration(p.min_steps, p.max_steps)
@@ -408,22 +420,71 @@ def _control_space(
 @dataclass(frozen=True, eq=False)
 class _Region:
     """The states: origin in the planning region, heading within the rule about the
-    local axis (space.heading_ok) and within a turn either way of the start's heading;
-    x, y and theta bounded by the region's box and those headings."""
+    local axis (space.heading_ok) and within a turn either way of the start's heading.
 
-    x_lo: float
-    x_hi: float
-    y_lo: float
-    y_hi: float
+    A state's coordinates are (u, v, scale x theta): (u, v) the origin in a frame
+    rotated by angle about the centre (cx, cy), so that the region's smallest
+    enclosing rectangle (shapely.minimum_rotated_rectangle) is the box of u and v
+    (the world frame and the region's bounding box when aligned is false). The
+    rotation is rigid: it moves no pose, and only shrinks the box that RRT samples
+    (in a bend the axis-parallel box is mostly rock).
+    """
+
+    u_lo: float
+    u_hi: float
+    v_lo: float
+    v_hi: float
     theta_lo: float
     theta_hi: float
+    cx: float
+    cy: float
+    cos: float
+    sin: float
+    scale: float  # metres of state coordinate per radian of heading
     space: PlanningSpace
 
     @classmethod
-    def of(cls, space: PlanningSpace) -> _Region:
+    def of(cls, space: PlanningSpace, scale: float, aligned: bool) -> _Region:
         x0, y0, x1, y1 = space.bounds
+        cx, cy, angle = (x0 + x1) / 2, (y0 + y1) / 2, 0.0
+        if aligned:
+            ring = shapely.get_coordinates(shapely.minimum_rotated_rectangle(space.region))
+            edge = ring[1] - ring[0]
+            if float(np.hypot(*edge)) > 0:
+                angle = math.atan2(edge[1], edge[0])
+            cx, cy = (float(v) for v in ring[:4].mean(axis=0))
+        c, s = math.cos(angle), math.sin(angle)
+        pts = shapely.get_coordinates(space.region) - (cx, cy)
+        u, v = pts[:, 0] * c + pts[:, 1] * s, -pts[:, 0] * s + pts[:, 1] * c
         theta = float(space.start[2])
-        return cls(x0, x1, y0, y1, theta - 2 * math.pi, theta + 2 * math.pi, space)
+        return cls(
+            float(u.min()),
+            float(u.max()),
+            float(v.min()),
+            float(v.max()),
+            theta - 2 * math.pi,
+            theta + 2 * math.pi,
+            cx,
+            cy,
+            c,
+            s,
+            scale,
+            space,
+        )
+
+    def pose(self, state: Any) -> tuple[float, float, float]:
+        """The world pose of a state."""
+        u, v = state[0], state[1]
+        x = self.cx + u * self.cos - v * self.sin
+        y = self.cy + u * self.sin + v * self.cos
+        return (x, y, state[2] / self.scale)
+
+    def write(self, state: Any, pose: tuple[float, float, float]) -> None:
+        """Set a state to a world pose (its heading as given, unwrapped)."""
+        dx, dy = float(pose[0]) - self.cx, float(pose[1]) - self.cy
+        state[0] = dx * self.cos + dy * self.sin
+        state[1] = -dx * self.sin + dy * self.cos
+        state[2] = float(pose[2]) * self.scale
 
     @property
     def blocked_theta(self) -> float:
@@ -444,7 +505,7 @@ class _Region:
         return start + float(wrap(theta - start))
 
 
-def _propagator(model: Unicycle, box: _Region, scale: float, run: OmplRun) -> Any:
+def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
     """OMPL's state propagator: one step of the unicycle, and the step's collision check.
 
     OMPL's control planners check only the states at the step ends; the
@@ -454,14 +515,13 @@ def _propagator(model: Unicycle, box: _Region, scale: float, run: OmplRun) -> An
     which the validity checker rejects, so the propagation stops before it.
     """
     stats = run.stats
-    blocked = box.blocked_theta * scale
+    blocked = box.blocked_theta * box.scale
 
     def propagate(start: Any, control: Any, duration: float, result: Any) -> None:
         stats["propagations"] += 1
-        a = (start[0], start[1], start[2] / scale)
-        x, y, theta = model.move(a, control[0], control[1], duration)
-        result[0], result[1], result[2] = x, y, theta * scale
-        b = (result[0], result[1], result[2] / scale)  # as the next step and the path read it
+        a = box.pose(start)
+        box.write(result, model.move(a, control[0], control[1], duration))
+        b = box.pose(result)  # as the next step and the path read it
         if not (box.holds(b) and run.path_free(np.array([a, b]))):
             result[2] = blocked
 
@@ -537,7 +597,6 @@ def _goal_class() -> type:
 def _problem_definition(
     si: Any,
     problem: Problem,
-    p: ControlParams,
     box: _Region,
     joins: _Joins,
     to_pose: Callable[[Any], tuple],
@@ -545,17 +604,12 @@ def _problem_definition(
     """The ProblemDefinition: the start, and the joinable goal region."""
     from ompl import base as ob
 
-    scale = yaw_scale(problem, p)
     goal_pose = (*problem.goal[:2], box.goal_heading(problem.goal[2]))
-
-    def set_state(state: Any, pose: tuple) -> None:
-        state[0], state[1], state[2] = float(pose[0]), float(pose[1]), float(pose[2]) * scale
-
     start = si.allocState()
-    set_state(start, problem.start)
+    box.write(start, problem.start)
     pdef = ob.ProblemDefinition(si)
     pdef.addStartState(start)
-    pdef.setGoal(_goal_class()(si, joins, to_pose, lambda s: set_state(s, goal_pose)))
+    pdef.setGoal(_goal_class()(si, joins, to_pose, lambda s: box.write(s, goal_pose)))
     return pdef
 
 

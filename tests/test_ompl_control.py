@@ -158,9 +158,9 @@ def test_paper_queries_reach_the_goal_exactly(roadheader, name, query):
     result = make(name, max_propagations=3000).plan(problem)
     _check_on_goal(roadheader, query, problem, result)
     assert result.stats["propagations"] <= 3000 + 20  # checked between extensions
-    # between the tree's poses the heading changes by at most w_max x step_s (1 degree)
+    # between the tree's poses the heading changes by at most w_max x step_s (2 degrees)
     tree = result.path[: len(result.path) - result.stats["join_poses"] + 1]
-    assert np.abs(np.diff(tree[:, 2])).max() <= math.radians(1.0) + 1e-9
+    assert np.abs(np.diff(tree[:, 2])).max() <= math.radians(2.0) + 1e-9
 
 
 @pytest.mark.parametrize("name", PLANNERS)
