@@ -11,10 +11,12 @@ steers to a pose, so the tree reaches a goal region, and an exact
 turn-drive-turn (pivot, straight drive, pivot: space.turn_drive_turn) joins
 the reached state to the goal.
 
-The state space is a RealVectorStateSpace(3) over (x, y, reach * theta), x
-and y bounded by the box of the planning region (problem.space, the one
-planning space of every planner), theta within a turn either way of the
-start's heading (the planners integrate the heading without wrapping it). A
+The state space is a RealVectorStateSpace(3) over (u, v, yaw_scale_m *
+theta): (u, v) the pose's origin in a frame aligned with the smallest
+rectangle round the planning region (problem.space, the one planning space
+of every planner), bounded by that rectangle, and theta within a turn either
+way of the start's heading (the planners integrate the heading without
+wrapping it). A
 state is valid when its origin lies in the region and its heading keeps the
 rule about the local axis (lifted in junctions), as the geometric planners'
 states.
@@ -108,8 +110,12 @@ class ControlParams:
         route when max_propagations is 0 (3100 steps for the roadheader's 5.2 m
         paper queries, 30000 for mine-curve's 134 m, 12500 for the lab's 2 m).
     goal_reach_m [0]: radius of the goal region about the goal's origin, from
-        which the exact turn-drive-turn joins the goal; 0 means a quarter of
-        the machine's length (2.3 m for the roadheader, 9 cm for the lab robot).
+        which the exact turn-drive-turn joins the goal; 0 means half the
+        machine's length (4.7 m for the roadheader, 18 cm for the lab robot).
+        Within the heading limit the join drives at most theta_max off the
+        axis, so it reaches only a cone about the axis: at a quarter of the
+        length, RRT's trees came within 1.2 m of goals 1.1 m to the side of
+        them and never joined (mine-junction's 34 m drift, mine-curve).
     yaw_scale_m [0]: metres per radian of the heading coordinate, which weighs
         the heading in the state space's distance (RRT's nearest state to a
         sample); 0 means a tenth of the machine's length (0.94 m for the
@@ -258,7 +264,7 @@ class _OmplControlPlanner(Planner):
         si, to_pose = _control_space(
             problem, model, self.params, region, run, self.projection_cell(problem)
         )
-        reach = self.params.goal_reach_m or 0.25 * problem.scene.footprint.length
+        reach = self.params.goal_reach_m or 0.5 * problem.scene.footprint.length
         joins = _Joins(problem, run, reach)
         pdef = _problem_definition(si, problem, region, joins, to_pose)
         reserve = post_s(problem.time_budget_s) + _CERTIFY_FRACTION * problem.time_budget_s
