@@ -22,9 +22,11 @@ rule about the local axis (lifted in junctions), as the geometric planners'
 states.
 
 The goal region (a GoalSampleableRegion): the states whose origin lies within
-goal_reach_m of the goal's and from which the turn-drive-turn to the goal is
-a motion the machine may make (run.motion_ok: the region and the heading rule
-along it, collisions by the one certifier). Its distance to a state is the
+goal_reach_m of the goal's and from which the turn-drive-turn to the goal, or
+two of them through a pose on the goal's axis line (half or one machine
+length before or behind the goal), is a motion the machine may make
+(run.motion_ok: the region and the heading rule along it, collisions by the
+one certifier). Its distance to a state is the
 origin's distance to the goal's, held at the threshold for a state inside the
 ball that cannot be joined, so that the search goes on. RRT samples the goal
 state with probability goal_bias; KPIECE1 extends from its states nearest the
@@ -535,9 +537,13 @@ def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
 
 
 class _Joins:
-    """The exact join from a reached state to the goal: space.turn_drive_turn, allowed
-    when run.motion_ok accepts it (region, heading rule, one certifier). Cached by
-    pose; counts the joins it checked."""
+    """The exact join from a reached state to the goal, allowed when run.motion_ok
+    accepts it (region, heading rule, one certifier): space.turn_drive_turn straight
+    to the goal, else two of them through a pose on the goal's axis line (the goal's
+    heading, half or one machine length before or behind it). Within the heading
+    limit one turn-drive-turn reaches only a cone about the goal's axis; the way
+    point turns a state beside the goal into one behind it. Cached by pose; counts
+    the joins it checked."""
 
     def __init__(self, problem: Problem, run: OmplRun, reach: float) -> None:
         self.space = problem.space
@@ -546,23 +552,42 @@ class _Joins:
         self.reach = reach
         self.checks = 0
         self._known: dict[tuple[float, float, float], np.ndarray | None] = {}
+        length = problem.scene.footprint.length
+        ahead = self.space.forward(self.goal[2])
+        self._via = [
+            np.array([*(self.goal[:2] + d * ahead), self.goal[2]])
+            for d in (-0.5 * length, 0.5 * length, -length, length)
+        ]
 
     def distance(self, pose: tuple[float, float, float]) -> float:
         """The origin's distance to the goal's (m)."""
         return math.hypot(pose[0] - self.goal[0], pose[1] - self.goal[1])
 
     def way(self, pose: tuple[float, float, float]) -> np.ndarray | None:
-        """The joining motion's poses from pose to the goal, or None when it is not allowed."""
+        """The joining motion's poses from pose to the goal, or None when none is allowed."""
         key = (float(pose[0]), float(pose[1]), float(pose[2]))
         if key in self._known:
             return self._known[key]
         self.checks += 1
         start = np.array([key[0], key[1], float(wrap(key[2]))])
-        poses = self.space.turn_drive_turn(start, self.goal)
-        if poses is not None and not self.run.motion_ok(poses):
-            poses = None
-        self._known[key] = poses
-        return poses
+        found = None
+        for poses in self._candidates(start):
+            if poses is not None and self.run.motion_ok(poses):
+                found = poses
+                break
+        self._known[key] = found
+        return found
+
+    def _candidates(self, start: np.ndarray):
+        """The direct turn-drive-turn, then the two-leg ones through the way points."""
+        tdt = self.space.turn_drive_turn
+        yield tdt(start, self.goal)
+        for via in self._via:
+            first = tdt(start, via)
+            if first is None or not self.space.inside(via[None])[0]:
+                continue
+            second = tdt(via, self.goal)
+            yield None if second is None else np.vstack([first, second[1:]])
 
 
 def _goal_class() -> type:
