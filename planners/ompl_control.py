@@ -48,11 +48,11 @@ planners' own bias; the exact connection closes the gap.
 KPIECE's grid is a projection on (x, y) with square cells of cell_m (a tenth
 of the machine's length by default: 0.94 m for the roadheader).
 
-Collisions. Each propagation step is checked under the collision model
-(OmplRun.path_free, as in the geometric planners: certified by
-geometry.certify, or sampled); the returned path is checked again, over its
-continuous motion (linear interpolation between the poses, as the validator
-reads it), with the region and the heading rule along it (run.motion_ok).
+Collisions. Each propagation step is checked as a motion (run.motion_ok, as
+in the geometric planners: the region and the heading rule at its densified
+poses, collisions certified by geometry.certify, or sampled); the returned
+path is checked again the same way, over its continuous motion (linear
+interpolation between the poses, as the validator reads it).
 A path that fails it is not returned. Between two poses the heading changes
 by at most w_max * step_s, so a chord of an arc slips by at most half that
 against the machine's axis (1 degree by default).
@@ -518,9 +518,12 @@ def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
 
     OMPL's control planners check only the states at the step ends; the
     motion between them (the chord that the returned path's linear
-    interpolation drives) is checked here, by the plan's certified or sampled
-    motion check. A blocked step returns a state beyond the heading limit,
-    which the validity checker rejects, so the propagation stops before it.
+    interpolation drives) is checked here as the returned path is
+    (run.motion_ok: the region and the heading rule at its densified poses,
+    since a chord's middle may lie on another segment of a polyline axis than
+    its ends, and collisions by the plan's certified or sampled check). A
+    blocked step returns a state beyond the heading limit, which the validity
+    checker rejects, so the propagation stops before it.
     """
     stats = run.stats
     blocked = box.blocked_theta * box.scale
@@ -530,7 +533,7 @@ def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
         a = box.pose(start)
         box.write(result, model.move(a, control[0], control[1], duration))
         b = box.pose(result)  # as the next step and the path read it
-        if not (box.holds(b) and run.path_free(np.array([a, b]))):
+        if not (box.holds(b) and run.motion_ok(np.array([a, b]))):
             result[2] = blocked
 
     return propagate
