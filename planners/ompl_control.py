@@ -24,7 +24,9 @@ states.
 The goal region (a GoalSampleableRegion): the states whose origin lies within
 goal_reach_m of the goal's and from which the turn-drive-turn to the goal, or
 two of them through a pose on the goal's axis line (half or one machine
-length before or behind the goal), is a motion the machine may make
+length before or behind the goal), or an arc (radius two machine lengths,
+half the heading limit of turn, either way) and then the turn-drive-turn, is
+a motion the machine may make
 (run.motion_ok: the region and the heading rule along it, collisions by the
 one certifier). Its distance to a state is the
 origin's distance to the goal's, held at the threshold for a state inside the
@@ -82,6 +84,7 @@ from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Sta
 from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
 
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
+_ARC_STEP = math.radians(1.0)  # heading change between the poses of a join's arc
 
 
 @dataclass(frozen=True)
@@ -561,6 +564,10 @@ class _Joins:
             np.array([*(self.goal[:2] + d * ahead), self.goal[2]])
             for d in (-0.5 * length, 0.5 * length, -length, length)
         ]
+        self._arc_radius = max(2.0 * length, problem.motion.min_turn_radius)
+        turn = problem.theta_max / 2
+        directions = (1, -1) if problem.motion.reverse else (1,)
+        self._arcs = [(d, t) for d in directions for t in (turn, -turn)]
 
     def distance(self, pose: tuple[float, float, float]) -> float:
         """The origin's distance to the goal's (m)."""
@@ -582,7 +589,9 @@ class _Joins:
         return found
 
     def _candidates(self, start: np.ndarray):
-        """The direct turn-drive-turn, then the two-leg ones through the way points."""
+        """The direct turn-drive-turn, the two-leg ones through the way points, then an
+        arc away from where the state stands (a state beside a wall cannot pivot) and
+        the direct turn-drive-turn from its end."""
         tdt = self.space.turn_drive_turn
         yield tdt(start, self.goal)
         for via in self._via:
@@ -591,6 +600,10 @@ class _Joins:
                 continue
             second = tdt(via, self.goal)
             yield None if second is None else np.vstack([first, second[1:]])
+        for direction, turn in self._arcs:
+            arc = self.space.arc(start, self._arc_radius, turn, direction, _ARC_STEP)
+            rest = tdt(arc[-1], self.goal)
+            yield None if rest is None else np.vstack([arc, rest[1:]])
 
 
 def _goal_class() -> type:
