@@ -163,7 +163,7 @@ class ControlParams:
 
 @dataclass(frozen=True)
 class KpieceParams(ControlParams):
-    """cell_m [0]: side of KPIECE's projection cells on (x, y), in metres; 0 means a
+    """cell_m [0]: side of KPIECE's projection cells on (u, v), in metres; 0 means a
     tenth of the machine's length (0.94 m for the roadheader, 3.7 cm for the lab
     robot)."""
 
@@ -178,7 +178,11 @@ class KpieceParams(ControlParams):
 @dataclass(frozen=True)
 class RrtParams(ControlParams):
     """goal_bias [0.1]: share of RRT's extensions aimed at the goal state (0.05-0.2
-    is the usual range; OMPL's default is 0.05)."""
+    is the usual range; OMPL's default is 0.05). 0.2 was no better on
+    mine-junction's 34 m backwards drive (3 seeds).
+    intermediate_states [false]: RRT adds every propagation step's state to its
+    tree, not only each control's last; on mine-curve's backwards query it got
+    no nearer the goal (65-73 m off after 25000 steps, 2 seeds)."""
 
     goal_bias: float = 0.1
     intermediate_states: bool = False
