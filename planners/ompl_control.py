@@ -47,7 +47,7 @@ allocDefaultStateSampler is never called, so RRT samples the region's box
 uniformly, mostly rock in a bend. The tree reaches the goal region by the
 planners' own bias; the exact connection closes the gap.
 
-KPIECE's grid is a projection on (x, y) with square cells of cell_m (a tenth
+KPIECE's grid is a projection on (u, v) with square cells of cell_m (a tenth
 of the machine's length by default: 0.94 m for the roadheader).
 
 Collisions. Each propagation step is checked as a motion (run.motion_ok, as
