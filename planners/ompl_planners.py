@@ -89,12 +89,12 @@ IterationTerminationCondition is not in the bindings, and a termination
 condition written in Python deadlocks PRM*, whose solution thread asks it,
 so the motion validator ends the search through a condition of OMPL's own).
 
-Randomness. OMPL has one random generator per process that accepts its seed
-only before the first planner or sampler exists. The first plan() in a
-process seeds it with the problem's seed; later plans continue that stream
-and report stats["seeded"] = False (run seeded OMPL plans in fresh
-processes). PRM*'s sampler draws from a numpy generator seeded with the
-same seed. OMPL's console output is switched off for every plan.
+Randomness. Every plan() reseeds OMPL's seed generator with the problem's
+seed before it creates any OMPL object (seed_process), so a seed gives the
+same search in a fresh process or after other plans in the same one (not
+PRM*, whose roadmap grows by the clock). PRM*'s sampler draws from a numpy
+generator seeded with the same seed. OMPL's console output is switched off
+for every plan.
 
 Importing this module does not import OMPL: every OMPL object (the
 MotionValidator subclass included) is made inside a function, so that
@@ -161,14 +161,14 @@ _SAME_HEADING = 1e-12  # rad: a smaller heading change is none (space.turn_drive
 _COLLINEAR = 1e-9  # relative cross product below which two drives continue one line
 
 
-# ----- the process-wide OMPL seed ---------------------------------------------
-# OMPL's RNG seed generator is global to the process and can be seeded only
-# once, before any planner or sampler exists; a later setSeed() is ignored.
-# This list records the problem seed that the first plan() seeded it with, so
-# that later plans in the same process can report that they did not run on
-# their own seed. It is the module's only state, and it mirrors state that
-# OMPL itself holds per process.
-_PROCESS_SEED: list[int] = []
+# ----- the OMPL seed ---------------------------------------------------------------
+# OMPL draws the seed of every random generator it creates (a planner's, a
+# sampler's, the simplifier's) from one seed generator per process. RNG.setSeed()
+# reseeds that generator; OMPL then logs that generation "already started", but
+# every generator created after it draws from the new seed. Each plan creates its
+# generators after seed_process() and lets them die with its OMPL objects, so a plan
+# repeats a fresh process's plan of the same seed (measured: RRT*, RRT-Connect,
+# BIT*, Informed RRT* and AORRTC, after other plans in the same process).
 
 
 def ompl_seed(seed: int) -> int:
@@ -177,22 +177,11 @@ def ompl_seed(seed: int) -> int:
 
 
 def seed_process(seed: int) -> tuple[bool, str]:
-    """Seed OMPL on the first call in a process; (seeded, note) for the stats.
-
-    seeded is True only for the first plan of a process whose seed OMPL took.
-    """
+    """Seed OMPL's seed generator for the plan about to start; (seeded, note) for the
+    stats. Call it before the plan creates any OMPL planner or sampler."""
     from ompl import util as ou
 
-    wanted = ompl_seed(seed)
-    if _PROCESS_SEED:
-        return False, (
-            f"OMPL's generator was seeded (seed {_PROCESS_SEED[0]}) by an earlier plan in "
-            f"this process; this run continues that stream and does not reproduce seed {seed}"
-        )
-    ou.RNG.setSeed(wanted)
-    _PROCESS_SEED.append(seed)
-    if ou.RNG.getSeed() != wanted:
-        return False, "OMPL's generator was already in use; the seed was not applied"
+    ou.RNG.setSeed(ompl_seed(seed))
     return True, ""
 
 
@@ -985,6 +974,7 @@ class OmplPlanner(Planner):
             motions.goal_ray = motions.lenient = False
             spent = run.end_search()
         del ptc
+        stats["search_motion_checks"] = run.motion_checks  # the re-checks come after
         if self.simplifies_in_solve:
             stats["lenient_accepts"] = motions.lenient_accepts
             stats["repeat_refusals"] = motions.repeat_refusals

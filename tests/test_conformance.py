@@ -254,7 +254,12 @@ HARNESS_REFUSALS = (
 )
 # Work budgets by parameter name: a planner stops on its own work count, so these
 # checks do not depend on the machine's speed; the clock budget is a backstop only.
-WORK_BUDGETS = {"max_expansions": 20_000, "max_iterations": 20_000, "max_propagations": 20_000}
+WORK_BUDGETS = {
+    "max_expansions": 20_000,
+    "max_iterations": 20_000,
+    "max_propagations": 20_000,
+    "max_motion_checks": 5_000,  # the OMPL geometric planners: a motion check is dear
+}
 BACKSTOP_S = 300.0
 
 

@@ -297,7 +297,11 @@ def test_solves_bundled_query_with_exactly_valid_path(planner, scenario, query, 
     q = sc.query(query)
     assert np.allclose(path[0], q.start) and np.allclose(path[-1], q.goal)
     stats = rec["stats"]
-    assert stats["collision_checks"] > 0 and stats["motion_checks"] <= WORK["max_motion_checks"]
+    # the work budget bounds the search (a motion may try two ways: +1); the re-checks
+    # of the returned path come after it
+    assert stats["collision_checks"] > 0
+    assert stats["search_motion_checks"] <= WORK["max_motion_checks"] + 1
+    assert stats["motion_checks"] >= stats["search_motion_checks"]
     assert stats["search_time_s"] >= 0 and stats["smoothing_time_s"] >= 0
     assert "expansions" in stats and stats["approximate"] is False
     assert stats["path_poses"] == len(path)
@@ -576,8 +580,9 @@ def test_same_seed_same_path_in_fresh_processes(tmp_path):
 
 
 def test_quiet_exit_and_seed_bookkeeping_in_one_process():
-    """Every planner and space in one process: nothing on stdout or stderr
-    from OMPL or nanobind, and only the first plan counts as seeded."""
+    """Every planner and space in one process: nothing on stdout or stderr from OMPL
+    or nanobind, every plan seeded, and a plan repeated after the others gives the
+    path of its first run (each plan reseeds OMPL)."""
     proc = _python(
         """
         import json
@@ -597,7 +602,10 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
             params = {"max_motion_checks": 4000, **params}
             rec = run_once(sc, sc.query(q), name, params, 60.0, 5)
             ok = rec["valid"] or (params.get("space") == "se2" and not rec["collides"])
-            out.append((ok, rec["stats"]["seeded"], rec["message"]))
+            out.append((ok, rec["stats"]["seeded"], rec["message"], rec["path"]))
+        again = run_once(lab, lab.query("S2->G"), "ompl-bitstar", {"max_motion_checks": 4000},
+                         60.0, 5)
+        out.append((again["valid"], again["stats"]["seeded"], again["message"], again["path"]))
         print("RESULT " + json.dumps(out))
         """,
         timeout=300,
@@ -608,9 +616,10 @@ def test_quiet_exit_and_seed_bookkeeping_in_one_process():
     lines = proc.stdout.splitlines()
     assert len(lines) == 1 and lines[0].startswith("RESULT ")
     results = json.loads(lines[0][len("RESULT ") :])
-    assert all(ok for ok, _, _ in results), results
-    assert [seeded for _, seeded, _ in results] == [True] + [False] * (len(results) - 1)
-    assert "earlier plan in this process" in results[1][2]
+    assert all(ok for ok, _, _, _ in results), [r[:3] for r in results]
+    assert all(seeded is True for _, seeded, _, _ in results)
+    assert not any("earlier plan" in message for _, _, message, _ in results)
+    assert results[-1][3] == results[6][3]  # lab S2->G by BIT*, seed 5, again
 
 
 def test_a_tunnel_network_is_planned_in_the_same_space(roadheader):

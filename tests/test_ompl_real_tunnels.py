@@ -252,11 +252,16 @@ def test_the_machine_may_face_either_way_along_a_drift(tmp_path):
     assert rec["metrics"]["reverse_m"] > 0.8 * rec["metrics"]["length_m"]
 
 
-def test_reeds_shepp_curves_in_a_real_tunnel(scenes):
-    sc = scenes["bend"]
+@pytest.mark.parametrize("scene", ["bend", "tee"])
+def test_reeds_shepp_curves_in_a_real_tunnel(scenes, scene):
+    sc = scenes[scene]
     rec = run_once(sc, sc.queries[0], "ompl-rrtconnect", {"space": "reeds-shepp", **WORK}, 60, 0)
     assert rec["status"] == "solved" and rec["valid"], rec["message"]
+    assert rec["motion_class"] == "machine"
+    assert rec["stats"]["turn_radius_m"] == sc.scene.motion.min_turn_radius
+    # curves driven along the machine's axis: no pivots, chords slip by half their turn
     assert rec["metrics"]["max_slip_deg"] < 1.0
+    assert rec["metrics"]["max_curvature_per_m"] <= 1.01 / sc.scene.motion.min_turn_radius
 
 
 def test_no_way_through_fails_with_the_planners_own_message(roadheader):
@@ -320,9 +325,11 @@ def test_an_outline_is_planned_like_any_tunnel(planner, panel):
 # Problems that every planner failed when the OMPL planners planned in a route chart
 # (tests/data/witnesses-v1). Each run is a fresh process with its own seed, stopped
 # by its work budget: the same path on any machine.
+# Work budgets a little above what the search took (measured: 605 and 11174 motion
+# checks in all, re-checks included, in 0.6 and 5.6 s).
 WITNESSED = [
-    ("gen-network-s1-0046", "turn-2", "ompl-rrtconnect", {"range_m": 6.0}, 1),
-    ("mine-junction-chamfer-2", "back-out", "ompl-rrtconnect", {"range_m": 6.0}, 1),
+    ("gen-network-s1-0046", "turn-2", "ompl-rrtconnect", {"max_motion_checks": 2000}, 0),
+    ("mine-junction-chamfer-2", "back-out", "ompl-rrtconnect", {"max_motion_checks": 12000}, 0),
 ]
 
 _PLAN = """
@@ -338,7 +345,7 @@ print(json.dumps({k: rec[k] for k in ("status", "valid", "message")}))
 
 @pytest.mark.parametrize(("name", "q", "planner", "params", "seed"), WITNESSED)
 def test_witnessed_problems_are_solved(name, q, planner, params, seed):
-    case = [str(WITNESSES / f"{name}.toml"), q, planner, {**params, **WORK}, seed]
+    case = [str(WITNESSES / f"{name}.toml"), q, planner, {**WORK, **params}, seed]
     proc = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(_PLAN), json.dumps(case)],
         capture_output=True,
@@ -361,4 +368,8 @@ def test_a_solved_bend_path_is_what_the_validator_accepts(scenes):
     report = validate_path(sc.scene, result.path, sc.metrics, problem.start_pose, problem.goal_pose)
     assert report.valid, report.problems
     assert report.metrics["max_slip_deg"] < 1e-6
-    assert shapely.LineString(result.path[:, :2]).length >= 0.99 * problem.space.route_length_m
+    # no shorter than the space's lower bound (a 2-D Dijkstra over the region eroded by
+    # the footprint's inradius; the path may cut the inside of the bend, the axis not)
+    bound = problem.space.distance_field(0.5)(*problem.start_pose[:2])
+    assert 0.8 * problem.space.route_length_m < bound < problem.space.route_length_m
+    assert shapely.LineString(result.path[:, :2]).length >= 0.99 * bound
