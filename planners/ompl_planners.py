@@ -141,7 +141,8 @@ REASONS = ("region", "heading", "collision")  # why a state or motion is rejecte
 
 _QUARTER = math.pi / 2
 _TAU = 2 * math.pi
-_COARSE_SHARE = 0.1  # machine lengths of outline motion between a first rule test's poses
+_FIRST_SHARE = 1.0  # machine lengths of outline motion between a first rule test's poses
+_COARSE_SHARE = 0.1  # and between a second test's
 _POST_FRACTION = 0.05  # share of the budget kept for re-checks at the end
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
@@ -150,7 +151,7 @@ _MAX_STRICT = 50_000  # strictly accepted motions remembered for tree_path (AORR
 _GEODESIC_TOL = 1e-9  # relative tolerance of "on a shortest path" in the space's distance
 _MAX_REPEATS = 1000  # the same motion asked this often in a row is refused (AORRTC's loop)
 _BITSTAR_BATCH = 100  # OMPL's default samples per batch of BIT*
-_MAX_BATCH = 20_000  # the most samples per batch that BIT* is given
+_MAX_BATCH = 200_000  # the most samples per batch that BIT* is given
 _SAMPLER_CHUNK = 256  # poses drawn from the space at a time by PRM*'s sampler
 _SAMPLER_TRIES = 100  # draws per valid sample before PRM*'s sampler gives up once
 _CURVE_TURN = math.radians(1.0)  # about the most a pivot turns along a followed curve
@@ -326,7 +327,8 @@ class OmplRun:
     stats: dict[str, Any]
     notes: list[str] = field(default_factory=list)
     margin: float = 0.0  # certified motions keep every pose's clearance above this
-    coarse_m: float = 1.0  # outline motion between the poses of a first rule test (m)
+    first_m: float = 10.0  # outline motion between the poses of a first rule test (m)
+    coarse_m: float = 1.0  # and of a second (m)
     state_checks: int = 0
     motion_checks: int = 0
     rejected: Counter = field(default_factory=Counter)  # ("state" | "motion", reason)
@@ -360,6 +362,7 @@ class OmplRun:
             certified,
             stats,
             margin=problem.validate_step / 2,
+            first_m=_FIRST_SHARE * problem.scene.footprint.length,
             coarse_m=_COARSE_SHARE * problem.scene.footprint.length,
         )
 
@@ -421,6 +424,16 @@ class OmplRun:
             return self.reject("state", "collision")
         return True
 
+    def state_ok_xy(self, x: float, y: float, state: Any, to_pose: Callable) -> bool:
+        """state_ok() of an OMPL state whose origin is (x, y), the region tested first on
+        the two numbers: the samplers of RRT*, BIT* and the others draw over the
+        region's box, and in a long mine most of it lies outside the region (99.5% for
+        a 1 km relocation), so most states end here at half the cost."""
+        if not shapely.contains_xy(self.space.region, x, y):
+            self.state_checks += 1
+            return self.reject("state", "region")
+        return self.state_ok(to_pose(state))
+
     def rule_problem(self, poses: np.ndarray, step: float) -> str:
         """'' when a motion (linear interpolation between poses) stays in the region and
         keeps the heading rule at its poses densified to step (space.rule_ok), else
@@ -463,13 +476,16 @@ class OmplRun:
 
     def motion_ok(self, poses: np.ndarray) -> bool:
         """Whether the machine may make the motion along poses (space.motion_ok, its
-        cheap tests first): the region and the heading rule every coarse_m of outline
-        motion and every space.settings.heading_step_m, then free under the collision
-        model, then the rule at the validator's own densification (validate_step) of
-        the same poses, which only the motions free of collision need."""
+        cheap tests first): the region and the heading rule every first_m of outline
+        motion (a long motion between far states, as a roadmap tries, mostly fails
+        there), every coarse_m and every space.settings.heading_step_m, then free
+        under the collision model, then the rule at the validator's own
+        densification (validate_step) of the same poses, which only the motions free
+        of collision need."""
         self.motion_checks += 1
         fine = self.problem.validate_step
-        for step in (self.coarse_m, max(self.space.settings.heading_step_m, fine)):
+        steps = (self.first_m, self.coarse_m, max(self.space.settings.heading_step_m, fine))
+        for step in steps:
             reason = self.rule_problem(poses, step)
             if reason:
                 return self.reject("motion", reason)
@@ -618,8 +634,14 @@ class Motions:
         return poses is not None
 
     def _checked_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """The poses of the first way that passes the checks, or None."""
+        """The poses of the first way that passes the checks, or None. A motion with an
+        end outside the region is refused before any way is tried (PRM*'s expansion
+        bounces towards states drawn over the region's whole box)."""
         run = self.run
+        if not run.space.inside(np.stack([a, b])).all():
+            run.motion_checks += 1
+            run.reject("motion", "region")
+            return None
         for k, way in enumerate(self.ways):
             poses = way(a, b)
             if isinstance(poses, str):
@@ -1282,12 +1304,15 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 
 def _followed(curves: _Curves, run: OmplRun, reverse: bool) -> Way:
-    """The Way that follows the curves' curve a -> b (tracked): a first rule test on
-    its poses every coarse_m of curve, then drive_polyline() through its poses refined
-    to _CURVE_TURN of heading between them."""
+    """The Way that follows the curves' curve a -> b (tracked): rule tests on its poses
+    every first_m, then every coarse_m of curve, then drive_polyline() through its
+    poses refined to _CURVE_TURN of heading between them."""
     still = run.space.still
 
     def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
+        reason = run.rule_problem(curves.poses(a, b, run.first_m), run.first_m)
+        if reason:
+            return reason
         t, coarse = curves.sampled(a, b, run.coarse_m)
         reason = run.rule_problem(coarse, run.coarse_m)
         if reason:
@@ -1298,11 +1323,13 @@ def _followed(curves: _Curves, run: OmplRun, reverse: bool) -> Way:
 
 
 def _curve_way(curves: _Curves, run: OmplRun, step: float) -> Way:
-    """The Way of the Reeds-Shepp space: a first rule test on the curve's poses every
-    coarse_m of curve, then its poses every `step` of curve (the chords driven)."""
+    """The Way of the Reeds-Shepp space: rule tests on the curve's poses every first_m,
+    then every coarse_m of curve, then its poses every `step` of curve (the chords
+    driven)."""
 
     def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
-        reason = run.rule_problem(curves.poses(a, b, run.coarse_m), run.coarse_m)
+        reason = run.rule_problem(curves.poses(a, b, run.first_m), run.first_m)
+        reason = reason or run.rule_problem(curves.poses(a, b, run.coarse_m), run.coarse_m)
         return reason or _merge_drives(curves.poses(a, b, step))
 
     return way
@@ -1350,7 +1377,9 @@ def _space_information(
     def motion(a: Any, b: Any) -> bool:
         return motions.validate(to_pose(a), to_pose(b), start, goal)
 
-    si.setStateValidityChecker(lambda state: run.state_ok(to_pose(state)))
+    si.setStateValidityChecker(
+        lambda state: run.state_ok_xy(state.getX(), state.getY(), state, to_pose)
+    )
     si.setMotionValidator(_validator_class()(si, motion))
     if valid_sampler:
         rng = np.random.default_rng(ompl_seed(problem.seed))
@@ -1548,8 +1577,13 @@ class OmplBITstar(OmplPlanner):
     default_budget_s = 2.0
 
     def configure(self, planner: Any, sp: _Space, setup: _Setup) -> None:
-        share = valid_share(sp.motions.run.space)
-        planner.setSamplesPerBatch(int(min(_MAX_BATCH, math.ceil(_BITSTAR_BATCH / share))))
+        space = sp.motions.run.space
+        spacing = 2 * space.theta_max * setup.yaw_scale  # the tree planners' default range
+        valid = max(_BITSTAR_BATCH, math.ceil(space.area_m2 / spacing**2))
+        batch = min(_MAX_BATCH, math.ceil(valid / valid_share(space)))
+        setup_stats = sp.motions.run.stats
+        setup_stats["samples_per_batch"] = batch
+        planner.setSamplesPerBatch(int(batch))
 
     def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
         """BIT*'s iterations: its getPlannerData leaks the SpaceInformation in OMPL
