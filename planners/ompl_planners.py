@@ -49,10 +49,13 @@ The path-length objective minimizes the space's distance between
 consecutive states (for "tracked" the Reeds-Shepp distance, which counts
 the pivots inside a turn-drive-turn motion only through it).
 
-Checks. A motion's poses go through OmplRun.motion_ok: the region and the
-heading rule first at poses every metre of outline motion (cheap), then at
-the poses densified to the problem's validate_step (the validator's own
-densification of the same vertices), then collisions: "exact" by the one
+Checks. A motion with an end outside the region is refused at once. A
+motion's poses go through OmplRun.motion_ok: the region and the heading
+rule first at poses every machine length of outline motion, then every
+tenth of it, then every space.settings.heading_step_m (cheap tests first:
+a long motion between far states mostly fails early), then collisions,
+then the rule at the poses densified to the problem's validate_step (the
+validator's own densification of the same vertices). Collisions: "exact" by the one
 certifier (geometry.certify, with a margin of clearance of validate_step /
 2, smaller if the start or goal is closer), "predictor" at the densified
 poses. Rejected states and motions are counted by reason (region, heading,
@@ -74,10 +77,12 @@ Sampling. OMPL 2.0.1's Python bindings cannot set a StateSpace's state
 sampler (setStateSamplerAllocator is not bound), so RRT*, RRT-Connect,
 Informed RRT*, AORRTC and BIT* sample SE2 uniformly over the box, whole
 circle of headings, and the validity checker rejects what lies outside the
-region or breaks the heading rule before any collision check; BIT* draws
-its batches larger by the inverse of the share of valid samples
-(region area over box area, times the share of headings the rule leaves),
-so that a batch holds about OMPL's default number of valid ones. A
+region (tested on the state's x and y first) or breaks the heading rule
+before any collision check; BIT* draws its batches larger by the inverse of
+the share of valid samples (region area over box area, times the share of
+headings the rule leaves), so that a batch holds about OMPL's default
+number of valid ones, or one per (2 theta_max yaw_scale_m)^2 of region
+where that is more (a long mine). A
 ValidStateSampler can be set, and PRM* (the one planner here that draws
 from it) samples with space.sample(): points in the region (a share
 route_share of them near the shortest route), headings within the rule.
@@ -1568,8 +1573,9 @@ class OmplBITstar(OmplPlanner):
     Defaults: budget 2 s, cost_threshold_factor 1.1; batches of OMPL's 100
     samples divided by the share of uniform samples that can be valid
     (valid_share: the region's share of its box, times the heading rule's
-    share of the circle), at most 20000; the other parameters are those of
-    OmplParams.
+    share of the circle), or one valid sample per (2 theta_max yaw_scale_m)^2
+    of region where that is more, at most 200000 (stats["samples_per_batch"]);
+    the other parameters are those of OmplParams.
     """
 
     ompl_class = "BITstar"
@@ -1581,8 +1587,7 @@ class OmplBITstar(OmplPlanner):
         spacing = 2 * space.theta_max * setup.yaw_scale  # the tree planners' default range
         valid = max(_BITSTAR_BATCH, math.ceil(space.area_m2 / spacing**2))
         batch = min(_MAX_BATCH, math.ceil(valid / valid_share(space)))
-        setup_stats = sp.motions.run.stats
-        setup_stats["samples_per_batch"] = batch
+        sp.motions.run.stats["samples_per_batch"] = batch
         planner.setSamplesPerBatch(int(batch))
 
     def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
