@@ -437,6 +437,8 @@ class OmplRun:
         if not shapely.contains_xy(self.space.region, x, y):
             self.state_checks += 1
             return self.reject("state", "region")
+        if self.refuse_after < math.inf and time.perf_counter() > self.refuse_after:
+            return self.reject("state", "time cap")  # BIT* draws a whole batch past it
         return self.state_ok(to_pose(state))
 
     def rule_problem(self, poses: np.ndarray, step: float) -> str:
