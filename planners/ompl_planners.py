@@ -49,10 +49,13 @@ The path-length objective minimizes the space's distance between
 consecutive states (for "tracked" the Reeds-Shepp distance, which counts
 the pivots inside a turn-drive-turn motion only through it).
 
-Checks. A motion's poses go through OmplRun.motion_ok: the region and the
-heading rule first at poses every metre of outline motion (cheap), then at
-the poses densified to the problem's validate_step (the validator's own
-densification of the same vertices), then collisions: "exact" by the one
+Checks. A motion with an end outside the region is refused at once. A
+motion's poses go through OmplRun.motion_ok: the region and the heading
+rule first at poses every machine length of outline motion, then every
+tenth of it, then every space.settings.heading_step_m (cheap tests first:
+a long motion between far states mostly fails early), then collisions,
+then the rule at the poses densified to the problem's validate_step (the
+validator's own densification of the same vertices). Collisions: "exact" by the one
 certifier (geometry.certify, with a margin of clearance of validate_step /
 2, smaller if the start or goal is closer), "predictor" at the densified
 poses. Rejected states and motions are counted by reason (region, heading,
@@ -74,10 +77,12 @@ Sampling. OMPL 2.0.1's Python bindings cannot set a StateSpace's state
 sampler (setStateSamplerAllocator is not bound), so RRT*, RRT-Connect,
 Informed RRT*, AORRTC and BIT* sample SE2 uniformly over the box, whole
 circle of headings, and the validity checker rejects what lies outside the
-region or breaks the heading rule before any collision check; BIT* draws
-its batches larger by the inverse of the share of valid samples
-(region area over box area, times the share of headings the rule leaves),
-so that a batch holds about OMPL's default number of valid ones. A
+region (tested on the state's x and y first) or breaks the heading rule
+before any collision check; BIT* draws its batches larger by the inverse of
+the share of valid samples (region area over box area, times the share of
+headings the rule leaves), so that a batch holds about OMPL's default
+number of valid ones, or one per (2 theta_max yaw_scale_m)^2 of region
+where that is more (a long mine). A
 ValidStateSampler can be set, and PRM* (the one planner here that draws
 from it) samples with space.sample(): points in the region (a share
 route_share of them near the shortest route), headings within the rule.
@@ -89,12 +94,12 @@ IterationTerminationCondition is not in the bindings, and a termination
 condition written in Python deadlocks PRM*, whose solution thread asks it,
 so the motion validator ends the search through a condition of OMPL's own).
 
-Randomness. OMPL has one random generator per process that accepts its seed
-only before the first planner or sampler exists. The first plan() in a
-process seeds it with the problem's seed; later plans continue that stream
-and report stats["seeded"] = False (run seeded OMPL plans in fresh
-processes). PRM*'s sampler draws from a numpy generator seeded with the
-same seed. OMPL's console output is switched off for every plan.
+Randomness. Every plan() reseeds OMPL's seed generator with the problem's
+seed before it creates any OMPL object (seed_process), so a seed gives the
+same search in a fresh process or after other plans in the same one (not
+PRM*, whose roadmap grows by the clock). PRM*'s sampler draws from a numpy
+generator seeded with the same seed. OMPL's console output is switched off
+for every plan.
 
 Importing this module does not import OMPL: every OMPL object (the
 MotionValidator subclass included) is made inside a function, so that
@@ -141,7 +146,8 @@ REASONS = ("region", "heading", "collision")  # why a state or motion is rejecte
 
 _QUARTER = math.pi / 2
 _TAU = 2 * math.pi
-_COARSE_SHARE = 0.1  # machine lengths of outline motion between a first rule test's poses
+_FIRST_SHARE = 1.0  # machine lengths of outline motion between a first rule test's poses
+_COARSE_SHARE = 0.1  # and between a second test's
 _POST_FRACTION = 0.05  # share of the budget kept for re-checks at the end
 _POST_S = 0.02  # and a fixed part of that
 _SIMPLIFY_ROUNDS = 3  # rounds of shortcut / smooth / reduce in _simplify
@@ -150,7 +156,7 @@ _MAX_STRICT = 50_000  # strictly accepted motions remembered for tree_path (AORR
 _GEODESIC_TOL = 1e-9  # relative tolerance of "on a shortest path" in the space's distance
 _MAX_REPEATS = 1000  # the same motion asked this often in a row is refused (AORRTC's loop)
 _BITSTAR_BATCH = 100  # OMPL's default samples per batch of BIT*
-_MAX_BATCH = 20_000  # the most samples per batch that BIT* is given
+_MAX_BATCH = 200_000  # the most samples per batch that BIT* is given
 _SAMPLER_CHUNK = 256  # poses drawn from the space at a time by PRM*'s sampler
 _SAMPLER_TRIES = 100  # draws per valid sample before PRM*'s sampler gives up once
 _CURVE_TURN = math.radians(1.0)  # about the most a pivot turns along a followed curve
@@ -161,14 +167,14 @@ _SAME_HEADING = 1e-12  # rad: a smaller heading change is none (space.turn_drive
 _COLLINEAR = 1e-9  # relative cross product below which two drives continue one line
 
 
-# ----- the process-wide OMPL seed ---------------------------------------------
-# OMPL's RNG seed generator is global to the process and can be seeded only
-# once, before any planner or sampler exists; a later setSeed() is ignored.
-# This list records the problem seed that the first plan() seeded it with, so
-# that later plans in the same process can report that they did not run on
-# their own seed. It is the module's only state, and it mirrors state that
-# OMPL itself holds per process.
-_PROCESS_SEED: list[int] = []
+# ----- the OMPL seed ---------------------------------------------------------------
+# OMPL draws the seed of every random generator it creates (a planner's, a
+# sampler's, the simplifier's) from one seed generator per process. RNG.setSeed()
+# reseeds that generator; OMPL then logs that generation "already started", but
+# every generator created after it draws from the new seed. Each plan creates its
+# generators after seed_process() and lets them die with its OMPL objects, so a plan
+# repeats a fresh process's plan of the same seed (measured: RRT*, RRT-Connect,
+# BIT*, Informed RRT* and AORRTC, after other plans in the same process).
 
 
 def ompl_seed(seed: int) -> int:
@@ -177,22 +183,11 @@ def ompl_seed(seed: int) -> int:
 
 
 def seed_process(seed: int) -> tuple[bool, str]:
-    """Seed OMPL on the first call in a process; (seeded, note) for the stats.
-
-    seeded is True only for the first plan of a process whose seed OMPL took.
-    """
+    """Seed OMPL's seed generator for the plan about to start; (seeded, note) for the
+    stats. Call it before the plan creates any OMPL planner or sampler."""
     from ompl import util as ou
 
-    wanted = ompl_seed(seed)
-    if _PROCESS_SEED:
-        return False, (
-            f"OMPL's generator was seeded (seed {_PROCESS_SEED[0]}) by an earlier plan in "
-            f"this process; this run continues that stream and does not reproduce seed {seed}"
-        )
-    ou.RNG.setSeed(wanted)
-    _PROCESS_SEED.append(seed)
-    if ou.RNG.getSeed() != wanted:
-        return False, "OMPL's generator was already in use; the seed was not applied"
+    ou.RNG.setSeed(ompl_seed(seed))
     return True, ""
 
 
@@ -337,7 +332,8 @@ class OmplRun:
     stats: dict[str, Any]
     notes: list[str] = field(default_factory=list)
     margin: float = 0.0  # certified motions keep every pose's clearance above this
-    coarse_m: float = 1.0  # outline motion between the poses of a first rule test (m)
+    first_m: float = 10.0  # outline motion between the poses of a first rule test (m)
+    coarse_m: float = 1.0  # and of a second (m)
     state_checks: int = 0
     motion_checks: int = 0
     rejected: Counter = field(default_factory=Counter)  # ("state" | "motion", reason)
@@ -371,6 +367,7 @@ class OmplRun:
             certified,
             stats,
             margin=problem.validate_step / 2,
+            first_m=_FIRST_SHARE * problem.scene.footprint.length,
             coarse_m=_COARSE_SHARE * problem.scene.footprint.length,
         )
 
@@ -432,6 +429,18 @@ class OmplRun:
             return self.reject("state", "collision")
         return True
 
+    def state_ok_xy(self, x: float, y: float, state: Any, to_pose: Callable) -> bool:
+        """state_ok() of an OMPL state whose origin is (x, y), the region tested first on
+        the two numbers: the samplers of RRT*, BIT* and the others draw over the
+        region's box, and in a long mine most of it lies outside the region (99.5% for
+        a 1 km relocation), so most states end here at half the cost."""
+        if not shapely.contains_xy(self.space.region, x, y):
+            self.state_checks += 1
+            return self.reject("state", "region")
+        if self.refuse_after < math.inf and time.perf_counter() > self.refuse_after:
+            return self.reject("state", "time cap")  # BIT* draws a whole batch past it
+        return self.state_ok(to_pose(state))
+
     def rule_problem(self, poses: np.ndarray, step: float) -> str:
         """'' when a motion (linear interpolation between poses) stays in the region and
         keeps the heading rule at its poses densified to step (space.rule_ok), else
@@ -474,13 +483,16 @@ class OmplRun:
 
     def motion_ok(self, poses: np.ndarray) -> bool:
         """Whether the machine may make the motion along poses (space.motion_ok, its
-        cheap tests first): the region and the heading rule every coarse_m of outline
-        motion and every space.settings.heading_step_m, then free under the collision
-        model, then the rule at the validator's own densification (validate_step) of
-        the same poses, which only the motions free of collision need."""
+        cheap tests first): the region and the heading rule every first_m of outline
+        motion (a long motion between far states, as a roadmap tries, mostly fails
+        there), every coarse_m and every space.settings.heading_step_m, then free
+        under the collision model, then the rule at the validator's own
+        densification (validate_step) of the same poses, which only the motions free
+        of collision need."""
         self.motion_checks += 1
         fine = self.problem.validate_step
-        for step in (self.coarse_m, max(self.space.settings.heading_step_m, fine)):
+        steps = (self.first_m, self.coarse_m, max(self.space.settings.heading_step_m, fine))
+        for step in steps:
             reason = self.rule_problem(poses, step)
             if reason:
                 return self.reject("motion", reason)
@@ -629,8 +641,14 @@ class Motions:
         return poses is not None
 
     def _checked_poses(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """The poses of the first way that passes the checks, or None."""
+        """The poses of the first way that passes the checks, or None. A motion with an
+        end outside the region is refused before any way is tried (PRM*'s expansion
+        bounces towards states drawn over the region's whole box)."""
         run = self.run
+        if not run.space.inside(np.stack([a, b])).all():
+            run.motion_checks += 1
+            run.reject("motion", "region")
+            return None
         for k, way in enumerate(self.ways):
             poses = way(a, b)
             if isinstance(poses, str):
@@ -985,6 +1003,7 @@ class OmplPlanner(Planner):
             motions.goal_ray = motions.lenient = False
             spent = run.end_search()
         del ptc
+        stats["search_motion_checks"] = run.motion_checks  # the re-checks come after
         if self.simplifies_in_solve:
             stats["lenient_accepts"] = motions.lenient_accepts
             stats["repeat_refusals"] = motions.repeat_refusals
@@ -1292,12 +1311,15 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 
 
 def _followed(curves: _Curves, run: OmplRun, reverse: bool) -> Way:
-    """The Way that follows the curves' curve a -> b (tracked): a first rule test on
-    its poses every coarse_m of curve, then drive_polyline() through its poses refined
-    to _CURVE_TURN of heading between them."""
+    """The Way that follows the curves' curve a -> b (tracked): rule tests on its poses
+    every first_m, then every coarse_m of curve, then drive_polyline() through its
+    poses refined to _CURVE_TURN of heading between them."""
     still = run.space.still
 
     def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
+        reason = run.rule_problem(curves.poses(a, b, run.first_m), run.first_m)
+        if reason:
+            return reason
         t, coarse = curves.sampled(a, b, run.coarse_m)
         reason = run.rule_problem(coarse, run.coarse_m)
         if reason:
@@ -1308,11 +1330,13 @@ def _followed(curves: _Curves, run: OmplRun, reverse: bool) -> Way:
 
 
 def _curve_way(curves: _Curves, run: OmplRun, step: float) -> Way:
-    """The Way of the Reeds-Shepp space: a first rule test on the curve's poses every
-    coarse_m of curve, then its poses every `step` of curve (the chords driven)."""
+    """The Way of the Reeds-Shepp space: rule tests on the curve's poses every first_m,
+    then every coarse_m of curve, then its poses every `step` of curve (the chords
+    driven)."""
 
     def way(a: np.ndarray, b: np.ndarray) -> np.ndarray | str:
-        reason = run.rule_problem(curves.poses(a, b, run.coarse_m), run.coarse_m)
+        reason = run.rule_problem(curves.poses(a, b, run.first_m), run.first_m)
+        reason = reason or run.rule_problem(curves.poses(a, b, run.coarse_m), run.coarse_m)
         return reason or _merge_drives(curves.poses(a, b, step))
 
     return way
@@ -1360,7 +1384,9 @@ def _space_information(
     def motion(a: Any, b: Any) -> bool:
         return motions.validate(to_pose(a), to_pose(b), start, goal)
 
-    si.setStateValidityChecker(lambda state: run.state_ok(to_pose(state)))
+    si.setStateValidityChecker(
+        lambda state: run.state_ok_xy(state.getX(), state.getY(), state, to_pose)
+    )
     si.setMotionValidator(_validator_class()(si, motion))
     if valid_sampler:
         rng = np.random.default_rng(ompl_seed(problem.seed))
@@ -1549,8 +1575,9 @@ class OmplBITstar(OmplPlanner):
     Defaults: budget 2 s, cost_threshold_factor 1.1; batches of OMPL's 100
     samples divided by the share of uniform samples that can be valid
     (valid_share: the region's share of its box, times the heading rule's
-    share of the circle), at most 20000; the other parameters are those of
-    OmplParams.
+    share of the circle), or one valid sample per (2 theta_max yaw_scale_m)^2
+    of region where that is more, at most 200000 (stats["samples_per_batch"]);
+    the other parameters are those of OmplParams.
     """
 
     ompl_class = "BITstar"
@@ -1558,8 +1585,12 @@ class OmplBITstar(OmplPlanner):
     default_budget_s = 2.0
 
     def configure(self, planner: Any, sp: _Space, setup: _Setup) -> None:
-        share = valid_share(sp.motions.run.space)
-        planner.setSamplesPerBatch(int(min(_MAX_BATCH, math.ceil(_BITSTAR_BATCH / share))))
+        space = sp.motions.run.space
+        spacing = 2 * space.theta_max * setup.yaw_scale  # the tree planners' default range
+        valid = max(_BITSTAR_BATCH, math.ceil(space.area_m2 / spacing**2))
+        batch = min(_MAX_BATCH, math.ceil(valid / valid_share(space)))
+        sp.motions.run.stats["samples_per_batch"] = batch
+        planner.setSamplesPerBatch(int(batch))
 
     def expansions(self, planner: Any, si: Any, run: OmplRun) -> int:
         """BIT*'s iterations: its getPlannerData leaks the SpaceInformation in OMPL
