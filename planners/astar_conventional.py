@@ -57,7 +57,6 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     Status,
-    register,
 )
 from tunnelbench.planners.frames import AxisGrid, StepFrame
 from tunnelbench.planners.pf_astar import (
@@ -357,7 +356,6 @@ class _GridSearch:
         return continuous_headings(path[keep]), [t for t, k in zip(tags, keep, strict=True) if k]
 
 
-@register("astar-conventional")
 class AStarConventional(Planner):
     """The paper's "before": weighted A* (Eq. 11) on the 8-connected grid of Fig. 8 (left).
 

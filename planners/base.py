@@ -251,9 +251,7 @@ def _behind_along_route(problem: Problem) -> float:
     line = route.line
     if len(route.axes) != 1 or len(line) < 2 or route.length <= 0:
         return 0.0
-    if not tunnel.junctions.is_empty and shapely.intersects(
-        tunnel.junctions, problem.space.region
-    ):
+    if not tunnel.junctions.is_empty and shapely.intersects(tunnel.junctions, problem.space.region):
         return 0.0
     travel = line[1] - line[0]
     theta = problem.start[2]

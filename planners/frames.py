@@ -1,4 +1,4 @@
-"""Frames of the world lattices, and the route frame that OMPL's adapters still use.
+"""Frames of the world lattices.
 
 The lattice planners (pf-astar, weighted-astar, astar-conventional) plan in
 world coordinates in the planning space (geometry/space.py). At each node a
@@ -12,9 +12,8 @@ the nearest drift axis (arc length and offset, PlanningSpace.axis_frame).
 astar-conventional's 8-connected grid lies on AxisGrid: unit cells along the
 drift axes, whose rows follow a bend.
 
-RouteFrame (arc length and lateral offset along a route's centre-line) is no
-longer used by the lattice planners; planners/ompl_planners.py still builds
-its route-guided sampler on it.
+No planner plans in a route frame: the route-frame code went with the last
+planner that used it (the OMPL adapters, now in the planning space too).
 """
 
 from __future__ import annotations
@@ -26,7 +25,6 @@ import numpy as np
 
 from tunnelbench.geometry import motion_heading, wrap
 from tunnelbench.geometry.space import AxisFrame, PlanningSpace
-from tunnelbench.geometry.tunnel import CornerError, fillet
 
 
 @dataclass(frozen=True)
@@ -152,136 +150,3 @@ class AxisGrid:
             s0, l0 = self._ref(axis)
             out.append((axis, round((l - l0) / self.unit), round((s - s0) / self.unit)))
         return out
-
-
-class FrameError(ValueError):
-    """The route cannot carry a frame (a corner too sharp to round, a bend too tight)."""
-
-
-@dataclass(frozen=True, eq=False)
-class RouteFrame:
-    """The frame: vertices (M, 2), their cumulative arc length s (M,), the tangent's
-    heading as a piecewise-linear function of s (knots and values; our
-    convention: tangent (-sin psi, cos psi)), and facing."""
-
-    points: np.ndarray
-    s: np.ndarray
-    knots: np.ndarray
-    psi: np.ndarray
-    facing: float
-
-    @classmethod
-    def build(
-        cls,
-        line: np.ndarray,
-        facing: float,
-        radius: float,
-        sharp_turn: float,
-        half_width: float,
-        spacing: float,
-    ) -> RouteFrame:
-        """The frame of a route line (M, 2); raises FrameError when it has none."""
-        pts = _drop_collinear(np.asarray(line, dtype=float))
-        if len(pts) < 2:
-            raise FrameError("the route has no length")
-        pts = round_corners(pts, radius, sharp_turn, spacing)
-        d = np.diff(pts, axis=0)
-        seg = np.hypot(d[:, 0], d[:, 1])
-        heading = np.unwrap(motion_heading(d))
-        s = np.concatenate([[0.0], np.cumsum(seg)])
-        # Knots at each interior vertex and half the shorter segment either side.
-        blend = np.minimum(seg[:-1], seg[1:]) / 2
-        inner = s[1:-1]
-        knots = np.concatenate(
-            [[s[0]], np.column_stack([inner - blend, inner, inner + blend]).ravel(), [s[-1]]]
-        )
-        mid = (heading[:-1] + heading[1:]) / 2
-        values = np.concatenate(
-            [heading[:1], np.column_stack([heading[:-1], mid, heading[1:]]).ravel(), heading[-1:]]
-        )
-        frame = cls(pts, s, knots, values, float(facing))
-        frame.check_fold(half_width)
-        return frame
-
-    @property
-    def length(self) -> float:
-        return float(self.s[-1])
-
-    def check_fold(self, half_width: float) -> None:
-        """FrameError where lines of constant |l| <= half_width would cross (the
-        frame turns faster than 1 / half_width somewhere)."""
-        dk = np.diff(self.knots)
-        kappa = np.where(dk > 0, np.abs(np.diff(self.psi)) / np.maximum(dk, 1e-300), 0.0)
-        worst = int(np.argmax(kappa))
-        if kappa[worst] * half_width >= 0.95:
-            x, y = self.point(self.knots[worst : worst + 1], np.zeros(1))[0]
-            raise FrameError(
-                f"the route turns with radius {1 / kappa[worst]:.3g} m near ({x:.1f}, {y:.1f}), "
-                f"under the lattice's half-width {half_width:.3g} m"
-            )
-
-    def _locate(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Segment index, distance into it, and tangent heading at arc lengths s."""
-        s = np.asarray(s, dtype=float)
-        k = np.clip(np.searchsorted(self.s, s, side="right") - 1, 0, len(self.s) - 2)
-        u = s - self.s[k]
-        return k, u, np.interp(s, self.knots, self.psi)
-
-    def point(self, s: np.ndarray, l: np.ndarray) -> np.ndarray:
-        """World points (N, 2) at arc lengths s and lateral offsets l (broadcast)."""
-        s, l = np.broadcast_arrays(np.asarray(s, dtype=float), np.asarray(l, dtype=float))
-        k, u, psi = self._locate(s.ravel())
-        d = self.points[k + 1] - self.points[k]
-        unit = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-        base = self.points[k] + u[:, None] * unit
-        normal = self.facing * np.column_stack([np.cos(psi), np.sin(psi)])
-        return base + l.ravel()[:, None] * normal
-
-    def facing_heading(self, s: np.ndarray) -> np.ndarray:
-        """The heading of a machine that faces its way along the frame at s."""
-        _, _, psi = self._locate(np.asarray(s, dtype=float))
-        return psi if self.facing > 0 else psi + math.pi
-
-    def coordinates(self, xy: np.ndarray, at_s: float) -> tuple[float, float]:
-        """(s, l) of a world point near arc length at_s (a local inverse: the
-        point's offsets along the tangent and the normal at at_s)."""
-        base = self.point(np.array([at_s]), np.array([0.0]))[0]
-        _, _, psi = self._locate(np.array([at_s]))
-        t = np.array([-math.sin(psi[0]), math.cos(psi[0])])
-        n = self.facing * np.array([math.cos(psi[0]), math.sin(psi[0])])
-        rel = np.asarray(xy, dtype=float) - base
-        return at_s + float(rel @ t), float(rel @ n)
-
-    def relative_heading(self, theta: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Heading off the facing direction at s (rad, wrapped)."""
-        return wrap(np.asarray(theta, dtype=float) - self.facing_heading(s))
-
-
-def _drop_collinear(pts: np.ndarray) -> np.ndarray:
-    """The polyline without repeated points and without vertices that do not turn."""
-    keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-9])
-    pts = pts[keep]
-    if len(pts) < 3:
-        return pts
-    d = np.diff(pts, axis=0)
-    cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
-    dot = np.einsum("ij,ij->i", d[:-1], d[1:])
-    straight = (np.abs(np.arctan2(cross, dot)) < 1e-9) & (dot > 0)
-    return pts[np.concatenate([[True], ~straight, [True]])]
-
-
-def round_corners(pts: np.ndarray, radius: float, sharp_turn: float, spacing: float) -> np.ndarray:
-    """The polyline with every vertex that turns by more than sharp_turn replaced
-    by an arc of radius (points about spacing apart), tangent to both segments.
-
-    Raises FrameError when an arc needs more than half of an adjacent segment.
-    """
-    try:
-        return fillet(pts, radius, spacing=spacing, min_turn=sharp_turn)
-    except CornerError as exc:
-        b = exc.point
-        raise FrameError(
-            f"the route turns {math.degrees(abs(exc.turn)):.0f} deg at ({b[0]:.1f}, {b[1]:.1f}) "
-            f"with {exc.beside:.3g} m of drift beside the turn; rounding it with radius "
-            f"{radius:.3g} m needs {exc.needs:.3g} m"
-        ) from None

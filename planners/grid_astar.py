@@ -39,7 +39,6 @@ from tunnelbench.planners.base import (
     Problem,
     Status,
     check_start_goal,
-    register,
     reverse_refusal,
 )
 
@@ -290,7 +289,6 @@ class _Join:
     swing: float
 
 
-@register("grid-astar")
 class GridAStar(Planner):
     """Grid-occupancy A* that faces the way it moves: 8-connected cells, pivot-drive-pivot.
 

@@ -47,7 +47,6 @@ from tunnelbench.planners.base import (
     Status,
     check_start_goal,
     collision_model_problem,
-    register,
     reverse_refusal,
 )
 
@@ -376,7 +375,6 @@ class _Stats:
         return out | self.extra
 
 
-@register("hybrid-astar")
 class HybridAStar(Planner):
     """Hybrid A* (Dolgov 2008) in the planning space: arcs, straights and pivots.
 

@@ -82,7 +82,6 @@ from tunnelbench.planners.base import (
     PlanResult,
     Problem,
     check_start_goal,
-    register,
 )
 from tunnelbench.planners.status import Status
 
@@ -1332,7 +1331,6 @@ def _encode(i: int, j: int, k: int) -> int:
     return ((i + _OFF) * _SPAN + (j + _OFF)) * _KMAX + k
 
 
-@register("lattice-tracked")
 class LatticeTracked(Planner):
     """Resolution-complete tracked x-y-theta state lattice (SBPL-style primitives, ARA*)."""
 

@@ -80,7 +80,7 @@ import shapely
 
 from tunnelbench.geometry import wrap
 from tunnelbench.geometry.space import PlanningSpace
-from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status, register
+from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status
 from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
 
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
@@ -341,7 +341,6 @@ class _OmplControlPlanner(Planner):
         return result.asString()
 
 
-@register("ompl-control-kpiece")
 class OmplControlKPIECE(_OmplControlPlanner):
     """OMPL control-based KPIECE1 with a tracked-vehicle model (kinodynamic), joined to
     the goal by an exact pivot-drive-pivot.
@@ -361,7 +360,6 @@ class OmplControlKPIECE(_OmplControlPlanner):
         return oc.KPIECE1(si)
 
 
-@register("ompl-control-rrt")
 class OmplControlRRT(_OmplControlPlanner):
     """OMPL control-based RRT with a tracked-vehicle model (kinodynamic), joined to the
     goal by an exact pivot-drive-pivot.

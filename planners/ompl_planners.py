@@ -135,7 +135,6 @@ from tunnelbench.planners.base import (
     Status,
     check_start_goal,
     collision_model_problem,
-    register,
 )
 
 SPACES = ("tracked", "reeds-shepp", "se2")
@@ -1535,7 +1534,6 @@ def _two_way(space: PlanningSpace) -> bool:
 
 
 # ----- the six registered planners ------------------------------------------------
-@register("ompl-rrtstar")
 class OmplRRTstar(OmplPlanner):
     """OMPL RRT* (asymptotically optimal tree), stops at a cost threshold.
 
@@ -1552,7 +1550,6 @@ class OmplRRTstar(OmplPlanner):
         cost_threshold_factor: float = 1.1
 
 
-@register("ompl-rrtconnect")
 class OmplRRTConnect(OmplPlanner):
     """OMPL RRT-Connect (bidirectional tree), stops at its first solution.
 
@@ -1568,7 +1565,6 @@ class OmplRRTConnect(OmplPlanner):
         pass
 
 
-@register("ompl-bitstar")
 class OmplBITstar(OmplPlanner):
     """OMPL BIT* (batch informed trees), stops at a cost threshold.
 
@@ -1602,7 +1598,6 @@ class OmplBITstar(OmplPlanner):
         cost_threshold_factor: float = 1.1
 
 
-@register("ompl-prmstar")
 class OmplPRMstar(OmplPlanner):
     """OMPL PRM* (asymptotically optimal roadmap), stops at a cost threshold.
 
@@ -1623,7 +1618,6 @@ class OmplPRMstar(OmplPlanner):
         cost_threshold_factor: float = 1.1
 
 
-@register("ompl-informedrrtstar")
 class OmplInformedRRTstar(OmplPlanner):
     """OMPL Informed RRT* (RRT* with informed sampling), stops at a cost threshold.
 
@@ -1640,7 +1634,6 @@ class OmplInformedRRTstar(OmplPlanner):
         cost_threshold_factor: float = 1.1
 
 
-@register("ompl-aorrtc")
 class OmplAORRTC(OmplPlanner):
     """OMPL AORRTC (asymptotically optimal RRT-Connect), stops at a cost threshold.
 

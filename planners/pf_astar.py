@@ -63,7 +63,6 @@ from tunnelbench.planners.base import (
     Status,
     check_start_goal,
     collision_model_problem,
-    register,
 )
 from tunnelbench.planners.frames import Anchor, LatticeHash, StepFrame
 from tunnelbench.planners.smoothing import Corner, max_sample_turn, plan_corners, sample_corner
@@ -1318,7 +1317,6 @@ def search_params_problem(p: Any) -> str:
     return ""
 
 
-@register("pf-astar")
 class PFAStar(_LatticePlanner):
     """The paper's improved A*: heading-limited lattice, exp(P_U) heuristic, Bezier smoothing.
 
@@ -1417,7 +1415,6 @@ class PFAStar(_LatticePlanner):
         return self.params.smooth
 
 
-@register("weighted-astar")
 class WeightedAStar(_LatticePlanner):
     """Step 1 of the ladder: weighted A* (Eq. 11) on pf-astar's heading-limited lattice.
 

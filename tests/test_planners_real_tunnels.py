@@ -21,7 +21,6 @@ from tunnelbench.bench.execute import build_problem, run_once
 from tunnelbench.bench.scenario import load_scenario
 from tunnelbench.geometry import Box, Drift, DriftNetwork, MetricSettings, validate_path
 from tunnelbench.planners.base import Status, check_start_goal, make, reverse_refusal
-from tunnelbench.planners.frames import FrameError, RouteFrame, round_corners
 
 HEAD = (SCENARIOS / "paper-obstacle-free.toml").read_text()
 ROBOT_FIELD_METRICS = HEAD[HEAD.index("[robot]") : HEAD.index("[[queries]]")]
@@ -269,30 +268,6 @@ def test_headings_either_side_of_180_degrees(tmp_path, manoeuvres):
     assert report.valid, report.problems
     assert np.abs(np.diff(result.path[:, 2])).max() < math.pi / 2
     assert report.metrics["reverse_m"] == 0  # it faces the way it goes
-
-
-def test_route_frame_maps_straight_routes_to_offsets_and_rounds_corners():
-    line = np.array([[0.0, 0.0], [0.0, 20.0], [20.0, 20.0]])
-    frame = RouteFrame.build(line, 1.0, 3.6, math.radians(10), 3.0, 0.05)
-    # On the first leg, l is the distance to the right of +y: world x.
-    p = frame.point(np.array([5.0, 5.0]), np.array([-2.0, 2.5]))
-    assert p == pytest.approx(np.array([[-2.0, 5.0], [2.5, 5.0]]))
-    # The corner became an arc of radius 3.6: shorter than the polyline.
-    assert frame.length == pytest.approx(40 - 2 * 3.6 + math.pi * 3.6 / 2, rel=1e-3)
-    # Lines of constant l stay apart: along the frame, points at l = +-2.9
-    # advance monotonically (no fold) through the arc.
-    s = np.linspace(0.0, frame.length, 400)
-    for lateral in (-2.9, 2.9):
-        q = frame.point(s, np.full(len(s), lateral))
-        step = np.hypot(*np.diff(q, axis=0).T)
-        assert (step > 0).all()
-    # Facing against the route (reversing), l is to the machine's right: -x here.
-    back = RouteFrame.build(line, -1.0, 3.6, math.radians(10), 3.0, 0.05)
-    assert back.point(np.array([5.0]), np.array([2.0]))[0] == pytest.approx([-2.0, 5.0])
-    with pytest.raises(FrameError, match="turns 90 deg"):
-        round_corners(np.array([[0.0, 0.0], [0.0, 5.0], [20.0, 5.0]]), 3.6, 0.1, 0.05)
-    with pytest.raises(FrameError, match="under the lattice's half-width"):
-        RouteFrame.build(line, 1.0, 2.0, math.radians(10), 3.0, 0.05)
 
 
 # ----- base: the heading limit and reversing outside a corridor ---------------------------

@@ -31,25 +31,6 @@ def declared() -> dict[str, str]:
     return dict(data["project"]["entry-points"][ENTRY_POINT_GROUP])
 
 
-def registered_in_source() -> dict[str, str]:
-    """Every @register("name") class in planners/*.py: name -> module:Class."""
-    out = {}
-    for path in PLANNER_SOURCES:
-        tree = ast.parse(path.read_text())
-        for node in ast.walk(tree):
-            if not isinstance(node, ast.ClassDef):
-                continue
-            for deco in node.decorator_list:
-                if (
-                    isinstance(deco, ast.Call)
-                    and getattr(deco.func, "id", "") == "register"
-                    and deco.args
-                    and isinstance(deco.args[0], ast.Constant)
-                ):
-                    out[deco.args[0].value] = f"tunnelbench.planners.{path.stem}:{node.name}"
-    return out
-
-
 def run_python(code: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
@@ -57,9 +38,14 @@ def run_python(code: str) -> subprocess.CompletedProcess:
 
 
 # ----- built-in planners are entry points ------------------------------------------
-def test_every_registered_planner_is_declared_as_an_entry_point():
-    """A planner class added with @register but not declared would be invisible."""
-    assert registered_in_source() == declared()
+def test_a_built_in_planner_names_itself_only_in_its_entry_point():
+    """The entry point is the one place a built-in planner's name is written
+    (planner_class names the class when it loads it): no @register in planners/."""
+    for path in PLANNER_SOURCES:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                names = [getattr(getattr(d, "func", d), "id", "") for d in node.decorator_list]
+                assert "register" not in names, f"{path.name}: {node.name}"
 
 
 def test_the_installed_metadata_matches_pyproject():
