@@ -70,3 +70,22 @@ def test_first_valid_time_and_cost_at():
     assert cost_at(r, 1.0) == 15.0
     assert cost_at(r, 2.0) == 12.0
     assert first_valid_time(runs().iloc[2]) == math.inf
+
+
+def test_an_anytime_ompl_run_counts_from_its_first_solution():
+    # An OMPL planner that searched on after its first solution at 0.8 s and
+    # returned at 5 s: solved from 0.8 s on; its length known from 5 s on.
+    row = pd.Series(
+        {
+            "valid": True,
+            "time_s": 5.0,
+            "length_m": 11.0,
+            "improvements": [],
+            "first_solution_s": 0.8,
+        }
+    )
+    assert first_valid_time(row) == pytest.approx(0.8)
+    assert cost_at(row, 1.0) == math.inf and cost_at(row, 5.0) == 11.0
+    # no first solution recorded (NaN in a frame of many runs): its run time
+    assert first_valid_time(row.copy().replace({0.8: math.nan})) == pytest.approx(5.0)
+    assert first_valid_time(pd.Series({**row, "valid": False})) == math.inf

@@ -13,9 +13,14 @@ nothing about the planners.
   r(p, s) <= tau. rho_s(1) is how often s is the best; rho_s at large tau is
   its success; problems solved by no planner keep every rho_s below 1.
 - **Success and cost against time** (Planner Arena's view). Each run has the
-  time of its first valid solution (its improvements' first time, else its
-  run time when valid) and, for anytime planners, the cost of its best path
-  at every time (stats improvements: [(t_s, cost_m), ...]); success(t) is
+  time of its first valid solution (its improvements' first time; else, for
+  the OMPL planners that keep searching after one, stats first_solution_s,
+  when their best cost first became finite; else its run time when valid)
+  and, for anytime planners, the cost of its best path at every time (stats
+  improvements: [(t_s, cost_m), ...]; OMPL's costs are in its state space's
+  metric, not metres of drive, and its intermediate-solution callback cannot
+  be set from Python, so an OMPL run's cost is its final length from its run
+  time on); success(t) is
   the share of runs on feasible problems solved by t, and the median
   suboptimality(t) the median over those runs of best cost by t divided by
   the problem's best-known cost (unsolved: infinite).
@@ -66,6 +71,9 @@ def first_valid_time(row: pd.Series) -> float:
     improvements = row.get("improvements")
     if isinstance(improvements, (list, tuple)) and improvements:
         return float(improvements[0][0])
+    first = row.get("first_solution_s")
+    if first is not None and math.isfinite(float(first)):
+        return min(float(first), float(row["time_s"]))
     return float(row["time_s"])
 
 

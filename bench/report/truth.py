@@ -145,7 +145,10 @@ def truth_section(ctx: Any) -> list[str]:
         "and More): per problem the median over a variant's runs, an unsolved run "
         "infinite; rho(tau) is the share of feasible problems on which a variant is within "
         "tau of the best variant. Success against time counts a run as solved from its "
-        "first valid solution on (its anytime improvements, else its run time).",
+        "first valid solution on (its anytime improvements; for the OMPL planners that "
+        "search on after a first solution, when their best cost first became finite; "
+        "else its run time), and a path's cost from the time it is known (an OMPL "
+        "run's at its end: OMPL's costs are not metres of drive).",
         "",
     ]
     for name, scenarios in scenario_sets(frame, ctx.sources).items():
