@@ -84,8 +84,9 @@ headings the rule leaves), so that a batch holds about OMPL's default
 number of valid ones, or one per (2 theta_max yaw_scale_m)^2 of region
 where that is more (a long mine). A
 ValidStateSampler can be set, and PRM* (the one planner here that draws
-from it) samples with space.sample(): points in the region (a share
-route_share of them near the shortest route), headings within the rule.
+from it) samples a quarter with space.sample() (points in the region,
+headings within the rule) and three quarters near the shortest route facing
+along it (sample_poses).
 
 Budgets. The time budget stops every search; max_motion_checks, a work
 budget, stops it after that many motion checks (then the seed decides
@@ -1401,18 +1402,14 @@ def _space_information(
 
 
 def sample_poses(space: PlanningSpace, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n poses for PRM*'s roadmap, in a shuffled mix of thirds: space.sample() over the
-    region, space.sample() near the shortest route (headings within the rule about
-    the local axis, any heading in a junction), and route_poses() (near the route,
-    facing along it, so that they turn round its corners as a path along it does)."""
-    k = n // 3
-    poses = np.vstack(
-        [
-            space.sample(k, rng),
-            space.sample(k, rng, route_share=1.0),
-            route_poses(space, n - 2 * k, rng),
-        ]
-    )
+    """n poses for PRM*'s roadmap, shuffled: a quarter space.sample() over the region
+    (headings within the rule about the local axis, any heading in a junction: the
+    manoeuvres), three quarters route_poses() (near the route, facing along it, so
+    that they turn round its corners as a path along it does). Measured on the 1 km
+    relocation of mine-network.toml (seed 0, 10.5 s): thirds of region, near the
+    route and facing along it timed out with 56 milestones; this mix solved in 7.8 s."""
+    k = n // 4
+    poses = np.vstack([space.sample(k, rng), route_poses(space, n - k, rng)])
     return poses[rng.permutation(len(poses))]
 
 
@@ -1607,7 +1604,7 @@ class OmplPRMstar(OmplPlanner):
     """OMPL PRM* (asymptotically optimal roadmap), stops at a cost threshold.
 
     Defaults: budget 3 s, cost_threshold_factor 1.1; its samples come from
-    space.sample() (half of them near the shortest route); the other
+    space.sample() and near the route facing along it (sample_poses); the other
     parameters are those of OmplParams. The roadmap is undirected: it
     assumes that a motion can be driven both ways, which holds while the
     motion model allows reversing (without it, the re-check of the solution
