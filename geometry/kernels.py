@@ -124,6 +124,18 @@ def _box_gap2(ax0, ay0, ax1, ay1, bx0, by0, bx1, by1):
 
 
 @njit(cache=True, inline="always")
+def _nearest_box(qx, qy, cbox, clo, chi):
+    """The chunk of clo..chi-1 whose box is nearest (qx, qy) (-1: none)."""
+    first = -1
+    near = np.inf
+    for c in range(clo, chi):
+        g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
+        if g2 < near:
+            first, near = c, g2
+    return first
+
+
+@njit(cache=True, inline="always")
 def _place(x, y, theta, body, out):
     """Body points (V, 2), (forward, left), at the pose (x, y, theta): into out (V, 2)."""
     s, c = math.sin(theta), math.cos(theta)
@@ -180,12 +192,7 @@ def signed_wall_distance(points, group, walls, corner, tile_chunks, cseg, cbox, 
         qx, qy = points[n, 0], points[n, 1]
         u = group[n]
         clo, chi = tile_chunks[u], tile_chunks[u + 1]
-        first = -1
-        near = np.inf
-        for c in range(clo, chi):
-            g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
-            if g2 < near:
-                first, near = c, g2
+        first = _nearest_box(qx, qy, cbox, clo, chi)
         best, sign, nearest = np.inf, 1.0, -1
         for r in range(chi - clo):  # first, then the others in order
             c = first if r == 0 else clo + r - (1 if clo + r <= first else 0)
@@ -278,12 +285,7 @@ def outline_wall_gap(
                 d = float(side)  # only its side is needed
             if (q == 0 and side == 0) or (q > 0 and deep and flag[q - 1] <= 0):
                 # The signed distance of point q: the nearest chunk by box first.
-                first = -1
-                near = np.inf
-                for c in range(clo, chi):
-                    g2 = _box_gap2(qx, qy, qx, qy, cbox[c, 0], cbox[c, 1], cbox[c, 2], cbox[c, 3])
-                    if g2 < near:
-                        first, near = c, g2
+                first = _nearest_box(qx, qy, cbox, clo, chi)
                 best, sign = np.inf, 1.0
                 for r in range(chi - clo):  # first, then the others in order
                     c = first if r == 0 else clo + r - (1 if clo + r <= first else 0)
