@@ -197,9 +197,9 @@ class CertifyOptions:
     scheduler: str | None = None
     planner: str = REFERENCE
     params: dict[str, Any] = field(default_factory=dict)
-    # rounds after the first: parameter overrides tried, in turn, on the queries whose
-    # reference search ran out of lattice (status failed, not a timeout)
-    # (None: REFINE for lattice-tracked, no further round for another reference)
+    # Rounds after the first: parameter overrides tried, in turn, on the queries whose
+    # reference search ran out of lattice (status failed, not a timeout). None means
+    # REFINE for lattice-tracked and no further round for another reference.
     refine: list[dict[str, Any]] | None = None
     force: bool = False
     from_runs: list[Path] = field(default_factory=list)
@@ -239,12 +239,18 @@ def _check(opts: CertifyOptions) -> None:
         raise UserError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
 
 
+def _refine(opts: CertifyOptions) -> list[dict[str, Any]]:
+    if opts.refine is not None:
+        return [dict(r) for r in opts.refine]
+    return [dict(r) for r in REFINE] if opts.planner == REFERENCE else []
+
+
 def _reference(opts: CertifyOptions) -> dict[str, Any]:
     return {
         "planner": opts.planner,
         "params": dict(opts.params),
         "budget_s": float(opts.budget_s),
-        "refine": [dict(r) for r in opts.refine or []],
+        "refine": _refine(opts),
     }
 
 
@@ -321,8 +327,6 @@ def certify(opts: CertifyOptions) -> CertifySummary:
     from tunnelbench.planners.base import PlannerError, planner_class
 
     _check(opts)
-    if opts.refine is None:
-        opts.refine = [dict(r) for r in REFINE] if opts.planner == REFERENCE else []
     try:
         cls = planner_class(opts.planner)
     except PlannerError as exc:
@@ -382,7 +386,7 @@ def certify(opts: CertifyOptions) -> CertifySummary:
         job.entry["reference_round"] = level
         record(job, _finish(job, result))
 
-    rounds = [dict(opts.params)] + [dict(opts.params) | r for r in opts.refine or []]
+    rounds = [dict(opts.params)] + [dict(opts.params) | r for r in _refine(opts)]
     for level, params in enumerate(rounds):
         if not searches:
             break
