@@ -98,10 +98,12 @@ def certify(
     first_spacing: float,
     tolerance: float,
     margin: float = 0.0,
+    measure: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Certificate:
     """Certify the continuous motion along path (linear interpolation) as free, or not.
 
-    clearance / collides: the scene's exact batched queries. first_spacing:
+    clearance / collides: the scene's exact batched queries; measure, if given,
+    both at once (the clearance forced <= 0 wherever collides reports contact). first_spacing:
     the u-spacing of the first samples (a cost choice, not a verdict);
     tolerance: how close the sampled minimum clearance must come to the
     proven bound (m). margin: free means every pose keeps a clearance above
@@ -117,7 +119,12 @@ def certify(
     s = np.linspace(0.0, total, n + 1) if n else np.zeros(1)
     vertex_u = param.u  # every vertex, so each pose of the path is measured itself
     s = np.unique(np.concatenate([s, vertex_u]))
-    c = _measure(param.poses(s), clearance, collides)
+    if measure is None:
+
+        def measure(poses: np.ndarray) -> np.ndarray:
+            return _measure(poses, clearance, collides)
+
+    c = measure(param.poses(s))
     samples = len(s)
     for _ in range(_MAX_ROUNDS):
         hit = np.flatnonzero(c <= eps)
@@ -136,7 +143,7 @@ def certify(
         if samples + int(split.sum()) > _MAX_SAMPLES:
             break
         mid = (s[:-1][split] + s[1:][split]) / 2
-        cm = _measure(param.poses(mid), clearance, collides)
+        cm = measure(param.poses(mid))
         samples += len(mid)
         order = np.argsort(np.concatenate([s, mid]), kind="stable")
         s = np.concatenate([s, mid])[order]

@@ -145,6 +145,25 @@ def _place(x, y, theta, body, out):
         out[v, 1] = y + a * c - b * s
 
 
+@njit(cache=True)
+def piece_boxes(poses, body, ptr, idx, out):
+    """Axis-aligned boxes of the footprint's convex pieces at each pose: piece p owns
+    the body points (forward, left) body[idx[ptr[p]:ptr[p + 1]]]; out (N, P, 4) gets
+    (x0, y0, x1, y1). The exact checker's broad phase."""
+    for n in range(len(poses)):
+        x, y, theta = poses[n, 0], poses[n, 1], poses[n, 2]
+        s, c = math.sin(theta), math.cos(theta)
+        for p in range(len(ptr) - 1):
+            x0, y0, x1, y1 = math.inf, math.inf, -math.inf, -math.inf
+            for m in range(ptr[p], ptr[p + 1]):
+                a, b = body[idx[m], 0], body[idx[m], 1]
+                wx = x - a * s - b * c
+                wy = y + a * c - b * s
+                x0, x1 = min(x0, wx), max(x1, wx)
+                y0, y1 = min(y0, wy), max(y1, wy)
+            out[n, p, 0], out[n, p, 1], out[n, p, 2], out[n, p, 3] = x0, y0, x1, y1
+
+
 @njit(cache=True, inline="always")
 def _scan_signed(px, py, walls, corner, idx, lo, hi, best, sign, nearest):
     """Fold the walls idx[lo:hi] into the nearest squared distance best, its

@@ -168,6 +168,11 @@ class Scene:
         """
         return self._solids.clearance(poses)
 
+    def measure(self, poses: np.ndarray) -> np.ndarray:
+        """clearance(), forced <= 0 wherever collides() reports contact (one broad
+        phase for both): what the certifier measures at each pose."""
+        return self._solids.measure(poses)
+
     def heading_offset(self, poses: np.ndarray) -> np.ndarray:
         """Each pose's heading off its local drift axis (rad; 0 in a junction).
 

@@ -35,6 +35,7 @@ from tunnelbench.geometry.tunnel import MAX_WALL_SEGMENT, TunnelMap, wall_slabs
 
 _ROBOT_HALF_HEIGHT = 0.5
 _ENV_HALF_HEIGHT = 1.0
+_TOUCH = 1e-9  # a box gap (m) at which the broad phase counts two boxes as touching
 _BAND_WB = 0.02  # thickness of the rock slabs behind the walls, as a share of the body width
 
 
@@ -140,12 +141,21 @@ class SolidModel:
         self._tree = shapely.STRtree(shapes)
 
     # ----- the broad phase -------------------------------------------------------------
+    @cached_property
+    def _piece_csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The footprint's key points (K, 2) and each convex piece's indices into them
+        (CSR: piece p owns idx[ptr[p]:ptr[p + 1]])."""
+        idx = [np.asarray(ix, dtype=np.int64) for ix in self._piece_index]
+        ptr = np.cumsum([0, *(len(ix) for ix in idx)]).astype(np.int64)
+        body = np.ascontiguousarray(self.footprint.key_points, dtype=float)
+        return body, ptr, np.concatenate(idx)
+
     def _piece_boxes(self, poses: np.ndarray) -> np.ndarray:
         """Axis-aligned boxes (N, pieces, 4) of the footprint's convex pieces."""
-        verts = body_to_world(poses, self.footprint.key_points)
-        lo = np.stack([verts[:, ix].min(axis=1) for ix in self._piece_index], axis=1)
-        hi = np.stack([verts[:, ix].max(axis=1) for ix in self._piece_index], axis=1)
-        return np.concatenate([lo, hi], axis=2)
+        body, ptr, idx = self._piece_csr
+        out = np.empty((len(poses), len(ptr) - 1, 4))
+        kernels.piece_boxes(np.ascontiguousarray(poses, dtype=float), body, ptr, idx, out)
+        return out
 
     def _pairs(
         self, boxes: np.ndarray, margin: float
@@ -177,8 +187,48 @@ class SolidModel:
         """True where the footprint touches rock or an obstacle, (N,)."""
         poses = as_poses(poses)
         out = ~self.tunnel.contains(poses[:, :2])
-        pose, piece, solid, gap = self._pairs(self._piece_boxes(poses), 0.0)
-        touching = gap <= 1e-9
+        return self._collides(poses, out, *self._pairs(self._piece_boxes(poses), 0.0))
+
+    def clearance(self, poses: np.ndarray) -> np.ndarray:
+        """Signed distance (m) from the footprint to the nearest solid, capped at `cap`.
+
+        Positive when free, <= 0 on contact. Into an obstacle, minus FCL's
+        penetration depth (a circle is measured exactly in the plane: FCL's
+        GJK distance to a cylinder can come out too large); into the rock (the
+        slabs are thin, so FCL's depth would be the slab's), minus the depth of
+        the footprint's deepest vertex past the walls. Pairs are measured
+        nearest box first; a pair whose box gap exceeds the best distance so
+        far cannot be nearer.
+        """
+        poses = as_poses(poses)
+        wall_contact = ~self.tunnel.contains(poses[:, :2])
+        pairs = self._pairs(self._piece_boxes(poses), self.cap)
+        return self._clearance(poses, wall_contact, *pairs)
+
+    def measure(self, poses: np.ndarray) -> np.ndarray:
+        """clearance(), forced <= 0 wherever collides() reports contact: both from one
+        broad phase (the pairs of collides() are those of clearance() whose boxes
+        touch), as the certifier asks for them."""
+        poses = as_poses(poses)
+        outside = ~self.tunnel.contains(poses[:, :2])
+        pose, piece, solid, gap = self._pairs(self._piece_boxes(poses), self.cap)
+        c = self._clearance(poses, outside.copy(), pose, piece, solid, gap)
+        near = gap <= _TOUCH
+        hit = self._collides(poses, outside, pose[near], piece[near], solid[near], gap[near])
+        return np.where(hit, np.minimum(c, 0.0), c)
+
+    def _collides(
+        self,
+        poses: np.ndarray,
+        out: np.ndarray,
+        pose: np.ndarray,
+        piece: np.ndarray,
+        solid: np.ndarray,
+        gap: np.ndarray,
+    ) -> np.ndarray:
+        """collides() from the broad phase's pairs; out holds the poses already known
+        to touch (their origin outside the free region) and is filled in."""
+        touching = gap <= _TOUCH
         pose, piece, solid = pose[touching], piece[touching], solid[touching]
         order = np.lexsort((piece, pose))
         last = -1
@@ -197,21 +247,18 @@ class SolidModel:
                 out[i] = True
         return out
 
-    def clearance(self, poses: np.ndarray) -> np.ndarray:
-        """Signed distance (m) from the footprint to the nearest solid, capped at `cap`.
-
-        Positive when free, <= 0 on contact. Into an obstacle, minus FCL's
-        penetration depth (a circle is measured exactly in the plane: FCL's
-        GJK distance to a cylinder can come out too large); into the rock (the
-        slabs are thin, so FCL's depth would be the slab's), minus the depth of
-        the footprint's deepest vertex past the walls. Pairs are measured
-        nearest box first; a pair whose box gap exceeds the best distance so
-        far cannot be nearer.
-        """
-        poses = as_poses(poses)
+    def _clearance(
+        self,
+        poses: np.ndarray,
+        wall_contact: np.ndarray,
+        pose: np.ndarray,
+        piece: np.ndarray,
+        solid: np.ndarray,
+        gap: np.ndarray,
+    ) -> np.ndarray:
+        """clearance() from the broad phase's pairs within cap; wall_contact holds the
+        poses whose origin lies outside the free region and is filled in."""
         out = np.full(len(poses), self.cap)
-        wall_contact = ~self.tunnel.contains(poses[:, :2])
-        pose, piece, solid, gap = self._pairs(self._piece_boxes(poses), self.cap)
         order = np.lexsort((gap, pose))
         pose, piece, solid, gap = pose[order], piece[order], solid[order], gap[order]
         starts = np.searchsorted(pose, np.arange(len(poses)))

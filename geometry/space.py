@@ -509,6 +509,7 @@ class PlanningSpace:
             first_spacing=_FIRST_SPACING_WB * fp.W_b,
             tolerance=tolerance,
             margin=margin,
+            measure=self.scene.measure,
         )
 
     def wall_solids(self, near: shapely.Geometry) -> shapely.Geometry:

@@ -93,6 +93,7 @@ def validate_path(
         machine_length=fp.length,
         first_spacing=_FIRST_SPACING_WB * fp.W_b,
         tolerance=settings.validate_step,
+        measure=scene.measure,
     )
     problems = []
     if not cert.collision_free:

@@ -79,12 +79,15 @@ import numpy as np
 import shapely
 
 from tunnelbench.geometry import wrap
+from tunnelbench.geometry.motion import motion_heading
 from tunnelbench.geometry.space import PlanningSpace
 from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status
 from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
+from tunnelbench.planners.smoothing import bezier, bezier_tangent
 
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
 _ARC_STEP = math.radians(1.0)  # heading change between the poses of a join's arc
+_CURVE_HANDLES = (0.35, 0.5)  # a join curve's control arms, in shares of its span
 
 
 @dataclass(frozen=True)
@@ -570,6 +573,8 @@ class _Joins:
         turn = problem.theta_max / 2
         directions = (1, -1) if problem.motion.reverse else (1,)
         self._arcs = [(d, t) for d in directions for t in (turn, -turn)]
+        self.reverse = problem.motion.reverse
+        self.length = length
 
     def distance(self, pose: tuple[float, float, float]) -> float:
         """The origin's distance to the goal's (m)."""
@@ -606,6 +611,39 @@ class _Joins:
             arc = self.space.arc(start, self._arc_radius, turn, direction, _ARC_STEP)
             rest = tdt(arc[-1], self.goal)
             yield None if rest is None else np.vstack([arc, rest[1:]])
+        for handle in _CURVE_HANDLES:
+            yield self._curve(start, handle)
+
+    def _curve(self, start: np.ndarray, handle: float) -> np.ndarray | None:
+        """The cubic Bezier curve from start to the goal tangent to both headings, driven
+        facing along it (forwards when the goal lies ahead, else backwards where the
+        motion model allows it): a lane change without a pivot, for a state beside a
+        wall that cannot turn in place. Its control points lie handle x the distance
+        along each pose's axis; poses at most _ARC_STEP of heading and a twentieth of
+        the machine's length apart (each chord slips by half its turn)."""
+        goal = self.goal
+        gap = goal[:2] - start[:2]
+        dist = float(np.hypot(*gap))
+        if dist <= self.space.still:
+            return None
+        ahead, goal_ahead = self.space.forward(start[2]), self.space.forward(goal[2])
+        sense = 1.0 if float(gap @ ahead) >= 0 else -1.0
+        if sense < 0 and not self.reverse:
+            return None
+        arm = sense * handle * dist
+        control = np.array(
+            [start[:2], start[:2] + arm * ahead, goal[:2] - arm * goal_ahead, goal[:2]]
+        )
+
+        def facing(t: np.ndarray) -> np.ndarray:
+            return motion_heading(sense * bezier_tangent(control, t))
+
+        turn = float(np.abs(np.diff(np.unwrap(facing(np.linspace(0.0, 1.0, 201))))).sum())
+        n = max(2, math.ceil(turn / _ARC_STEP), math.ceil(20 * dist / self.length))
+        t = np.linspace(0.0, 1.0, n + 1)
+        poses = np.column_stack([bezier(control, t), facing(t)])
+        poses[0], poses[-1] = start, goal
+        return poses
 
 
 def _goal_class() -> type:

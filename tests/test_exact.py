@@ -25,6 +25,21 @@ def test_fcl_matches_shapely_on_random_poses(which, request):
     assert (d[c_true] <= 1e-9).all()
 
 
+@pytest.mark.parametrize("which", ["roadheader", "lab"])
+def test_measure_is_clearance_with_contact_from_one_broad_phase(which, request):
+    """The certifier's measure() is clearance() forced <= 0 where collides() says so,
+    pose by pose, though it runs the broad phase once for both."""
+    scene = request.getfixturevalue(which).scene
+    poses = random_poses(scene, 600, seed=5, spread=1.3)  # some origins in the rock
+    c = scene.clearance(poses)
+    hit = scene.collides(poses)
+    assert hit.any() and (~hit).any()
+    expected = np.where(hit, np.minimum(c, 0.0), c)
+    np.testing.assert_array_equal(scene.measure(poses), expected)
+    for k in range(0, 600, 97):  # one pose at a time, as the certifier's halvings ask
+        assert scene.measure(poses[k : k + 1])[0] == expected[k]
+
+
 @settings(
     max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
