@@ -40,12 +40,16 @@ What the bindings (OMPL 2.0.1's nanobind module) do not allow, tried here:
 a DirectedControlSampler cannot be subclassed from Python ("no constructor
 defined") and SimpleDirectedControlSampler has no constructor, so RRT
 extends with OMPL's default directed sampler, one random control (k = 1)
-held for a random duration; KPIECE1's goal bias and border fraction cannot
-be set (its ParamSet does not convert). Nor can RRT's state sampler be
-replaced: StateSpace has no setStateSamplerAllocator, and a Python subclass's
-allocDefaultStateSampler is never called, so RRT samples the region's box
-uniformly, mostly rock in a bend. The tree reaches the goal region by the
-planners' own bias; the exact connection closes the gap.
+held for min_steps to max_steps steps (ten by default); KPIECE1's goal bias
+and border fraction cannot be set (its ParamSet does not convert). Nor can
+RRT's state sampler be replaced: StateSpace has no setStateSamplerAllocator,
+and a Python subclass's allocDefaultStateSampler is never called, so RRT
+samples the region's box uniformly, mostly rock in a bend. Syclop
+(oc.SyclopRRT), which would lead the tree along a decomposition of the
+tunnel, is bound, but a Python GridDecomposition's project() gets a copy of
+the coordinate vector, so what it writes is lost (on a 100 m corridor its
+tree got 6 m). The tree reaches the goal region by the planners' own bias;
+the exact connection closes the gap.
 
 KPIECE's grid is a projection on (u, v) with square cells of cell_m (a tenth
 of the machine's length by default: 0.94 m for the roadheader).
@@ -79,15 +83,12 @@ import numpy as np
 import shapely
 
 from tunnelbench.geometry import wrap
-from tunnelbench.geometry.motion import motion_heading
 from tunnelbench.geometry.space import PlanningSpace
 from tunnelbench.planners.base import Planner, PlanResult, Problem, Refusal, Status
 from tunnelbench.planners.ompl_planners import OmplRun, check_collision_params, post_s, timed_out
-from tunnelbench.planners.smoothing import bezier, bezier_tangent
 
 _CERTIFY_FRACTION = 0.1  # share of the budget kept for checking the returned path
 _ARC_STEP = math.radians(1.0)  # heading change between the poses of a join's arc
-_CURVE_HANDLES = (0.35, 0.5)  # a join curve's control arms, in shares of its span
 
 
 @dataclass(frozen=True)
@@ -97,8 +98,8 @@ class ControlParams:
     The defaults scale with the machine: at full speed and turn rate one
     propagation step moves the pose by 5% of the machine's length and turns
     it by 2 degrees (0.47 m for the 9.4 m roadheader, 1.8 cm for the 0.37 m
-    lab robot), and a control is held for up to one machine length. Time
-    here parametrizes the motion; it is not a schedule. The heading change
+    lab robot), and a control is held for up to one machine length (RRT:
+    half of one). Time here parametrizes the motion; it is not a schedule. The heading change
     per step bounds the slip of the returned path's chords (half of it: 1
     degree, the motion model allows 2 by default).
 
@@ -111,7 +112,8 @@ class ControlParams:
         slower controls followed mine-curve's 30 m bend, and RRT's tree backing
         through it was 70 m from the goal after 8000 steps (22 m at 20 deg/s).
     step_s [0.1]: propagation step (s).
-    min_steps [1], max_steps [20]: how long a control is held, in steps.
+    min_steps [1], max_steps [20]: how long a control is held, in steps (RRT:
+        10 and 10, see RrtParams).
     max_propagations [0]: work budget, in propagation steps; 0 means
         propagations_per_length x (1 + the route's length in machine lengths).
     propagations_per_length [2000]: the work budget per machine length of
@@ -185,10 +187,22 @@ class RrtParams(ControlParams):
     mine-junction's 34 m backwards drive (3 seeds).
     intermediate_states [false]: RRT adds every propagation step's state to its
     tree, not only each control's last; on mine-curve's backwards query it got
-    no nearer the goal (65-73 m off after 25000 steps, 2 seeds)."""
+    no nearer the goal (65-73 m off after 25000 steps, 2 seeds).
+    min_steps [10], max_steps [10]: each control is held for ten steps (half a
+    machine length at full speed). OMPL adds a motion to the tree only when it
+    lasts min_steps, so a control that a collision cuts short is dropped. With
+    1 and 20 RRT kept the cut motions: its states piled up against the walls
+    (1 cm clear, where the machine can neither pivot nor steer off), and
+    backing through mine-curve it ended 4.5 m from the goal after 150000 steps
+    (seed 940585806). With 10 and 10 it solved that query in 9 of 9 seeds, in
+    4200-29300 steps (13200 median; 17000-53000 and one failure before), and
+    forwards in 2400-3400 (3000-8000 before). KPIECE1 keeps 1 and 20: its
+    1 km relocation took 135700 steps with 10 and 10, 59000 with 1 and 20."""
 
     goal_bias: float = 0.1
     intermediate_states: bool = False
+    min_steps: int = 10
+    max_steps: int = 10
 
     def check(self) -> str:
         if not 0 <= self.goal_bias <= 1:
@@ -573,8 +587,6 @@ class _Joins:
         turn = problem.theta_max / 2
         directions = (1, -1) if problem.motion.reverse else (1,)
         self._arcs = [(d, t) for d in directions for t in (turn, -turn)]
-        self.reverse = problem.motion.reverse
-        self.length = length
 
     def distance(self, pose: tuple[float, float, float]) -> float:
         """The origin's distance to the goal's (m)."""
@@ -611,39 +623,6 @@ class _Joins:
             arc = self.space.arc(start, self._arc_radius, turn, direction, _ARC_STEP)
             rest = tdt(arc[-1], self.goal)
             yield None if rest is None else np.vstack([arc, rest[1:]])
-        for handle in _CURVE_HANDLES:
-            yield self._curve(start, handle)
-
-    def _curve(self, start: np.ndarray, handle: float) -> np.ndarray | None:
-        """The cubic Bezier curve from start to the goal tangent to both headings, driven
-        facing along it (forwards when the goal lies ahead, else backwards where the
-        motion model allows it): a lane change without a pivot, for a state beside a
-        wall that cannot turn in place. Its control points lie handle x the distance
-        along each pose's axis; poses at most _ARC_STEP of heading and a twentieth of
-        the machine's length apart (each chord slips by half its turn)."""
-        goal = self.goal
-        gap = goal[:2] - start[:2]
-        dist = float(np.hypot(*gap))
-        if dist <= self.space.still:
-            return None
-        ahead, goal_ahead = self.space.forward(start[2]), self.space.forward(goal[2])
-        sense = 1.0 if float(gap @ ahead) >= 0 else -1.0
-        if sense < 0 and not self.reverse:
-            return None
-        arm = sense * handle * dist
-        control = np.array(
-            [start[:2], start[:2] + arm * ahead, goal[:2] - arm * goal_ahead, goal[:2]]
-        )
-
-        def facing(t: np.ndarray) -> np.ndarray:
-            return motion_heading(sense * bezier_tangent(control, t))
-
-        turn = float(np.abs(np.diff(np.unwrap(facing(np.linspace(0.0, 1.0, 201))))).sum())
-        n = max(2, math.ceil(turn / _ARC_STEP), math.ceil(20 * dist / self.length))
-        t = np.linspace(0.0, 1.0, n + 1)
-        poses = np.column_stack([bezier(control, t), facing(t)])
-        poses[0], poses[-1] = start, goal
-        return poses
 
 
 def _goal_class() -> type:

@@ -122,7 +122,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 import shapely
 
-from tunnelbench.geometry.motion import motion_heading
+from tunnelbench.geometry.motion import motion_heading, wrap
 from tunnelbench.geometry.space import PlanningSpace, SpaceChecker
 from tunnelbench.planners.base import (
     COLLISION_MODELS,
@@ -490,15 +490,27 @@ class OmplRun:
         densification (validate_step) of the same poses, which only the motions free
         of collision need."""
         self.motion_checks += 1
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         fine = self.problem.validate_step
         steps = (self.first_m, self.coarse_m, max(self.space.settings.heading_step_m, fine))
+        # A step size that cuts each segment into as many poses as the last one tested
+        # gives the same poses (a short motion: its two ends, twice): not tested again.
+        delta = np.diff(poses, axis=0)
+        move = np.hypot(delta[:, 0], delta[:, 1]) + self.space.reach * np.abs(wrap(delta[:, 2]))
+        tested = None
         for step in steps:
+            counts = np.maximum(1, np.ceil(move / step))
+            if tested is not None and np.array_equal(counts, tested):
+                continue
+            tested = counts
             reason = self.rule_problem(poses, step)
             if reason:
                 return self.reject("motion", reason)
         if not self.path_free(poses):
             return self.reject("motion", "collision")
-        if fine < self.space.settings.heading_step_m:
+        if fine < self.space.settings.heading_step_m and not np.array_equal(
+            np.maximum(1, np.ceil(move / fine)), tested
+        ):
             reason = self.rule_problem(poses, fine)
             if reason:
                 return self.reject("motion", reason)
