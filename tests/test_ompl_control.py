@@ -170,6 +170,21 @@ def test_among_obstacles_the_lab_robot_reaches_the_goal(lab, name):
     _check_on_goal(lab, "S2->G", problem, result)
 
 
+def test_rrt_backs_through_the_bend_in_whole_controls():
+    """RRT holds each control for ten steps, and OMPL drops the motions that a collision
+    cuts short. With 1-20 steps this seed's tree piled up against the walls backing
+    through mine-curve's bend and never joined the goal (4.5 m off after 150000
+    steps); now it solves the query within its default work budget."""
+    curve = load_scenario(ROOT / "scenarios" / "mine-curve.toml")
+    problem = _problem(curve, "back", seed=940585806)
+    planner = make("ompl-control-rrt")
+    result = planner.plan(problem)
+    _check_on_goal(curve, "back", problem, result)
+    assert result.stats["propagations"] <= planner.work_budget(problem)
+    tree = len(result.path) - result.stats["join_poses"] + 1
+    assert tree - 1 == 10 * result.stats["controls"]  # whole controls, none cut short
+
+
 def test_forwards_only_when_reversing_is_forbidden(roadheader):
     scene = with_motion(roadheader.scene, reverse=False)
     problem = _problem(roadheader, "M->O2", scene=scene)
