@@ -238,7 +238,15 @@ def test_the_returned_path_is_the_checked_motions_poses(lab, monkeypatch):
     assert result.status == Status.SOLVED, result.message
     ((waypoints,),) = [built]
     assert len(waypoints) >= 3  # obstacle B blocks the straight line
-    pieces = [accepted[(op._key(a), op._key(b))] for a, b in itertools.pairwise(waypoints)]
+    # A motion checked the other way round (b -> a, as the goal tree grows) serves a -> b
+    # reversed, as Motions.check reuses it; which pieces come so depends on how far the
+    # simplifier got within its time cap.
+    pieces = [
+        accepted[(op._key(a), op._key(b))]
+        if (op._key(a), op._key(b)) in accepted
+        else accepted[(op._key(b), op._key(a))][::-1]
+        for a, b in itertools.pairwise(waypoints)
+    ]
     expected = np.concatenate([pieces[0][:1], *(p[1:] for p in pieces)])
     assert np.array_equal(result.path, expected)
     assert np.array_equal(expected[0], problem.start_pose)
