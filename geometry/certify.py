@@ -103,8 +103,8 @@ def certify(
     """Certify the continuous motion along path (linear interpolation) as free, or not.
 
     clearance / collides: the scene's exact batched queries; measure, if given,
-    both at once (the clearance forced <= 0 wherever collides reports contact). first_spacing:
-    the u-spacing of the first samples (a cost choice, not a verdict);
+    both at once (the clearance forced <= 0 wherever collides reports contact).
+    first_spacing: the u-spacing of the first samples (a cost choice, not a verdict);
     tolerance: how close the sampled minimum clearance must come to the
     proven bound (m). margin: free means every pose keeps a clearance above
     margin as well as the contact threshold (a planner that wants its motions

@@ -40,8 +40,8 @@ What the bindings (OMPL 2.0.1's nanobind module) do not allow, tried here:
 a DirectedControlSampler cannot be subclassed from Python ("no constructor
 defined") and SimpleDirectedControlSampler has no constructor, so RRT
 extends with OMPL's default directed sampler, one random control (k = 1)
-held for min_steps to max_steps steps (ten by default); KPIECE1's goal bias
-and border fraction cannot be set (its ParamSet does not convert). Nor can
+held for min_steps to max_steps steps (10 and 10 by default); KPIECE1's goal
+bias and border fraction cannot be set (its ParamSet does not convert). Nor can
 RRT's state sampler be replaced: StateSpace has no setStateSamplerAllocator,
 and a Python subclass's allocDefaultStateSampler is never called, so RRT
 samples the region's box uniformly, mostly rock in a bend. Syclop
@@ -98,10 +98,10 @@ class ControlParams:
     The defaults scale with the machine: at full speed and turn rate one
     propagation step moves the pose by 5% of the machine's length and turns
     it by 2 degrees (0.47 m for the 9.4 m roadheader, 1.8 cm for the 0.37 m
-    lab robot), and a control is held for up to one machine length (RRT:
-    half of one). Time here parametrizes the motion; it is not a schedule. The heading change
-    per step bounds the slip of the returned path's chords (half of it: 1
-    degree, the motion model allows 2 by default).
+    lab robot), and a control is held for up to one machine length (RRT: half
+    of one). Time here parametrizes the motion; it is not a schedule. The
+    heading change per step bounds the slip of the returned path's chords (half
+    of it: 1 degree, the motion model allows 2 by default).
 
     collision ["exact"], motion_check ["auto"]: as for the geometric OMPL
         planners; motion_check applies to each propagation step and to the
