@@ -439,8 +439,9 @@ def _control_space(
     si = oc.SpaceInformation(space, controls)
 
     to_pose = box.pose
-    si.setStatePropagator(_propagator(model, box, run))
-    si.setStateValidityChecker(lambda s: box.holds(to_pose(s)))
+    propagate, valid = _propagator(model, box, run)
+    si.setStatePropagator(propagate)
+    si.setStateValidityChecker(valid)
     si.setPropagationStepSize(p.step_s)
     si.setMinMaxControlDuration(p.min_steps, p.max_steps)
     si.setup()
@@ -535,8 +536,9 @@ class _Region:
         return start + float(wrap(theta - start))
 
 
-def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
-    """OMPL's state propagator: one step of the unicycle, and the step's collision check.
+def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> tuple[Any, Any]:
+    """OMPL's state propagator (one step of the unicycle, and the step's check) and
+    its validity checker, which takes the state a step just reached as checked.
 
     OMPL's control planners check only the states at the step ends; the
     motion between them (the chord that the returned path's linear
@@ -549,16 +551,25 @@ def _propagator(model: Unicycle, box: _Region, run: OmplRun) -> Any:
     """
     stats = run.stats
     blocked = box.blocked_theta * box.scale
+    last = [None]  # the state of the last step allowed, which OMPL checks next
 
     def propagate(start: Any, control: Any, duration: float, result: Any) -> None:
         stats["propagations"] += 1
         a = box.pose(start)
         box.write(result, model.move(a, control[0], control[1], duration))
         b = box.pose(result)  # as the next step and the path read it
-        if not (box.holds(b) and run.motion_ok(np.array([a, b]))):
+        # run.motion_ok tests the region and the heading rule at both ends too
+        if box.theta_lo <= b[2] <= box.theta_hi and run.motion_ok(np.array([a, b])):
+            last[0] = (result[0], result[1], result[2])
+        else:
             result[2] = blocked
 
-    return propagate
+    def valid(state: Any) -> bool:
+        if last[0] == (state[0], state[1], state[2]):
+            return True  # a step just allowed ends here: checked already
+        return box.holds(box.pose(state))
+
+    return propagate, valid
 
 
 class _Joins:
